@@ -1,0 +1,3 @@
+name: flat
+features: []
+route: {start: -0.5, end: 0.5}

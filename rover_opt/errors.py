@@ -1,0 +1,34 @@
+"""Errors that the CLI turns into one-line messages (exit code 2)."""
+
+from __future__ import annotations
+
+
+class RoverOptError(Exception):
+    """Base class of every error rover_opt reports to a user."""
+
+
+class ConfigError(RoverOptError):
+    """A configuration or study file is invalid.
+
+    Parameters
+    ----------
+    source : str
+        The file (or "<dict>" for descriptions built in Python).
+    key : str
+        Dotted path of the offending key, e.g. ``parameters.l3``.
+    message : str
+        What is wrong and what is allowed.
+    """
+
+    def __init__(self, source: str, key: str, message: str):
+        self.source, self.key, self.message = source, key, message
+        super().__init__(f"{source}: {key}: {message}")
+
+
+class AssemblyError(RoverOptError):
+    """The closed-chain linkage cannot be assembled at a contact abscissa."""
+
+    def __init__(self, loop: str, x_ref: float, detail: str = ""):
+        self.loop, self.x_ref = loop, x_ref
+        msg = f"linkage cannot be assembled at x2 = {x_ref:.4f} m: loop '{loop}' does not close"
+        super().__init__(msg + (f" ({detail})" if detail else ""))

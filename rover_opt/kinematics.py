@@ -1,0 +1,246 @@
+"""Closed-chain kinematics of a rover description on a terrain (DESIGN.md §2–§3).
+
+Coordinates ``c = [x_1 … x_nw, angles …]`` (see :class:`~rover_opt.mechanism.RoverDescription`).
+The reference wheel's contact abscissa ``s = x_ref`` is the independent coordinate; the
+others, ``p``, follow from the closure equations Φ(c) = 0. Virtual normal offsets ζ_j of the
+wheel centres from their paths (zero in the real motion) are kept as symbols so that the
+ground forces can be found by Kane's virtual-speed method (paper §IV.6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .errors import AssemblyError
+from .expr import evaluate
+from .mechanism import RoverDescription
+from .terrain import Terrain
+
+
+def rot(angle: Any) -> Any:
+    """Λ(θ): rotates a body-frame vector into the world frame."""
+    c, s = ca.cos(angle), ca.sin(angle)
+    return ca.vertcat(ca.horzcat(c, -s), ca.horzcat(s, c))
+
+
+@dataclass
+class Symbols:
+    """The symbolic model: every expression is in ``c``, ``zeta`` and ``theta``."""
+
+    c: ca.SX
+    zeta: ca.SX
+    theta: ca.SX
+    env: dict[str, Any]
+    points: dict[str, ca.SX]        # world positions
+    phi: ca.SX                       # closure residual, 2 rows per closure
+    phi_names: list[str]             # closure name per row
+    contact: list[tuple[ca.SX, ca.SX, ca.SX]]  # (ground point, ê_t, n̂) per wheel
+    rho: list[ca.SX]                 # O'(x_j)·ê_t = |O'(x_j)|: centre speed per unit ẋ_j
+    r: ca.SX
+
+
+class Kinematics:
+    """Symbolic closure equations plus numeric assembly for one rover on one terrain.
+
+    Parameters
+    ----------
+    rover : RoverDescription
+    terrain : Terrain
+    """
+
+    def __init__(self, rover: RoverDescription, terrain: Terrain):
+        self.rover, self.terrain = rover, terrain
+        nw, na = rover.n_wheels, len(rover.angles)
+        self.nw, self.na, self.nc = nw, na, nw + na
+        self.ref = rover.ref_index
+        self.unknown = [i for i in range(self.nc) if i != self.ref]
+        self.sym = self._build()
+        S = self.sym
+        phi0 = self._at_rest(S.phi)
+        p_idx = self.unknown
+        jac = ca.jacobian(S.phi, S.c)
+        jz = ca.jacobian(S.phi, S.zeta)
+        x_s = S.c[self.ref]
+        rho_s = S.rho[self.ref]
+        g_s = 1 / rho_s
+        dg_s = ca.jacobian(g_s, x_s) * g_s  # d(g_s)/dσ with dσ = ρ ds
+        self.closure = ca.Function(
+            "closure", [S.c, S.theta],
+            [phi0, self._at_rest(jac[:, p_idx]), self._at_rest(jac[:, self.ref]),
+             self._at_rest(jz), g_s, dg_s],
+            ["c", "theta"], ["phi", "phi_p", "phi_s", "phi_zeta", "g_s", "dg_s"])
+        G = ca.SX.sym("G", self.nc)
+        self.closure_rate = ca.Function(
+            "closure_rate", [S.c, G, S.theta],
+            [self._at_rest(ca.jtimes(ca.mtimes(jac, G), S.c, G))],
+            ["c", "G", "theta"], ["dphi_G"])
+        rho = ca.vertcat(*S.rho)
+        drho = ca.vertcat(*[ca.jacobian(S.rho[j], S.c[j]) for j in range(nw)])
+        self.rho_fun = ca.Function("rho", [S.c, S.theta], [rho, drho], ["c", "theta"],
+                                   ["rho", "drho_dx"])
+        names = list(S.points)
+        self.point_names = names
+        self.points_fun = ca.Function(
+            "points", [S.c, S.theta], [self._at_rest(ca.horzcat(*[S.points[n] for n in names]))],
+            ["c", "theta"], ["P"])
+        self.contact_fun = ca.Function(
+            "contact_frames", [S.c, S.theta],
+            [ca.horzcat(*[g for g, _, _ in S.contact]), ca.horzcat(*[t for _, t, _ in S.contact]),
+             ca.horzcat(*[n for _, _, n in S.contact])],
+            ["c", "theta"], ["ground", "e_t", "n"])
+
+    def _at_rest(self, e: Any) -> Any:
+        return ca.substitute(e, self.sym.zeta, ca.DM.zeros(self.nw))
+
+    def _build(self) -> Symbols:
+        R = self.rover
+        theta = ca.SX.sym("theta", len(R.parameters))
+        c = ca.SX.sym("c", self.nc)
+        zeta = ca.SX.sym("zeta", self.nw)
+        env: dict[str, Any] = {n: theta[i] for i, n in enumerate(R.parameters)}
+        for i, a in enumerate(R.angles):
+            env[a] = c[self.nw + i]
+        r = env[R.wheel_radius]
+        contact, rho, paths = [], [], []
+        for j in range(self.nw):
+            xj = c[j]
+            O, et, n = self.terrain.offset_path(xj, r)
+            g, _, _ = self.terrain.frame(xj)
+            contact.append((g, et, n))
+            rho.append(ca.dot(ca.jacobian(O, xj), et))
+            paths.append((O, n))
+        root = R.wheels[R.root_index]
+        pts: dict[str, ca.SX] = {root.centre: paths[R.root_index][0] + zeta[R.root_index]
+                                 * paths[R.root_index][1]}
+
+        def point(name: str) -> ca.SX:
+            if name in pts:
+                return pts[name]
+            d = R.points[name]
+            if d.mid:
+                v = 0.5 * (point(d.mid[0]) + point(d.mid[1]))
+            else:
+                off = ca.vertcat(evaluate(d.offset[0], env), evaluate(d.offset[1], env))
+                base = point(d.base)
+                v = base + (ca.mtimes(rot(env[d.angle]), off) if d.angle else off)
+            pts[name] = v
+            return v
+
+        for n in R.points:
+            point(n)
+        rows, names = [], []
+        for j, w in enumerate(R.wheels):
+            if j == R.root_index:
+                continue
+            O, n = paths[j]
+            rows.append(pts[w.centre] - O - zeta[j] * n)
+            names += [f"wheel {w.name} on ground"] * 2
+        for name, (a, b) in R.loops.items():
+            rows.append(pts[a] - pts[b])
+            names += [name] * 2
+        return Symbols(c, zeta, theta, env, pts, ca.vertcat(*rows), names, contact, rho, r)
+
+    # ---- numeric assembly ------------------------------------------------------------------
+    def guess(self, x_ref: float) -> np.ndarray:
+        """Rest-pose guess of ``c`` at a reference abscissa (from the description)."""
+        R = self.rover
+        x0 = R.wheels[self.ref].x_guess
+        xs = [x_ref + w.x_guess - x0 for w in R.wheels]
+        return np.array(xs + list(R.angles.values()), dtype=float)
+
+    def assemble(self, x_ref: float, theta: np.ndarray, guess: np.ndarray | None = None,
+                 tol: float = 1e-12, max_iter: int = 40) -> np.ndarray:
+        """Solve Φ(c) = 0 for the coordinates at contact abscissa ``x_ref`` by Newton's method.
+
+        Parameters
+        ----------
+        x_ref : float
+            Reference wheel contact abscissa, m.
+        theta : ndarray
+            Parameter values in the description's order.
+        guess : ndarray, optional
+            Warm start for ``c`` (its reference entry is overwritten).
+
+        Returns
+        -------
+        ndarray
+            ``c`` on the branch the guess lies on.
+
+        Raises
+        ------
+        AssemblyError
+            Naming the closure with the largest residual and ``x_ref``.
+        """
+        c = (self.guess(x_ref) if guess is None else np.array(guess, dtype=float)).copy()
+        c[self.ref] = x_ref
+        idx = self.unknown
+        res = np.inf
+        for _ in range(max_iter):
+            out = self.closure(c, theta)
+            phi = np.asarray(out[0]).ravel()
+            res = np.abs(phi).max()
+            if not np.isfinite(res):
+                break
+            if res < tol:
+                return c
+            J = np.asarray(out[1])
+            try:
+                dp = np.linalg.solve(J, -phi)
+            except np.linalg.LinAlgError:
+                break
+            # Damp steps that would jump branches (angles move by more than ~0.3 rad).
+            scale = min(1.0, 0.3 / max(np.abs(dp).max(), 1e-300))
+            c[idx] += scale * dp
+        if res < 1e-9:
+            return c
+        phi = np.asarray(self.closure(c, theta)[0]).ravel()
+        worst = self.sym.phi_names[int(np.nanargmax(np.abs(np.nan_to_num(phi, nan=np.inf))))]
+        raise AssemblyError(worst, x_ref, f"residual {np.nanmax(np.abs(phi)):.2e} m")
+
+    def rates(self, c: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """G = dc/dσ at an assembled state (σ: arc length of the reference wheel centre)."""
+        _, Jp, Js, _, g_s, _ = self.closure(c, theta)
+        g_s = float(g_s)
+        G = np.zeros(self.nc)
+        G[self.ref] = g_s
+        G[self.unknown] = np.linalg.solve(np.asarray(Jp), -np.asarray(Js).ravel() * g_s)
+        return G
+
+    def march(self, xs: np.ndarray, theta: np.ndarray, c0: np.ndarray | None = None,
+              progress: Any = None) -> np.ndarray:
+        """Assemble along a route with warm starts and a first-order predictor.
+
+        Returns an array of shape (len(xs), nc).
+        """
+        out = np.empty((len(xs), self.nc))
+        c = self.assemble(float(xs[0]), theta, c0)
+        out[0] = c
+        for i in range(1, len(xs)):
+            G = self.rates(c, theta)
+            pred = c + G / G[self.ref] * (xs[i] - xs[i - 1])
+            c = self.assemble(float(xs[i]), theta, pred)
+            out[i] = c
+            if progress is not None:
+                progress(i)
+        return out
+
+    def positions(self, c: np.ndarray, theta: np.ndarray) -> dict[str, np.ndarray]:
+        """World positions of every named point, m."""
+        P = np.asarray(self.points_fun(c, theta))
+        return {n: P[:, i] for i, n in enumerate(self.point_names)}
+
+    def route(self, theta: np.ndarray, margin: float = 0.05) -> tuple[float, float]:
+        """Default route of the reference wheel: the whole rover on flat ground before the
+        terrain features, to the whole rover on flat ground after them."""
+        if self.terrain.route is not None:
+            return self.terrain.route
+        g = self.guess(0.0)[: self.nw]
+        lo, hi = self.terrain.span
+        if hi <= lo:
+            return (-0.5, 0.5)
+        r = float(theta[self.rover.parameter_names.index(self.rover.wheel_radius)])
+        return (lo - g.max() - r - margin, hi - g.min() + r + margin)
