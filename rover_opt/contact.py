@@ -96,7 +96,7 @@ class LagrangeContact:
         """Accelerations and contact forces at an assembled state moving at speed ``u``."""
         m = self.model
         th = m.theta0 if theta is None else theta
-        nw, nc = m.nw, m.nc
+        nw = m.nw
         G = m.kin.rates(c, th)
         cd = G * u
         r = m.param(m.rover.wheel_radius, th)

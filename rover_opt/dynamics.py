@@ -160,7 +160,7 @@ class RoverModel:
             ["c", "G", "H", "Gn", "theta"], ["Mr", "Nr", "Wr", "kKr", "Er"])
 
     def _build_terms(self) -> None:
-        nw, nc, kin = self.nw, self.nc, self.kin
+        nc, kin = self.nc, self.kin
         c = ca.MX.sym("c", nc)
         theta = ca.MX.sym("theta", len(self.theta0))
         _, Jp, Js, Jz, g_s, dg_s = kin.closure(c, theta)

@@ -10,15 +10,13 @@ The machinery in :mod:`rover_opt.kinematics` and :mod:`rover_opt.dynamics` reads
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from .errors import ConfigError
 from .expr import names_in
+from .validate import keys, mapping, number, read_yaml
 
 TOP_KEYS = {"name", "description", "parameters", "positive", "angles", "root", "reference_wheel",
             "wheel", "wheels", "points", "loops", "bodies", "springs", "motors", "ground",
@@ -177,40 +175,11 @@ class RoverDescription:
 
 # ---- parsing ---------------------------------------------------------------------------------
 
-def _mapping(src: str, key: str, v: Any) -> dict:
-    if not isinstance(v, dict):
-        raise ConfigError(src, key, f"must be a mapping, got {type(v).__name__}")
-    return v
-
-
-def _keys(src: str, key: str, d: dict, allowed: set[str], required: tuple[str, ...] = ()) -> None:
-    for k in d:
-        if k not in allowed:
-            raise ConfigError(src, f"{key}.{k}" if key else str(k),
-                              f"unknown key; allowed: {', '.join(sorted(allowed))}")
-    for k in required:
-        if k not in d:
-            raise ConfigError(src, f"{key}.{k}" if key else k, "missing")
-
-
-def _number(src: str, key: str, v: Any, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(src, key, f"must be a number, got {v!r}")
-    x = float(v)
-    if not math.isfinite(x):
-        raise ConfigError(src, key, f"must be a finite number, got {v!r}")
-    if positive and x <= 0:
-        raise ConfigError(src, key, f"must be > 0, got {x:g}")
-    if nonneg and x < 0:
-        raise ConfigError(src, key, f"must be >= 0, got {x:g}")
-    return x
-
-
 def _expr(src: str, key: str, v: Any, params: dict) -> str | float:
     if isinstance(v, bool) or not isinstance(v, (int, float, str)):
         raise ConfigError(src, key, f"must be a number or an expression of parameters, got {v!r}")
     if isinstance(v, (int, float)):
-        return _number(src, key, v)
+        return number(src, key, v)
     try:
         used = names_in(v)
     except SyntaxError:
@@ -231,11 +200,11 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         non-positive values of parameters listed under ``positive``, and dangling references.
     """
     src = source
-    d = _mapping(src, "<top>", data)
-    _keys(src, "", d, TOP_KEYS, REQUIRED)
+    d = mapping(src, "<top>", data)
+    keys(src, "", d, TOP_KEYS, REQUIRED)
 
-    params_raw = _mapping(src, "parameters", d["parameters"])
-    params = {str(k): _number(src, f"parameters.{k}", v) for k, v in params_raw.items()}
+    params_raw = mapping(src, "parameters", d["parameters"])
+    params = {str(k): number(src, f"parameters.{k}", v) for k, v in params_raw.items()}
     positive = tuple(d.get("positive", []) or [])
     for name in positive:
         if name not in params:
@@ -243,14 +212,14 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         if params[name] <= 0:
             raise ConfigError(src, f"parameters.{name}", f"must be > 0, got {params[name]:g}")
 
-    angles_raw = _mapping(src, "angles", d["angles"])
-    angles = {str(k): _number(src, f"angles.{k}", v) for k, v in angles_raw.items()}
+    angles_raw = mapping(src, "angles", d["angles"])
+    angles = {str(k): number(src, f"angles.{k}", v) for k, v in angles_raw.items()}
     for a in angles:
         if a in params:
             raise ConfigError(src, f"angles.{a}", "name clashes with a parameter")
 
-    wheel = _mapping(src, "wheel", d["wheel"])
-    _keys(src, "wheel", wheel, {"radius", "mass", "inertia"}, ("radius", "mass", "inertia"))
+    wheel = mapping(src, "wheel", d["wheel"])
+    keys(src, "wheel", wheel, {"radius", "mass", "inertia"}, ("radius", "mass", "inertia"))
     if wheel["radius"] not in params:
         raise ConfigError(src, "wheel.radius", "must name a parameter (e.g. r)")
     wmass = _expr(src, "wheel.mass", wheel["mass"], params)
@@ -261,8 +230,8 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
     wheels = []
     for i, w in enumerate(d["wheels"]):
         key = f"wheels[{i}]"
-        w = _mapping(src, key, w)
-        _keys(src, key, w, {"name", "centre", "carrier", "count", "x_guess"},
+        w = mapping(src, key, w)
+        keys(src, key, w, {"name", "centre", "carrier", "count", "x_guess"},
               ("name", "centre", "carrier"))
         if w["carrier"] not in angles:
             raise ConfigError(src, key + ".carrier", f"{w['carrier']!r} is not one of angles")
@@ -270,7 +239,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         if not isinstance(count, int) or isinstance(count, bool) or count < 1:
             raise ConfigError(src, key + ".count", f"must be a positive integer, got {count!r}")
         wheels.append(Wheel(str(w["name"]), str(w["centre"]), str(w["carrier"]), count,
-                            _number(src, key + ".x_guess", w.get("x_guess", 0.0))))
+                            number(src, key + ".x_guess", w.get("x_guess", 0.0))))
     names = [w.name for w in wheels]
     if len(set(names)) != len(names):
         raise ConfigError(src, "wheels", "wheel names must be unique")
@@ -279,14 +248,15 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
             raise ConfigError(src, k, f"{d[k]!r} is not a wheel; wheels: {', '.join(names)}")
     root_centre = wheels[names.index(d["root"])].centre
 
-    pts_raw = _mapping(src, "points", d["points"])
+    pts_raw = mapping(src, "points", d["points"])
     points: dict[str, PointDef] = {}
     for name, p in pts_raw.items():
         key = f"points.{name}"
         if name == root_centre:
-            raise ConfigError(src, key, "the root wheel's centre lies on its path; do not define it")
+            raise ConfigError(src, key, "the root wheel's centre lies on its path; do not "
+                              "define it")
         if isinstance(p, dict):
-            _keys(src, key, p, {"mid"}, ("mid",))
+            keys(src, key, p, {"mid"}, ("mid",))
             m = p["mid"]
             if not (isinstance(m, list) and len(m) == 2):
                 raise ConfigError(src, key + ".mid", "must be a list of two point names")
@@ -317,19 +287,19 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         if w.name != d["root"]:
             point_ref(f"wheels[{i}].centre", w.centre)
 
-    loops_raw = _mapping(src, "loops", d.get("loops", {}) or {})
+    loops_raw = mapping(src, "loops", d.get("loops", {}) or {})
     loops = {}
     for name, pair in loops_raw.items():
         if not (isinstance(pair, list) and len(pair) == 2):
             raise ConfigError(src, f"loops.{name}", "must be a list of two points that coincide")
-        loops[str(name)] = (point_ref(f"loops.{name}", pair[0]), point_ref(f"loops.{name}", pair[1]))
+        loops[str(name)] = tuple(point_ref(f"loops.{name}", p) for p in pair)
 
-    bodies_raw = _mapping(src, "bodies", d["bodies"])
+    bodies_raw = mapping(src, "bodies", d["bodies"])
     bodies = []
     for name, b in bodies_raw.items():
         key = f"bodies.{name}"
-        b = _mapping(src, key, b)
-        _keys(src, key, b, {"angle", "mass", "inertia", "com"}, ("angle", "mass", "inertia", "com"))
+        b = mapping(src, key, b)
+        keys(src, key, b, {"angle", "mass", "inertia", "com"}, ("angle", "mass", "inertia", "com"))
         if b["angle"] not in angles:
             raise ConfigError(src, key + ".angle", f"{b['angle']!r} is not one of angles")
         bodies.append(Body(str(name), b["angle"], _expr(src, key + ".mass", b["mass"], params),
@@ -339,28 +309,29 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
     springs = []
     for i, s in enumerate(d.get("springs", []) or []):
         key = f"springs[{i}]"
-        s = _mapping(src, key, s)
-        _keys(src, key, s, {"name", "from", "to", "stiffness", "free_length"},
+        s = mapping(src, key, s)
+        keys(src, key, s, {"name", "from", "to", "stiffness", "free_length"},
               ("from", "to", "stiffness", "free_length"))
         springs.append(Spring(str(s.get("name", f"spring{i}")), point_ref(key + ".from", s["from"]),
                               point_ref(key + ".to", s["to"]),
                               _expr(src, key + ".stiffness", s["stiffness"], params),
                               _expr(src, key + ".free_length", s["free_length"], params)))
 
-    mo = _mapping(src, "motors", d["motors"])
-    _keys(src, "motors", mo, {"stall_torque", "no_load_speed", "loss_coefficient"},
+    mo = mapping(src, "motors", d["motors"])
+    keys(src, "motors", mo, {"stall_torque", "no_load_speed", "loss_coefficient"},
           ("stall_torque", "no_load_speed", "loss_coefficient"))
-    motors = Motors(*(_number(src, f"motors.{k}", mo[k], positive=True)
+    motors = Motors(*(number(src, f"motors.{k}", mo[k], positive=True)
                       for k in ("stall_torque", "no_load_speed", "loss_coefficient")))
-    gr = _mapping(src, "ground", d["ground"])
-    _keys(src, "ground", gr, {"mu", "N_min"}, ("mu",))
-    ground = Ground(_number(src, "ground.mu", gr["mu"], positive=True),
-                    _number(src, "ground.N_min", gr.get("N_min", 0.0), nonneg=True))
-    dr = _mapping(src, "drive", d["drive"])
-    _keys(src, "drive", dr, {"speed", "top_speed", "kp", "ki"}, ("speed", "top_speed"))
-    drive = Drive(*(_number(src, f"drive.{k}", dr[k], positive=True) for k in ("speed", "top_speed")),
-                  kp=_number(src, "drive.kp", dr.get("kp", 3.0), positive=True),
-                  ki=_number(src, "drive.ki", dr.get("ki", 6.0), nonneg=True))
+    gr = mapping(src, "ground", d["ground"])
+    keys(src, "ground", gr, {"mu", "N_min"}, ("mu",))
+    ground = Ground(number(src, "ground.mu", gr["mu"], positive=True),
+                    number(src, "ground.N_min", gr.get("N_min", 0.0), nonneg=True))
+    dr = mapping(src, "drive", d["drive"])
+    keys(src, "drive", dr, {"speed", "top_speed", "kp", "ki"}, ("speed", "top_speed"))
+    speeds = (number(src, f"drive.{k}", dr[k], positive=True) for k in ("speed", "top_speed"))
+    drive = Drive(*speeds,
+                  kp=number(src, "drive.kp", dr.get("kp", 3.0), positive=True),
+                  ki=number(src, "drive.ki", dr.get("ki", 6.0), nonneg=True))
 
     links = []
     for i, ln in enumerate(d.get("links", []) or []):
@@ -405,11 +376,4 @@ def _check_acyclic(src: str, points: dict[str, PointDef], root: str) -> None:
 
 def load_rover(path: str | Path) -> RoverDescription:
     """Load and validate a rover YAML file."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(str(path), "<file>", "file not found") from None
-    except yaml.YAMLError as e:
-        raise ConfigError(str(path), "<file>", f"not valid YAML ({str(e).splitlines()[0]})") from None
-    return rover_from_dict(data, str(path))
+    return rover_from_dict(read_yaml(path), str(path))

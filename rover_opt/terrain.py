@@ -13,9 +13,9 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-import yaml
 
 from .errors import ConfigError
+from .validate import number, read_yaml
 
 FEATURE_TYPES = ("bump",)
 
@@ -173,17 +173,6 @@ def reference_bump(r: float = 0.10) -> Terrain:
     return Terrain(features=(Bump(2.25 * r, 2.25 * r, 0.0),), name="bump")
 
 
-def _num(source: str, key: str, value: Any, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(source, key, f"must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ConfigError(source, key, f"must be finite, got {value!r}")
-    if positive and v <= 0:
-        raise ConfigError(source, key, f"must be > 0, got {v:g}")
-    return v
-
-
 def terrain_from_dict(data: Any, source: str = "<dict>") -> Terrain:
     """Build a :class:`Terrain` from a mapping (the YAML ``terrain`` document).
 
@@ -214,15 +203,15 @@ def terrain_from_dict(data: Any, source: str = "<dict>") -> Terrain:
         for k in ("height", "width"):
             if k not in f:
                 raise ConfigError(source, f"{key}.{k}", "missing")
-        feats.append(Bump(_num(source, key + ".height", f["height"]),
-                          _num(source, key + ".width", f["width"], positive=True),
-                          _num(source, key + ".centre", f.get("centre", 0.0))))
+        feats.append(Bump(number(source, key + ".height", f["height"]),
+                          number(source, key + ".width", f["width"], positive=True),
+                          number(source, key + ".centre", f.get("centre", 0.0))))
     route = None
     if "route" in data:
         rt = data["route"]
         if not isinstance(rt, dict) or set(rt) != {"start", "end"}:
             raise ConfigError(source, "route", "must be a mapping with keys start and end (m)")
-        route = (_num(source, "route.start", rt["start"]), _num(source, "route.end", rt["end"]))
+        route = (number(source, "route.start", rt["start"]), number(source, "route.end", rt["end"]))
         if route[1] <= route[0]:
             raise ConfigError(source, "route.end", "must be greater than route.start")
     return Terrain(features=tuple(feats), name=str(data.get("name", "terrain")), route=route)
@@ -230,11 +219,4 @@ def terrain_from_dict(data: Any, source: str = "<dict>") -> Terrain:
 
 def load_terrain(path: str | Path) -> Terrain:
     """Load a terrain YAML file."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(str(path), "<file>", "file not found") from None
-    except yaml.YAMLError as e:
-        raise ConfigError(str(path), "<file>", f"not valid YAML ({str(e).splitlines()[0]})") from None
-    return terrain_from_dict(data, str(path))
+    return terrain_from_dict(read_yaml(path), str(path))
