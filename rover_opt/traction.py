@@ -1,0 +1,186 @@
+"""Traction control (paper eqs. 67–69, DESIGN.md §5): pick wheel torques by a QP.
+
+minimize   c·Σ_j τ_j²/n_j                        (lost copper power, eq. 69)
+subject to E·τ = M·u̇ + N·u² + g·W + kK           (eq. 54 at the wanted u̇)
+           N_j(τ) ≥ N_min,  |f_j(τ)| ≤ μ·N_j(τ)   (eq. 67)
+           |τ_j| ≤ n_j·τ_stall·(1 − |ω_j|/ω0)     (eq. 68, ω_j = E_j·u)
+
+Every soft row carries a non-negative slack with an exact L1 penalty, so the QP always has a
+solution: zero slacks mean feasible; otherwise the slacks say which wheel hits which limit
+(lift-off, slip, or motor torque) and by how much. No torque being feasible is a result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .dynamics import GRAVITY, RoverModel
+from .util import quiet_stdout
+
+PENALTY = 1e4      # W per N of violated constraint; far above any multiplier of the true QP
+SLACK_TOL = 1e-6   # N or N·m
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One violated limit: ``kind`` is 'lift-off', 'slip' or 'motor'; ``amount`` in N (N·m for
+    motor)."""
+
+    wheel: str
+    kind: str
+    amount: float
+
+
+@dataclass(frozen=True)
+class TractionResult:
+    """Torques chosen at one state and what they give.
+
+    Attributes
+    ----------
+    feasible : bool
+        All limits met with the wanted acceleration.
+    tau : ndarray
+        Planar wheel torques, N·m (the least-violation compromise when infeasible).
+    N, f : ndarray
+        Normal and friction forces, N.
+    friction_use : ndarray
+        f_j/(μ·N_j) (inf where N_j ≤ 0).
+    power : float
+        Lost power c·Σ τ_j²/n_j, W.
+    violations : tuple of Violation
+    """
+
+    feasible: bool
+    tau: np.ndarray
+    N: np.ndarray
+    f: np.ndarray
+    friction_use: np.ndarray
+    power: float
+    violations: tuple[Violation, ...] = field(default=())
+
+
+class TractionController:
+    """Builds the QP once for a model and solves it state by state.
+
+    Parameters
+    ----------
+    model : RoverModel
+    mu, N_min : float, optional
+        Override the description's friction coefficient and least normal force.
+    """
+
+    def __init__(self, model: RoverModel, mu: float | None = None, N_min: float | None = None):
+        R = model.rover
+        self.model = model
+        self.mu = R.ground.mu if mu is None else mu
+        self.N_min = R.ground.N_min if N_min is None else N_min
+        self.n = model.counts
+        self.names = R.wheel_names
+        self.stall, self.w0 = R.motors.stall_torque, R.motors.no_load_speed
+        self.c_loss = R.motors.loss_coefficient
+        nw = model.nw
+        self.nx = nw + 3 * nw + 2
+        self.nrow = 1 + 3 * nw
+        H = np.zeros((self.nx, self.nx))
+        H[np.arange(nw), np.arange(nw)] = 2 * self.c_loss / self.n
+        self.H = H
+        self.g = np.concatenate([np.zeros(nw), PENALTY * np.ones(3 * nw + 2)])
+        with quiet_stdout():
+            self.solver = self._build()
+
+    def _build(self) -> ca.Function:
+        return ca.conic("traction", "qpoases",
+                        {"h": ca.Sparsity.dense(self.nx, self.nx),
+                         "a": ca.Sparsity.dense(self.nrow, self.nx)},
+                        {"printLevel": "none", "error_on_fail": False})
+
+    def torque_limits(self, t: dict, u: float) -> np.ndarray:
+        """Motor limits n_j·τ_stall·max(0, 1 − |E_j·u|/ω0), N·m."""
+        return self.n * self.stall * np.maximum(0.0, 1 - np.abs(np.asarray(t["E"]) * u) / self.w0)
+
+    def required_drive(self, t: dict, u: float, udot: float) -> float:
+        """Right side of eq. 54: M·u̇ + N·u² + g·W + kK, the needed τ·E."""
+        return t["M"] * udot + t["N"] * u**2 + GRAVITY * t["W"] + t["kK"]
+
+    def assess(self, t: dict, u: float, tau: np.ndarray) -> TractionResult:
+        """Ground forces (u̇ from eq. 54) and the limits these torques violate."""
+        tau = np.asarray(tau, dtype=float)
+        N, f = self.model.ground_forces(t, u, tau)
+        viol = []
+        lim = self.torque_limits(t, u)
+        for j, name in enumerate(self.names):
+            if N[j] < self.N_min - SLACK_TOL:
+                viol.append(Violation(name, "lift-off", float(self.N_min - N[j])))
+            elif abs(f[j]) > self.mu * N[j] + SLACK_TOL:
+                viol.append(Violation(name, "slip", float(abs(f[j]) - self.mu * N[j])))
+            if abs(tau[j]) > lim[j] + SLACK_TOL:
+                viol.append(Violation(name, "motor", float(abs(tau[j]) - lim[j])))
+        return TractionResult(not viol, tau, N, f, _use(f, N, self.mu), self.power(tau),
+                              tuple(viol))
+
+    def power(self, tau: np.ndarray) -> float:
+        """Lost power c·Σ τ_j²/n_j, W."""
+        return float(self.c_loss * np.sum(np.asarray(tau) ** 2 / self.n))
+
+    def equal(self, t: dict, u: float, udot: float = 0.0) -> TractionResult:
+        """Equal torque on every physical wheel (τ_j = n_j·s) giving the wanted u̇."""
+        s = self.required_drive(t, u, udot) / float(np.dot(self.n, t["E"]))
+        return self.assess(t, u, self.n * s)
+
+    def solve(self, t: dict, u: float, udot: float = 0.0) -> TractionResult:
+        """Least-loss torques meeting every limit, or the least-violation ones with a report."""
+        nw, mu = self.model.nw, self.mu
+        N0 = t["Nx0"] + t["Nx2"] * u**2
+        f0 = t["fx0"] + t["fx2"] * u**2
+        Nt, ft = np.atleast_2d(t["Ntau"]), np.atleast_2d(t["ftau"])
+        A = np.zeros((self.nrow, self.nx))
+        lba, uba = np.zeros(self.nrow), np.full(self.nrow, np.inf)
+        b = self.required_drive(t, u, udot)
+        A[0, :nw] = t["E"]
+        A[0, nw:nw + 2] = [1.0, -1.0]
+        lba[0] = uba[0] = b
+        sl = nw + 2
+        rows = [(Nt, self.N_min - N0), (mu * Nt - ft, f0 - mu * N0), (mu * Nt + ft, -f0 - mu * N0)]
+        for k, (Ak, lo) in enumerate(rows):
+            r0 = 1 + k * nw
+            A[r0:r0 + nw, :nw] = Ak
+            A[r0:r0 + nw, sl + k * nw: sl + (k + 1) * nw] = np.eye(nw)
+            lba[r0:r0 + nw] = lo
+        lim = self.torque_limits(t, u)
+        lbx = np.concatenate([-lim, np.zeros(3 * nw + 2)])
+        ubx = np.concatenate([lim, np.full(3 * nw + 2, np.inf)])
+        sol = self.solver(h=self.H, g=self.g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        if not self.solver.stats()["success"]:
+            # qpOASES failed on a well-posed, always-feasible QP: say so instead of guessing.
+            raise RuntimeError(f"traction QP solver failed: {self.solver.stats()['return_status']}")
+        x = np.asarray(sol["x"]).ravel()
+        tau = x[:nw]
+        res = self.assess(t, u, tau)
+        if abs(x[nw] - x[nw + 1]) > SLACK_TOL:
+            # The equation of motion could not be met: torques are at their motor limits.
+            viol = list(res.violations)
+            for j, name in enumerate(self.names):
+                if abs(abs(tau[j]) - lim[j]) < 1e-6 and not any(
+                        v.wheel == name and v.kind == "motor" for v in viol):
+                    viol.append(Violation(name, "motor", float(abs(x[nw] - x[nw + 1]))))
+            res = TractionResult(False, tau, res.N, res.f, res.friction_use, res.power,
+                                 tuple(viol))
+        return res
+
+
+def _use(f: np.ndarray, N: np.ndarray, mu: float) -> np.ndarray:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(N > 0, f / (mu * np.where(N > 0, N, 1.0)), np.inf)
+
+
+def describe(violations: tuple[Violation, ...]) -> str:
+    """'w4 lift-off 3.2 N; w2 slip 0.4 N' for reports."""
+    unit = {"motor": "N·m"}
+    return "; ".join(f"{v.wheel} {v.kind} {v.amount:.3g} {unit.get(v.kind, 'N')}"
+                     for v in violations)
+
+
+__all__ = ["RoverModel", "TractionController", "TractionResult", "Violation", "describe"]

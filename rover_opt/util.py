@@ -1,0 +1,72 @@
+"""Small helpers shared by the modules: silencing C-level output, atomic writes, progress."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+
+@contextlib.contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Silence file descriptor 1 (solver banners written by C code, not by Python)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 1)
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def atomic_write(path: str | Path, data: str | bytes) -> None:
+    """Write a file so that readers see either the old or the complete new content."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+class Progress:
+    """A one-line progress bar on stderr (silent when ``enabled`` is False or not a TTY-like
+    stream is wanted)."""
+
+    def __init__(self, total: int, label: str, enabled: bool = True, stream=None):
+        self.total, self.label, self.enabled = max(total, 1), label, enabled
+        self.stream = stream or sys.stderr
+        self.t0 = time.perf_counter()
+        self._last = -1.0
+
+    def __call__(self, i: int) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if now - self._last < 0.1 and i < self.total:
+            return
+        self._last = now
+        frac = min(i / self.total, 1.0)
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        el = now - self.t0
+        eta = el * (1 - frac) / frac if frac > 0 else 0.0
+        self.stream.write(f"\r{self.label} [{bar}] {100 * frac:5.1f}%  {el:5.1f}s  eta {eta:5.1f}s")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            self(self.total)
+            self.stream.write("\n")
+            self.stream.flush()
