@@ -168,6 +168,16 @@ class Terrain:
 FLAT = Terrain()
 
 
+def check_followable(terrain: Terrain, radius: float, x_range: tuple[float, float],
+                     source: str) -> None:
+    """Raise a ConfigError naming the x-range where a wheel of ``radius`` leaves the ground."""
+    bad = terrain.unfollowable_ranges(radius, x_range)
+    if bad:
+        a, b = bad[0]
+        raise ConfigError(source, "features", f"a wheel of radius {radius:g} m cannot follow the "
+                          f"ground for x in [{a:.3f}, {b:.3f}] m (concave radius < r)")
+
+
 def reference_bump(r: float = 0.10) -> Terrain:
     """The paper's bump, h = w = 2.25·r, centred at x = 0."""
     return Terrain(features=(Bump(2.25 * r, 2.25 * r, 0.0),), name="bump")

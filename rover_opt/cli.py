@@ -1,0 +1,213 @@
+"""Command line: a thin layer over the library. ``main(argv) -> int``.
+
+Exit codes: 0 success; 1 a computed negative outcome (infeasible traction, optimizer not
+converged); 2 bad input (one line on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .errors import AssemblyError, ConfigError, RoverOptError
+
+DATA = Path(__file__).parent / "data"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        raise ConfigError("<command line>", self.prog, message)
+
+
+def _load(args: argparse.Namespace):
+    from .dynamics import RoverModel
+    from .mechanism import load_rover
+    from .terrain import check_followable, load_terrain
+
+    rover = load_rover(args.rover)
+    tpath = args.terrain or str(DATA / "bump.yaml")
+    terrain = load_terrain(tpath)
+    model = RoverModel(rover, terrain)
+    r = model.param(rover.wheel_radius)
+    check_followable(terrain, r, model.kin.route(model.theta0), tpath)
+    return model
+
+
+def _lists(a: Any) -> Any:
+    return np.asarray(a, dtype=float).tolist()
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from .traction import TractionController
+
+    model = _load(args)
+    R = model.rover
+    th = model.theta0
+    u = R.drive.speed if args.u is None else args.u
+    lo, _ = model.kin.route(th)
+    # March from the start of the route so the pose is on the reference branch.
+    xs = np.linspace(lo, args.x2, max(2, int(abs(args.x2 - lo) / 2e-3) + 1))
+    c = model.kin.march(xs, th)[-1]
+    t = model.evaluate(c, th)
+    tc = TractionController(model)
+    qp, eq = tc.solve(t, u), tc.equal(t, u)
+    k = [model.param(str(sp.stiffness)) if str(sp.stiffness) in R.parameters
+         else float(sp.stiffness) for sp in R.springs]
+    out = {
+        "rover": R.name, "terrain": model.terrain.name, "x2": args.x2, "u": u,
+        "x": _lists(c[: model.nw]),
+        "angles": {a: float(c[model.nw + i]) for i, a in enumerate(R.angles)},
+        "M": t["M"], "N": t["N"], "W": t["W"],
+        "K": t["kK"] / k[0] if len(k) == 1 else None, "kK": t["kK"],
+        "E": _lists(t["E"]),
+        "contact": {"N_x": _lists(t["Nx0"] + t["Nx2"] * u**2),
+                    "N_tau": _lists(np.atleast_2d(t["Ntau"])),
+                    "f_x": _lists(t["fx0"] + t["fx2"] * u**2),
+                    "f_tau": _lists(np.atleast_2d(t["ftau"]))},
+        "traction": {"feasible": qp.feasible, "tau_qp": _lists(qp.tau),
+                     "tau_equal": _lists(eq.tau), "equal_feasible": eq.feasible,
+                     "violations_qp": [v.__dict__ for v in qp.violations],
+                     "violations_equal": [v.__dict__ for v in eq.violations]},
+    }
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(yaml.safe_dump(out, sort_keys=False))
+    return 0
+
+
+def _run_folder(out: str | None, default: str, force: bool) -> tuple[Path, Path]:
+    """Final folder and a temporary sibling to write into (renamed when complete)."""
+    final = Path(out) if out else Path("runs") / default
+    if final.exists() and not force:
+        raise ConfigError(str(final), "--out", "exists; pass --force to overwrite")
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.partial-"))
+    return final, tmp
+
+
+def _publish(tmp: Path, final: Path) -> None:
+    if final.exists():
+        shutil.rmtree(final)
+    tmp.rename(final)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .report import fig8, rover_snapshots
+    from .simulate import forward_dynamics, inverse_dynamics
+
+    model = _load(args)
+    R, th = model.rover, model.theta0
+    final, tmp = _run_folder(args.out, f"simulate-{R.name}-{args.mode}", args.force)
+    try:
+        progress = not args.quiet
+        if args.mode == "inverse":
+            res = inverse_dynamics(model, th, speed=args.speed, step=args.step, progress=progress)
+            data, C = res.data, res.route.C
+            ok = res.success
+            summary = {"mode": "inverse", "speed": res.speed, "nodes": len(data),
+                       "qp_feasible_everywhere": res.success,
+                       "equal_feasible_everywhere": bool(data["feasible_eq"].all()),
+                       "qp_infeasible": res.infeasible_qp[:20],
+                       "equal_infeasible": res.infeasible_equal[:20],
+                       "energy_qp_J": float(np.trapezoid(data["power_qp"], data["t"])),
+                       "energy_equal_J": float(np.trapezoid(data["power_eq"], data["t"]))}
+            fig8(data, model, tmp / "fig8.png",
+                 f"{R.name}: inverse dynamics at {res.speed} m/s (solid QP, dashed equal)")
+        else:
+            res = forward_dynamics(model, th, speed=args.speed, dt=args.dt,
+                                   stop_at_first=args.stop_at_first, progress=progress)
+            data = res.data
+            C = data[R.coordinate_names].to_numpy()
+            ok = res.reached_end
+            summary = {"mode": "forward", "reached_end": res.reached_end,
+                       "stopped_at_first_event": res.stopped_early,
+                       "events": [{"t0": a, "t1": b, "wheel": w, "kind": k}
+                                  for a, b, w, k in res.events]}
+            fig8(data, model, tmp / "fig8.png", f"{R.name}: forward dynamics, equal torques "
+                 "(PI); shaded: slip (red), lift-off (orange)", tags=("",), events=res.events)
+        cg = np.asarray(model.cg.map(len(C))(C.T, th)[0]).T
+        rover_snapshots(model, C, th, tmp / "rover.png", f"{R.name} on {model.terrain.name}",
+                        cg=cg)
+        data.to_csv(tmp / "series.csv", index=False)
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+        _publish(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    print(json.dumps(summary, indent=2, default=float))
+    print(f"wrote {final}/ (series.csv, summary.json, fig8.png, rover.png)", file=sys.stderr)
+    return 0 if ok else 1
+
+
+def cmd_speed_limit(args: argparse.Namespace) -> int:
+    from .simulate import speed_limit
+
+    model = _load(args)
+    sl = speed_limit(model, step=args.step, progress=not args.quiet)
+    print(json.dumps(sl.__dict__, indent=2, default=float))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="rover-opt", description="Rover suspension dynamics and design optimization")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def common(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("rover", help="rover description YAML (e.g. configs/cedra.yaml)")
+        sp.add_argument("--terrain", help="terrain YAML (default: the reference bump)")
+
+    sp = sub.add_parser("inspect", help="kinematics, eq. 54 terms, ground-force maps at one x2")
+    common(sp)
+    sp.add_argument("--x2", type=float, required=True, help="reference wheel contact x, m")
+    sp.add_argument("--u", type=float, help="speed, m/s (default: the drive speed)")
+    sp.add_argument("--json", action="store_true", help="print JSON (default YAML)")
+    sp.set_defaults(func=cmd_inspect)
+
+    sp = sub.add_parser("simulate", help="inverse or forward dynamics over the route")
+    common(sp)
+    sp.add_argument("--mode", choices=("inverse", "forward"), default="inverse")
+    sp.add_argument("--out", help="output folder (default runs/simulate-<rover>-<mode>)")
+    sp.add_argument("--force", action="store_true", help="overwrite an existing folder")
+    sp.add_argument("--speed", type=float, help="speed, m/s (default: the drive speed)")
+    sp.add_argument("--step", type=float, default=1e-3, help="inverse: x2 step, m")
+    sp.add_argument("--dt", type=float, default=2e-3, help="forward: time step, s")
+    sp.add_argument("--stop-at-first", action="store_true",
+                    help="forward: stop at the first slip or lift-off")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=cmd_simulate)
+
+    sp = sub.add_parser("speed-limit", help="highest speed with equal and with QP torques")
+    common(sp)
+    sp.add_argument("--step", type=float, default=5e-3, help="x2 step, m")
+    sp.add_argument("--quiet", action="store_true")
+    sp.set_defaults(func=cmd_speed_limit)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; returns the exit code."""
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args))
+    except (ConfigError, AssemblyError) as e:
+        print(f"rover-opt: error: {e}", file=sys.stderr)
+        return 2
+    except RoverOptError as e:
+        print(f"rover-opt: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rover-opt: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

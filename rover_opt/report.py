@@ -1,0 +1,118 @@
+"""Figures: the paper's Fig. 8 panels and the rover drawn on the terrain."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from .dynamics import RoverModel  # noqa: E402
+
+
+def fig8(data: pd.DataFrame, model: RoverModel, path: Path, title: str,
+         tags: tuple[str, ...] = ("qp", "eq"), events=None) -> None:
+    """Angles, torques, normal and friction forces, friction use, and the eq. 54 terms over
+    time (the layout of the paper's Fig. 8)."""
+    R = model.rover
+    wheels = R.wheel_names
+    fig, ax = plt.subplots(3, 2, figsize=(12, 10), sharex=True)
+    t = data["t"]
+    for a in R.angles:
+        ax[0, 0].plot(t, np.degrees(data[a]), label=a)
+    ax[0, 0].set_ylabel("angle [deg]")
+    styles = {"qp": "-", "eq": "--", "": "-"}
+
+    def col(kind: str, tag: str, w: str) -> str:
+        return f"{kind}_{tag}_{w}" if tag else f"{kind}_{w}"
+
+    for k, (kind, label, a) in enumerate([("tau", "torque [N·m]", ax[0, 1]),
+                                          ("N", "normal force [N]", ax[1, 0]),
+                                          ("f", "friction force [N]", ax[1, 1]),
+                                          ("use", "f / (μN)", ax[2, 0])]):
+        for tag in tags:
+            for i, w in enumerate(wheels):
+                y = data[col(kind, tag, w)].replace([np.inf, -np.inf], np.nan)
+                if kind == "use":
+                    y = y.clip(-2, 2)
+                a.plot(t, y, styles[tag], color=f"C{i}",
+                       label=f"{w} {tag}".strip() if k == 0 else None)
+        a.set_ylabel(label)
+        del k
+    for lim in (-1, 1):
+        ax[2, 0].axhline(lim, color="k", lw=0.8, ls=":")
+    ax[0, 1].legend(fontsize=7, ncol=2)
+    for name in ("M_udot", "N_u2", "gW", "kK"):
+        if name in data:
+            ax[2, 1].plot(t, data[name], label=name.replace("_", "·"))
+    if "u" in data:
+        ax[2, 1].plot(t, data["u"] * 100, label="u [cm/s]")
+    ax[2, 1].set_ylabel("eq. 54 terms [N]")
+    ax[2, 1].legend(fontsize=7)
+    ax[0, 0].legend(fontsize=7)
+    for a in ax[-1]:
+        a.set_xlabel("t [s]")
+    if events:
+        for t0, t1, _, kind in events:
+            for a in ax.ravel():
+                a.axvspan(t0, max(t1, t0 + 1e-3), color="red" if kind == "slip" else "orange",
+                          alpha=0.15, lw=0)
+    for a in ax.ravel():
+        a.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def draw_rover(ax, model: RoverModel, c: np.ndarray, theta: np.ndarray, color: str = "C0",
+               alpha: float = 1.0) -> None:
+    """Links, wheels and springs of one pose."""
+    R = model.rover
+    P = model.kin.positions(c, theta)
+    r = model.param(R.wheel_radius, theta)
+    for link in R.links:
+        xy = np.array([P[p] for p in link])
+        ax.plot(xy[:, 0], xy[:, 1], "-", color=color, lw=2, alpha=alpha)
+    for w in R.wheels:
+        ax.add_patch(plt.Circle(P[w.centre], r, fill=False, color=color, lw=1.2, alpha=alpha))
+        ax.plot(*P[w.centre], "o", color=color, ms=3, alpha=alpha)
+    for sp in R.springs:
+        a, b = P[sp.a], P[sp.b]
+        s = np.linspace(0, 1, 41)
+        d = b - a
+        nrm = np.array([-d[1], d[0]]) / max(np.linalg.norm(d), 1e-9)
+        zig = 0.012 * np.sign(np.sin(2 * np.pi * 6 * s)) * ((s > 0.15) & (s < 0.85))
+        xy = a[None, :] + s[:, None] * d[None, :] + zig[:, None] * nrm[None, :]
+        ax.plot(xy[:, 0], xy[:, 1], "-", color="C3", lw=1, alpha=alpha)
+
+
+def rover_snapshots(model: RoverModel, C: np.ndarray, theta: np.ndarray, path: Path, title: str,
+                    n: int = 5, cg: np.ndarray | None = None, extra=None) -> None:
+    """The rover drawn on the terrain at ``n`` instants, with the CG path."""
+    fig, ax = plt.subplots(figsize=(12, 4.5))
+    lo = C[:, : model.nw].min() - 0.3
+    hi = C[:, : model.nw].max() + 0.3
+    xs = np.linspace(lo, hi, 800)
+    yg = np.asarray(model.terrain.profile_function()(xs)[0]).ravel()
+    ax.fill_between(xs, yg, yg.min() - 0.05, color="0.85")
+    ax.plot(xs, yg, "k-", lw=1)
+    idx = np.linspace(0, len(C) - 1, n).round().astype(int)
+    for k, i in enumerate(idx):
+        draw_rover(ax, model, C[i], theta, color=f"C{k % 10}", alpha=0.9)
+    if cg is not None:
+        ax.plot(cg[:, 0], cg[:, 1], "k--", lw=1, label="CG path")
+        ax.legend(loc="upper right")
+    if extra:
+        extra(ax)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
