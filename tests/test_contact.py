@@ -1,0 +1,88 @@
+"""Ground forces by Kane's virtual speeds against Lagrange multipliers, and statics."""
+
+import numpy as np
+import pytest
+
+from rover_opt.contact import LagrangeContact
+from rover_opt.dynamics import GRAVITY
+
+from .conftest import assemble_at
+
+CASES = [(-0.5, 0.2, (1.0, 2.0, 2.0, 1.0)), (-0.15, 0.45, (2.5, -1.0, 3.0, 0.5)),
+         (0.1, 0.0, (0.0, 0.0, 0.0, 0.0)), (0.35, 1.2, (-1.0, 4.0, 1.0, 2.0))]
+
+
+@pytest.fixture(scope="module")
+def lagrange(bump_model):
+    return LagrangeContact(bump_model)
+
+
+@pytest.mark.parametrize("x2,u,tau", CASES)
+def test_ground_forces_agree_with_lagrange_multipliers(bump_model, lagrange, x2, u, tau):
+    m = bump_model
+    c = assemble_at(m, x2)
+    t = m.evaluate(c)
+    tau = np.array(tau)
+    N, f = m.ground_forces(t, u, tau)
+    ref = lagrange.solve(c, u, tau)
+    scale = np.abs(ref.N).max()
+    assert np.allclose(N, ref.N, rtol=0, atol=1e-8 * scale)
+    assert np.allclose(f, ref.f, rtol=0, atol=1e-8 * scale)
+    assert m.udot(t, u, tau) == pytest.approx(ref.udot, rel=1e-8, abs=1e-10)
+
+
+@pytest.mark.parametrize("x2", [-0.4, 0.0, 0.3])
+def test_cart_ground_forces_agree_with_lagrange_multipliers(cart_model, x2):
+    m = cart_model
+    c = assemble_at(m, x2)
+    t = m.evaluate(c)
+    tau = np.array([1.5, -0.5])
+    N, f = m.ground_forces(t, 0.7, tau)
+    ref = LagrangeContact(m).solve(c, 0.7, tau)
+    assert np.allclose(N, ref.N, atol=1e-8 * np.abs(ref.N).max())
+    assert np.allclose(f, ref.f, atol=1e-8 * np.abs(ref.N).max())
+
+
+@pytest.mark.parametrize("name", ["flat_model", "flat_cart"])
+def test_flat_ground_statics(request, name):
+    """At rest with τ = 0: no friction, normal forces carry the weight and balance moments."""
+    m = request.getfixturevalue(name)
+    th = m.theta0
+    c = m.kin.assemble(0.3, th)
+    t = m.evaluate(c)
+    N, f = m.ground_forces(t, 0.0, np.zeros(m.nw))
+    cg, mass = m.cg(c, th)
+    weight = float(mass) * GRAVITY
+    assert np.allclose(f, 0, atol=1e-9)
+    assert N.sum() == pytest.approx(weight, rel=1e-10)
+    # Moments about the origin: contact points are (x_j, 0) on flat ground.
+    assert (N * c[: m.nw]).sum() == pytest.approx(weight * float(cg[0]), rel=1e-10)
+    assert np.all(N > 0)
+
+
+def test_reference_rover_shares_weight_almost_equally(flat_model):
+    """DESIGN.md §3: at rest the spring shares the weight almost equally over the six wheels."""
+    m = flat_model
+    t = m.evaluate(m.kin.assemble(0.3, m.theta0))
+    N, _ = m.ground_forces(t, 0.0, np.zeros(4))
+    per_wheel = N / m.counts
+    assert per_wheel.max() / per_wheel.min() < 1.1
+
+
+@pytest.fixture(scope="module")
+def flat_cart():
+    from rover_opt import RoverModel, rover_from_dict
+    from rover_opt.terrain import FLAT
+
+    from .conftest import cart_dict
+    return RoverModel(rover_from_dict(cart_dict()), FLAT)
+
+
+def test_cart_statics_closed_form(flat_cart):
+    """Two supports: N_front = W·a/L, N_rear = W·(L − a)/L."""
+    m = flat_cart
+    t = m.evaluate(m.kin.assemble(0.6, m.theta0))
+    N, _ = m.ground_forces(t, 0.0, np.zeros(2))
+    body, wheels = 12.0 * GRAVITY, 1.0 * GRAVITY
+    assert N[1] == pytest.approx(body * 0.25 / 0.6 + wheels, rel=1e-12)
+    assert N[0] == pytest.approx(body * 0.35 / 0.6 + wheels, rel=1e-12)

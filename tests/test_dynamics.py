@@ -1,0 +1,96 @@
+"""Every term of eq. 54 against something independent of how it was computed."""
+
+import numpy as np
+import pytest
+
+from rover_opt.dynamics import GRAVITY
+
+from .conftest import assemble_at
+
+X2 = [-0.55, -0.3, -0.1, 0.05, 0.2, 0.45]
+
+
+def _neighbours(model, c, h):
+    """States a step h of arc length σ before and after c (re-assembled, not extrapolated)."""
+    th = model.theta0
+    g_s = model.evaluate(c, th)["g_s"]
+    ref = model.kin.ref
+    out = []
+    for sgn in (-1, 1):
+        G = model.kin.rates(c, th)
+        guess = c + sgn * h * G
+        out.append(model.kin.assemble(c[ref] + sgn * h * g_s, th, guess))
+    return out, g_s
+
+
+def _sigma_derivative(model, c, f, h=1e-5):
+    """d f / dσ by a central difference along the closed-chain path (σ to 2nd order)."""
+    (cm, cp), _ = _neighbours(model, c, h)
+    th = model.theta0
+    ref = model.kin.ref
+    # The exact σ-distance between the neighbours, from ρ at the three points.
+    rho = [1 / model.evaluate(x, th)["g_s"] for x in (cm, c, cp)]
+    ds = (cp[ref] - cm[ref]) * (rho[0] + 4 * rho[1] + rho[2]) / 6
+    return (f(cp) - f(cm)) / ds
+
+
+@pytest.mark.parametrize("name", ["bump_model", "cart_model"])
+@pytest.mark.parametrize("x2", X2)
+def test_N_is_half_dM_dsigma(request, name, x2):
+    m = request.getfixturevalue(name)
+    c = assemble_at(m, x2)
+    t = m.evaluate(c)
+    dM = _sigma_derivative(m, c, lambda x: m.evaluate(x)["M"])
+    assert t["N"] == pytest.approx(0.5 * dM, rel=1e-5, abs=1e-5 * t["M"])
+
+
+@pytest.mark.parametrize("name", ["bump_model", "cart_model"])
+@pytest.mark.parametrize("x2", X2)
+def test_W_and_K_are_potential_gradients(request, name, x2):
+    m = request.getfixturevalue(name)
+    c = assemble_at(m, x2)
+    t = m.evaluate(c)
+    dVg = _sigma_derivative(m, c, lambda x: float(m.potential(x, m.theta0)[0]))
+    dVs = _sigma_derivative(m, c, lambda x: float(m.potential(x, m.theta0)[1]))
+    assert GRAVITY * t["W"] == pytest.approx(dVg, rel=1e-6, abs=1e-6)
+    assert t["kK"] == pytest.approx(dVs, rel=1e-6, abs=1e-6)
+
+
+@pytest.mark.parametrize("x2", [-0.3, 0.1])
+def test_M_equals_kinetic_energy_from_finite_difference_velocities(bump_model, x2):
+    """M = Σ m|dX/dσ|² + I(dθ/dσ)², the velocities taken from positions only (numeric),
+    equals the symbolic M (pinocchio's check: symbolic = numeric)."""
+    m = bump_model
+    R, th = m.rover, m.theta0
+    c = assemble_at(m, x2)
+    (cm, cp), g_s = _neighbours(m, c, 1e-6)
+    Pm, Pp = m.kin.positions(cm, th), m.kin.positions(cp, th)
+    dsig = 2e-6
+    total = 0.0
+    for b in R.bodies:
+        v = (Pp[b.com] - Pm[b.com]) / dsig
+        w = (cp - cm)[m.nw + list(R.angles).index(b.angle)] / dsig
+        total += m.param("m_" + b.name) * v @ v + m.param("I_" + b.name) * w**2
+    r = m.param("r")
+    rho, _ = (np.asarray(v).ravel() for v in m.kin.rho_fun(c, th))
+    for j, w in enumerate(R.wheels):
+        v = (Pp[w.centre] - Pm[w.centre]) / dsig
+        spin = rho[j] * (cp[j] - cm[j]) / dsig / r
+        total += w.count * (m.param("m_wheel") * v @ v + m.param("I_wheel") * spin**2)
+    assert m.evaluate(c)["M"] == pytest.approx(total, rel=1e-7)
+
+
+def test_E_on_flat_ground_is_one_over_r(flat_model):
+    m = flat_model
+    t = m.evaluate(m.kin.assemble(0.2, m.theta0))
+    assert np.allclose(t["E"], 1 / m.param("r"), rtol=1e-12)
+    assert t["W"] == pytest.approx(0, abs=1e-12) and t["kK"] == pytest.approx(0, abs=1e-10)
+    assert t["N"] == pytest.approx(0, abs=1e-10)
+
+
+def test_route_map_equals_single_state_evaluation(bump_model, bump_route):
+    m = bump_model
+    for i in (0, 150, 400, len(bump_route.xs) - 1):
+        t = m.evaluate(bump_route.C[i])
+        for k in ("M", "N", "W", "kK", "E", "Ntau", "fx2"):
+            assert np.allclose(bump_route.terms[k][i], t[k], rtol=1e-12, atol=1e-12), k
