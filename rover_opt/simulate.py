@@ -148,7 +148,8 @@ class ForwardResult:
 def forward_dynamics(model: RoverModel, theta: np.ndarray | None = None,
                      speed: float | None = None, dt: float = 2e-3, t_max: float = 60.0,
                      controller: str = "pi", u0: float = 0.0,
-                     span: tuple[float, float] | None = None, stop_at_first: bool = False, progress: bool = False) -> ForwardResult:
+                     span: tuple[float, float] | None = None, stop_at_first: bool = False,
+                     progress: bool = False) -> ForwardResult:
     """Integrate eq. 54 with RK4 over the route (paper §V.2).
 
     Parameters

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import sys
 import tempfile
@@ -13,11 +14,12 @@ from pathlib import Path
 
 @contextlib.contextmanager
 def quiet_stdout() -> Iterator[None]:
-    """Silence file descriptor 1 (solver banners written by C code, not by Python)."""
+    """Silence solver banners: CasADi routes C++ output through ``sys.stdout``, plugins may
+    write to file descriptor 1 directly, so both are redirected."""
     sys.stdout.flush()
     saved = os.dup(1)
     try:
-        with open(os.devnull, "w") as devnull:
+        with open(os.devnull, "w") as devnull, contextlib.redirect_stdout(io.StringIO()):
             os.dup2(devnull.fileno(), 1)
             yield
     finally:
