@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from .expr import evaluate
-from .kinematics import Kinematics
+from .kinematics import CSE, Kinematics
 from .mechanism import RoverDescription
 from .terrain import Terrain
 
@@ -157,7 +157,7 @@ class RoverModel:
         self.kane_rows = ca.Function(
             "kane_rows", [c, G, H, Gn, theta],
             [rest(Mr), rest(Nr), rest(Wr), rest(kKr), rest(Er)],
-            ["c", "G", "H", "Gn", "theta"], ["Mr", "Nr", "Wr", "kKr", "Er"])
+            ["c", "G", "H", "Gn", "theta"], ["Mr", "Nr", "Wr", "kKr", "Er"], CSE)
 
     def _build_terms(self) -> None:
         nc, kin = self.nc, self.kin

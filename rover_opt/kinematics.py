@@ -21,6 +21,10 @@ from .mechanism import RoverDescription
 from .terrain import Terrain
 
 
+# Common-subexpression elimination roughly halves the instructions of the SX functions.
+CSE = {"cse": True}
+
+
 def rot(angle: Any) -> Any:
     """Λ(θ): rotates a body-frame vector into the world frame."""
     c, s = ca.cos(angle), ca.sin(angle)
@@ -72,12 +76,12 @@ class Kinematics:
             "closure", [S.c, S.theta],
             [phi0, self._at_rest(jac[:, p_idx]), self._at_rest(jac[:, self.ref]),
              self._at_rest(jz), g_s, dg_s],
-            ["c", "theta"], ["phi", "phi_p", "phi_s", "phi_zeta", "g_s", "dg_s"])
+            ["c", "theta"], ["phi", "phi_p", "phi_s", "phi_zeta", "g_s", "dg_s"], CSE)
         G = ca.SX.sym("G", self.nc)
         self.closure_rate = ca.Function(
             "closure_rate", [S.c, G, S.theta],
             [self._at_rest(ca.jtimes(ca.mtimes(jac, G), S.c, G))],
-            ["c", "G", "theta"], ["dphi_G"])
+            ["c", "G", "theta"], ["dphi_G"], CSE)
         rho = ca.vertcat(*S.rho)
         drho = ca.vertcat(*[ca.jacobian(S.rho[j], S.c[j]) for j in range(nw)])
         self.rho_fun = ca.Function("rho", [S.c, S.theta], [rho, drho], ["c", "theta"],
