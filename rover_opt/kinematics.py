@@ -20,7 +20,6 @@ from .expr import evaluate
 from .mechanism import RoverDescription
 from .terrain import Terrain
 
-
 # Common-subexpression elimination roughly halves the instructions of the SX functions.
 CSE = {"cse": True}
 
