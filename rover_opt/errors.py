@@ -32,3 +32,7 @@ class AssemblyError(RoverOptError):
         self.loop, self.x_ref = loop, x_ref
         msg = f"linkage cannot be assembled at x2 = {x_ref:.4f} m: loop '{loop}' does not close"
         super().__init__(msg + (f" ({detail})" if detail else ""))
+
+
+class SolverError(RoverOptError):
+    """A numerical solver failed where it should not (never swallowed)."""

@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from .dynamics import GRAVITY, RoverModel
+from .errors import SolverError
 from .util import quiet_stdout
 
 PENALTY = 1e4      # W per N of violated constraint; far above any multiplier of the true QP
@@ -70,9 +71,17 @@ class TractionController:
     model : RoverModel
     mu, N_min : float, optional
         Override the description's friction coefficient and least normal force.
+    objective : {'loss', 'peak'}
+        'loss': eq. 69's copper loss (the paper's traction control). 'peak': the least peak
+        torque per physical wheel, max_j |τ_j|/n_j (ties broken toward low loss); the design
+        study uses it to measure a design's peak torque state by state.
     """
 
-    def __init__(self, model: RoverModel, mu: float | None = None, N_min: float | None = None):
+    def __init__(self, model: RoverModel, mu: float | None = None, N_min: float | None = None,
+                 objective: str = "loss"):
+        if objective not in ("loss", "peak"):
+            raise ValueError(f"objective must be 'loss' or 'peak', got {objective!r}")
+        self.objective = objective
         R = model.rover
         self.model = model
         self.mu = R.ground.mu if mu is None else mu
@@ -82,12 +91,13 @@ class TractionController:
         self.stall, self.w0 = R.motors.stall_torque, R.motors.no_load_speed
         self.c_loss = R.motors.loss_coefficient
         nw = model.nw
-        self.nx = nw + 3 * nw + 2
-        self.nrow = 1 + 3 * nw
+        peak = objective == "peak"
+        self.nx = nw + 3 * nw + 2 + peak
+        self.nrow = 1 + 3 * nw + 2 * nw * peak
         H = np.zeros((self.nx, self.nx))
-        H[np.arange(nw), np.arange(nw)] = 2 * self.c_loss / self.n
+        H[np.arange(nw), np.arange(nw)] = 2 * self.c_loss / self.n * (1e-6 if peak else 1.0)
         self.H = H
-        self.g = np.concatenate([np.zeros(nw), PENALTY * np.ones(3 * nw + 2)])
+        self.g = np.concatenate([np.zeros(nw), PENALTY * np.ones(3 * nw + 2), [1.0] * peak])
         with quiet_stdout():
             self.solver = self._build()
 
@@ -152,10 +162,19 @@ class TractionController:
         lim = self.torque_limits(t, u)
         lbx = np.concatenate([-lim, np.zeros(3 * nw + 2)])
         ubx = np.concatenate([lim, np.full(3 * nw + 2, np.inf)])
+        if self.objective == "peak":
+            # Epigraph: ±τ_j/n_j − T ≤ 0.
+            r0 = 1 + 3 * nw
+            for k, sgn in enumerate((1.0, -1.0)):
+                rr = slice(r0 + k * nw, r0 + (k + 1) * nw)
+                A[rr, :nw] = sgn * np.diag(1 / self.n)
+                A[rr, -1] = -1.0
+                lba[rr], uba[rr] = -np.inf, 0.0
+            lbx, ubx = np.append(lbx, 0.0), np.append(ubx, np.inf)
         sol = self.solver(h=self.H, g=self.g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         if not self.solver.stats()["success"]:
             # qpOASES failed on a well-posed, always-feasible QP: say so instead of guessing.
-            raise RuntimeError(f"traction QP solver failed: {self.solver.stats()['return_status']}")
+            raise SolverError(f"traction QP solver failed: {self.solver.stats()['return_status']}")
         x = np.asarray(sol["x"]).ravel()
         tau = x[:nw]
         res = self.assess(t, u, tau)

@@ -83,3 +83,16 @@ def test_speed_limit(bump_model):
     assert sl.equal_speed is None or sl.equal_speed < sl.qp_speed
     if sl.equal_speed is None:
         assert sl.equal_mu_needed > bump_model.rover.ground.mu
+
+
+def test_peak_mode_minimizes_the_largest_physical_wheel_torque(bump_model, bump_route):
+    loss = TractionController(bump_model)
+    peak = TractionController(bump_model, objective="peak")
+    n = bump_model.counts
+    for i in (250, 300, 380):
+        t = bump_route.state(i)
+        a, b = loss.solve(t, 0.2), peak.solve(t, 0.2)
+        assert a.feasible and b.feasible
+        assert np.abs(b.tau / n).max() <= np.abs(a.tau / n).max() + 1e-7
+        assert b.power >= a.power - 1e-9
+        assert b.tau @ t["E"] == pytest.approx(a.tau @ t["E"], rel=1e-9)
