@@ -89,3 +89,8 @@ links:               # drawn as polylines
   - [P_a, A]
   - [A, B, W4, A]
   - [P_b, B]
+
+checks:              # what a design study keeps feasible (DESIGN.md §6)
+  same_track: [[w2, w3], [w1, w4]]      # wheels that share a track and can collide
+  clearance_points: [P_m, P_b, B]       # body and linkage points that must clear the ground
+  transmission: [[A, B, P_b]]           # four-bar transmission angle at B

@@ -20,7 +20,7 @@ from .validate import keys, mapping, number, read_yaml
 
 TOP_KEYS = {"name", "description", "parameters", "positive", "angles", "root", "reference_wheel",
             "wheel", "wheels", "points", "loops", "bodies", "springs", "motors", "ground",
-            "drive", "links"}
+            "drive", "links", "checks"}
 REQUIRED = ("parameters", "angles", "root", "reference_wheel", "wheel", "wheels", "points",
             "bodies", "motors", "ground", "drive")
 
@@ -97,6 +97,23 @@ class Drive:
 
 
 @dataclass(frozen=True)
+class Checks:
+    """Geometric features the design study constrains (DESIGN.md §6).
+
+    Attributes
+    ----------
+    same_track : pairs of wheel names that can collide (they share a track)
+    clearance_points : body points that must stay above the ground
+    transmission : (a, joint, b) triples: the angle at ``joint`` between the links to ``a``
+        and ``b`` (a four-bar's transmission angle) must stay away from 0 and π
+    """
+
+    same_track: tuple[tuple[str, str], ...] = ()
+    clearance_points: tuple[str, ...] = ()
+    transmission: tuple[tuple[str, str, str], ...] = ()
+
+
+@dataclass(frozen=True)
 class RoverDescription:
     """A planar rover. Build with :func:`load_rover` or :func:`rover_from_dict`.
 
@@ -123,6 +140,7 @@ class RoverDescription:
     ground: Ground
     drive: Drive
     links: tuple[tuple[str, ...], ...] = ()
+    checks: Checks = Checks()
     source: str = "<dict>"
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -339,6 +357,22 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
             raise ConfigError(src, f"links[{i}]", "must be a list of at least two points")
         links.append(tuple(point_ref(f"links[{i}]", p) for p in ln))
 
+    ch = mapping(src, "checks", d.get("checks", {}) or {})
+    keys(src, "checks", ch, {"same_track", "clearance_points", "transmission"})
+    pairs = []
+    for i, pr in enumerate(ch.get("same_track", []) or []):
+        if not (isinstance(pr, list) and len(pr) == 2 and all(w in names for w in pr)):
+            raise ConfigError(src, f"checks.same_track[{i}]", "must be two wheel names")
+        pairs.append((str(pr[0]), str(pr[1])))
+    clear = tuple(point_ref(f"checks.clearance_points[{i}]", p)
+                  for i, p in enumerate(ch.get("clearance_points", []) or []))
+    trans = []
+    for i, tr in enumerate(ch.get("transmission", []) or []):
+        if not (isinstance(tr, list) and len(tr) == 3):
+            raise ConfigError(src, f"checks.transmission[{i}]", "must be [a, joint, b]")
+        trans.append(tuple(point_ref(f"checks.transmission[{i}]", p) for p in tr))
+    checks = Checks(tuple(pairs), clear, tuple(trans))
+
     n_unknown = len(wheels) - 1 + len(angles)
     n_eq = 2 * (len(wheels) - 1) + 2 * len(loops)
     if n_eq != n_unknown:
@@ -351,7 +385,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         wheel_radius=str(wheel["radius"]), wheel_mass=wmass, wheel_inertia=winertia,
         wheels=tuple(wheels), points=points, loops=loops, bodies=tuple(bodies),
         springs=tuple(springs), motors=motors, ground=ground, drive=drive, links=tuple(links),
-        source=src, raw=copy.deepcopy(d))
+        checks=checks, source=src, raw=copy.deepcopy(d))
 
 
 def _check_acyclic(src: str, points: dict[str, PointDef], root: str) -> None:
