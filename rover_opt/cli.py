@@ -157,6 +157,27 @@ def cmd_speed_limit(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_study(args: argparse.Namespace) -> int:
+    from .study import run_study
+
+    res = run_study(args.study, out=args.out, force=args.force, quick=args.quick,
+                    progress=not args.quiet)
+    s = res.summary
+    rows = [("metric", "initial", "optimized")] + [
+        (k, f"{s['initial'][k]:.4g}", f"{s['optimized'][k]:.4g}") for k in s["initial"]]
+    for r in rows:
+        print(f"{r[0]:<22}{r[1]:>12}{r[2]:>12}")
+    print(f"status: {res.status} (Ipopt: {s['solver_status']}, {s['iterations']} iterations, "
+          f"{s['solve_seconds']:.1f} s); wrote {res.folder}/")
+    if not res.success:
+        why = s["binding_constraints"][:5] if res.status in ("infeasible", "not_converged") \
+            else s["verification_violations"][:5]
+        print("rover-opt: the design is not reported as optimal: " + "; ".join(why),
+              file=sys.stderr)
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="rover-opt", description="Rover suspension dynamics and design optimization")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -184,6 +205,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="forward: stop at the first slip or lift-off")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=cmd_simulate)
+
+    sp = sub.add_parser("study", help="optimize a design (YAML study) and verify it")
+    sp.add_argument("study", help="study YAML (e.g. studies/cedra_energy.yaml)")
+    sp.add_argument("--out", help="run folder (default runs/<study name>)")
+    sp.add_argument("--force", action="store_true", help="overwrite an existing run folder")
+    sp.add_argument("--quick", action="store_true", help="the study's quick settings (CI)")
+    sp.add_argument("--quiet", action="store_true", help="no progress lines")
+    sp.set_defaults(func=cmd_study)
 
     sp = sub.add_parser("speed-limit", help="highest speed with equal and with QP torques")
     common(sp)

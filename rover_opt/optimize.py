@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
@@ -59,6 +59,24 @@ class Limits:
     spring_max: float | None = None
     max_length: float | None = None
     max_height: float | None = None
+    rate_factor: float | None = 3.0
+    continuity: float = 2e-3
+
+    def tightened(self, frac: float, load: float) -> Limits:
+        """Limits backed off by a fraction so that a design that meets them at the nodes
+        also meets the originals between nodes (the verification uses the originals).
+        ``load`` (N) scales the back-off of N_min."""
+        def shrink(v: float | None) -> float | None:
+            return None if v is None else v * (1 - frac)
+
+        def grow(v: float | None, floor: float) -> float | None:
+            return None if v is None else v + frac * max(abs(v), floor)
+
+        return replace(self, N_min=self.N_min + frac * load, mu=self.mu * (1 - frac),
+                       clearance=grow(self.clearance, 0.1), wheel_gap=grow(self.wheel_gap, 0.1),
+                       transmission_deg=grow(self.transmission_deg, 10.0),
+                       spring_min=grow(self.spring_min, 0.1), spring_max=shrink(self.spring_max),
+                       max_length=shrink(self.max_length), max_height=shrink(self.max_height))
 
 
 @dataclass
@@ -78,7 +96,6 @@ def build_node(model: RoverModel, limits: Limits, speed: float, branch: dict[str
     kin, R = model.kin, model.rover
     nc, nw, ref = model.nc, model.nw, kin.ref
     unk = kin.unknown
-    S = kin.sym
     th = ca.SX.sym("theta", len(model.theta0))
     s = ca.SX.sym("s")
     cp, Gp, Hp = (ca.SX.sym(n, nc - 1) for n in ("cp", "Gp", "Hp"))
@@ -96,10 +113,9 @@ def build_node(model: RoverModel, limits: Limits, speed: float, branch: dict[str
     phi, Jp, Js, Jz, g_s, dg_s = kin.closure(c, th)
     G = full(Gp, g_s)
     H = full(Hp, dg_s)
-    Gn = ca.vertcat(*[ca.horzcat(*[Gnp[k, j] for j in range(nw)]) if i != ref
-                      else ca.SX.zeros(1, nw) for k, i in
-                      zip([unk.index(i) if i != ref else -1 for i in range(nc)], range(nc),
-                          strict=True)])
+    # Virtual normal speeds leave the reference abscissa unchanged: that row of Gn is zero.
+    Gn = ca.vertcat(*[Gnp[unk.index(i), :] if i != ref else ca.SX.zeros(1, nw)
+                      for i in range(nc)])
     jt = kin.closure_rate(c, G, th)
     eq = [phi, ca.mtimes(Jp, Gp) + Js * g_s, ca.mtimes(Jp, Hp) + Js * dg_s + jt,
           ca.vec(ca.mtimes(Jp, Gnp) + Jz)]
@@ -330,15 +346,26 @@ class DesignProblem:
         dist = (rel[0] * Lv[1] - rel[1] * Lv[0]) / ca.norm_2(Lv)
         C = dist**2 / n
         e = ca.vertcat(xi[L["a"]] - cg, xi[L["b"]] - cg)
+        # Derivatives along s of the node's coordinates (dc/ds = ρ·G, d²c/ds² = ρ²·H + ρ·ρ'·G)
+        # for the continuity rows that tie consecutive nodes to one branch.
+        c_full = ca.vertcat(xi[L["cp"]][: m.kin.ref], s, xi[L["cp"]][m.kin.ref:])
+        _, _, _, _, g_s, dg_s = m.kin.closure(c_full, theta)
+        rho_s = 1 / g_s
+        q = rho_s * xi[L["Gp"]]
+        h = rho_s**2 * xi[L["Hp"]] - rho_s**4 * dg_s * xi[L["Gp"]]
+        k = nc - 1
         lam_g = ca.SX.sym("lam_g", gn.shape[0])
         lam_e = ca.SX.sym("lam_e", 4)
         wE, wC = ca.SX.sym("wE"), ca.SX.sym("wC")
-        lag = ca.dot(lam_g, gn) + ca.dot(lam_e, e) + wE * E + wC * C
-        node_val = ca.Function("node_val", [xi, s, w], [gn, E, C, e, tphys, cg], CSE)
+        wq, wh = ca.SX.sym("wq", k), ca.SX.sym("wh", k)
+        lag = (ca.dot(lam_g, gn) + ca.dot(lam_e, e) + wE * E + wC * C + ca.dot(wq, q)
+               + ca.dot(wh, h))
+        node_val = ca.Function("node_val", [xi, s, w], [gn, E, C, e, tphys, cg, q, h], CSE)
         node_jac = ca.Function("node_jac", [xi, s, w],
                                [ca.jacobian(gn, xi), ca.jacobian(e, xi), ca.gradient(E, xi).T,
-                                ca.gradient(C, xi).T], CSE)
-        node_hess = ca.Function("node_hess", [xi, s, w, lam_g, lam_e, wE, wC],
+                                ca.gradient(C, xi).T, ca.jacobian(q, xi), ca.jacobian(h, xi)],
+                               CSE)
+        node_hess = ca.Function("node_hess", [xi, s, w, lam_g, lam_e, wE, wC, wq, wh],
                                 [ca.triu(ca.hessian(lag, xi)[0])], CSE)
         wts = np.zeros(n)
         ds = np.diff(self.xs)
@@ -350,22 +377,28 @@ class DesignProblem:
         X = ca.MX.sym("X", N)
         Xn = ca.reshape(X[: n * nxn], nxn, n)
         T = X[-1]
-        gv, Ev, Cv, ev, tp, cgv = node_val.map(n)(Xn, S_, W_)
+        gv, Ev, Cv, ev, tp, cgv, Qv, Hv = node_val.map(n)(Xn, S_, W_)
         zr = list(range(L["d"].start, L["b"].stop))  # consensus rows: d, a, b
         g_cons = ca.vec(Xn[zr, 1:] - Xn[zr, :-1])
         g_end = ca.vertcat(ev[0:2, 0], ev[2:4, n - 1])
         tpv = ca.vec(tp)
         g_peak = ca.vertcat(tpv - T, -tpv - T)
+        # Hermite (cubic) step between nodes: a jump to another assembly branch, or a path
+        # through a dead point between two nodes, cannot satisfy it.
+        D1 = ca.DM(ds).T
+        D2 = ca.DM(ds**2 / 12).T
+        cpn = Xn[L["cp"], :]
+        g_cont = ca.vec(cpn[:, 1:] - cpn[:, :-1]
+                        - 0.5 * (Qv[:, :-1] + Qv[:, 1:]) * ca.repmat(D1, k, 1)
+                        - (Hv[:, :-1] - Hv[:, 1:]) * ca.repmat(D2, k, 1))
         Etot, Ctot = ca.sum2(Ev), ca.sum2(Cv)
         g_obj = ca.vertcat(Etot, T, Ctot)
-        g = ca.vertcat(ca.vec(gv), g_cons, g_end, g_peak, g_obj)
-        self.rows = {"node": (0, gv.numel()), "cons": len(zr) * (n - 1), "end": 4,
-                     "peak": 2 * nw * n, "obj": 3}
+        g = ca.vertcat(ca.vec(gv), g_cons, g_end, g_peak, g_cont, g_obj)
         p = ca.MX.sym("p", 3)  # objective weights, already divided by their reference values
         f = p[0] * Etot + p[1] * T + p[2] * Ctot
 
         # Jacobian of g from per-node blocks; linear rows as constant matrices.
-        Jg, Je, gE, gC = node_jac.map(n)(Xn, S_, W_)
+        Jg, Je, gE, gC, Jq, Jh = node_jac.map(n)(Xn, S_, W_)
         ng = gn.shape[0]
         blocks = ca.horzsplit(Jg, nxn)
         J_node = ca.horzcat(ca.diagcat(*blocks), ca.MX(n * ng, 1))
@@ -375,9 +408,18 @@ class DesignProblem:
             ca.horzcat(eb[0][0:2, :], *([zero] * (n - 1)), ca.MX(2, 1)),
             ca.horzcat(*([zero] * (n - 1)), eb[n - 1][2:4, :], ca.MX(2, 1)))
         J_cons, J_peak, J_T = self._linear_jacobians(n, nxn, zr)
+        Icp = ca.DM.zeros(k, nxn)
+        for r_ in range(k):
+            Icp[r_, L["cp"].start + r_] = 1.0
+        qb, hb = ca.horzsplit(Jq, nxn), ca.horzsplit(Jh, nxn)
+        left = [-Icp - 0.5 * ds[i] * qb[i] - ds[i] ** 2 / 12 * hb[i] for i in range(n - 1)]
+        right = [Icp - 0.5 * ds[i] * qb[i + 1] + ds[i] ** 2 / 12 * hb[i + 1]
+                 for i in range(n - 1)]
+        J_cont = (ca.horzcat(ca.diagcat(*left), ca.MX(k * (n - 1), nxn + 1))
+                  + ca.horzcat(ca.MX(k * (n - 1), nxn), ca.diagcat(*right), ca.MX(k * (n - 1), 1)))
         J_obj = ca.vertcat(ca.horzcat(ca.vec(gE).T, ca.MX(1, 1)), J_T.T,
                            ca.horzcat(ca.vec(gC).T, ca.MX(1, 1)))
-        J = ca.vertcat(J_node, J_cons, J_end, J_peak, J_obj)
+        J = ca.vertcat(J_node, J_cons, J_end, J_peak, J_cont, J_obj)
         jac_g = ca.Function("jac_g", [X, p], [g, J])
 
         lam_f = ca.MX.sym("lam_f")
@@ -387,12 +429,21 @@ class DesignProblem:
         LE = ca.horzcat(ca.vertcat(lg[o_end:o_end + 2], ca.MX(2, 1)),
                         ca.MX(4, max(n - 2, 0)),
                         ca.vertcat(ca.MX(2, 1), lg[o_end + 2:o_end + 4]))
+        o_cont = o_end + 4 + 2 * nw * n
+        LC = ca.reshape(lg[o_cont:o_cont + k * (n - 1)], k, n - 1)
+        zc = ca.MX(k, 1)
+        # Node i appears in continuity rows i (as the left end) and i−1 (as the right end).
+        LCl, LCr = ca.horzcat(LC, zc), ca.horzcat(zc, LC)
+        Dl, Dr = ca.DM(np.append(ds, 0.0)).T, ca.DM(np.insert(ds, 0, 0.0)).T
+        WQ = -0.5 * (LCl * ca.repmat(Dl, k, 1) + LCr * ca.repmat(Dr, k, 1))
+        WH = (-LCl * ca.repmat(Dl**2 / 12, k, 1) + LCr * ca.repmat(Dr**2 / 12, k, 1))
         mu_obj = lg[-3:]
         wEv = lam_f * p[0] + mu_obj[0]
         wCv = lam_f * p[2] + mu_obj[2]
-        Hb = node_hess.map(n)(Xn, S_, W_, LN, LE, wEv, wCv)
+        Hb = node_hess.map(n)(Xn, S_, W_, LN, LE, wEv, wCv, WQ, WH)
         Hfull = ca.diagcat(*ca.horzsplit(Hb, nxn), ca.MX(1, 1))
         hess = ca.Function("hess_lag", [X, p, lam_f, lg], [Hfull])
+        self.n_cont = k * (n - 1)
 
         self.nlp_funcs = {"g": ca.Function("g", [X], [g]),
                           "obj": ca.Function("obj", [X], [Etot, T, Ctot]),
@@ -409,13 +460,28 @@ class DesignProblem:
             lbx[base + L["d"].start: base + L["d"].stop] = lo
             ubx[base + L["d"].start: base + L["d"].stop] = hi
         lbx[-1] = 0.0
+        if self.limits.rate_factor is not None:
+            # Keep the linkage away from dead points: near one, dc/dσ and d²c/dσ² blow up
+            # (a fold of the closure equations), and nodes could straddle a branch switch.
+            G, H, _ = self._rates_init
+            unk = self.model.kin.unknown
+            gmax = self.limits.rate_factor * np.maximum(np.abs(G[unk]).max(axis=1), 1.0)
+            hmax = self.limits.rate_factor * np.maximum(np.abs(H[unk]).max(axis=1), 1.0)
+            for i in range(n):
+                base = i * nxn
+                for nm, bound in (("Gp", gmax), ("Hp", hmax)):
+                    sl = slice(base + L[nm].start, base + L[nm].stop)
+                    lbx[sl], ubx[sl] = -bound, bound
         self.lbx, self.ubx = lbx, ubx
         lbn = np.concatenate([np.zeros(self.n_eq), np.zeros(self.n_in)])
         ubn = np.concatenate([np.zeros(self.n_eq), np.full(self.n_in, np.inf)])
+        tol_c = self.limits.continuity
         self.lbg_base = np.concatenate([np.tile(lbn, n), np.zeros(len(zr) * (n - 1) + 4),
-                                        np.full(2 * nw * n, -np.inf), np.full(3, -np.inf)])
+                                        np.full(2 * nw * n, -np.inf),
+                                        np.full(self.n_cont, -tol_c), np.full(3, -np.inf)])
         self.ubg_base = np.concatenate([np.tile(ubn, n), np.zeros(len(zr) * (n - 1) + 4),
-                                        np.zeros(2 * nw * n), np.full(3, np.inf)])
+                                        np.zeros(2 * nw * n), np.full(self.n_cont, tol_c),
+                                        np.full(3, np.inf)])
 
     def _linear_jacobians(self, n: int, nxn: int, zr: list[int]):
         """Constant Jacobians of the consensus rows and the peak-torque epigraph rows."""
@@ -541,6 +607,7 @@ class DesignProblem:
                            f"[{min(xs):.3f}, {max(xs):.3f}] m")
             for k, var in enumerate(self.free):
                 val = x[self.layout["d"]][k] * self.scale[k]
+                side = "lower" if abs(val - var.lower) < abs(val - var.upper) else "upper"
                 if min(abs(val - var.lower), abs(val - var.upper)) < 1e-6 * max(1, abs(val)):
-                    out.append(f"{var.name} at its {'lower' if abs(val - var.lower) < abs(val - var.upper) else 'upper'} bound")
+                    out.append(f"{var.name} at its {side} bound")
         return out

@@ -116,3 +116,52 @@ def rover_snapshots(model: RoverModel, C: np.ndarray, theta: np.ndarray, path: P
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def study_figures(model: RoverModel, initial: tuple, optimized: tuple, folder: Path,
+                  title: str) -> None:
+    """Both rovers on the terrain, torque and normal-force histories, CG paths."""
+    (th0, C0, d0), (th1, C1, d1) = initial, optimized
+    R = model.rover
+    fig, axes = plt.subplots(2, 1, figsize=(12, 7), sharex=True)
+    for ax, (th, C, lab) in zip(axes, ((th0, C0, "initial"), (th1, C1, "optimized")),
+                                strict=True):
+        lo, hi = C[:, : model.nw].min() - 0.3, C[:, : model.nw].max() + 0.3
+        xs = np.linspace(lo, hi, 600)
+        yg = np.asarray(model.terrain.profile_function()(xs)[0]).ravel()
+        ax.fill_between(xs, yg, yg.min() - 0.05, color="0.85")
+        for k, i in enumerate(np.linspace(0, len(C) - 1, 5).round().astype(int)):
+            draw_rover(ax, model, C[i], th, color=f"C{k}")
+        ax.set_aspect("equal")
+        ax.set_title(f"{title}: {lab} design")
+    fig.tight_layout()
+    fig.savefig(folder / "rovers.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
+    for j, w in enumerate(R.wheel_names):
+        ax[0].plot(d0["t"], d0[f"tau_{w}"], "--", color=f"C{j}", label=f"{w} initial")
+        ax[0].plot(d1["t"], d1[f"tau_{w}"], "-", color=f"C{j}", label=f"{w} optimized")
+        ax[1].plot(d0["t"], d0[f"N_{w}"], "--", color=f"C{j}")
+        ax[1].plot(d1["t"], d1[f"N_{w}"], "-", color=f"C{j}")
+    ax[0].set_ylabel("torque (traction QP) [N·m]")
+    ax[1].set_ylabel("normal force [N]")
+    ax[1].set_xlabel("t [s]")
+    ax[0].legend(fontsize=7, ncol=4)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle(f"{title}: dashed initial, solid optimized")
+    fig.tight_layout()
+    fig.savefig(folder / "histories.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(11, 3.5))
+    for d, lab, st in ((d0, "initial", "--"), (d1, "optimized", "-")):
+        ax.plot(d["cg_x"], d["cg_y"], st, label=f"CG path, {lab}")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(folder / "cg.png", dpi=110)
+    plt.close(fig)

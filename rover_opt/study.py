@@ -1,0 +1,323 @@
+"""Design studies: a YAML file names the rover, terrain, objective, free parameters with
+bounds, and constraints; :func:`run_study` solves the NLP, verifies the optimum with the
+simulator and writes a run folder.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from .dynamics import GRAVITY, RoverModel
+from .errors import ConfigError
+from .mechanism import RoverDescription, load_rover
+from .optimize import OBJECTIVES, DesignProblem, DesignResult, DesignVariable, Limits
+from .terrain import Terrain, check_followable, load_terrain
+from .util import atomic_write
+from .validate import keys, mapping, number, read_yaml
+from .verify import METRIC_NAMES, Metrics, evaluate_design
+
+DATA = Path(__file__).parent / "data"
+CONSTRAINTS = {
+    "normal_force": {"min"},
+    "friction": {"mu"},
+    "motor": {"enabled"},
+    "clearance": {"min"},
+    "wheel_gap": {"min"},
+    "transmission": {"min_deg"},
+    "spring_stroke": {"min", "max"},
+    "envelope": {"length", "height"},
+    "rates": {"factor"},
+}
+STUDY_KEYS = {"name", "description", "rover", "terrain", "objective", "speed", "nodes",
+              "verify_factor", "design", "constraints", "solver", "quick", "route_margin"}
+
+
+@dataclass(frozen=True)
+class Study:
+    """A resolved study (paths absolute, defaults filled in)."""
+
+    name: str
+    source: str
+    rover_path: Path
+    terrain_path: Path
+    weights: dict[str, float]
+    speed: float
+    nodes: int
+    verify_factor: int
+    variables: tuple[DesignVariable, ...]
+    limits: Limits
+    tol: float
+    max_iter: int
+    route_margin: float
+    backoff: float = 0.02
+    raw: dict = field(default_factory=dict, compare=False)
+
+    def resolved(self) -> dict:
+        out = copy.deepcopy(self.raw)
+        out.update({"name": self.name, "rover": str(self.rover_path),
+                    "terrain": str(self.terrain_path), "objective": dict(self.weights),
+                    "speed": self.speed, "nodes": self.nodes, "verify_factor": self.verify_factor,
+                    "solver": {"tol": self.tol, "max_iter": self.max_iter,
+                               "backoff": self.backoff}})
+        out["design"] = {v.name: {"initial": v.initial, "lower": v.lower, "upper": v.upper,
+                                  "free": v.free} for v in self.variables}
+        out.pop("quick", None)
+        return out
+
+
+def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescription, Terrain]:
+    """Parse and validate a study file (and the rover and terrain it names)."""
+    path = Path(path)
+    src = str(path)
+    d = mapping(src, "<top>", read_yaml(path))
+    keys(src, "", d, STUDY_KEYS, ("rover", "objective", "design"))
+    base = path.resolve().parent
+    rover_path = (base / d["rover"]).resolve()
+    rover = load_rover(rover_path)
+    terrain_path = (base / d["terrain"]).resolve() if d.get("terrain") else DATA / "bump.yaml"
+    terrain = load_terrain(terrain_path)
+
+    obj = d["objective"]
+    if isinstance(obj, str):
+        obj = {obj: 1.0}
+    obj = mapping(src, "objective", obj)
+    weights = {}
+    for k, w in obj.items():
+        if k not in OBJECTIVES:
+            raise ConfigError(src, f"objective.{k}",
+                              f"unknown objective; allowed: {', '.join(OBJECTIVES)}")
+        weights[k] = number(src, f"objective.{k}", w, nonneg=True)
+    if not any(w > 0 for w in weights.values()):
+        raise ConfigError(src, "objective", "needs at least one positive weight")
+
+    des = mapping(src, "design", d["design"])
+    variables = []
+    for name, spec in des.items():
+        key = f"design.{name}"
+        if name not in rover.parameters:
+            raise ConfigError(src, key, f"not a parameter of rover '{rover.name}'; parameters: "
+                              + ", ".join(rover.parameters))
+        spec = mapping(src, key, spec if spec is not None else {})
+        keys(src, key, spec, {"lower", "upper", "initial", "free"})
+        init = number(src, key + ".initial", spec.get("initial", rover.parameters[name]))
+        lo = number(src, key + ".lower", spec["lower"]) if "lower" in spec else -math.inf
+        hi = number(src, key + ".upper", spec["upper"]) if "upper" in spec else math.inf
+        free = spec.get("free", True)
+        if not isinstance(free, bool):
+            raise ConfigError(src, key + ".free", "must be true or false")
+        if lo > hi:
+            raise ConfigError(src, key + ".lower", f"lower bound {lo:g} is above upper {hi:g}")
+        if free and not (lo <= init <= hi):
+            raise ConfigError(src, key + ".initial", f"{init:g} is outside [{lo:g}, {hi:g}]")
+        if name in rover.positive and free and lo <= 0:
+            raise ConfigError(src, key + ".lower", f"{name} must stay > 0; give a lower bound > 0")
+        variables.append(DesignVariable(name, init, lo, hi, free))
+
+    cons = mapping(src, "constraints", d.get("constraints", {}) or {})
+    lim: dict[str, Any] = {"N_min": rover.ground.N_min, "mu": rover.ground.mu}
+    for cname, spec in cons.items():
+        key = f"constraints.{cname}"
+        if cname not in CONSTRAINTS:
+            raise ConfigError(src, key, "unknown constraint; allowed: "
+                              + ", ".join(sorted(CONSTRAINTS)))
+        if spec is None or spec is False:
+            spec = {"off": True}
+        spec = mapping(src, key, spec)
+        keys(src, key, spec, CONSTRAINTS[cname] | {"off"})
+        off = spec.get("off", False)
+
+        def val(k: str, positive: bool = False, _spec=spec, _key=key) -> float | None:
+            return number(src, f"{_key}.{k}", _spec[k], nonneg=True, positive=positive) \
+                if k in _spec else None
+
+        if cname == "normal_force":
+            lim["N_min"] = val("min") if val("min") is not None else lim["N_min"]
+        elif cname == "friction":
+            lim["mu"] = val("mu", True) if "mu" in spec else lim["mu"]
+        elif cname == "motor":
+            lim["motor"] = bool(spec.get("enabled", True)) and not off
+        elif cname == "clearance":
+            lim["clearance"] = None if off else val("min")
+        elif cname == "wheel_gap":
+            lim["wheel_gap"] = None if off else val("min")
+        elif cname == "transmission":
+            lim["transmission_deg"] = None if off else val("min_deg")
+            if lim["transmission_deg"] is not None and lim["transmission_deg"] >= 90:
+                raise ConfigError(src, key + ".min_deg", "must be below 90")
+        elif cname == "spring_stroke":
+            lim["spring_min"], lim["spring_max"] = (None, None) if off else (val("min"),
+                                                                            val("max"))
+        elif cname == "rates":
+            lim["rate_factor"] = None if off else val("factor", True)
+        elif cname == "envelope":
+            lim["max_length"], lim["max_height"] = (None, None) if off else (
+                val("length", True), val("height", True))
+    limits = Limits(**lim)
+
+    solver = mapping(src, "solver", d.get("solver", {}) or {})
+    keys(src, "solver", solver, {"tol", "max_iter", "backoff"})
+    backoff = number(src, "solver.backoff", solver.get("backoff", 0.02), nonneg=True)
+    if backoff >= 0.5:
+        raise ConfigError(src, "solver.backoff", "must be below 0.5 (a fraction of each limit)")
+    tol = number(src, "solver.tol", solver.get("tol", 1e-6), positive=True)
+    max_iter = int(number(src, "solver.max_iter", solver.get("max_iter", 500), positive=True))
+    nodes = int(number(src, "nodes", d.get("nodes", 100), positive=True))
+    vf = int(number(src, "verify_factor", d.get("verify_factor", 10), positive=True))
+    if quick:
+        q = mapping(src, "quick", d.get("quick", {}) or {})
+        keys(src, "quick", q, {"nodes", "tol", "verify_factor", "max_iter"})
+        nodes = int(number(src, "quick.nodes", q.get("nodes", 30), positive=True))
+        tol = number(src, "quick.tol", q.get("tol", 1e-5), positive=True)
+        vf = int(number(src, "quick.verify_factor", q.get("verify_factor", vf), positive=True))
+        max_iter = int(number(src, "quick.max_iter", q.get("max_iter", max_iter), positive=True))
+    if nodes < 5:
+        raise ConfigError(src, "nodes", "must be at least 5")
+    if vf < 10:
+        raise ConfigError(src, "verify_factor", "must be at least 10 (verification grid ≥ 10× "
+                          "the NLP nodes)")
+    speed = number(src, "speed", d.get("speed", rover.drive.speed), positive=True)
+    margin = number(src, "route_margin", d.get("route_margin", 0.15), nonneg=True)
+    study = Study(str(d.get("name", path.stem)), src, rover_path, Path(terrain_path), weights,
+                  speed, nodes, vf, tuple(variables), limits, tol, max_iter, margin, backoff, d)
+    return study, rover, terrain
+
+
+@dataclass
+class StudyResult:
+    """What :func:`run_study` produced."""
+
+    status: str
+    success: bool
+    design: DesignResult
+    initial: Metrics
+    optimized: Metrics
+    summary: dict
+    folder: Path | None = None
+
+
+def design_description(rover: RoverDescription, model: RoverModel, theta: np.ndarray,
+                       c_flat: np.ndarray) -> dict:
+    """The optimized rover as a YAML mapping that loads back as a config: new parameter
+    values and rest-pose guesses taken from an assembled pose on flat ground."""
+    out = rover.with_parameters(**dict(zip(rover.parameter_names, map(float, theta),
+                                           strict=True))).to_dict()
+    nw = model.nw
+    ref = model.kin.ref
+    x0 = rover.wheels[ref].x_guess
+    out["angles"] = {a: float(c_flat[nw + i]) for i, a in enumerate(rover.angles)}
+    for j, w in enumerate(out["wheels"]):
+        w["x_guess"] = float(c_flat[j] - c_flat[ref] + x0)
+    return out
+
+
+def run_study(path: str | Path, out: str | Path | None = None, force: bool = False,
+              quick: bool = False, progress: bool = True) -> StudyResult:
+    """Load, solve, verify and write a study. See the module docstring."""
+    from .report import study_figures
+
+    study, rover, terrain = load_study(path, quick)
+    final = Path(out) if out is not None else Path("runs") / study.name
+    if final.exists() and not force:
+        raise ConfigError(str(final), "--out", "exists; pass --force to overwrite")
+    model = RoverModel(rover, terrain)
+    th0 = model.theta0.copy()
+    names = rover.parameter_names
+    for v in study.variables:
+        th0[names.index(v.name)] = v.initial
+    lo, hi = model.kin.route(th0)
+    span = (lo - study.route_margin, hi + study.route_margin)
+    check_followable(terrain, model.param(rover.wheel_radius, th0), span, str(study.terrain_path))
+    say = (lambda msg: print(msg, flush=True)) if progress else (lambda msg: None)
+    xs = np.linspace(span[0], span[1], study.nodes)
+    t0 = time.perf_counter()
+    say(f"[{study.name}] building the NLP: {len([v for v in study.variables if v.free])} "
+        f"design variables, {study.nodes} nodes")
+    weight = float(model.cg(model.kin.assemble(xs[0], th0), th0)[1]) * GRAVITY
+    nlp_limits = study.limits.tightened(study.backoff, weight / model.nw)
+    problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits)
+    say(f"[{study.name}] solving with Ipopt (built in {problem.build_seconds:.1f} s)")
+    res = problem.solve(study.weights, tol=study.tol, max_iter=study.max_iter)
+    say(f"[{study.name}] Ipopt: {res.status} after {res.stats['iterations']} iterations, "
+        f"{res.stats['solve_seconds']:.1f} s")
+    n_fine = study.nodes * study.verify_factor
+    say(f"[{study.name}] verifying both designs with the simulator on {n_fine} states")
+    c_init0 = problem.C_init[0]
+    m_init, df_init, rt_init = evaluate_design(model, th0, study.speed, span, n_fine,
+                                               study.limits, c_init0)
+    L = problem.layout
+    c_opt0 = np.insert(res.x[L["cp"]], model.kin.ref, xs[0])
+    try:
+        m_opt, df_opt, rt_opt = evaluate_design(model, res.theta, study.speed, span, n_fine,
+                                                study.limits, c_opt0)
+    except Exception as e:  # an optimum the simulator cannot assemble is a failed verification
+        m_opt = Metrics(*([math.nan] * 6), feasible=False, violations=[f"re-run failed: {e}"])
+        df_opt, rt_opt = None, None
+    if res.success and m_opt.feasible:
+        status = "optimal"
+    elif res.success:
+        status = "optimal_at_nodes_violated_between"
+    elif res.status == "Infeasible_Problem_Detected":
+        status = "infeasible"
+    else:
+        status = "not_converged"
+    summary = {
+        "study": study.name, "status": status, "solver_status": res.status,
+        "objective": res.cost, "objective_weights": study.weights,
+        "solve_seconds": res.stats["solve_seconds"], "build_seconds": res.stats["build_seconds"],
+        "wall_seconds": time.perf_counter() - t0, "iterations": res.stats["iterations"],
+        "n_variables": res.stats["n_variables"], "n_constraints": res.stats["n_constraints"],
+        "nodes": study.nodes, "verification_states": n_fine,
+        "initial": {k: getattr(m_init, k) for k in METRIC_NAMES},
+        "optimized": {k: getattr(m_opt, k) for k in METRIC_NAMES},
+        "nlp_objectives_at_nodes": res.objectives,
+        "design": {v.name: res.design[v.name] for v in study.variables},
+        "binding_constraints": res.binding,
+        "verification_violations": m_opt.violations[:50],
+        "initial_violations": m_init.violations[:20],
+    }
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.partial-"))
+    try:
+        (tmp / "study.yaml").write_text(yaml.safe_dump(study.resolved(), sort_keys=False))
+        if df_opt is not None:
+            desc = design_description(rover, model, res.theta, rt_opt.C[0])
+            header = (f"# Optimized by rover-opt study {study.source} ({status}); loads back as "
+                      "a rover config.\n")
+            (tmp / "design.yaml").write_text(header + yaml.safe_dump(desc, sort_keys=False))
+        metrics = pd.DataFrame([{"design": "initial", **summary["initial"]},
+                                {"design": "optimized", **summary["optimized"]}])
+        metrics.to_csv(tmp / "metrics.csv", index=False)
+        df_init.to_csv(tmp / "series_initial.csv", index=False)
+        if df_opt is not None:
+            df_opt.to_csv(tmp / "series_optimized.csv", index=False)
+            study_figures(model, (th0, rt_init.C, df_init), (res.theta, rt_opt.C, df_opt), tmp,
+                          study.name)
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=_json))
+        if final.exists():
+            shutil.rmtree(final)
+        tmp.rename(final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    atomic_write(final / "summary.json", json.dumps(summary, indent=2, default=_json))
+    return StudyResult(status, status == "optimal", res, m_init, m_opt, summary, final)
+
+
+def _json(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
