@@ -86,6 +86,7 @@ class NodeModel:
     node: ca.Function
     ineq_names: list[str]
     n_eq: int
+    eq_names: list[str] = field(default_factory=list)
 
 
 def build_node(model: RoverModel, limits: Limits, speed: float, branch: dict[str, float]
@@ -183,7 +184,14 @@ def build_node(model: RoverModel, limits: Limits, speed: float, branch: dict[str
                        [eqv, ca.vertcat(*ineq), power, cg, rho, tau / n],
                        ["cp", "Gp", "Hp", "Gnp", "tau", "s", "theta"],
                        ["eq", "ineq", "power", "cg", "rho", "tau_phys"], CSE)
-    return NodeModel(node, names, eqv.shape[0])
+    k = len(kin.sym.phi_names)
+    eq_names = ([f"closure {nm}" for nm in kin.sym.phi_names]
+                + [f"rate G ({nm})" for nm in kin.sym.phi_names]
+                + [f"rate H ({nm})" for nm in kin.sym.phi_names]
+                + [f"rate Gn_{w} ({nm})" for w in wn for nm in kin.sym.phi_names]
+                + ["equation of motion (eq. 54)"])
+    assert len(eq_names) == eqv.shape[0] == 3 * k + k * nw + 1
+    return NodeModel(node, names, eqv.shape[0], eq_names)
 
 
 @dataclass
@@ -219,6 +227,7 @@ class DesignResult:
     stats: dict[str, Any]
     binding: list[str] = field(default_factory=list)
     x: np.ndarray | None = None
+    design_gradient: dict[str, float] = field(default_factory=dict)
 
 
 class DesignProblem:
@@ -475,7 +484,11 @@ class DesignProblem:
         self.lbx, self.ubx = lbx, ubx
         lbn = np.concatenate([np.zeros(self.n_eq), np.zeros(self.n_in)])
         ubn = np.concatenate([np.zeros(self.n_eq), np.full(self.n_in, np.inf)])
-        tol_c = self.limits.continuity
+        # Continuity tolerance per interval: the coarser the nodes, the larger the Hermite
+        # defect of even the initial (truly continuous) path; a branch jump is O(1) rad.
+        g0 = np.asarray(self.nlp_funcs["g"](self._x0())).ravel()
+        o = len(g0) - 3 - self.n_cont
+        tol_c = np.maximum(self.limits.continuity, 2 * np.abs(g0[o:o + self.n_cont]))
         self.lbg_base = np.concatenate([np.tile(lbn, n), np.zeros(len(zr) * (n - 1) + 4),
                                         np.full(2 * nw * n, -np.inf),
                                         np.full(self.n_cont, -tol_c), np.full(3, -np.inf)])
@@ -553,7 +566,21 @@ class DesignProblem:
         st = S.stats()
         status = st.get("return_status", "unknown")
         x = np.asarray(sol["x"]).ravel()
-        return self._result(x, float(sol["f"]), status, st, secs)
+        res = self._result(x, float(sol["f"]), status, st, secs)
+        res.design_gradient = self._sensitivity(np.asarray(sol["lam_x"]).ravel(), p, ref)
+        return res
+
+    def _sensitivity(self, lam_x: np.ndarray, p: np.ndarray, ref: dict) -> dict[str, float]:
+        """d(objective)/dθ_k of the free parameters from the bound multipliers, in the units of
+        the (single) weighted objective. Meaningful where a parameter's bounds are active, e.g.
+        a design fixed by equal bounds: then it is the gradient of the optimal value."""
+        L, nxn, n = self.layout, self.nxn, len(self.xs)
+        tot = np.zeros(len(self.free))
+        for i in range(n):
+            tot += lam_x[i * nxn + L["d"].start: i * nxn + L["d"].stop]
+        # ∇f + Jᵀλ_g + λ_x = 0 and the objective is Σ p_k·J_k: undo the weight and the scale.
+        w = float(np.sum(p[p > 0])) if np.count_nonzero(p) == 1 else 1.0
+        return {v.name: float(-tot[k] / w / self.scale[k]) for k, v in enumerate(self.free)}
 
     def _result(self, x: np.ndarray, cost: float, status: str, st: dict, secs: float
                 ) -> DesignResult:
@@ -591,9 +618,11 @@ class DesignProblem:
                 if viol[i, j] < -1e-6:
                     out.append(f"{names[i]} at x2={self.xs[j]:.3f} m violated by "
                                f"{-viol[i, j]:.3g}")
-            if eq.size and eq.max() > 1e-6:
-                i, j = np.unravel_index(np.argmax(eq), eq.shape)
-                out.append(f"closure/equation residual {eq.max():.3g} at x2={self.xs[j]:.3f} m")
+            eqn = self.nodefun.eq_names
+            for flat in np.argsort(-eq, axis=None)[:3]:
+                i, j = np.unravel_index(flat, eq.shape)
+                if eq[i, j] > 1e-6:
+                    out.append(f"{eqn[i]} residual {eq[i, j]:.3g} at x2={self.xs[j]:.3f} m")
             lo_hit = [f"{v.name} at a bound" for k, v in enumerate(self.free)
                       if min(abs(x[self.layout['d']][k] * self.scale[k] - v.lower),
                              abs(x[self.layout['d']][k] * self.scale[k] - v.upper)) < 1e-6]

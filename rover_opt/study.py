@@ -177,7 +177,8 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     vf = int(number(src, "verify_factor", d.get("verify_factor", 10), positive=True))
     if quick:
         q = mapping(src, "quick", d.get("quick", {}) or {})
-        keys(src, "quick", q, {"nodes", "tol", "verify_factor", "max_iter"})
+        keys(src, "quick", q, {"nodes", "tol", "verify_factor", "max_iter", "backoff"})
+        backoff = number(src, "quick.backoff", q.get("backoff", backoff), nonneg=True)
         nodes = int(number(src, "quick.nodes", q.get("nodes", 30), positive=True))
         tol = number(src, "quick.tol", q.get("tol", 1e-5), positive=True)
         vf = int(number(src, "quick.verify_factor", q.get("verify_factor", vf), positive=True))
