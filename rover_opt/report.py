@@ -123,7 +123,7 @@ def study_figures(model: RoverModel, initial: tuple, optimized: tuple, folder: P
     """Both rovers on the terrain, torque and normal-force histories, CG paths."""
     (th0, C0, d0), (th1, C1, d1) = initial, optimized
     R = model.rover
-    fig, axes = plt.subplots(2, 1, figsize=(12, 7), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(12, 5.2), sharex=True)
     for ax, (th, C, lab) in zip(axes, ((th0, C0, "initial"), (th1, C1, "optimized")),
                                 strict=True):
         lo, hi = C[:, : model.nw].min() - 0.3, C[:, : model.nw].max() + 0.3
