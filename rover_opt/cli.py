@@ -178,6 +178,48 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_pareto(args: argparse.Namespace) -> int:
+    from .dynamics import RoverModel
+    from .report import pareto_figure
+    from .study import load_study
+    from .sweep import METRIC_OF, front_table, is_monotone, run_pareto
+
+    objs = tuple(o.strip() for o in args.objectives.split(","))
+    if len(objs) != 2:
+        raise ConfigError("<command line>", "--objectives", "give two objectives, e.g. "
+                          "energy,peak_torque")
+    res = run_pareto(args.study, objs, args.points, out=args.out, workers=args.workers,
+                     executor=args.executor, scheduler=args.scheduler, force=args.force,
+                     quick=args.quick, progress=not args.quiet)
+    a, b = objs
+    table = front_table(res.front, a, b)
+    from .util import atomic_write
+    atomic_write(res.folder / "front.csv", table.to_csv(index=False))
+    if args.csv:
+        atomic_write(args.csv, res.front.to_csv(index=False))
+    study, rover, terrain = load_study(args.study, args.quick)
+    pareto_figure(res.front, RoverModel(rover, terrain), METRIC_OF[a], METRIC_OF[b],
+                  res.folder / "front.png", f"{study.name}: {a} vs {b} (ε-constraint)")
+    summary = {"study": study.name, "objectives": [a, b], "points": args.points,
+               "optimal": int((res.front["status"] == "optimal").sum()),
+               "failed": res.n_failed, "monotone": is_monotone(res.front)}
+    atomic_write(res.folder / "summary.json", json.dumps(summary, indent=2))
+    cols = ["idx", "kind", "status", METRIC_OF[a], METRIC_OF[b]]
+    print(table[cols].to_string(index=False))
+    print(f"wrote {res.folder}/ (store.sqlite, front.csv, front.png, summary.json)")
+    return 0 if res.success else 1
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import run_compare
+
+    res = run_compare(args.spec, out=args.out, force=args.force, quick=args.quick,
+                      progress=not args.quiet)
+    print(res.table.to_string(index=False))
+    print(f"wrote {res.folder}/ (compare.csv, compare.png, summary.json, one folder per study)")
+    return 0 if res.success else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="rover-opt", description="Rover suspension dynamics and design optimization")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -213,6 +255,29 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--quick", action="store_true", help="the study's quick settings (CI)")
     sp.add_argument("--quiet", action="store_true", help="no progress lines")
     sp.set_defaults(func=cmd_study)
+
+    sp = sub.add_parser("pareto", help="ε-constraint Pareto front of two objectives")
+    sp.add_argument("study", help="study YAML (its design, constraints and settings)")
+    sp.add_argument("--objectives", default="energy,peak_torque",
+                    help="two of energy, peak_torque, cg_straightness (default energy,peak_torque)")
+    sp.add_argument("--points", type=int, default=11, help="points on the front, >= 2")
+    sp.add_argument("--out", help="run folder (default runs/pareto-<study>-<a>-<b>)")
+    sp.add_argument("--workers", type=int, default=1, help="parallel worker processes")
+    sp.add_argument("--executor", choices=("pool", "dask"), default="pool")
+    sp.add_argument("--scheduler", help="dask scheduler address (default: a LocalCluster)")
+    sp.add_argument("--csv", help="also export the whole store to this CSV file")
+    sp.add_argument("--force", action="store_true", help="discard an existing store")
+    sp.add_argument("--quick", action="store_true", help="the study's quick settings")
+    sp.add_argument("--quiet", action="store_true")
+    sp.set_defaults(func=cmd_pareto)
+
+    sp = sub.add_parser("compare", help="optimize for several objectives, compare all metrics")
+    sp.add_argument("spec", help="compare YAML (e.g. studies/compare_cg_vs_dynamic.yaml)")
+    sp.add_argument("--out", help="run folder (default runs/<name>)")
+    sp.add_argument("--force", action="store_true")
+    sp.add_argument("--quick", action="store_true")
+    sp.add_argument("--quiet", action="store_true")
+    sp.set_defaults(func=cmd_compare)
 
     sp = sub.add_parser("speed-limit", help="highest speed with equal and with QP torques")
     common(sp)

@@ -165,3 +165,81 @@ def study_figures(model: RoverModel, initial: tuple, optimized: tuple, folder: P
     fig.tight_layout()
     fig.savefig(folder / "cg.png", dpi=110)
     plt.close(fig)
+
+
+def _silhouette(ax, model: RoverModel, theta: np.ndarray) -> bool:
+    """The rover at rest on flat ground, drawn small; False if it cannot be assembled."""
+    from .errors import RoverOptError
+    from .kinematics import Kinematics
+    from .terrain import FLAT
+
+    kin = Kinematics(model.rover, FLAT)
+    try:
+        c = kin.assemble(0.0, theta)
+    except RoverOptError:
+        return False
+    flat_model = type("Flat", (), {"kin": kin, "rover": model.rover, "nw": model.nw,
+                                   "param": model.param})
+    draw_rover(ax, flat_model, c, theta, color="C0")
+    ax.set_aspect("equal")
+    ax.axis("off")
+    return True
+
+
+def pareto_figure(front, model: RoverModel, a_metric: str, b_metric: str, path: Path,
+                  title: str) -> None:
+    """The front (verified metrics), failed points marked, and three designs drawn below."""
+    fig = plt.figure(figsize=(10, 8))
+    gs = fig.add_gridspec(2, 3, height_ratios=[3, 1])
+    ax = fig.add_subplot(gs[0, :])
+    ok = front[front["status"] == "optimal"].sort_values(a_metric)
+    bad = front[front["status"] != "optimal"]
+    ax.plot(ok[a_metric], ok[b_metric], "o-", color="C0", label="optimal (verified)")
+    for _, r in ok.iterrows():
+        ax.annotate(f"#{int(r['idx'])}", (r[a_metric], r[b_metric]), fontsize=8,
+                    xytext=(4, 4), textcoords="offset points")
+    if len(bad):
+        ax.plot(bad[a_metric], bad[b_metric], "x", color="C3", ms=10, mew=2,
+                label="not optimal")
+        for _, r in bad.iterrows():
+            if np.isfinite(r[a_metric]) and np.isfinite(r[b_metric]):
+                ax.annotate(f"#{int(r['idx'])} {r['status']}", (r[a_metric], r[b_metric]),
+                            fontsize=7, color="C3")
+    ax.set_xlabel(a_metric)
+    ax.set_ylabel(b_metric)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right")
+    ax.set_title(title)
+    names = model.rover.parameter_names
+    picks = sorted({0, len(ok) // 2, len(ok) - 1}) if len(ok) else []
+    for k, i in enumerate(picks):
+        r = ok.iloc[i]
+        th = model.theta0.copy()
+        for n in names:
+            if f"design_{n}" in r:
+                th[names.index(n)] = r[f"design_{n}"]
+        ins = fig.add_subplot(gs[1, k])
+        drawn = _silhouette(ins, model, th)
+        ins.set_title(f"#{int(r['idx'])}" + ("" if drawn else " (cannot assemble)"),
+                      fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def compare_figure(table, path: Path, title: str) -> None:
+    """Every design's metrics side by side, relative to the initial design."""
+    metrics = [c for c in table.columns if c != "design"]
+    base = table.iloc[0]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3 * len(metrics), 3.8))
+    for ax, m in zip(axes, metrics, strict=True):
+        vals = table[m].to_numpy(dtype=float)
+        ax.bar(range(len(vals)), vals, color=[f"C{i}" for i in range(len(vals))])
+        ax.set_xticks(range(len(vals)), table["design"], rotation=35, ha="right", fontsize=8)
+        ax.set_title(m, fontsize=9)
+        ax.axhline(float(base[m]), color="k", lw=0.8, ls=":")
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -20,7 +20,7 @@ import pandas as pd
 import yaml
 
 from .dynamics import GRAVITY, RoverModel
-from .errors import ConfigError
+from .errors import ConfigError, RoverOptError
 from .mechanism import RoverDescription, load_rover
 from .optimize import OBJECTIVES, DesignProblem, DesignResult, DesignVariable, Limits
 from .terrain import Terrain, check_followable, load_terrain
@@ -223,6 +223,63 @@ def design_description(rover: RoverDescription, model: RoverModel, theta: np.nda
     return out
 
 
+@dataclass
+class Prepared:
+    """A study's model, initial parameters, route and built NLP."""
+
+    study: Study
+    model: RoverModel
+    theta0: np.ndarray
+    span: tuple[float, float]
+    xs: np.ndarray
+    problem: DesignProblem
+
+
+def prepare(study: Study, rover: RoverDescription, terrain: Terrain) -> Prepared:
+    """Build the model, the route (the default route widened by ``route_margin``) and the
+    NLP with back-off limits."""
+    model = RoverModel(rover, terrain)
+    th0 = model.theta0.copy()
+    names = rover.parameter_names
+    for v in study.variables:
+        th0[names.index(v.name)] = v.initial
+    lo, hi = model.kin.route(th0)
+    span = (lo - study.route_margin, hi + study.route_margin)
+    check_followable(terrain, model.param(rover.wheel_radius, th0), span, str(study.terrain_path))
+    xs = np.linspace(span[0], span[1], study.nodes)
+    weight = float(model.cg(model.kin.assemble(xs[0], th0), th0)[1]) * GRAVITY
+    nlp_limits = study.limits.tightened(study.backoff, weight / model.nw)
+    problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits)
+    return Prepared(study, model, th0, span, xs, problem)
+
+
+def verify(prep: Prepared, res: DesignResult):
+    """Re-run an NLP result through the simulator on the study's fine grid.
+
+    Returns (metrics, per-state table or None, route or None); a design the simulator cannot
+    assemble along the route is a failed verification, not an exception.
+    """
+    st, model = prep.study, prep.model
+    c0 = np.insert(res.x[prep.problem.layout["cp"]], model.kin.ref, prep.xs[0])
+    try:
+        return evaluate_design(model, res.theta, st.speed, prep.span, st.nodes * st.verify_factor,
+                               st.limits, c0)
+    except RoverOptError as e:
+        return Metrics(*([math.nan] * 6), feasible=False, violations=[f"re-run failed: {e}"]), \
+            None, None
+
+
+def classify(res: DesignResult, verified: Metrics) -> str:
+    """'optimal' only for Solve_Succeeded confirmed by the re-run."""
+    if res.success and verified.feasible:
+        return "optimal"
+    if res.success:
+        return "optimal_at_nodes_violated_between"
+    if res.status == "Infeasible_Problem_Detected":
+        return "infeasible"
+    return "not_converged"
+
+
 def run_study(path: str | Path, out: str | Path | None = None, force: bool = False,
               quick: bool = False, progress: bool = True) -> StudyResult:
     """Load, solve, verify and write a study. See the module docstring."""
@@ -232,47 +289,22 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
     final = Path(out) if out is not None else Path("runs") / study.name
     if final.exists() and not force:
         raise ConfigError(str(final), "--out", "exists; pass --force to overwrite")
-    model = RoverModel(rover, terrain)
-    th0 = model.theta0.copy()
-    names = rover.parameter_names
-    for v in study.variables:
-        th0[names.index(v.name)] = v.initial
-    lo, hi = model.kin.route(th0)
-    span = (lo - study.route_margin, hi + study.route_margin)
-    check_followable(terrain, model.param(rover.wheel_radius, th0), span, str(study.terrain_path))
     say = (lambda msg: print(msg, flush=True)) if progress else (lambda msg: None)
-    xs = np.linspace(span[0], span[1], study.nodes)
     t0 = time.perf_counter()
     say(f"[{study.name}] building the NLP: {len([v for v in study.variables if v.free])} "
         f"design variables, {study.nodes} nodes")
-    weight = float(model.cg(model.kin.assemble(xs[0], th0), th0)[1]) * GRAVITY
-    nlp_limits = study.limits.tightened(study.backoff, weight / model.nw)
-    problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits)
+    prep = prepare(study, rover, terrain)
+    model, th0, span, problem = prep.model, prep.theta0, prep.span, prep.problem
     say(f"[{study.name}] solving with Ipopt (built in {problem.build_seconds:.1f} s)")
     res = problem.solve(study.weights, tol=study.tol, max_iter=study.max_iter)
     say(f"[{study.name}] Ipopt: {res.status} after {res.stats['iterations']} iterations, "
         f"{res.stats['solve_seconds']:.1f} s")
     n_fine = study.nodes * study.verify_factor
     say(f"[{study.name}] verifying both designs with the simulator on {n_fine} states")
-    c_init0 = problem.C_init[0]
     m_init, df_init, rt_init = evaluate_design(model, th0, study.speed, span, n_fine,
-                                               study.limits, c_init0)
-    L = problem.layout
-    c_opt0 = np.insert(res.x[L["cp"]], model.kin.ref, xs[0])
-    try:
-        m_opt, df_opt, rt_opt = evaluate_design(model, res.theta, study.speed, span, n_fine,
-                                                study.limits, c_opt0)
-    except Exception as e:  # an optimum the simulator cannot assemble is a failed verification
-        m_opt = Metrics(*([math.nan] * 6), feasible=False, violations=[f"re-run failed: {e}"])
-        df_opt, rt_opt = None, None
-    if res.success and m_opt.feasible:
-        status = "optimal"
-    elif res.success:
-        status = "optimal_at_nodes_violated_between"
-    elif res.status == "Infeasible_Problem_Detected":
-        status = "infeasible"
-    else:
-        status = "not_converged"
+                                               study.limits, problem.C_init[0])
+    m_opt, df_opt, rt_opt = verify(prep, res)
+    status = classify(res, m_opt)
     summary = {
         "study": study.name, "status": status, "solver_status": res.status,
         "objective": res.cost, "objective_weights": study.weights,

@@ -1,0 +1,389 @@
+"""Pareto fronts by the ε-constraint method, a resumable SQLite store, and parallel execution
+in processes (``concurrent.futures``) or on dask.distributed.
+
+Point 0 minimizes objective a; point 1 minimizes b (then a, with b held within 0.1 % of its
+minimum, so the end of the front is not dominated); points 2… minimize a subject to b ≤ ε_k
+with ε_k evenly spaced between the two ends. Points are dispatched from both ends inward and
+each starts from the nearest point dispatched at least ``workers`` steps earlier, a rule that
+depends on the worker count only, never on timing: the same command gives the same front on a
+process pool and on a cluster.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import sqlite3
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from . import __version__
+from .errors import ConfigError
+from .optimize import OBJECTIVES
+from .study import classify, load_study, prepare, verify
+from .util import Progress
+from .verify import METRIC_NAMES
+
+METRIC_OF = {"energy": "energy_J", "peak_torque": "peak_torque_Nm",
+             "cg_straightness": "cg_straightness_m"}
+_CACHE: dict[tuple, Any] = {}
+
+
+@dataclass(frozen=True)
+class PointTask:
+    """One point of a sweep, as sent to a worker (plain data: it crosses processes)."""
+
+    study: str
+    quick: bool
+    a: str
+    b: str
+    index: int
+    kind: str             # 'min_a', 'min_b' or 'eps'
+    eps: float | None
+    warm: np.ndarray | None
+
+
+def _prepared(study: str, quick: bool):
+    key = (study, quick)
+    if key not in _CACHE:
+        st, rover, terrain = load_study(study, quick)
+        _CACHE[key] = prepare(st, rover, terrain)
+    return _CACHE[key]
+
+
+def solve_point(task: PointTask) -> dict:
+    """Solve one sweep point and verify it with the simulator (runs in a worker process)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    t0 = time.perf_counter()
+    prep = _prepared(task.study, task.quick)
+    st, prob = prep.study, prep.problem
+    warm = None
+    if task.warm is not None:
+        from .optimize import DesignResult
+        warm = DesignResult(False, "", 0.0, {}, np.zeros(0), {}, {}, [], task.warm)
+    kw = dict(tol=st.tol, max_iter=st.max_iter)
+    if task.kind == "min_a":
+        res = prob.solve({task.a: 1.0}, warm=warm, **kw)
+    elif task.kind == "min_b":
+        first = prob.solve({task.b: 1.0}, warm=warm, **kw)
+        res = first
+        if first.success:
+            cap = first.objectives[task.b] * (1 + 1e-3)
+            res = prob.solve({task.a: 1.0}, eps_constraints={task.b: cap}, warm=first, **kw)
+    else:
+        res = prob.solve({task.a: 1.0}, eps_constraints={task.b: task.eps}, warm=warm, **kw)
+    m, _, _ = verify(prep, res)
+    return {"index": task.index, "kind": task.kind, "eps": task.eps,
+            "status": classify(res, m), "solver_status": res.status, "success": res.success,
+            "nlp_a": res.objectives[task.a], "nlp_b": res.objectives[task.b],
+            "metrics": {k: getattr(m, k) for k in METRIC_NAMES},
+            "violations": m.violations[:20], "design": res.design,
+            "stats": {**res.stats, "point_seconds": time.perf_counter() - t0},
+            "x": res.x}
+
+
+# ---- results store --------------------------------------------------------------------------
+
+class Store:
+    """SQLite store of a sweep: one row per finished point, written as it finishes.
+
+    Parameters
+    ----------
+    path : Path
+        The database file.
+    study_hash : str
+        Hash of the resolved study and sweep settings; a store written by another study is
+        refused (and left unchanged).
+    """
+
+    def __init__(self, path: Path, study_hash: str, meta: dict):
+        self.path = path
+        new = not path.exists()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.db = sqlite3.connect(path)
+        with self.db:
+            self.db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
+            self.db.execute(
+                "CREATE TABLE IF NOT EXISTS points (idx INTEGER PRIMARY KEY, kind TEXT, "
+                "eps REAL, status TEXT, solver_status TEXT, success INTEGER, nlp_a REAL, "
+                "nlp_b REAL, metrics TEXT, violations TEXT, design TEXT, stats TEXT, "
+                "study_hash TEXT, versions TEXT, x BLOB, finished REAL)")
+        row = self.db.execute("SELECT value FROM meta WHERE key='study_hash'").fetchone()
+        if row is None:
+            if not new and self.db.execute("SELECT COUNT(*) FROM points").fetchone()[0]:
+                raise ConfigError(str(path), "study_hash", "store has points but no study hash")
+            with self.db:
+                self.db.executemany("INSERT INTO meta VALUES (?, ?)",
+                                    [("study_hash", study_hash)]
+                                    + [(k, json.dumps(v)) for k, v in meta.items()])
+        elif row[0] != study_hash:
+            self.db.close()
+            raise ConfigError(str(path), "study_hash", f"store was written by a different study "
+                              f"or sweep ({row[0][:12]} ≠ {study_hash[:12]}); use another --out "
+                              "or --force")
+        self.study_hash = study_hash
+
+    def finished(self) -> dict[int, dict]:
+        cur = self.db.execute("SELECT idx, kind, eps, status, success, nlp_a, nlp_b, x FROM points")
+        out = {}
+        for idx, kind, eps, status, success, a, b, x in cur.fetchall():
+            out[idx] = {"index": idx, "kind": kind, "eps": eps, "status": status,
+                        "success": bool(success), "nlp_a": a, "nlp_b": b,
+                        "x": np.frombuffer(x, dtype=float) if x is not None else None}
+        return out
+
+    def put(self, r: dict) -> None:
+        import casadi
+        versions = {"rover_opt": __version__, "casadi": casadi.__version__,
+                    "numpy": np.__version__}
+        with self.db:  # one transaction per point: a crash loses only points in flight
+            self.db.execute(
+                "INSERT OR REPLACE INTO points VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                (r["index"], r["kind"], r["eps"], r["status"], r["solver_status"],
+                 int(r["success"]), r["nlp_a"], r["nlp_b"], json.dumps(r["metrics"]),
+                 json.dumps(r["violations"]), json.dumps(r["design"]),
+                 json.dumps(r["stats"], default=str), self.study_hash, json.dumps(versions),
+                 None if r["x"] is None else np.asarray(r["x"], float).tobytes(), time.time()))
+
+    def dataframe(self) -> pd.DataFrame:
+        """One row per point: status, ε, NLP objectives, verified metrics, design values."""
+        df = pd.read_sql_query("SELECT idx, kind, eps, status, solver_status, success, nlp_a, "
+                               "nlp_b, metrics, design, stats FROM points ORDER BY idx", self.db)
+        if df.empty:
+            return df
+        met = pd.DataFrame([json.loads(v) for v in df.pop("metrics")])
+        des = pd.DataFrame([json.loads(v) for v in df.pop("design")]).add_prefix("design_")
+        stats = pd.DataFrame([json.loads(v) for v in df.pop("stats")])
+        df["solve_seconds"] = stats.get("solve_seconds")
+        return pd.concat([df, met, des], axis=1)
+
+    def close(self) -> None:
+        self.db.close()
+
+
+def sweep_hash(resolved_study: dict, a: str, b: str, points: int, quick: bool) -> str:
+    blob = json.dumps({"study": resolved_study, "a": a, "b": b, "points": points,
+                       "quick": quick, "version": __version__}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+# ---- executors ------------------------------------------------------------------------------
+
+class _Inline:
+    """One worker: solve in this process."""
+
+    def __init__(self) -> None:
+        self.workers = 1
+
+    def submit(self, fn: Callable, arg: Any):
+        from concurrent.futures import Future
+        f: Future = Future()
+        try:
+            f.set_result(fn(arg))
+        except BaseException as e:
+            if isinstance(e, KeyboardInterrupt):
+                raise
+            f.set_exception(e)
+        return f
+
+    def wait(self, futures: set) -> set:
+        return set(futures)
+
+    def close(self) -> None:
+        pass
+
+
+class _Pool:
+    def __init__(self, workers: int):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+        self.workers = workers
+        self.ex = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+
+    def submit(self, fn: Callable, arg: Any):
+        return self.ex.submit(fn, arg)
+
+    def wait(self, futures: set) -> set:
+        from concurrent.futures import FIRST_COMPLETED, wait
+        return wait(futures, return_when=FIRST_COMPLETED).done
+
+    def close(self) -> None:
+        self.ex.shutdown(wait=False, cancel_futures=True)
+
+
+class _Dask:
+    def __init__(self, workers: int, scheduler: str | None):
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise ConfigError("<command line>", "--executor", "dask needs dask.distributed: "
+                              "pip install 'rover_opt[dask]'") from None
+        if scheduler:
+            self.client = Client(scheduler)
+            self.cluster = None
+        else:
+            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                        dashboard_address=None)
+            self.client = Client(self.cluster)
+        self.workers = workers
+
+    def submit(self, fn: Callable, arg: Any):
+        return self.client.submit(fn, arg, pure=False)
+
+    def wait(self, futures: set) -> set:
+        from dask.distributed import wait
+        return set(wait(list(futures), return_when="FIRST_COMPLETED").done)
+
+    def close(self) -> None:
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def make_executor(kind: str, workers: int, scheduler: str | None = None):
+    """'pool' (processes; inline when workers == 1) or 'dask'."""
+    if kind == "dask":
+        return _Dask(workers, scheduler)
+    return _Inline() if workers == 1 else _Pool(workers)
+
+
+# ---- the sweep ------------------------------------------------------------------------------
+
+@dataclass
+class SweepResult:
+    front: pd.DataFrame
+    folder: Path
+    n_failed: int
+    success: bool
+
+
+def dispatch_order(n_eps: int) -> list[int]:
+    """ε-point positions 1…n_eps (1 next to the min-a end) from both ends inward."""
+    lo, hi, out = 1, n_eps, []
+    while lo <= hi:
+        out.append(lo)
+        if hi != lo:
+            out.append(hi)
+        lo, hi = lo + 1, hi - 1
+    return out
+
+
+def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
+               out: str | Path | None = None, workers: int = 1, executor: str = "pool",
+               scheduler: str | None = None, force: bool = False, quick: bool = False,
+               progress: bool = True) -> SweepResult:
+    """Run (or resume) an ε-constraint sweep; see the module docstring."""
+    a, b = objectives
+    for o in objectives:
+        if o not in OBJECTIVES:
+            raise ConfigError("<command line>", "--objectives",
+                              f"unknown objective {o!r}; allowed: {', '.join(OBJECTIVES)}")
+    if a == b:
+        raise ConfigError("<command line>", "--objectives", "needs two different objectives")
+    if points < 2:
+        raise ConfigError("<command line>", "--points", f"must be at least 2, got {points}")
+    if workers < 1:
+        raise ConfigError("<command line>", "--workers", f"must be at least 1, got {workers}")
+    study, _, _ = load_study(study_path, quick)
+    folder = Path(out) if out else Path("runs") / f"pareto-{study.name}-{a}-{b}"
+    db = folder / "store.sqlite"
+    if force and db.exists():
+        db.unlink()
+    h = sweep_hash(study.resolved(), a, b, points, quick)
+    store = Store(db, h, {"study": str(study_path), "objectives": [a, b], "points": points,
+                          "quick": quick})
+    done = store.finished()
+    path = str(Path(study_path).resolve())
+    ex = make_executor(executor, workers, scheduler)
+    bar = Progress(points, f"pareto {a}-{b}", enabled=progress)
+    t_start = time.perf_counter()
+    try:
+        def run(tasks: list[PointTask], ready: Callable[[PointTask], bool] | None = None,
+                make: Callable[[int], PointTask] | None = None) -> None:
+            running: dict = {}
+            queue = list(tasks)
+            while queue or running:
+                while queue and len(running) < ex.workers:
+                    t = queue[0]
+                    if make is not None:
+                        if not ready(t):
+                            break
+                        t = make(t.index)
+                    queue.pop(0)
+                    running[ex.submit(solve_point, t)] = t
+                if not running:
+                    raise RuntimeError("sweep scheduler stalled")  # a bug, never a result
+                for f in ex.wait(set(running)):
+                    running.pop(f)
+                    r = f.result()
+                    store.put(r)
+                    done[r["index"]] = r
+                    _report(bar, done, points, t_start)
+
+        ends = [PointTask(path, quick, a, b, i, k, None, None)
+                for i, k in ((0, "min_a"), (1, "min_b")) if i not in done]
+        run(ends)
+        if not (done[0]["success"] and done[1]["success"]):
+            bad = [done[i]["status"] for i in (0, 1)]
+            raise ConfigError(str(study_path), "objective", f"the front's end points did not "
+                              f"solve ({bad[0]}, {bad[1]}); nothing to sweep between")
+        n_eps = points - 2
+        b_hi, b_lo = done[0]["nlp_b"], done[1]["nlp_b"]
+        eps = {k: b_hi - k * (b_hi - b_lo) / (n_eps + 1) for k in range(1, n_eps + 1)}
+        order = [0, 1] + [1 + k for k in dispatch_order(n_eps)]   # store indices
+        pos_b = {0: b_hi, 1: b_lo, **{1 + k: eps[k] for k in eps}}
+
+        def source(idx: int) -> int:
+            j = order.index(idx)
+            allowed = order[: max(2, j - ex.workers + 1)]
+            return min(allowed, key=lambda i: (abs(pos_b[i] - pos_b[idx]), i))
+
+        def ready(t: PointTask) -> bool:
+            return source(t.index) in done
+
+        def make(idx: int) -> PointTask:
+            return PointTask(path, quick, a, b, idx, "eps", eps[idx - 1], done[source(idx)]["x"])
+
+        todo = [PointTask(path, quick, a, b, i, "eps", None, None) for i in order[2:]
+                if i not in done]
+        run(todo, ready, make)
+    finally:
+        bar.close()
+        ex.close()
+    front = store.dataframe()
+    store.close()
+    return SweepResult(front, folder, int((front["status"] != "optimal").sum()),
+                       bool((front["status"] == "optimal").all()))
+
+
+def _report(bar: Progress, done: dict, points: int, t0: float) -> None:
+    n = len(done)
+    failed = sum(1 for r in done.values() if r["status"] != "optimal")
+    bar.label = f"pareto: {n}/{points} done, {failed} failed"
+    bar(n)
+
+
+def front_table(front: pd.DataFrame, a: str, b: str) -> pd.DataFrame:
+    """The front sorted along objective b, with the verified metrics of both objectives."""
+    cols = ["idx", "kind", "eps", "status", METRIC_OF[a], METRIC_OF[b], "nlp_a", "nlp_b"]
+    return front[cols + [c for c in front if c.startswith("design_")]].sort_values(
+        "nlp_b", ascending=False).reset_index(drop=True)
+
+
+def is_monotone(front: pd.DataFrame) -> bool:
+    """Along the successful points ordered by b (descending), a must not decrease."""
+    ok = front[front["status"] == "optimal"].sort_values("nlp_b", ascending=False)
+    d = np.diff(ok["nlp_a"].to_numpy())
+    return bool(np.all(d >= -1e-6 * max(1.0, float(np.abs(ok["nlp_a"]).max()))))
+
+
+__all__ = ["PointTask", "Store", "SweepResult", "front_table", "is_monotone", "make_executor",
+           "run_pareto", "solve_point", "math"]
