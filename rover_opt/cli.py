@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .errors import AssemblyError, ConfigError, RoverOptError
+from .errors import AssemblyError, ConfigError, RoverOptError, SweepInterrupted
 
 DATA = Path(__file__).parent / "data"
 
@@ -295,6 +295,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, AssemblyError) as e:
         print(f"rover-opt: error: {e}", file=sys.stderr)
         return 2
+    except SweepInterrupted as e:
+        print(f"rover-opt: {e}", file=sys.stderr)
+        return 1
     except RoverOptError as e:
         print(f"rover-opt: error: {e}", file=sys.stderr)
         return 2

@@ -36,3 +36,7 @@ class AssemblyError(RoverOptError):
 
 class SolverError(RoverOptError):
     """A numerical solver failed where it should not (never swallowed)."""
+
+
+class SweepInterrupted(RoverOptError):
+    """A sweep stopped before its end (a worker died); finished points are in the store."""

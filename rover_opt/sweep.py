@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .errors import ConfigError
+from .errors import ConfigError, SweepInterrupted
 from .optimize import OBJECTIVES
 from .study import classify, load_study, prepare, verify
 from .util import Progress
@@ -322,8 +322,16 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
                 if not running:
                     raise RuntimeError("sweep scheduler stalled")  # a bug, never a result
                 for f in ex.wait(set(running)):
-                    running.pop(f)
-                    r = f.result()
+                    t = running.pop(f)
+                    try:
+                        r = f.result()
+                    except (KeyboardInterrupt, ConfigError):
+                        raise
+                    except Exception as e:  # a killed worker or a crash inside one
+                        raise SweepInterrupted(
+                            f"point {t.index} failed in its worker ({type(e).__name__}: {e}); "
+                            f"{len(done)} finished points are in {db}; rerun the same command "
+                            "to resume") from None
                     store.put(r)
                     done[r["index"]] = r
                     _report(bar, done, points, t_start)

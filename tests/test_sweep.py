@@ -1,0 +1,128 @@
+import json
+
+import numpy as np
+import pytest
+
+import rover_opt.sweep as sweep
+from rover_opt.cli import main
+from rover_opt.sweep import is_monotone, run_pareto
+
+from .conftest import ROOT
+
+STUDY = ROOT / "studies" / "cedra_energy.yaml"
+OBJ = ("energy", "peak_torque")
+
+
+def _front(res):
+    f = res.front.sort_values("idx")
+    return f[["idx", "status", "nlp_a", "nlp_b", "energy_J", "peak_torque_Nm"]]
+
+
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "clean"
+    return run_pareto(STUDY, OBJ, 3, out=out, quick=True, progress=False)
+
+
+def test_three_point_front_is_monotone(clean):
+    f = clean.front.sort_values("nlp_b", ascending=False)
+    assert clean.success and list(f["status"]) == ["optimal"] * 3
+    assert list(f["kind"]) == ["min_a", "eps", "min_b"]
+    # One objective falls as the other rises, at the nodes and in the verified re-run.
+    assert np.all(np.diff(f["nlp_a"]) > 0) and np.all(np.diff(f["nlp_b"]) < 0)
+    assert np.all(np.diff(f["energy_J"]) > 0) and np.all(np.diff(f["peak_torque_Nm"]) < 0)
+    assert is_monotone(clean.front)
+    mid = f[f["kind"] == "eps"].iloc[0]
+    assert mid["nlp_b"] <= mid["eps"] + 1e-6  # the ε bound holds
+
+
+def test_resume_after_a_crash_skips_finished_points(tmp_path, clean, monkeypatch):
+    real = sweep.solve_point
+    calls = []
+
+    def crash_on_second(task):
+        calls.append(task.index)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(task)
+
+    monkeypatch.setattr(sweep, "solve_point", crash_on_second)
+    out = tmp_path / "crashed"
+    with pytest.raises(KeyboardInterrupt):
+        run_pareto(STUDY, OBJ, 3, out=out, quick=True, progress=False)
+    import sqlite3
+    with sqlite3.connect(out / "store.sqlite") as db:
+        assert db.execute("SELECT COUNT(*) FROM points").fetchone()[0] == 1
+    calls.clear()
+    monkeypatch.setattr(sweep, "solve_point", lambda t: (calls.append(t.index), real(t))[1])
+    res = run_pareto(STUDY, OBJ, 3, out=out, quick=True, progress=False)
+    assert sorted(calls) == [1, 2]  # point 0 was not solved again
+    a, b = _front(res).reset_index(drop=True), _front(clean).reset_index(drop=True)
+    assert (a["status"] == b["status"]).all()
+    assert np.allclose(a[["nlp_a", "nlp_b"]], b[["nlp_a", "nlp_b"]], rtol=1e-9)
+    calls.clear()
+    run_pareto(STUDY, OBJ, 3, out=out, quick=True, progress=False)
+    assert calls == []  # everything finished: nothing to do
+
+
+def test_dask_and_process_pool_give_the_same_front(tmp_path, clean):
+    pytest.importorskip("dask.distributed")
+    pool = run_pareto(STUDY, OBJ, 3, out=tmp_path / "pool", quick=True, progress=False,
+                      workers=2)
+    dsk = run_pareto(STUDY, OBJ, 3, out=tmp_path / "dask", quick=True, progress=False,
+                     workers=2, executor="dask")
+    for other in (pool, dsk):
+        a, b = _front(other).reset_index(drop=True), _front(clean).reset_index(drop=True)
+        assert (a["status"] == b["status"]).all()
+        assert np.allclose(a[["nlp_a", "nlp_b", "energy_J"]], b[["nlp_a", "nlp_b", "energy_J"]],
+                           rtol=1e-8)
+
+
+def test_cli_writes_front_files_and_csv(tmp_path, clean, capsys):
+    out = clean.folder
+    csv = tmp_path / "all.csv"
+    assert main(["pareto", str(STUDY), "--objectives", "energy,peak_torque", "--points", "3",
+                 "--quick", "--out", str(out), "--csv", str(csv), "--quiet"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["optimal"] == 3 and s["monotone"] is True
+    assert (out / "front.png").stat().st_size > 0
+    import pandas as pd
+    assert len(pd.read_csv(csv)) == 3 and len(pd.read_csv(out / "front.csv")) == 3
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--objectives", "energy,comfort"], "unknown objective 'comfort'"),
+    (["--objectives", "energy"], "give two objectives"),
+    (["--points", "1"], "--points: must be at least 2"),
+    (["--objectives", "energy,energy"], "two different objectives"),
+])
+def test_bad_sweep_arguments(tmp_path, capsys, args, msg):
+    assert main(["pareto", str(STUDY), "--quick", "--out", str(tmp_path / "x"), *args]) == 2
+    err = capsys.readouterr().err
+    assert msg in err and len(err.strip().splitlines()) == 1
+
+
+def test_store_of_another_study_is_refused_and_unchanged(clean, capsys):
+    db = clean.folder / "store.sqlite"
+    before = db.read_bytes()
+    code = main(["pareto", str(STUDY), "--objectives", "energy,cg_straightness", "--points", "3",
+                 "--quick", "--out", str(clean.folder), "--quiet"])
+    assert code == 2
+    assert "different study" in capsys.readouterr().err
+    assert db.read_bytes() == before
+
+
+@pytest.mark.slow
+def test_compare_cg_vs_dynamic(tmp_path):
+    from rover_opt.compare import run_compare
+    res = run_compare(ROOT / "studies" / "compare_cg_vs_dynamic.yaml", out=tmp_path / "cmp",
+                      quick=True, progress=False)
+    t = res.table.set_index("design")
+    assert list(t.index) == ["initial", "cedra_cg_straightness", "cedra_energy",
+                             "cedra_peak_torque"]
+    assert res.success
+    # Each design is best on its own metric.
+    assert t["energy_J"].idxmin() == "cedra_energy"
+    assert t["peak_torque_Nm"].idxmin() == "cedra_peak_torque"
+    assert t["cg_straightness_m"].idxmin() == "cedra_cg_straightness"
+    assert (res.folder / "compare.png").stat().st_size > 0
