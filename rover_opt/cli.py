@@ -196,7 +196,7 @@ def cmd_pareto(args: argparse.Namespace) -> int:
     from .util import atomic_write
     atomic_write(res.folder / "front.csv", table.to_csv(index=False))
     if args.csv:
-        atomic_write(args.csv, res.front.to_csv(index=False))
+        atomic_write(args.csv, res.store.to_csv(index=False))
     study, rover, terrain = load_study(args.study, args.quick)
     pareto_figure(res.front, RoverModel(rover, terrain), METRIC_OF[a], METRIC_OF[b],
                   res.folder / "front.png", f"{study.name}: {a} vs {b} (ε-constraint)")

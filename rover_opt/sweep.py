@@ -1,12 +1,12 @@
 """Pareto fronts by the ε-constraint method, a resumable SQLite store, and parallel execution
 in processes (``concurrent.futures``) or on dask.distributed.
 
-Point 0 minimizes objective a; point 1 minimizes b (then a, with b held within 0.1 % of its
-minimum, so the end of the front is not dominated); points 2… minimize a subject to b ≤ ε_k
-with ε_k evenly spaced between the two ends. Points are dispatched from both ends inward and
-each starts from the nearest point dispatched at least ``workers`` steps earlier, a rule that
-depends on the worker count only, never on timing: the same command gives the same front on a
-process pool and on a cluster.
+Point 0 minimizes objective a; a helper point (index ``points``, kind ``min_b_raw``) minimizes
+b; point 1 then minimizes a with b held within 0.1 % of that minimum, so the end of the front
+is not dominated; points 2… minimize a subject to b ≤ ε_k with ε_k evenly spaced between the
+two ends. Points are dispatched from both ends inward, and each starts from the nearest point
+dispatched at least ``workers`` steps before it, a rule that depends on the worker count only,
+never on timing: the same command gives the same front on a process pool and on a cluster.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class PointTask:
     a: str
     b: str
     index: int
-    kind: str             # 'min_a', 'min_b' or 'eps'
+    kind: str             # 'min_a', 'min_b_raw', 'min_b' or 'eps'
     eps: float | None
     warm: np.ndarray | None
 
@@ -72,13 +72,9 @@ def solve_point(task: PointTask) -> dict:
     kw = dict(tol=st.tol, max_iter=st.max_iter)
     if task.kind == "min_a":
         res = prob.solve({task.a: 1.0}, warm=warm, **kw)
-    elif task.kind == "min_b":
-        first = prob.solve({task.b: 1.0}, warm=warm, **kw)
-        res = first
-        if first.success:
-            cap = first.objectives[task.b] * (1 + 1e-3)
-            res = prob.solve({task.a: 1.0}, eps_constraints={task.b: cap}, warm=first, **kw)
-    else:
+    elif task.kind == "min_b_raw":
+        res = prob.solve({task.b: 1.0}, warm=warm, **kw)
+    else:  # 'eps' and 'min_b' (min a with b held near its minimum)
         res = prob.solve({task.a: 1.0}, eps_constraints={task.b: task.eps}, warm=warm, **kw)
     m, _, _ = verify(prep, res)
     return {"index": task.index, "kind": task.kind, "eps": task.eps,
@@ -259,10 +255,14 @@ def make_executor(kind: str, workers: int, scheduler: str | None = None):
 
 @dataclass
 class SweepResult:
+    """``front``: the ``points`` points of the front; ``store``: every stored row, including
+    the helper that minimizes b alone."""
+
     front: pd.DataFrame
     folder: Path
     n_failed: int
     success: bool
+    store: pd.DataFrame | None = None
 
 
 def dispatch_order(n_eps: int) -> list[int]:
@@ -303,7 +303,7 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
     done = store.finished()
     path = str(Path(study_path).resolve())
     ex = make_executor(executor, workers, scheduler)
-    bar = Progress(points, f"pareto {a}-{b}", enabled=progress)
+    bar = Progress(points + 1, f"pareto {a}-{b}", enabled=progress)
     t_start = time.perf_counter()
     try:
         def run(tasks: list[PointTask], ready: Callable[[PointTask], bool] | None = None,
@@ -312,12 +312,13 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
             queue = list(tasks)
             while queue or running:
                 while queue and len(running) < ex.workers:
-                    t = queue[0]
+                    # The first queued point whose warm-start source has finished.
+                    k = next((i for i, t in enumerate(queue) if ready is None or ready(t)), None)
+                    if k is None:
+                        break
+                    t = queue.pop(k)
                     if make is not None:
-                        if not ready(t):
-                            break
                         t = make(t.index)
-                    queue.pop(0)
                     running[ex.submit(solve_point, t)] = t
                 if not running:
                     raise RuntimeError("sweep scheduler stalled")  # a bug, never a result
@@ -336,18 +337,20 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
                     done[r["index"]] = r
                     _report(bar, done, points, t_start)
 
+        raw = points  # store index of the helper point that minimizes b alone
         ends = [PointTask(path, quick, a, b, i, k, None, None)
-                for i, k in ((0, "min_a"), (1, "min_b")) if i not in done]
+                for i, k in ((0, "min_a"), (raw, "min_b_raw")) if i not in done]
         run(ends)
-        if not (done[0]["success"] and done[1]["success"]):
-            bad = [done[i]["status"] for i in (0, 1)]
-            raise ConfigError(str(study_path), "objective", f"the front's end points did not "
-                              f"solve ({bad[0]}, {bad[1]}); nothing to sweep between")
+        if not (done[0]["success"] and done[raw]["success"]):
+            bad = [done[i]["status"] for i in (0, raw)]
+            raise SweepInterrupted(f"the front's end points did not solve ({bad[0]}, "
+                                   f"{bad[1]}); nothing to sweep between")
         n_eps = points - 2
-        b_hi, b_lo = done[0]["nlp_b"], done[1]["nlp_b"]
-        eps = {k: b_hi - k * (b_hi - b_lo) / (n_eps + 1) for k in range(1, n_eps + 1)}
-        order = [0, 1] + [1 + k for k in dispatch_order(n_eps)]   # store indices
-        pos_b = {0: b_hi, 1: b_lo, **{1 + k: eps[k] for k in eps}}
+        b_hi, b_lo = done[0]["nlp_b"], done[raw]["nlp_b"]
+        eps = {1: b_lo * (1 + 1e-3)}
+        eps.update({1 + k: b_hi - k * (b_hi - b_lo) / (n_eps + 1) for k in range(1, n_eps + 1)})
+        order = [0, raw, 1] + [1 + k for k in dispatch_order(n_eps)]   # store indices
+        pos_b = {0: b_hi, raw: b_lo, **eps}
 
         def source(idx: int) -> int:
             j = order.index(idx)
@@ -358,7 +361,8 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
             return source(t.index) in done
 
         def make(idx: int) -> PointTask:
-            return PointTask(path, quick, a, b, idx, "eps", eps[idx - 1], done[source(idx)]["x"])
+            return PointTask(path, quick, a, b, idx, "min_b" if idx == 1 else "eps", eps[idx],
+                             done[source(idx)]["x"])
 
         todo = [PointTask(path, quick, a, b, i, "eps", None, None) for i in order[2:]
                 if i not in done]
@@ -366,10 +370,11 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
     finally:
         bar.close()
         ex.close()
-    front = store.dataframe()
+    everything = store.dataframe()
     store.close()
+    front = everything[everything["kind"] != "min_b_raw"].reset_index(drop=True)
     return SweepResult(front, folder, int((front["status"] != "optimal").sum()),
-                       bool((front["status"] == "optimal").all()))
+                       bool((front["status"] == "optimal").all()), everything)
 
 
 def _report(bar: Progress, done: dict, points: int, t0: float) -> None:

@@ -56,7 +56,7 @@ def test_resume_after_a_crash_skips_finished_points(tmp_path, clean, monkeypatch
     calls.clear()
     monkeypatch.setattr(sweep, "solve_point", lambda t: (calls.append(t.index), real(t))[1])
     res = run_pareto(STUDY, OBJ, 3, out=out, quick=True, progress=False)
-    assert sorted(calls) == [1, 2]  # point 0 was not solved again
+    assert sorted(calls) == [1, 2, 3]  # point 0 was not solved again (3: the min-b helper)
     a, b = _front(res).reset_index(drop=True), _front(clean).reset_index(drop=True)
     assert (a["status"] == b["status"]).all()
     assert np.allclose(a[["nlp_a", "nlp_b"]], b[["nlp_a", "nlp_b"]], rtol=1e-9)
@@ -71,11 +71,13 @@ def test_dask_and_process_pool_give_the_same_front(tmp_path, clean):
                       workers=2)
     dsk = run_pareto(STUDY, OBJ, 3, out=tmp_path / "dask", quick=True, progress=False,
                      workers=2, executor="dask")
-    for other in (pool, dsk):
-        a, b = _front(other).reset_index(drop=True), _front(clean).reset_index(drop=True)
-        assert (a["status"] == b["status"]).all()
-        assert np.allclose(a[["nlp_a", "nlp_b", "energy_J"]], b[["nlp_a", "nlp_b", "energy_J"]],
-                           rtol=1e-8)
+    cols = ["nlp_a", "nlp_b", "energy_J"]
+    a, b, c = (_front(r).reset_index(drop=True) for r in (dsk, pool, clean))
+    # Same worker count, same warm starts: the same numbers on both executors.
+    assert (a["status"] == b["status"]).all()
+    assert np.allclose(a[cols], b[cols], rtol=1e-10)
+    # With one worker the warm starts differ, so the front agrees to the solver's tolerance.
+    assert np.allclose(a[cols], c[cols], rtol=1e-4)
 
 
 def test_cli_writes_front_files_and_csv(tmp_path, clean, capsys):
@@ -87,7 +89,7 @@ def test_cli_writes_front_files_and_csv(tmp_path, clean, capsys):
     assert s["optimal"] == 3 and s["monotone"] is True
     assert (out / "front.png").stat().st_size > 0
     import pandas as pd
-    assert len(pd.read_csv(csv)) == 3 and len(pd.read_csv(out / "front.csv")) == 3
+    assert len(pd.read_csv(csv)) == 4 and len(pd.read_csv(out / "front.csv")) == 3
 
 
 @pytest.mark.parametrize("args,msg", [
