@@ -199,7 +199,7 @@ class RoverModel:
 
     def _build_energy(self) -> None:
         S = self.kin.sym
-        V_g, T_rot = 0, 0
+        V_g = 0
         m_tot, cg = 0, 0
         for el in self._elements():
             V_g += el["m"] * GRAVITY * el["X"][1]
@@ -211,7 +211,6 @@ class RoverModel:
             k = evaluate(sp.stiffness, S.env)
             l0 = evaluate(sp.free_length, S.env)
             V_s += 0.5 * k * (ca.norm_2(Rv) - l0) ** 2
-        del T_rot
         rest = self.kin._at_rest
         self.potential = ca.Function("potential", [S.c, S.theta], [rest(V_g), rest(V_s)],
                                      ["c", "theta"], ["V_gravity", "V_spring"])

@@ -12,6 +12,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from .dynamics import RoverModel  # noqa: E402
+from .kinematics import Kinematics  # noqa: E402
 
 
 def fig8(data: pd.DataFrame, model: RoverModel, path: Path, title: str,
@@ -69,12 +70,12 @@ def fig8(data: pd.DataFrame, model: RoverModel, path: Path, title: str,
     plt.close(fig)
 
 
-def draw_rover(ax, model: RoverModel, c: np.ndarray, theta: np.ndarray, color: str = "C0",
+def draw_rover(ax, kin: Kinematics, c: np.ndarray, theta: np.ndarray, color: str = "C0",
                alpha: float = 1.0) -> None:
-    """Links, wheels and springs of one pose."""
-    R = model.rover
-    P = model.kin.positions(c, theta)
-    r = model.param(R.wheel_radius, theta)
+    """Links, wheels and springs of one pose (``kin``: the rover's kinematics on a terrain)."""
+    R = kin.rover
+    P = kin.positions(c, theta)
+    r = float(theta[R.parameter_names.index(R.wheel_radius)])
     for link in R.links:
         xy = np.array([P[p] for p in link])
         ax.plot(xy[:, 0], xy[:, 1], "-", color=color, lw=2, alpha=alpha)
@@ -103,7 +104,7 @@ def rover_snapshots(model: RoverModel, C: np.ndarray, theta: np.ndarray, path: P
     ax.plot(xs, yg, "k-", lw=1)
     idx = np.linspace(0, len(C) - 1, n).round().astype(int)
     for k, i in enumerate(idx):
-        draw_rover(ax, model, C[i], theta, color=f"C{k % 10}", alpha=0.9)
+        draw_rover(ax, model.kin, C[i], theta, color=f"C{k % 10}", alpha=0.9)
     if cg is not None:
         ax.plot(cg[:, 0], cg[:, 1], "k--", lw=1, label="CG path")
         ax.legend(loc="upper right")
@@ -131,7 +132,7 @@ def study_figures(model: RoverModel, initial: tuple, optimized: tuple, folder: P
         yg = np.asarray(model.terrain.profile_function()(xs)[0]).ravel()
         ax.fill_between(xs, yg, yg.min() - 0.05, color="0.85")
         for k, i in enumerate(np.linspace(0, len(C) - 1, 5).round().astype(int)):
-            draw_rover(ax, model, C[i], th, color=f"C{k}")
+            draw_rover(ax, model.kin, C[i], th, color=f"C{k}")
         ax.set_aspect("equal")
         ax.set_title(f"{title}: {lab} design")
     fig.tight_layout()
@@ -170,7 +171,6 @@ def study_figures(model: RoverModel, initial: tuple, optimized: tuple, folder: P
 def _silhouette(ax, model: RoverModel, theta: np.ndarray) -> bool:
     """The rover at rest on flat ground, drawn small; False if it cannot be assembled."""
     from .errors import RoverOptError
-    from .kinematics import Kinematics
     from .terrain import FLAT
 
     kin = Kinematics(model.rover, FLAT)
@@ -178,9 +178,7 @@ def _silhouette(ax, model: RoverModel, theta: np.ndarray) -> bool:
         c = kin.assemble(0.0, theta)
     except RoverOptError:
         return False
-    flat_model = type("Flat", (), {"kin": kin, "rover": model.rover, "nw": model.nw,
-                                   "param": model.param})
-    draw_rover(ax, flat_model, c, theta, color="C0")
+    draw_rover(ax, kin, c, theta, color="C0")
     ax.set_aspect("equal")
     ax.axis("off")
     return True

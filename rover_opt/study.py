@@ -24,7 +24,6 @@ from .errors import ConfigError, RoverOptError
 from .mechanism import RoverDescription, load_rover
 from .optimize import OBJECTIVES, DesignProblem, DesignResult, DesignVariable, Limits
 from .terrain import Terrain, check_followable, load_terrain
-from .util import atomic_write
 from .validate import keys, mapping, number, read_yaml
 from .verify import METRIC_NAMES, Metrics, evaluate_design
 
@@ -344,7 +343,6 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    atomic_write(final / "summary.json", json.dumps(summary, indent=2, default=_json))
     return StudyResult(status, status == "optimal", res, m_init, m_opt, summary, final)
 
 

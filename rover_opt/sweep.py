@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import sqlite3
 import time
@@ -399,4 +398,4 @@ def is_monotone(front: pd.DataFrame) -> bool:
 
 
 __all__ = ["PointTask", "Store", "SweepResult", "front_table", "is_monotone", "make_executor",
-           "run_pareto", "solve_point", "math"]
+           "run_pareto", "solve_point"]

@@ -202,4 +202,4 @@ def describe(violations: tuple[Violation, ...]) -> str:
                      for v in violations)
 
 
-__all__ = ["RoverModel", "TractionController", "TractionResult", "Violation", "describe"]
+__all__ = ["TractionController", "TractionResult", "Violation", "describe"]

@@ -12,7 +12,7 @@ import pandas as pd
 
 from .dynamics import RoverModel
 from .optimize import Limits
-from .simulate import Route, build_route
+from .simulate import Route
 from .traction import TractionController, describe
 
 METRIC_NAMES = ("energy_J", "peak_torque_Nm", "cg_straightness_m", "min_normal_margin_N",
@@ -150,4 +150,4 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     return m, df, route
 
 
-__all__ = ["METRIC_NAMES", "Metrics", "build_route", "cg_straightness", "evaluate_design"]
+__all__ = ["METRIC_NAMES", "Metrics", "cg_straightness", "evaluate_design"]
