@@ -8,9 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +16,7 @@ import numpy as np
 import yaml
 
 from .errors import AssemblyError, ConfigError, RoverOptError, SweepInterrupted
+from .util import staged_folder
 
 DATA = Path(__file__).parent / "data"
 
@@ -84,30 +83,14 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_folder(out: str | None, default: str, force: bool) -> tuple[Path, Path]:
-    """Final folder and a temporary sibling to write into (renamed when complete)."""
-    final = Path(out) if out else Path("runs") / default
-    if final.exists() and not force:
-        raise ConfigError(str(final), "--out", "exists; pass --force to overwrite")
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.partial-"))
-    return final, tmp
-
-
-def _publish(tmp: Path, final: Path) -> None:
-    if final.exists():
-        shutil.rmtree(final)
-    tmp.rename(final)
-
-
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .report import fig8, rover_snapshots
     from .simulate import forward_dynamics, inverse_dynamics
 
     model = _load(args)
     R, th = model.rover, model.theta0
-    final, tmp = _run_folder(args.out, f"simulate-{R.name}-{args.mode}", args.force)
-    try:
+    final = Path(args.out) if args.out else Path("runs") / f"simulate-{R.name}-{args.mode}"
+    with staged_folder(final, args.force) as tmp:
         progress = not args.quiet
         if args.mode == "inverse":
             res = inverse_dynamics(model, th, speed=args.speed, step=args.step, progress=progress)
@@ -139,10 +122,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                         cg=cg)
         data.to_csv(tmp / "series.csv", index=False)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
-        _publish(tmp, final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     print(json.dumps(summary, indent=2, default=float))
     print(f"wrote {final}/ (series.csv, summary.json, fig8.png, rover.png)", file=sys.stderr)
     return 0 if ok else 1

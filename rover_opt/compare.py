@@ -12,7 +12,7 @@ import pandas as pd
 
 from .errors import ConfigError
 from .study import run_study
-from .util import atomic_write
+from .util import atomic_write, ensure_new
 from .validate import keys, mapping, read_yaml
 from .verify import METRIC_NAMES
 
@@ -47,8 +47,7 @@ def run_compare(spec: str | Path, out: str | Path | None = None, force: bool = F
             raise ConfigError(src, f"studies[{i}]", f"file not found: {p}")
     name = str(d.get("name", spec.stem))
     folder = Path(out) if out else Path("runs") / name
-    if folder.exists() and not force:
-        raise ConfigError(str(folder), "--out", "exists; pass --force to overwrite")
+    ensure_new(folder, force)
     if folder.exists():
         shutil.rmtree(folder)
     rows, statuses = [], {}

@@ -8,8 +8,6 @@ from __future__ import annotations
 import copy
 import json
 import math
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +22,7 @@ from .errors import ConfigError, RoverOptError
 from .mechanism import RoverDescription, load_rover
 from .optimize import OBJECTIVES, DesignProblem, DesignResult, DesignVariable, Limits
 from .terrain import Terrain, check_followable, load_terrain
+from .util import ensure_new, staged_folder
 from .validate import keys, mapping, number, read_yaml
 from .verify import METRIC_NAMES, Metrics, evaluate_design
 
@@ -286,8 +285,7 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
 
     study, rover, terrain = load_study(path, quick)
     final = Path(out) if out is not None else Path("runs") / study.name
-    if final.exists() and not force:
-        raise ConfigError(str(final), "--out", "exists; pass --force to overwrite")
+    ensure_new(final, force)  # before the work, not only when writing
     say = (lambda msg: print(msg, flush=True)) if progress else (lambda msg: None)
     t0 = time.perf_counter()
     say(f"[{study.name}] building the NLP: {len([v for v in study.variables if v.free])} "
@@ -319,9 +317,7 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
         "verification_violations": m_opt.violations[:50],
         "initial_violations": m_init.violations[:20],
     }
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.partial-"))
-    try:
+    with staged_folder(final, force) as tmp:
         (tmp / "study.yaml").write_text(yaml.safe_dump(study.resolved(), sort_keys=False))
         if df_opt is not None:
             desc = design_description(rover, model, res.theta, rt_opt.C[0])
@@ -337,12 +333,6 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
             study_figures(model, (th0, rt_init.C, df_init), (res.theta, rt_opt.C, df_opt), tmp,
                           study.name)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=_json))
-        if final.exists():
-            shutil.rmtree(final)
-        tmp.rename(final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return StudyResult(status, status == "optimal", res, m_init, m_opt, summary, final)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -41,6 +42,33 @@ def atomic_write(path: str | Path, data: str | bytes) -> None:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def ensure_new(final: Path, force: bool) -> None:
+    """Refuse to replace an existing run folder unless ``force``."""
+    from .errors import ConfigError
+
+    if final.exists() and not force:
+        raise ConfigError(str(final), "--out", "exists; pass --force to overwrite")
+
+
+@contextlib.contextmanager
+def staged_folder(final: str | Path, force: bool) -> Iterator[Path]:
+    """Write a run folder into a hidden sibling and rename it into place when complete, so
+    an interrupted run leaves nothing that looks finished and never half-replaces old
+    results."""
+    final = Path(final)
+    ensure_new(final, force)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.partial-"))
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if final.exists():
+        shutil.rmtree(final)
+    tmp.rename(final)
 
 
 class Progress:

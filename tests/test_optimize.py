@@ -48,15 +48,23 @@ def cart():
     return RoverModel(rover_from_dict(cart_dict()), load_terrain(BUMP))
 
 
+CART_LIMITS = Limits(clearance=None, transmission_deg=None, wheel_gap=None)
+
+
+def _cart_solve(m, nodes, lower, upper, objective):
+    """The cart's body mass as the only design variable."""
+    lo, hi = m.kin.route(m.theta0)
+    xs = np.linspace(lo, hi, nodes)
+    vs = [DesignVariable("m_body", 12.0, lower, upper)]
+    res = DesignProblem(m, vs, xs, 0.2, CART_LIMITS).solve({objective: 1.0}, tol=1e-9)
+    return res, xs
+
+
 def test_known_optimum_lightest_body_costs_least_energy(cart):
     """Lifting the cart over the bump costs more the heavier its body: the optimum is the
     lower bound of the body mass, and the NLP's energy there is the simulator's."""
-    m = cart
-    lo, hi = m.kin.route(m.theta0)
-    xs = np.linspace(lo, hi, 40)
-    vs = [DesignVariable("m_body", 12.0, 5.0, 20.0)]
-    lim = Limits(clearance=None, transmission_deg=None, wheel_gap=None)
-    res = DesignProblem(m, vs, xs, 0.2, lim).solve({"energy": 1.0}, tol=1e-9)
+    m, lim = cart, CART_LIMITS
+    res, xs = _cart_solve(m, 40, 5.0, 20.0, "energy")
     assert res.success
     assert res.design["m_body"] == pytest.approx(5.0, abs=1e-6)
     e5 = _node_energy(m, xs, m.theta(m_body=5.0), 0.2, lim)
@@ -68,11 +76,7 @@ def test_peak_torque_nlp_matches_the_per_state_least_peak(cart):
     """Peak torque decouples over nodes: the epigraph optimum equals the largest per-state
     least-peak torque of the traction controller."""
     m = cart
-    lo, hi = m.kin.route(m.theta0)
-    xs = np.linspace(lo, hi, 30)
-    vs = [DesignVariable("m_body", 12.0, 12.0, 12.0)]
-    lim = Limits(clearance=None, transmission_deg=None, wheel_gap=None)
-    res = DesignProblem(m, vs, xs, 0.2, lim).solve({"peak_torque": 1.0}, tol=1e-9)
+    res, xs = _cart_solve(m, 30, 12.0, 12.0, "peak_torque")
     assert res.success
     C = m.kin.march(xs, m.theta0)
     T = m.evaluate_route(C, m.theta0)
