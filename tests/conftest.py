@@ -59,6 +59,11 @@ def cart_dict() -> dict:
 
 
 @pytest.fixture(scope="session")
+def rocker_bogie_model():
+    return RoverModel(load_rover(ROOT / "configs" / "rocker_bogie.yaml"), load_terrain(BUMP))
+
+
+@pytest.fixture(scope="session")
 def cart_model():
     return RoverModel(rover_from_dict(cart_dict()), load_terrain(BUMP))
 

@@ -31,12 +31,13 @@ def test_ground_forces_agree_with_lagrange_multipliers(bump_model, lagrange, x2,
     assert m.udot(t, u, tau) == pytest.approx(ref.udot, rel=1e-8, abs=1e-10)
 
 
+@pytest.mark.parametrize("name", ["cart_model", "rocker_bogie_model"])
 @pytest.mark.parametrize("x2", [-0.4, 0.0, 0.3])
-def test_cart_ground_forces_agree_with_lagrange_multipliers(cart_model, x2):
-    m = cart_model
+def test_other_rovers_ground_forces_agree_with_lagrange_multipliers(request, name, x2):
+    m = request.getfixturevalue(name)
     c = assemble_at(m, x2)
     t = m.evaluate(c)
-    tau = np.array([1.5, -0.5])
+    tau = np.linspace(1.5, -0.5, m.nw)
     N, f = m.ground_forces(t, 0.7, tau)
     ref = LagrangeContact(m).solve(c, 0.7, tau)
     assert np.allclose(N, ref.N, atol=1e-8 * np.abs(ref.N).max())
@@ -58,6 +59,26 @@ def test_flat_ground_statics(request, name):
     # Moments about the origin: contact points are (x_j, 0) on flat ground.
     assert (N * c[: m.nw]).sum() == pytest.approx(weight * float(cg[0]), rel=1e-10)
     assert np.all(N > 0)
+
+
+def test_rocker_bogie_rest_pose_and_statics_follow_design():
+    """DESIGN.md §7's flat pose, and the weight carried by its three planar wheels."""
+    from rover_opt import RoverModel, load_rover
+    from rover_opt.terrain import FLAT
+
+    from .conftest import ROOT
+    m = RoverModel(load_rover(ROOT / "configs" / "rocker_bogie.yaml"), FLAT)
+    c = m.kin.assemble(0.38, m.theta0)
+    P = m.kin.positions(c, m.theta0)
+    for name, xy in {"W3": (0.80, 0.10), "W2": (0.38, 0.10), "W1": (0.0, 0.10),
+                     "P_rocker": (0.49, 0.32), "P_bogie": (0.22, 0.24),
+                     "C_body": (0.41, 0.25)}.items():
+        assert np.allclose(P[name], xy, atol=1e-9), name
+    N, f = m.ground_forces(m.evaluate(c), 0.0, np.zeros(3))
+    cg, mass = m.cg(c, m.theta0)
+    assert N.sum() == pytest.approx(float(mass) * GRAVITY, rel=1e-12)
+    assert (N * c[:3]).sum() == pytest.approx(float(mass) * GRAVITY * float(cg[0]), rel=1e-12)
+    assert np.allclose(f, 0, atol=1e-9)
 
 
 def test_reference_rover_shares_weight_almost_equally(flat_model):

@@ -34,7 +34,7 @@ def _sigma_derivative(model, c, f, h=1e-5):
     return (f(cp) - f(cm)) / ds
 
 
-@pytest.mark.parametrize("name", ["bump_model", "cart_model"])
+@pytest.mark.parametrize("name", ["bump_model", "cart_model", "rocker_bogie_model"])
 @pytest.mark.parametrize("x2", X2)
 def test_N_is_half_dM_dsigma(request, name, x2):
     m = request.getfixturevalue(name)
@@ -44,7 +44,7 @@ def test_N_is_half_dM_dsigma(request, name, x2):
     assert t["N"] == pytest.approx(0.5 * dM, rel=1e-5, abs=1e-5 * t["M"])
 
 
-@pytest.mark.parametrize("name", ["bump_model", "cart_model"])
+@pytest.mark.parametrize("name", ["bump_model", "cart_model", "rocker_bogie_model"])
 @pytest.mark.parametrize("x2", X2)
 def test_W_and_K_are_potential_gradients(request, name, x2):
     m = request.getfixturevalue(name)

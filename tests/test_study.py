@@ -132,3 +132,14 @@ def test_shipped_studies_run_quick(tmp_path, name):
     s = json.loads((out / "summary.json").read_text())
     key = {"cedra_peak_torque": "peak_torque_Nm", "cedra_cg_straightness": "cg_straightness_m"}
     assert s["optimized"][key[name]] < s["initial"][key[name]]
+
+
+def test_rocker_bogie_study_runs_on_the_same_machinery(tmp_path):
+    """The second topology is only a description: its study solves and verifies too."""
+    out = tmp_path / "rb"
+    assert main(["study", str(ROOT / "studies" / "rocker_bogie_energy.yaml"), "--quick",
+                 "--out", str(out), "--quiet"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "optimal"
+    assert s["optimized"]["energy_J"] < s["initial"]["energy_J"]
+    assert len(load_rover(out / "design.yaml").wheels) == 3
