@@ -21,10 +21,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
 
-from rover_opt import RoverModel  # noqa: E402
 from rover_opt.errors import RoverOptError  # noqa: E402
-from rover_opt.optimize import DesignProblem  # noqa: E402
-from rover_opt.study import load_study  # noqa: E402
+from rover_opt.study import load_study, prepare  # noqa: E402
 from rover_opt.verify import evaluate_design  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,16 +32,9 @@ STUDY = ROOT / "studies" / "cedra_energy.yaml"
 def solve_once() -> tuple[float, object, object, object, tuple]:
     t0 = time.perf_counter()
     study, rover, terrain = load_study(STUDY)
-    model = RoverModel(rover, terrain)
-    th0 = model.theta0
-    lo, hi = model.kin.route(th0)
-    span = (lo - study.route_margin, hi + study.route_margin)
-    xs = np.linspace(*span, study.nodes)
-    weight = float(model.cg(model.kin.assemble(xs[0], th0), th0)[1]) * 9.81
-    prob = DesignProblem(model, list(study.variables), xs, study.speed,
-                         study.limits.tightened(study.backoff, weight / model.nw))
-    res = prob.solve(study.weights, tol=study.tol, max_iter=study.max_iter)
-    return time.perf_counter() - t0, res, study, model, span
+    prep = prepare(study, rover, terrain)  # model, route and NLP exactly as `rover-opt study`
+    res = prep.problem.solve(study.weights, tol=study.tol, max_iter=study.max_iter)
+    return time.perf_counter() - t0, res, study, prep.model, prep.span
 
 
 def main() -> None:

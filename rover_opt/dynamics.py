@@ -225,23 +225,22 @@ class RoverModel:
         return {k: np.asarray(v).squeeze() if np.asarray(v).size > 1 or k in ("Ntau", "ftau")
                 else float(v) for k, v in zip(TERM_NAMES, out, strict=True)}
 
-    def evaluate_route(self, C: np.ndarray, theta: np.ndarray | None = None,
-                       fun: ca.Function | None = None) -> dict[str, np.ndarray]:
+    def evaluate_route(self, C: np.ndarray, theta: np.ndarray | None = None
+                       ) -> dict[str, np.ndarray]:
         """:attr:`terms` at many states at once through ``Function.map``.
 
         Returns arrays whose first axis is the state: M (n,), E (n, nw), Ntau (n, nw, nw)…
         """
         th = self.theta0 if theta is None else theta
         n = len(C)
-        f = fun if fun is not None else self.route_map(n)
-        out = f(C.T, np.tile(th[:, None], (1, n)) if f.size1_in(1) > 0 else th)
+        out = self.route_map(n)(C.T, th)  # map repeats an input given at its original size
         nw = self.nw
         res: dict[str, np.ndarray] = {}
         for k, v in zip(TERM_NAMES, out, strict=True):
             a = np.asarray(v)
             if k in ("Ntau", "ftau"):
-                res[k] = a.reshape(nw, n, nw).transpose(1, 0, 2) if a.shape == (nw, n * nw) \
-                    else a.T.reshape(n, nw, nw)
+                # Mapped matrices come side by side: (nw, n·nw) → (n, nw, nw).
+                res[k] = a.reshape(nw, n, nw).transpose(1, 0, 2)
             elif a.shape[0] == 1:
                 res[k] = a.ravel()
             else:

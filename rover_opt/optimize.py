@@ -543,10 +543,11 @@ class DesignProblem:
 
     def solve(self, weights: dict[str, float], tol: float = 1e-6, max_iter: int = 500,
               eps_constraints: dict[str, float] | None = None,
-              warm: DesignResult | None = None, print_level: int = 0) -> DesignResult:
+              x0: np.ndarray | None = None, print_level: int = 0) -> DesignResult:
         """Minimize Σ_k w_k·J_k/J_k(initial), optionally subject to J_k ≤ ε_k (Pareto sweeps).
 
-        Returns a :class:`DesignResult`; ``success`` only for Solve_Succeeded.
+        ``x0`` warm-starts from another solution's ``x`` (default: the simulator's initial
+        design). Returns a :class:`DesignResult`; ``success`` only for Solve_Succeeded.
         """
         for k in list(weights) + list(eps_constraints or {}):
             if k not in OBJECTIVES:
@@ -557,7 +558,7 @@ class DesignProblem:
         ubg = self.ubg_base.copy()
         for k, eps in (eps_constraints or {}).items():
             ubg[-3 + OBJECTIVES.index(k)] = eps**2 if k == "cg_straightness" else eps
-        x0 = warm.x if warm is not None and warm.x is not None else self._x0()
+        x0 = self._x0() if x0 is None else x0
         S = self._solver(tol, max_iter, print_level)
         t0 = time.perf_counter()
         with quiet_stdout():

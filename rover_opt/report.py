@@ -43,7 +43,6 @@ def fig8(data: pd.DataFrame, model: RoverModel, path: Path, title: str,
                 a.plot(t, y, styles[tag], color=f"C{i}",
                        label=f"{w} {tag}".strip() if k == 0 else None)
         a.set_ylabel(label)
-        del k
     for lim in (-1, 1):
         ax[2, 0].axhline(lim, color="k", lw=0.8, ls=":")
     ax[0, 1].legend(fontsize=7, ncol=2)

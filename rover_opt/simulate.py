@@ -36,21 +36,27 @@ class Route:
 
 
 def build_route(model: RoverModel, theta: np.ndarray | None = None, step: float = 1e-3,
-                span: tuple[float, float] | None = None, progress: bool = False) -> Route:
+                span: tuple[float, float] | None = None, progress: bool = False,
+                n_points: int | None = None, c0: np.ndarray | None = None) -> Route:
     """Assemble the rover along its route and evaluate every term there (``map``).
 
     Parameters
     ----------
     step : float
-        Spacing of the reference wheel's contact abscissa, m.
+        Spacing of the reference wheel's contact abscissa, m (unless ``n_points`` is given).
     span : (float, float), optional
         Start and end of that abscissa, m; default :meth:`Kinematics.route`.
+    n_points : int, optional
+        Number of states instead of a step.
+    c0 : ndarray, optional
+        Warm start of the first assembly (selects the branch of a new design).
     """
     th = model.theta0 if theta is None else theta
     lo, hi = span if span is not None else model.kin.route(th)
-    xs = np.linspace(lo, hi, int(round((hi - lo) / step)) + 1)
+    n = n_points if n_points is not None else int(round((hi - lo) / step)) + 1
+    xs = np.linspace(lo, hi, n)
     bar = Progress(len(xs), "assembling", enabled=progress)
-    C = model.kin.march(xs, th, progress=bar)
+    C = model.kin.march(xs, th, c0, progress=bar)
     bar.close()
     T = model.evaluate_route(C, th)
     rho = 1 / T["g_s"]

@@ -64,17 +64,13 @@ def solve_point(task: PointTask) -> dict:
     t0 = time.perf_counter()
     prep = _prepared(task.study, task.quick)
     st, prob = prep.study, prep.problem
-    warm = None
-    if task.warm is not None:
-        from .optimize import DesignResult
-        warm = DesignResult(False, "", 0.0, {}, np.zeros(0), {}, {}, [], task.warm)
-    kw = dict(tol=st.tol, max_iter=st.max_iter)
+    kw = dict(tol=st.tol, max_iter=st.max_iter, x0=task.warm)
     if task.kind == "min_a":
-        res = prob.solve({task.a: 1.0}, warm=warm, **kw)
+        res = prob.solve({task.a: 1.0}, **kw)
     elif task.kind == "min_b_raw":
-        res = prob.solve({task.b: 1.0}, warm=warm, **kw)
+        res = prob.solve({task.b: 1.0}, **kw)
     else:  # 'eps' and 'min_b' (min a with b held near its minimum)
-        res = prob.solve({task.a: 1.0}, eps_constraints={task.b: task.eps}, warm=warm, **kw)
+        res = prob.solve({task.a: 1.0}, eps_constraints={task.b: task.eps}, **kw)
     m, _, _ = verify(prep, res)
     return {"index": task.index, "kind": task.kind, "eps": task.eps,
             "status": classify(res, m), "solver_status": res.status, "success": res.success,
@@ -303,7 +299,6 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
     path = str(Path(study_path).resolve())
     ex = make_executor(executor, workers, scheduler)
     bar = Progress(points + 1, f"pareto {a}-{b}", enabled=progress)
-    t_start = time.perf_counter()
     try:
         def run(tasks: list[PointTask], ready: Callable[[PointTask], bool] | None = None,
                 make: Callable[[int], PointTask] | None = None) -> None:
@@ -334,7 +329,7 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
                             "to resume") from None
                     store.put(r)
                     done[r["index"]] = r
-                    _report(bar, done, points, t_start)
+                    _report(bar, done, points)
 
         raw = points  # store index of the helper point that minimizes b alone
         ends = [PointTask(path, quick, a, b, i, k, None, None)
@@ -376,7 +371,7 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
                        bool((front["status"] == "optimal").all()), everything)
 
 
-def _report(bar: Progress, done: dict, points: int, t0: float) -> None:
+def _report(bar: Progress, done: dict, points: int) -> None:
     n = len(done)
     failed = sum(1 for r in done.values() if r["status"] != "optimal")
     bar.label = f"pareto: {n}/{points} done, {failed} failed"

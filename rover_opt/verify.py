@@ -5,14 +5,14 @@ traction QPs, so the metrics are an independent check of what the optimizer clai
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
 from .dynamics import RoverModel
 from .optimize import Limits
-from .simulate import Route
+from .simulate import Route, build_route
 from .traction import TractionController, describe
 
 METRIC_NAMES = ("energy_J", "peak_torque_Nm", "cg_straightness_m", "min_normal_margin_N",
@@ -39,9 +39,6 @@ class Metrics:
     feasible: bool
     violations: list[str] = field(default_factory=list)
 
-    def as_dict(self) -> dict:
-        return {k: v for k, v in asdict(self).items()}
-
 
 def cg_straightness(cg: np.ndarray) -> float:
     """RMS distance (m) of points (n, 2) from the straight line through the first and last."""
@@ -59,15 +56,8 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     Returns the metrics, a per-state table and the assembled route.
     """
     R = model.rover
-    lo, hi = span
-    if c0 is not None:
-        c0 = model.kin.assemble(lo, theta, c0)
-    xs = np.linspace(lo, hi, n_points)
-    C = model.kin.march(xs, theta, c0)
-    T = model.evaluate_route(C, theta)
-    rho = 1 / T["g_s"]
-    sigma = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(xs))])
-    route = Route(xs, C, T, sigma)
+    route = build_route(model, theta, span=span, n_points=n_points, c0=c0)
+    xs, C, sigma = route.xs, route.C, route.sigma
     loss = TractionController(model, mu=limits.mu, N_min=limits.N_min)
     peak = TractionController(model, mu=limits.mu, N_min=limits.N_min, objective="peak")
     n = model.counts

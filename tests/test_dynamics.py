@@ -34,22 +34,26 @@ def _sigma_derivative(model, c, f, h=1e-5):
     return (f(cp) - f(cm)) / ds
 
 
-@pytest.mark.parametrize("name", ["bump_model", "cart_model", "rocker_bogie_model"])
-@pytest.mark.parametrize("x2", X2)
-def test_N_is_half_dM_dsigma(request, name, x2):
-    m = request.getfixturevalue(name)
-    c = assemble_at(m, x2)
-    t = m.evaluate(c)
+@pytest.fixture(params=["bump_model", "cart_model", "rocker_bogie_model"])
+def rover(request):
+    return request.getfixturevalue(request.param)
+
+
+@pytest.fixture(params=X2)
+def state(rover, request):
+    """(model, assembled c, terms at c) for every rover at every x2 of X2."""
+    c = assemble_at(rover, request.param)
+    return rover, c, rover.evaluate(c)
+
+
+def test_N_is_half_dM_dsigma(state):
+    m, c, t = state
     dM = _sigma_derivative(m, c, lambda x: m.evaluate(x)["M"])
     assert t["N"] == pytest.approx(0.5 * dM, rel=1e-5, abs=1e-5 * t["M"])
 
 
-@pytest.mark.parametrize("name", ["bump_model", "cart_model", "rocker_bogie_model"])
-@pytest.mark.parametrize("x2", X2)
-def test_W_and_K_are_potential_gradients(request, name, x2):
-    m = request.getfixturevalue(name)
-    c = assemble_at(m, x2)
-    t = m.evaluate(c)
+def test_W_and_K_are_potential_gradients(state):
+    m, c, t = state
     dVg = _sigma_derivative(m, c, lambda x: float(m.potential(x, m.theta0)[0]))
     dVs = _sigma_derivative(m, c, lambda x: float(m.potential(x, m.theta0)[1]))
     assert GRAVITY * t["W"] == pytest.approx(dVg, rel=1e-6, abs=1e-6)
