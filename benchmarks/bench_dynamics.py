@@ -47,12 +47,12 @@ def main() -> None:
         out = []
         for sgn in (-1, 1):
             cc = kin.assemble(c[kin.ref] + sgn * h * G[kin.ref], th, c + sgn * h * G)
-            out.append(float(model.terms(cc, th)[0]))
+            out.append(float(model.terms(c=cc, theta=th)["M"]))
         return 0.25 * (out[1] - out[0]) / h  # N = ½ dM/dσ
 
     sample = C[::50]
     t_fd, _ = median_time(lambda: [n_by_fd(c) for c in sample], runs=5)
-    n_exact = np.asarray(f(C.T, th)[1]).ravel()[::50]
+    n_exact = np.asarray(f(c=C.T, theta=th)["N"]).ravel()[::50]
     err = max(abs(n_by_fd(c) - e) / max(abs(e), 1.0) for c, e in zip(sample, n_exact,
                                                                         strict=True))
     rows = [

@@ -59,19 +59,18 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     t = model.evaluate(c, th)
     tc = TractionController(model)
     qp, eq = tc.solve(t, u), tc.equal(t, u)
-    k = [model.param(str(sp.stiffness)) if str(sp.stiffness) in R.parameters
-         else float(sp.stiffness) for sp in R.springs]
+    k = model.spring_stiffness(th)
     out = {
         "rover": R.name, "terrain": model.terrain.name, "x2": args.x2, "u": u,
         "x": _lists(c[: model.nw]),
         "angles": {a: float(c[model.nw + i]) for i, a in enumerate(R.angles)},
-        "M": t["M"], "N": t["N"], "W": t["W"],
-        "K": t["kK"] / k[0] if len(k) == 1 else None, "kK": t["kK"],
-        "E": _lists(t["E"]),
-        "contact": {"N_x": _lists(t["Nx0"] + t["Nx2"] * u**2),
-                    "N_tau": _lists(np.atleast_2d(t["Ntau"])),
-                    "f_x": _lists(t["fx0"] + t["fx2"] * u**2),
-                    "f_tau": _lists(np.atleast_2d(t["ftau"]))},
+        "M": t.M, "N": t.N, "W": t.W,
+        "K": t.kK / float(k[0]) if len(k) == 1 else None, "kK": t.kK,
+        "E": _lists(t.E),
+        "contact": {"N_x": _lists(t.Nx0 + t.Nx2 * u**2),
+                    "N_tau": _lists(np.atleast_2d(t.Ntau)),
+                    "f_x": _lists(t.fx0 + t.fx2 * u**2),
+                    "f_tau": _lists(np.atleast_2d(t.ftau))},
         "traction": {"feasible": qp.feasible, "tau_qp": _lists(qp.tau),
                      "tau_equal": _lists(eq.tau), "equal_feasible": eq.feasible,
                      "violations_qp": [v.__dict__ for v in qp.violations],

@@ -22,7 +22,6 @@ import casadi as ca
 import numpy as np
 
 from .dynamics import GRAVITY, RoverModel
-from .expr import evaluate
 
 
 @dataclass(frozen=True)
@@ -59,19 +58,15 @@ class LagrangeContact:
         Mz = ca.SX.zeros(nz, nz)
         h = ca.SX.zeros(nz)
         Q = ca.SX.zeros(nz)
-        for el in model._elements():
-            Xz = ca.jacobian(el["X"], z)
-            Mz += el["m"] * ca.mtimes(Xz.T, Xz)
-            h += el["m"] * ca.mtimes(Xz.T, ca.jtimes(ca.mtimes(Xz, zd), z, zd))
-            Q -= el["m"] * GRAVITY * Xz[1, :].T
-            k = el["angle"] if el["wheel"] is None else nc + nw + el["wheel"]
-            Mz[k, k] += el["I"]
-        for sp in R.springs:
-            Rv = S.points[sp.b] - S.points[sp.a]
-            k = evaluate(sp.stiffness, S.env)
-            l0 = evaluate(sp.free_length, S.env)
-            L = ca.norm_2(Rv)
-            Q -= k * (L - l0) * ca.jacobian(L, z).T
+        for el in model.elements:
+            Xz = ca.jacobian(el.X, z)
+            Mz += el.m * ca.mtimes(Xz.T, Xz)
+            h += el.m * ca.mtimes(Xz.T, ca.jtimes(ca.mtimes(Xz, zd), z, zd))
+            Q -= el.m * GRAVITY * Xz[1, :].T
+            k = el.angle if el.wheel is None else nc + nw + el.wheel
+            Mz[k, k] += el.I
+        for sp in model.springs:
+            Q -= sp.generalized_force(ca.jacobian(sp.R, z)).T
         for j, w in enumerate(R.wheels):
             Q[na_idx[w.carrier]] += tau[j]
             Q[nc + nw + j] -= tau[j]
@@ -100,10 +95,12 @@ class LagrangeContact:
         G = m.kin.rates(c, th)
         cd = G * u
         r = m.param(m.rover.wheel_radius, th)
-        rho, drho = (np.asarray(v).ravel() for v in m.kin.rho_fun(c, th))
+        rr = m.kin.rho_fun(c=c, theta=th)
+        rho, drho = (np.asarray(rr[k]).ravel() for k in ("rho", "drho_dx"))
         phid = -rho * cd[:nw] / r
         zd = np.concatenate([cd, np.zeros(nw), phid])
-        Mz, h, Q, J, Jd = (np.asarray(v) for v in self.system(c, np.zeros(nw), zd, tau, th))
+        out = self.system(c=c, phi=np.zeros(nw), zd=zd, tau=tau, theta=th)
+        Mz, h, Q, J, Jd = (np.asarray(out[k]) for k in ("Mz", "h", "Q", "J", "Jdot_zd"))
         nz, nj = Mz.shape[0], J.shape[0]
         K = np.block([[Mz, -J.T], [J, np.zeros((nj, nj))]])
         rhs = np.concatenate([(Q - h).ravel(), -Jd.ravel()])

@@ -1,5 +1,5 @@
-"""Kane's equation of motion M·u̇ + N·u² + g·W + k·K = τ·E (paper eq. 54, DESIGN.md §4),
-and the virtual-speed rows that give the ground forces (paper §IV.6).
+"""Kane's equation of motion M·u̇ + N·u² + g·W + k·K = τ·E (paper eq. 54, docs/model.md §5),
+and the virtual-speed rows that give the ground forces (paper §IV.6, docs/model.md §6).
 
 One symbolic function, :attr:`RoverModel.kane_rows`, takes the state ``c``, the rates
 ``G = dc/dσ`` and ``H = dG/dσ``, the virtual-normal rates ``Gn`` and the parameters. Row 0 of
@@ -9,12 +9,13 @@ virtual tangential (slip) speeds u_t,j, for which Kane's equation reads
     Q_r = M_r·u̇ + N_r·u² + g·W_r + kK_r − E_r·τ,   Q_0 = 0, Q_nj = N_j, Q_tj = f_j.
 
 G, H and Gn come from linear solves with the closure Jacobian Φ_p; :attr:`RoverModel.terms`
-does them numerically inside the CasADi graph (DESIGN.md §4: a symbolic solve costs 50× more),
-and the design NLP instead makes G, H, Gn unknowns tied by Φ_p·G = −Φ_s·g_s, etc.
+does them numerically inside the CasADi graph, and the design NLP instead makes G, H, Gn
+unknowns tied by Φ_p·G = −Φ_s·g_s, etc. (so that its per-node functions stay small).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
 from typing import Any
 
 import casadi as ca
@@ -27,7 +28,157 @@ from .terrain import Terrain
 
 GRAVITY = 9.81
 
-TERM_NAMES = ["M", "N", "W", "kK", "E", "Nx0", "Nx2", "Ntau", "fx0", "fx2", "ftau", "G", "g_s"]
+
+@dataclass(frozen=True)
+class MassElement:
+    """A massive element of the model, symbolic in the state ``c`` and parameters ``θ``.
+
+    Attributes
+    ----------
+    name : str
+        The body's name, or ``wheel <name>``.
+    m, I : casadi.SX
+        Mass (kg) and inertia about the centre of mass (kg·m²); a planar wheel carries
+        ``count`` physical wheels.
+    X : casadi.SX
+        World position of the centre of mass (m), with the virtual normal offsets ζ.
+    angle : int or None
+        Index in ``c`` of the body's absolute angle (None for wheels).
+    wheel : int or None
+        Wheel index (None for bodies); a wheel rotates with its absolute rate φ̇_j.
+    """
+
+    name: str
+    m: Any
+    I: Any
+    X: Any
+    angle: int | None = None
+    wheel: int | None = None
+
+
+@dataclass(frozen=True)
+class SpringElement:
+    """A linear spring between two points, R = S_to − S_from (symbolic).
+
+    The one definition of the spring's force law: tension k·(|R| − l0), potential
+    ½·k·(|R| − l0)², and its generalized force along any rate dR/dq of R.
+    """
+
+    name: str
+    R: Any
+    k: Any
+    l0: Any
+
+    @property
+    def length(self) -> Any:
+        """|R|, m."""
+        return ca.norm_2(self.R)
+
+    @property
+    def tension(self) -> Any:
+        """k·(|R| − l0), N (positive when stretched)."""
+        return self.k * (self.length - self.l0)
+
+    @property
+    def potential(self) -> Any:
+        """½·k·(|R| − l0)², J."""
+        return 0.5 * self.k * (self.length - self.l0) ** 2
+
+    def generalized_force(self, dR: Any) -> Any:
+        """∂V/∂q = tension·(R/|R|)·dR for the rates ``dR`` = ∂R/∂q (2×n): the spring's term
+        k·K of eq. 54 when ``dR`` is the partial velocity of R."""
+        return self.tension * ca.mtimes(self.R.T, dR) / self.length
+
+
+@dataclass(frozen=True)
+class Terms:
+    """Eq. 54's coefficients and the ground-force maps at one assembled state.
+
+    Attributes
+    ----------
+    M : float
+        Generalized mass, kg.
+    N : float
+        Velocity coefficient (N = ½·dM/dσ), kg/m.
+    W : float
+        Gravity coefficient (g·W is the weight's generalized force), kg.
+    kK : float
+        Spring term k·K, N.
+    E : ndarray (nw,)
+        Torque coefficients E_j = ∂(θ̇_carrier − φ̇_j)/∂u, 1/m.
+    Nx0, Nx2 : ndarray (nw,)
+        Normal forces at τ = 0: N_j = Nx0 + Nx2·u² + Ntau·τ, N and N·s²/m².
+    Ntau : ndarray (nw, nw)
+        ∂N_j/∂τ_k, 1/m.
+    fx0, fx2, ftau : ndarray
+        The same for the friction forces f_j (positive forward).
+    G : ndarray (nc,)
+        Rates dc/dσ along the reference wheel's arc length σ.
+    g_s : float
+        dx_ref/dσ.
+    """
+
+    M: Any
+    N: Any
+    W: Any
+    kK: Any
+    E: Any
+    Nx0: Any
+    Nx2: Any
+    Ntau: Any
+    fx0: Any
+    fx2: Any
+    ftau: Any
+    G: Any
+    g_s: Any
+
+    def udot(self, u: float, tau: np.ndarray) -> float:
+        """Acceleration from eq. 54: u̇ = (τ·E − N·u² − g·W − kK)/M, m/s²."""
+        return float((np.dot(tau, self.E) - self.required_drive(u, 0.0)) / self.M)
+
+    def required_drive(self, u: float, udot: float) -> float:
+        """Right side of eq. 54, M·u̇ + N·u² + g·W + kK: the τ·E needed, N."""
+        return float(self.M * udot + self.N * u**2 + GRAVITY * self.W + self.kK)
+
+    def ground_forces(self, u: float, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normal and friction forces N_j, f_j (N) at speed ``u`` (m/s) and torques ``tau``
+        (N·m), with u̇ from eq. 54."""
+        tau = np.asarray(tau, dtype=float)
+        return (self.Nx0 + self.Nx2 * u**2 + self.Ntau @ tau,
+                self.fx0 + self.fx2 * u**2 + self.ftau @ tau)
+
+
+TERM_NAMES = tuple(f.name for f in fields(Terms))
+_SCALARS = ("M", "N", "W", "kK", "g_s")
+_MATRICES = ("Ntau", "ftau")
+
+
+@dataclass(frozen=True)
+class RouteTerms:
+    """:class:`Terms` at many states: the same fields with the state as first axis
+    (M (n,), E (n, nw), Ntau (n, nw, nw), G (n, nc)…)."""
+
+    M: np.ndarray
+    N: np.ndarray
+    W: np.ndarray
+    kK: np.ndarray
+    E: np.ndarray
+    Nx0: np.ndarray
+    Nx2: np.ndarray
+    Ntau: np.ndarray
+    fx0: np.ndarray
+    fx2: np.ndarray
+    ftau: np.ndarray
+    G: np.ndarray
+    g_s: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.M)
+
+    def at(self, i: int) -> Terms:
+        """The terms of state ``i``."""
+        return Terms(**{k: (float(getattr(self, k)[i]) if k in _SCALARS
+                            else getattr(self, k)[i]) for k in TERM_NAMES})
 
 
 class RoverModel:
@@ -42,12 +193,20 @@ class RoverModel:
     ----------
     kin : Kinematics
         Closure equations and assembly.
+    elements : tuple of MassElement
+        Bodies, then wheels (in the description's order).
+    springs : tuple of SpringElement
     kane_rows : casadi.Function
         ``(c, G, H, Gn, theta) -> (Mr, Nr, Wr, kKr, Er)``; see the module docstring.
     terms : casadi.Function
         ``(c, theta) -> M, N, W, kK, E, Nx0, Nx2, Ntau, fx0, fx2, ftau, G, g_s`` at an
-        assembled state: eq. 54's coefficients and the ground-force maps
-        N = Nx0 + Nx2·u² + Ntau·τ and f = fx0 + fx2·u² + ftau·τ (u̇ eliminated).
+        assembled state (see :class:`Terms`).
+    rates : casadi.Function
+        ``(c, theta) -> G, H, Gn``.
+    potential : casadi.Function
+        ``(c, theta) -> V_gravity, V_spring`` (J).
+    cg : casadi.Function
+        ``(c, theta) -> cg, mass``: the whole rover's centre of mass (m) and mass (kg).
     """
 
     def __init__(self, rover: RoverDescription, terrain: Terrain):
@@ -56,6 +215,8 @@ class RoverModel:
         self.theta0 = np.array(list(rover.parameters.values()), dtype=float)
         self.nw, self.nc = self.kin.nw, self.kin.nc
         self.counts = np.array(rover.counts, dtype=float)
+        self.elements = self._elements()
+        self.springs = self._springs()
         self._build_kane()
         self._build_terms()
         self._build_energy()
@@ -70,23 +231,35 @@ class RoverModel:
         return th
 
     def param(self, name: str, theta: np.ndarray | None = None) -> float:
+        """The value of one parameter in ``theta`` (default: the description's)."""
         th = self.theta0 if theta is None else theta
         return float(th[self.rover.parameter_names.index(name)])
 
-    # ---- massive elements ------------------------------------------------------------------
-    def _elements(self) -> list[dict]:
-        """Bodies and wheels with symbolic mass, inertia, CoM and rotation description."""
+    def spring_stiffness(self, theta: np.ndarray | None = None) -> np.ndarray:
+        """Stiffness of every spring, N/m (its expression evaluated at ``theta``)."""
+        th = self.theta0 if theta is None else theta
+        return np.asarray(self._stiffness(th)).ravel()
+
+    # ---- elements --------------------------------------------------------------------------
+    def _elements(self) -> tuple[MassElement, ...]:
         R, S = self.rover, self.kin.sym
-        na_idx = {a: self.nw + i for i, a in enumerate(R.angles)}
-        els = []
-        for b in R.bodies:
-            els.append(dict(m=evaluate(b.mass, S.env), I=evaluate(b.inertia, S.env),
-                            X=S.points[b.com], angle=na_idx[b.angle], wheel=None))
+        angle = {a: self.nw + i for i, a in enumerate(R.angles)}
+        els = [MassElement(b.name, evaluate(b.mass, S.env), evaluate(b.inertia, S.env),
+                           S.points[b.com], angle=angle[b.angle]) for b in R.bodies]
         mw, Iw = evaluate(R.wheel_mass, S.env), evaluate(R.wheel_inertia, S.env)
-        for j, w in enumerate(R.wheels):
-            els.append(dict(m=w.count * mw, I=w.count * Iw, X=S.points[w.centre], angle=None,
-                            wheel=j))
-        return els
+        els += [MassElement(f"wheel {w.name}", w.count * mw, w.count * Iw, S.points[w.centre],
+                            wheel=j) for j, w in enumerate(R.wheels)]
+        return tuple(els)
+
+    def _springs(self) -> tuple[SpringElement, ...]:
+        S = self.kin.sym
+        out = tuple(SpringElement(sp.name, S.points[sp.b] - S.points[sp.a],
+                                  evaluate(sp.stiffness, S.env), evaluate(sp.free_length, S.env))
+                    for sp in self.rover.springs)
+        self._stiffness = ca.Function("stiffness", [S.theta],
+                                      [ca.vertcat(*[s.k for s in out]) if out else ca.SX(0, 1)],
+                                      ["theta"], ["k"])
+        return out
 
     def _build_kane(self) -> None:
         S, nw, nc = self.kin.sym, self.nw, self.nc
@@ -96,63 +269,58 @@ class RoverModel:
         H = ca.SX.sym("H", nc)
         Gn = ca.SX.sym("Gn", nc, nw)
         nr = 1 + 2 * nw
-        zero_z = ca.DM.zeros(nw)
-        na_idx = {a: nw + i for i, a in enumerate(R.angles)}
+        angle = {a: nw + i for i, a in enumerate(R.angles)}
 
         def wheel_rate(j: int, g: Any) -> Any:
-            """Absolute wheel rate −ρ_j·ẋ_j/r for coordinate rates g (rolling, DESIGN.md §2)."""
+            """Absolute wheel rate −ρ_j·ẋ_j/r for coordinate rates g (rolling)."""
             return -S.rho[j] * g[j] / r
 
-        def omega_rows(el: dict) -> tuple[list, Any]:
-            """Partial angular velocities for all virtual speeds, and the angular acceleration
+        def wheel_rows(j: int) -> list:
+            """Partial absolute rates of wheel j for the real and the 2·nw virtual speeds."""
+            return ([wheel_rate(j, G)] + [wheel_rate(j, Gn[:, i]) for i in range(nw)]
+                    + [1 / r if i == j else 0 for i in range(nw)])
+
+        def body_rows(a: int) -> list:
+            return [G[a]] + [Gn[a, j] for j in range(nw)] + [0] * nw
+
+        def omega_rows(el: MassElement) -> tuple[list, Any]:
+            """Partial angular velocities for all speeds, and the angular acceleration
             coefficient of u² in the real motion."""
-            if el["wheel"] is None:
-                a = el["angle"]
-                rows = [G[a]] + [Gn[a, j] for j in range(nw)] + [0] * nw
-                return rows, H[a]
-            j = el["wheel"]
-            rows = [wheel_rate(j, G)] + [wheel_rate(j, Gn[:, i]) for i in range(nw)]
-            rows += [1 / r if i == j else 0 for i in range(nw)]
+            if el.wheel is None:
+                return body_rows(el.angle), H[el.angle]
+            j = el.wheel
             drho = ca.jacobian(S.rho[j], c[j])
-            acc = -(drho * G[j] ** 2 + S.rho[j] * H[j]) / r
-            return rows, acc
+            return wheel_rows(j), -(drho * G[j] ** 2 + S.rho[j] * H[j]) / r
+
+        def partial(X: Any) -> list:
+            """Partial velocities of a point for the real and the virtual speeds."""
+            Xc, Xz = ca.jacobian(X, c), ca.jacobian(X, zeta)
+            return ([ca.mtimes(Xc, G)] + [ca.mtimes(Xc, Gn[:, j]) + Xz[:, j] for j in range(nw)]
+                    + [ca.SX.zeros(X.shape[0])] * nw)
 
         Mr, Nr, Wr = [0] * nr, [0] * nr, [0] * nr
-        for el in self._elements():
-            X = el["X"]
-            Xc = ca.jacobian(X, c)
-            Xz = ca.jacobian(X, zeta)
-            v = ca.mtimes(Xc, G)
-            a = ca.jtimes(v, c, G) + ca.mtimes(Xc, H)
-            V = [v] + [ca.mtimes(Xc, Gn[:, j]) + Xz[:, j] for j in range(nw)] + [0 * v] * nw
+        for el in self.elements:
+            V = partial(el.X)
+            v = V[0]
+            a = ca.jtimes(v, c, G) + ca.mtimes(ca.jacobian(el.X, c), H)
             W_rows, alpha = omega_rows(el)
-            w_u = W_rows[0]
             for i in range(nr):
-                Mr[i] += el["m"] * ca.dot(V[i], v) + el["I"] * W_rows[i] * w_u
-                Nr[i] += el["m"] * ca.dot(V[i], a) + el["I"] * W_rows[i] * alpha
-                Wr[i] += el["m"] * V[i][1]
+                Mr[i] += el.m * ca.dot(V[i], v) + el.I * W_rows[i] * W_rows[0]
+                Nr[i] += el.m * ca.dot(V[i], a) + el.I * W_rows[i] * alpha
+                Wr[i] += el.m * V[i][1]
         kKr = [0] * nr
-        for sp in R.springs:
-            Rv = S.points[sp.b] - S.points[sp.a]
-            k = evaluate(sp.stiffness, S.env)
-            l0 = evaluate(sp.free_length, S.env)
-            Rc, Rz = ca.jacobian(Rv, c), ca.jacobian(Rv, zeta)
-            dR = [ca.mtimes(Rc, G)] + [ca.mtimes(Rc, Gn[:, j]) + Rz[:, j] for j in range(nw)]
-            dR += [0 * Rv] * nw
-            fac = k * (1 - l0 / ca.norm_2(Rv))
+        for sp in self.springs:
+            dR = partial(sp.R)
             for i in range(nr):
-                kKr[i] += fac * ca.dot(dR[i], Rv)
+                kKr[i] += sp.generalized_force(dR[i])
         Er = ca.SX.zeros(nr, nw)
         for j, w in enumerate(R.wheels):
-            ca_i = na_idx[w.carrier]
-            carrier = [G[ca_i]] + [Gn[ca_i, i] for i in range(nw)] + [0] * nw
-            wheel = [wheel_rate(j, G)] + [wheel_rate(j, Gn[:, i]) for i in range(nw)]
-            wheel += [1 / r if i == j else 0 for i in range(nw)]
+            carrier, wheel = body_rows(angle[w.carrier]), wheel_rows(j)
             for i in range(nr):
                 Er[i, j] = carrier[i] - wheel[i]
 
         def rest(e: Any) -> Any:
-            return ca.substitute(ca.vertcat(*e) if isinstance(e, list) else e, zeta, zero_z)
+            return self.kin._at_rest(ca.vertcat(*e) if isinstance(e, list) else e)
 
         self.kane_rows = ca.Function(
             "kane_rows", [c, G, H, Gn, theta],
@@ -163,27 +331,27 @@ class RoverModel:
         nc, kin = self.nc, self.kin
         c = ca.MX.sym("c", nc)
         theta = ca.MX.sym("theta", len(self.theta0))
-        _, Jp, Js, Jz, g_s, dg_s = kin.closure(c, theta)
+        cl = kin.closure(c=c, theta=theta)
+        Jp, Js, g_s, dg_s = cl["phi_p"], cl["phi_s"], cl["g_s"], cl["dg_s"]
         # Insert the reference entry: G = P·G_p + e_ref·g_s with constant selection matrices.
         P = ca.DM.zeros(nc, nc - 1)
         for k, i in enumerate(kin.unknown):
             P[i, k] = 1
         e = ca.DM.zeros(nc)
         e[kin.ref] = 1
-        Gp = ca.solve(Jp, -Js * g_s, "lapacklu", {})
-        G = ca.mtimes(P, Gp) + e * g_s
-        Gn = ca.mtimes(P, ca.solve(Jp, -Jz, "lapacklu", {}))
-        jt = kin.closure_rate(c, G, theta)
-        Hs = dg_s
-        H = ca.mtimes(P, ca.solve(Jp, -(jt + Js * Hs), "lapacklu", {})) + e * Hs
-        Mr, Nr, Wr, kKr, Er = self.kane_rows(c, G, H, Gn, theta)
-        outs = self.eliminate(Mr, Nr, Wr, kKr, Er)
-        self.terms = ca.Function("terms", [c, theta], list(outs) + [G, g_s], ["c", "theta"],
-                                 TERM_NAMES)
+        G = ca.mtimes(P, ca.solve(Jp, -Js * g_s, "lapacklu", {})) + e * g_s
+        Gn = ca.mtimes(P, ca.solve(Jp, -cl["phi_zeta"], "lapacklu", {}))
+        jt = kin.closure_rate(c=c, G=G, theta=theta)["dphi_G"]
+        H = ca.mtimes(P, ca.solve(Jp, -(jt + Js * dg_s), "lapacklu", {})) + e * dg_s
+        rows = self.kane_rows(c=c, G=G, H=H, Gn=Gn, theta=theta)
+        outs = self.eliminate(rows["Mr"], rows["Nr"], rows["Wr"], rows["kKr"], rows["Er"])
+        outs.update(G=G, g_s=g_s)
+        self.terms = ca.Function("terms", [c, theta], [outs[k] for k in TERM_NAMES],
+                                 ["c", "theta"], list(TERM_NAMES))
         self.rates = ca.Function("rates", [c, theta], [G, H, Gn], ["c", "theta"],
                                  ["G", "H", "Gn"])
 
-    def eliminate(self, Mr: Any, Nr: Any, Wr: Any, kKr: Any, Er: Any) -> tuple:
+    def eliminate(self, Mr: Any, Nr: Any, Wr: Any, kKr: Any, Er: Any) -> dict[str, Any]:
         """Eliminate u̇ with eq. 54 (paper eqs. 63–66).
 
         Returns M, N, W, kK, E (eq. 54) and Nx0, Nx2, Ntau, fx0, fx2, ftau with
@@ -195,57 +363,49 @@ class RoverModel:
         x0 = GRAVITY * (Wr[1:] - lam * W) + (kKr[1:] - lam * kK)
         x2 = Nr[1:] - lam * N
         tau = ca.mtimes(lam, E.T) - Er[1:, :]
-        return (M, N, W, kK, E, x0[:nw], x2[:nw], tau[:nw, :], x0[nw:], x2[nw:], tau[nw:, :])
+        return dict(M=M, N=N, W=W, kK=kK, E=E, Nx0=x0[:nw], Nx2=x2[:nw], Ntau=tau[:nw, :],
+                    fx0=x0[nw:], fx2=x2[nw:], ftau=tau[nw:, :])
 
     def _build_energy(self) -> None:
         S = self.kin.sym
-        V_g = 0
-        m_tot, cg = 0, 0
-        for el in self._elements():
-            V_g += el["m"] * GRAVITY * el["X"][1]
-            m_tot += el["m"]
-            cg += el["m"] * el["X"]
-        V_s = 0
-        for sp in self.rover.springs:
-            Rv = S.points[sp.b] - S.points[sp.a]
-            k = evaluate(sp.stiffness, S.env)
-            l0 = evaluate(sp.free_length, S.env)
-            V_s += 0.5 * k * (ca.norm_2(Rv) - l0) ** 2
+        V_g = sum(el.m * GRAVITY * el.X[1] for el in self.elements)
+        m_tot = sum(el.m for el in self.elements)
+        cg = sum(el.m * el.X for el in self.elements) / m_tot
+        V_s = sum((sp.potential for sp in self.springs), ca.SX(0))
         rest = self.kin._at_rest
         self.potential = ca.Function("potential", [S.c, S.theta], [rest(V_g), rest(V_s)],
                                      ["c", "theta"], ["V_gravity", "V_spring"])
-        self.cg = ca.Function("cg", [S.c, S.theta], [rest(cg / m_tot), rest(m_tot)],
+        self.cg = ca.Function("cg", [S.c, S.theta], [rest(cg), rest(m_tot)],
                               ["c", "theta"], ["cg", "mass"])
 
     # ---- numeric helpers -------------------------------------------------------------------
-    def evaluate(self, c: np.ndarray, theta: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """All :attr:`terms` at one assembled state, as numpy arrays."""
+    def evaluate(self, c: np.ndarray, theta: np.ndarray | None = None) -> Terms:
+        """All :attr:`terms` at one assembled state."""
         th = self.theta0 if theta is None else theta
-        out = self.terms(c, th)
-        return {k: np.asarray(v).squeeze() if np.asarray(v).size > 1 or k in ("Ntau", "ftau")
-                else float(v) for k, v in zip(TERM_NAMES, out, strict=True)}
+        out = self.terms(c=c, theta=th)
+        vals = {}
+        for k in TERM_NAMES:
+            a = np.asarray(out[k])
+            vals[k] = a.item() if k in _SCALARS else (a if k in _MATRICES else a.ravel())
+        return Terms(**vals)
 
-    def evaluate_route(self, C: np.ndarray, theta: np.ndarray | None = None
-                       ) -> dict[str, np.ndarray]:
-        """:attr:`terms` at many states at once through ``Function.map``.
-
-        Returns arrays whose first axis is the state: M (n,), E (n, nw), Ntau (n, nw, nw)…
-        """
+    def evaluate_route(self, C: np.ndarray, theta: np.ndarray | None = None) -> RouteTerms:
+        """:attr:`terms` at many states at once through ``Function.map``."""
         th = self.theta0 if theta is None else theta
         n = len(C)
-        out = self.route_map(n)(C.T, th)  # map repeats an input given at its original size
+        out = self.route_map(n)(c=C.T, theta=th)  # map repeats an input given at its own size
         nw = self.nw
         res: dict[str, np.ndarray] = {}
-        for k, v in zip(TERM_NAMES, out, strict=True):
-            a = np.asarray(v)
-            if k in ("Ntau", "ftau"):
+        for k in TERM_NAMES:
+            a = np.asarray(out[k])
+            if k in _MATRICES:
                 # Mapped matrices come side by side: (nw, n·nw) → (n, nw, nw).
                 res[k] = a.reshape(nw, n, nw).transpose(1, 0, 2)
-            elif a.shape[0] == 1:
+            elif k in _SCALARS:
                 res[k] = a.ravel()
             else:
                 res[k] = a.T
-        return res
+        return RouteTerms(**res)
 
     def route_map(self, n: int) -> ca.Function:
         """``terms`` mapped over ``n`` states (cached)."""
@@ -253,24 +413,3 @@ class RoverModel:
         if n not in cache:
             cache[n] = self.terms.map(n)
         return cache[n]
-
-    def udot(self, t: dict, u: float, tau: np.ndarray) -> float:
-        """Acceleration from eq. 54: u̇ = (τ·E − N·u² − g·W − kK)/M, m/s²."""
-        return float((np.dot(tau, t["E"]) - t["N"] * u**2 - GRAVITY * t["W"] - t["kK"]) / t["M"])
-
-    def ground_forces(self, t: dict, u: float, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Normal and friction forces N_j, f_j (N) at speed ``u`` and torques ``tau``."""
-        N = t["Nx0"] + t["Nx2"] * u**2 + t["Ntau"] @ tau
-        f = t["fx0"] + t["fx2"] * u**2 + t["ftau"] @ tau
-        return N, f
-
-    def wheel_rates(self, t: dict, u: float) -> np.ndarray:
-        """Wheel rates relative to their carriers ω_j = E_j·u, rad/s."""
-        return np.asarray(t["E"]) * u
-
-    def energy(self, c: np.ndarray, u: float, theta: np.ndarray | None = None) -> dict[str, float]:
-        """Kinetic ½·M·u², gravity and spring potential energies, J."""
-        th = self.theta0 if theta is None else theta
-        t = self.evaluate(c, th)
-        Vg, Vs = (float(v) for v in self.potential(c, th))
-        return {"kinetic": 0.5 * t["M"] * u**2, "gravity": Vg, "spring": Vs}

@@ -1,4 +1,4 @@
-"""Closed-chain kinematics of a rover description on a terrain (DESIGN.md §2–§3).
+"""Closed-chain kinematics of a rover description on a terrain (docs/model.md §2–§4).
 
 Coordinates ``c = [x_1 … x_nw, angles …]`` (see :class:`~rover_opt.mechanism.RoverDescription`).
 The reference wheel's contact abscissa ``s = x_ref`` is the independent coordinate; the
@@ -183,14 +183,14 @@ class Kinematics:
         idx = self.unknown
         res = np.inf
         for _ in range(max_iter):
-            out = self.closure(c, theta)
-            phi = np.asarray(out[0]).ravel()
+            out = self.closure(c=c, theta=theta)
+            phi = np.asarray(out["phi"]).ravel()
             res = np.abs(phi).max()
             if not np.isfinite(res):
                 break
             if res < tol:
                 return c
-            J = np.asarray(out[1])
+            J = np.asarray(out["phi_p"])
             try:
                 dp = np.linalg.solve(J, -phi)
             except np.linalg.LinAlgError:
@@ -200,17 +200,18 @@ class Kinematics:
             c[idx] += scale * dp
         if res < 1e-9:
             return c
-        phi = np.asarray(self.closure(c, theta)[0]).ravel()
+        phi = np.asarray(self.closure(c=c, theta=theta)["phi"]).ravel()
         worst = self.sym.phi_names[int(np.nanargmax(np.abs(np.nan_to_num(phi, nan=np.inf))))]
         raise AssemblyError(worst, x_ref, f"residual {np.nanmax(np.abs(phi)):.2e} m")
 
     def rates(self, c: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """G = dc/dσ at an assembled state (σ: arc length of the reference wheel centre)."""
-        _, Jp, Js, _, g_s, _ = self.closure(c, theta)
-        g_s = float(g_s)
+        out = self.closure(c=c, theta=theta)
+        g_s = float(out["g_s"])
         G = np.zeros(self.nc)
         G[self.ref] = g_s
-        G[self.unknown] = np.linalg.solve(np.asarray(Jp), -np.asarray(Js).ravel() * g_s)
+        G[self.unknown] = np.linalg.solve(np.asarray(out["phi_p"]),
+                                          -np.asarray(out["phi_s"]).ravel() * g_s)
         return G
 
     def march(self, xs: np.ndarray, theta: np.ndarray, c0: np.ndarray | None = None,
@@ -233,7 +234,7 @@ class Kinematics:
 
     def positions(self, c: np.ndarray, theta: np.ndarray) -> dict[str, np.ndarray]:
         """World positions of every named point, m."""
-        P = np.asarray(self.points_fun(c, theta))
+        P = np.asarray(self.points_fun(c=c, theta=theta)["P"])
         return {n: P[:, i] for i, n in enumerate(self.point_names)}
 
     def route(self, theta: np.ndarray, margin: float = 0.05) -> tuple[float, float]:

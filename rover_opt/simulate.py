@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .dynamics import GRAVITY, RoverModel
+from .dynamics import GRAVITY, RouteTerms, RoverModel, Terms
 from .traction import TractionController, describe
 from .util import Progress
 
@@ -28,11 +28,12 @@ class Route:
 
     xs: np.ndarray
     C: np.ndarray
-    terms: dict[str, np.ndarray]
+    terms: RouteTerms
     sigma: np.ndarray
 
-    def state(self, i: int) -> dict[str, Any]:
-        return {k: v[i] for k, v in self.terms.items()}
+    def state(self, i: int) -> Terms:
+        """The terms of state ``i``."""
+        return self.terms.at(i)
 
 
 def build_route(model: RoverModel, theta: np.ndarray | None = None, step: float = 1e-3,
@@ -59,7 +60,7 @@ def build_route(model: RoverModel, theta: np.ndarray | None = None, step: float 
     C = model.kin.march(xs, th, c0, progress=bar)
     bar.close()
     T = model.evaluate_route(C, th)
-    rho = 1 / T["g_s"]
+    rho = 1 / T.g_s
     sigma = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]) * np.diff(xs))])
     return Route(xs, C, T, sigma)
 
@@ -68,7 +69,7 @@ def _coord_columns(model: RoverModel, C: np.ndarray, th: np.ndarray) -> dict[str
     R = model.rover
     cols = {f"x_{w}": C[:, j] for j, w in enumerate(R.wheel_names)}
     cols.update({a: C[:, model.nw + i] for i, a in enumerate(R.angles)})
-    cg = np.asarray(model.cg.map(len(C))(C.T, th)[0])
+    cg = np.asarray(model.cg.map(len(C))(c=C.T, theta=th)["cg"])
     cols["cg_x"], cols["cg_y"] = cg[0], cg[1]
     return cols
 
@@ -111,9 +112,9 @@ def inverse_dynamics(model: RoverModel, theta: np.ndarray | None = None, speed: 
     out.update(_coord_columns(model, rt.C, th))
     T = rt.terms
     out["M_udot"] = np.zeros(n)
-    out["N_u2"] = T["N"] * u**2
-    out["gW"] = GRAVITY * T["W"]
-    out["kK"] = T["kK"]
+    out["N_u2"] = T.N * u**2
+    out["gW"] = GRAVITY * T.W
+    out["kK"] = T.kK
     bar = Progress(n, "traction QP", enabled=progress)
     rec: dict[str, list] = {k: [] for k in ("qp", "eq")}
     for i in range(n):
@@ -181,24 +182,24 @@ def forward_dynamics(model: RoverModel, theta: np.ndarray | None = None,
     tc = TractionController(model)
     cache = {"c": kin.assemble(lo, th)}
 
-    def state_at(s: float) -> tuple[np.ndarray, dict]:
+    def state_at(s: float) -> tuple[np.ndarray, Terms]:
         c = cache["c"]
         G = kin.rates(c, th)
         c = kin.assemble(s, th, c + G / G[ref] * (s - c[ref]))
         cache["c"] = c
         return c, model.evaluate(c, th)
 
-    def torque(t: dict, u: float, z: float) -> np.ndarray:
+    def torque(t: Terms, u: float, z: float) -> np.ndarray:
         if controller == "coast":
             return np.zeros(nw)
         s = R.drive.kp * (v_ref - u) + R.drive.ki * z
         cap = float(np.min(tc.torque_limits(t, u) / n_phys))
         return n_phys * float(np.clip(s, -cap, cap))
 
-    def rhs(y: np.ndarray) -> tuple[np.ndarray, dict, np.ndarray]:
+    def rhs(y: np.ndarray) -> tuple[np.ndarray, Terms, np.ndarray]:
         _, t = state_at(y[0])
         tau = torque(t, y[1], y[2])
-        return np.array([t["g_s"] * y[1], model.udot(t, y[1], tau), v_ref - y[1]]), t, tau
+        return np.array([t.g_s * y[1], t.udot(y[1], tau), v_ref - y[1]]), t, tau
 
     y = np.array([lo, u0, 0.0])
     rows, events, open_ev = [], [], {}
@@ -209,8 +210,9 @@ def forward_dynamics(model: RoverModel, theta: np.ndarray | None = None,
         k1, t, tau = rhs(y)
         c = cache["c"].copy()
         res = tc.assess(t, y[1], tau)
-        kin_energy = 0.5 * t["M"] * y[1] ** 2
-        Vg, Vs = (float(v) for v in model.potential(c, th))
+        kin_energy = 0.5 * t.M * y[1] ** 2
+        pot = model.potential(c=c, theta=th)
+        Vg, Vs = float(pot["V_gravity"]), float(pot["V_spring"])
         row = {"t": time, "u": y[1], "x_ref": y[0], "kinetic": kin_energy, "V_gravity": Vg,
                "V_spring": Vs, "power": tc.power(tau)}
         row.update({n: c[j] for j, n in enumerate(model.rover.coordinate_names)})

@@ -245,7 +245,7 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain) -> Prepared
     span = (lo - study.route_margin, hi + study.route_margin)
     check_followable(terrain, model.param(rover.wheel_radius, th0), span, str(study.terrain_path))
     xs = np.linspace(span[0], span[1], study.nodes)
-    weight = float(model.cg(model.kin.assemble(xs[0], th0), th0)[1]) * GRAVITY
+    weight = float(model.cg(c=model.kin.assemble(xs[0], th0), theta=th0)["mass"]) * GRAVITY
     nlp_limits = study.limits.tightened(study.backoff, weight / model.nw)
     problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits)
     return Prepared(study, model, th0, span, xs, problem)
@@ -258,10 +258,9 @@ def verify(prep: Prepared, res: DesignResult):
     assemble along the route is a failed verification, not an exception.
     """
     st, model = prep.study, prep.model
-    c0 = np.insert(res.x[prep.problem.layout["cp"]], model.kin.ref, prep.xs[0])
     try:
         return evaluate_design(model, res.theta, st.speed, prep.span, st.nodes * st.verify_factor,
-                               st.limits, c0)
+                               st.limits, prep.problem.checks, res.solution.C[0])
     except RoverOptError as e:
         return Metrics(*([math.nan] * 6), feasible=False, violations=[f"re-run failed: {e}"]), \
             None, None
@@ -299,7 +298,7 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
     n_fine = study.nodes * study.verify_factor
     say(f"[{study.name}] verifying both designs with the simulator on {n_fine} states")
     m_init, df_init, rt_init = evaluate_design(model, th0, study.speed, span, n_fine,
-                                               study.limits, problem.C_init[0])
+                                               study.limits, problem.checks, problem.warm.C[0])
     m_opt, df_opt, rt_opt = verify(prep, res)
     status = classify(res, m_opt)
     summary = {

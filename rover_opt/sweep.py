@@ -60,7 +60,6 @@ def _prepared(study: str, quick: bool):
 
 def solve_point(task: PointTask) -> dict:
     """Solve one sweep point and verify it with the simulator (runs in a worker process)."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     t0 = time.perf_counter()
     prep = _prepared(task.study, task.quick)
     st, prob = prep.study, prep.problem

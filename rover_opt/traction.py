@@ -1,4 +1,4 @@
-"""Traction control (paper eqs. 67–69, DESIGN.md §5): pick wheel torques by a QP.
+"""Traction control (paper eqs. 67–69, docs/model.md §7): pick wheel torques by a QP.
 
 minimize   c·Σ_j τ_j²/n_j                        (lost copper power, eq. 69)
 subject to E·τ = M·u̇ + N·u² + g·W + kK           (eq. 54 at the wanted u̇)
@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .dynamics import GRAVITY, RoverModel
+from .dynamics import RoverModel, Terms
 from .errors import SolverError
 from .util import quiet_stdout
 
@@ -107,18 +107,14 @@ class TractionController:
                          "a": ca.Sparsity.dense(self.nrow, self.nx)},
                         {"printLevel": "none", "error_on_fail": False})
 
-    def torque_limits(self, t: dict, u: float) -> np.ndarray:
+    def torque_limits(self, t: Terms, u: float) -> np.ndarray:
         """Motor limits n_j·τ_stall·max(0, 1 − |E_j·u|/ω0), N·m."""
-        return self.n * self.stall * np.maximum(0.0, 1 - np.abs(np.asarray(t["E"]) * u) / self.w0)
+        return self.n * self.stall * np.maximum(0.0, 1 - np.abs(t.E * u) / self.w0)
 
-    def required_drive(self, t: dict, u: float, udot: float) -> float:
-        """Right side of eq. 54: M·u̇ + N·u² + g·W + kK, the needed τ·E."""
-        return t["M"] * udot + t["N"] * u**2 + GRAVITY * t["W"] + t["kK"]
-
-    def assess(self, t: dict, u: float, tau: np.ndarray) -> TractionResult:
+    def assess(self, t: Terms, u: float, tau: np.ndarray) -> TractionResult:
         """Ground forces (u̇ from eq. 54) and the limits these torques violate."""
         tau = np.asarray(tau, dtype=float)
-        N, f = self.model.ground_forces(t, u, tau)
+        N, f = t.ground_forces(u, tau)
         viol = []
         lim = self.torque_limits(t, u)
         for j, name in enumerate(self.names):
@@ -135,21 +131,21 @@ class TractionController:
         """Lost power c·Σ τ_j²/n_j, W."""
         return float(self.c_loss * np.sum(np.asarray(tau) ** 2 / self.n))
 
-    def equal(self, t: dict, u: float, udot: float = 0.0) -> TractionResult:
+    def equal(self, t: Terms, u: float, udot: float = 0.0) -> TractionResult:
         """Equal torque on every physical wheel (τ_j = n_j·s) giving the wanted u̇."""
-        s = self.required_drive(t, u, udot) / float(np.dot(self.n, t["E"]))
+        s = t.required_drive(u, udot) / float(np.dot(self.n, t.E))
         return self.assess(t, u, self.n * s)
 
-    def solve(self, t: dict, u: float, udot: float = 0.0) -> TractionResult:
+    def solve(self, t: Terms, u: float, udot: float = 0.0) -> TractionResult:
         """Least-loss torques meeting every limit, or the least-violation ones with a report."""
         nw, mu = self.model.nw, self.mu
-        N0 = t["Nx0"] + t["Nx2"] * u**2
-        f0 = t["fx0"] + t["fx2"] * u**2
-        Nt, ft = np.atleast_2d(t["Ntau"]), np.atleast_2d(t["ftau"])
+        N0 = t.Nx0 + t.Nx2 * u**2
+        f0 = t.fx0 + t.fx2 * u**2
+        Nt, ft = np.atleast_2d(t.Ntau), np.atleast_2d(t.ftau)
         A = np.zeros((self.nrow, self.nx))
         lba, uba = np.zeros(self.nrow), np.full(self.nrow, np.inf)
-        b = self.required_drive(t, u, udot)
-        A[0, :nw] = t["E"]
+        b = t.required_drive(u, udot)
+        A[0, :nw] = t.E
         A[0, nw:nw + 2] = [1.0, -1.0]
         lba[0] = uba[0] = b
         sl = nw + 2

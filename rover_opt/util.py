@@ -1,4 +1,5 @@
-"""Small helpers shared by the modules: silencing C-level output, atomic writes, progress."""
+"""Small helpers shared by the modules: silencing C-level output, atomic writes, progress,
+and Ctrl-C that solvers cannot swallow."""
 
 from __future__ import annotations
 
@@ -6,11 +7,56 @@ import contextlib
 import io
 import os
 import shutil
+import signal
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+
+_INTERRUPTED = threading.Event()
+
+
+def _on_sigint(signum: int, frame: object) -> None:
+    _INTERRUPTED.set()
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def sigint_flag() -> Iterator[None]:
+    """While inside, Ctrl-C also sets a flag (and raises KeyboardInterrupt as usual).
+
+    Ipopt and CasADi catch the KeyboardInterrupt of a Ctrl-C inside their loops and return
+    a status instead; with the flag set, :func:`raise_if_interrupted` after the call turns it
+    back into an interruption. A no-op outside the main thread and where SIGINT is ignored
+    (a sweep's worker processes, which their parent stops).
+    """
+    if threading.current_thread() is not threading.main_thread() \
+            or signal.getsignal(signal.SIGINT) in (signal.SIG_IGN, _on_sigint):
+        yield
+        return
+    old = signal.signal(signal.SIGINT, _on_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def interrupted() -> bool:
+    """True once Ctrl-C was pressed inside :func:`sigint_flag` (until :func:`clear_interrupt`)."""
+    return _INTERRUPTED.is_set()
+
+
+def raise_if_interrupted() -> None:
+    """Raise KeyboardInterrupt if Ctrl-C was pressed (see :func:`sigint_flag`)."""
+    if _INTERRUPTED.is_set():
+        raise KeyboardInterrupt
+
+
+def clear_interrupt() -> None:
+    """Forget an earlier Ctrl-C (a new command starts)."""
+    _INTERRUPTED.clear()
 
 
 @contextlib.contextmanager

@@ -23,12 +23,12 @@ def test_ground_forces_agree_with_lagrange_multipliers(bump_model, lagrange, x2,
     c = assemble_at(m, x2)
     t = m.evaluate(c)
     tau = np.array(tau)
-    N, f = m.ground_forces(t, u, tau)
+    N, f = t.ground_forces(u, tau)
     ref = lagrange.solve(c, u, tau)
     scale = np.abs(ref.N).max()
     assert np.allclose(N, ref.N, rtol=0, atol=1e-8 * scale)
     assert np.allclose(f, ref.f, rtol=0, atol=1e-8 * scale)
-    assert m.udot(t, u, tau) == pytest.approx(ref.udot, rel=1e-8, abs=1e-10)
+    assert t.udot(u, tau) == pytest.approx(ref.udot, rel=1e-8, abs=1e-10)
 
 
 @pytest.mark.parametrize("name", ["cart_model", "rocker_bogie_model"])
@@ -38,7 +38,7 @@ def test_other_rovers_ground_forces_agree_with_lagrange_multipliers(request, nam
     c = assemble_at(m, x2)
     t = m.evaluate(c)
     tau = np.linspace(1.5, -0.5, m.nw)
-    N, f = m.ground_forces(t, 0.7, tau)
+    N, f = t.ground_forces(0.7, tau)
     ref = LagrangeContact(m).solve(c, 0.7, tau)
     assert np.allclose(N, ref.N, atol=1e-8 * np.abs(ref.N).max())
     assert np.allclose(f, ref.f, atol=1e-8 * np.abs(ref.N).max())
@@ -51,8 +51,9 @@ def test_flat_ground_statics(request, name):
     th = m.theta0
     c = m.kin.assemble(0.3, th)
     t = m.evaluate(c)
-    N, f = m.ground_forces(t, 0.0, np.zeros(m.nw))
-    cg, mass = m.cg(c, th)
+    N, f = t.ground_forces(0.0, np.zeros(m.nw))
+    out = m.cg(c=c, theta=th)
+    cg, mass = out["cg"], out["mass"]
     weight = float(mass) * GRAVITY
     assert np.allclose(f, 0, atol=1e-9)
     assert N.sum() == pytest.approx(weight, rel=1e-10)
@@ -74,8 +75,9 @@ def test_rocker_bogie_rest_pose_and_statics_follow_design():
                      "P_rocker": (0.49, 0.32), "P_bogie": (0.22, 0.24),
                      "C_body": (0.41, 0.25)}.items():
         assert np.allclose(P[name], xy, atol=1e-9), name
-    N, f = m.ground_forces(m.evaluate(c), 0.0, np.zeros(3))
-    cg, mass = m.cg(c, m.theta0)
+    N, f = m.evaluate(c).ground_forces(0.0, np.zeros(3))
+    out = m.cg(c=c, theta=m.theta0)
+    cg, mass = out["cg"], out["mass"]
     assert N.sum() == pytest.approx(float(mass) * GRAVITY, rel=1e-12)
     assert (N * c[:3]).sum() == pytest.approx(float(mass) * GRAVITY * float(cg[0]), rel=1e-12)
     assert np.allclose(f, 0, atol=1e-9)
@@ -85,7 +87,7 @@ def test_reference_rover_shares_weight_almost_equally(flat_model):
     """DESIGN.md §3: at rest the spring shares the weight almost equally over the six wheels."""
     m = flat_model
     t = m.evaluate(m.kin.assemble(0.3, m.theta0))
-    N, _ = m.ground_forces(t, 0.0, np.zeros(4))
+    N, _ = t.ground_forces(0.0, np.zeros(4))
     per_wheel = N / m.counts
     assert per_wheel.max() / per_wheel.min() < 1.1
 
@@ -103,7 +105,7 @@ def test_cart_statics_closed_form(flat_cart):
     """Two supports: N_front = W·a/L, N_rear = W·(L − a)/L."""
     m = flat_cart
     t = m.evaluate(m.kin.assemble(0.6, m.theta0))
-    N, _ = m.ground_forces(t, 0.0, np.zeros(2))
+    N, _ = t.ground_forces(0.0, np.zeros(2))
     body, wheels = 12.0 * GRAVITY, 1.0 * GRAVITY
     assert N[1] == pytest.approx(body * 0.25 / 0.6 + wheels, rel=1e-12)
     assert N[0] == pytest.approx(body * 0.35 / 0.6 + wheels, rel=1e-12)

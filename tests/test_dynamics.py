@@ -13,7 +13,7 @@ X2 = [-0.55, -0.3, -0.1, 0.05, 0.2, 0.45]
 def _neighbours(model, c, h):
     """States a step h of arc length σ before and after c (re-assembled, not extrapolated)."""
     th = model.theta0
-    g_s = model.evaluate(c, th)["g_s"]
+    g_s = model.evaluate(c, th).g_s
     ref = model.kin.ref
     out = []
     for sgn in (-1, 1):
@@ -29,7 +29,7 @@ def _sigma_derivative(model, c, f, h=1e-5):
     th = model.theta0
     ref = model.kin.ref
     # The exact σ-distance between the neighbours, from ρ at the three points.
-    rho = [1 / model.evaluate(x, th)["g_s"] for x in (cm, c, cp)]
+    rho = [1 / model.evaluate(x, th).g_s for x in (cm, c, cp)]
     ds = (cp[ref] - cm[ref]) * (rho[0] + 4 * rho[1] + rho[2]) / 6
     return (f(cp) - f(cm)) / ds
 
@@ -48,16 +48,16 @@ def state(rover, request):
 
 def test_N_is_half_dM_dsigma(state):
     m, c, t = state
-    dM = _sigma_derivative(m, c, lambda x: m.evaluate(x)["M"])
-    assert t["N"] == pytest.approx(0.5 * dM, rel=1e-5, abs=1e-5 * t["M"])
+    dM = _sigma_derivative(m, c, lambda x: m.evaluate(x).M)
+    assert t.N == pytest.approx(0.5 * dM, rel=1e-5, abs=1e-5 * t.M)
 
 
 def test_W_and_K_are_potential_gradients(state):
     m, c, t = state
-    dVg = _sigma_derivative(m, c, lambda x: float(m.potential(x, m.theta0)[0]))
-    dVs = _sigma_derivative(m, c, lambda x: float(m.potential(x, m.theta0)[1]))
-    assert GRAVITY * t["W"] == pytest.approx(dVg, rel=1e-6, abs=1e-6)
-    assert t["kK"] == pytest.approx(dVs, rel=1e-6, abs=1e-6)
+    dVg = _sigma_derivative(m, c, lambda x: float(m.potential(c=x, theta=m.theta0)["V_gravity"]))
+    dVs = _sigma_derivative(m, c, lambda x: float(m.potential(c=x, theta=m.theta0)["V_spring"]))
+    assert GRAVITY * t.W == pytest.approx(dVg, rel=1e-6, abs=1e-6)
+    assert t.kK == pytest.approx(dVs, rel=1e-6, abs=1e-6)
 
 
 @pytest.mark.parametrize("x2", [-0.3, 0.1])
@@ -76,25 +76,25 @@ def test_M_equals_kinetic_energy_from_finite_difference_velocities(bump_model, x
         w = (cp - cm)[m.nw + list(R.angles).index(b.angle)] / dsig
         total += m.param("m_" + b.name) * v @ v + m.param("I_" + b.name) * w**2
     r = m.param("r")
-    rho, _ = (np.asarray(v).ravel() for v in m.kin.rho_fun(c, th))
+    rho = np.asarray(m.kin.rho_fun(c=c, theta=th)["rho"]).ravel()
     for j, w in enumerate(R.wheels):
         v = (Pp[w.centre] - Pm[w.centre]) / dsig
         spin = rho[j] * (cp[j] - cm[j]) / dsig / r
         total += w.count * (m.param("m_wheel") * v @ v + m.param("I_wheel") * spin**2)
-    assert m.evaluate(c)["M"] == pytest.approx(total, rel=1e-7)
+    assert m.evaluate(c).M == pytest.approx(total, rel=1e-7)
 
 
 def test_E_on_flat_ground_is_one_over_r(flat_model):
     m = flat_model
     t = m.evaluate(m.kin.assemble(0.2, m.theta0))
-    assert np.allclose(t["E"], 1 / m.param("r"), rtol=1e-12)
-    assert t["W"] == pytest.approx(0, abs=1e-12) and t["kK"] == pytest.approx(0, abs=1e-10)
-    assert t["N"] == pytest.approx(0, abs=1e-10)
+    assert np.allclose(t.E, 1 / m.param("r"), rtol=1e-12)
+    assert t.W == pytest.approx(0, abs=1e-12) and t.kK == pytest.approx(0, abs=1e-10)
+    assert t.N == pytest.approx(0, abs=1e-10)
 
 
 def test_route_map_equals_single_state_evaluation(bump_model, bump_route):
     m = bump_model
     for i in (0, 150, 400, len(bump_route.xs) - 1):
-        t = m.evaluate(bump_route.C[i])
-        for k in ("M", "N", "W", "kK", "E", "Ntau", "fx2"):
-            assert np.allclose(bump_route.terms[k][i], t[k], rtol=1e-12, atol=1e-12), k
+        t, s = m.evaluate(bump_route.C[i]), bump_route.state(i)
+        for k in ("M", "N", "W", "kK", "E", "Ntau", "fx2", "G", "g_s"):
+            assert np.allclose(getattr(s, k), getattr(t, k), rtol=1e-12, atol=1e-12), k

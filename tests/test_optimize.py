@@ -19,15 +19,15 @@ def _node_energy(model, xs, theta, speed, limits):
     w = np.zeros(len(xs))
     w[:-1] += ds / 2
     w[1:] += ds / 2
-    P = [tc.solve({k: v[i] for k, v in T.items()}, speed).power for i in range(len(xs))]
-    return float(np.sum(w * np.array(P) / T["g_s"]) / speed)
+    P = [tc.solve(T.at(i), speed).power for i in range(len(xs))]
+    return float(np.sum(w * np.array(P) / T.g_s) / speed)
 
 
 def test_design_gradient_agrees_with_finite_differences(bump_model):
     """With the design fixed by equal bounds, the bound multipliers are the gradient of the
     optimal energy with respect to the design; the simulator's QPs give it by differences."""
     m = bump_model
-    lim = Limits()
+    lim = Limits.for_rover(m.rover)
     lo, hi = m.kin.route(m.theta0)
     xs = np.linspace(lo, hi, 40)
     names = ["l2", "l5", "l12", "k"]
@@ -48,7 +48,7 @@ def cart():
     return RoverModel(rover_from_dict(cart_dict()), load_terrain(BUMP))
 
 
-CART_LIMITS = Limits(clearance=None, transmission_deg=None, wheel_gap=None)
+CART_LIMITS = Limits(N_min=0.0, mu=0.6, clearance=None, transmission_deg=None, wheel_gap=None)
 
 
 def _cart_solve(m, nodes, lower, upper, objective):
@@ -81,6 +81,6 @@ def test_peak_torque_nlp_matches_the_per_state_least_peak(cart):
     C = m.kin.march(xs, m.theta0)
     T = m.evaluate_route(C, m.theta0)
     tc = TractionController(m, objective="peak")
-    peak = max(np.abs(tc.solve({k: v[i] for k, v in T.items()}, 0.2).tau / m.counts).max()
+    peak = max(np.abs(tc.solve(T.at(i), 0.2).tau / m.counts).max()
                for i in range(len(xs)))
     assert res.objectives["peak_torque"] == pytest.approx(peak, rel=1e-5)

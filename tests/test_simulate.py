@@ -34,7 +34,7 @@ def test_inverse_run_qp_is_feasible_and_cheaper_than_equal(bump_model, bump_rout
     # Equation of motion holds for the QP torques at every node (u̇ = 0).
     T = bump_route.terms
     tau = d[[f"tau_qp_{w}" for w in bump_model.rover.wheel_names]].to_numpy()
-    lhs = np.einsum("ij,ij->i", tau, T["E"])
+    lhs = np.einsum("ij,ij->i", tau, T.E)
     rhs = d["N_u2"] + d["gW"] + d["kK"]
     assert np.allclose(lhs, rhs, atol=1e-6)
     # Equal torques slip on the rear wheel coming down the bump (reported, not raised).
@@ -60,7 +60,7 @@ def test_qp_beats_any_feasible_random_torque(bump_model, bump_route):
     t = bump_route.state(300)
     best = tc.solve(t, 0.2)
     assert best.feasible
-    E = t["E"]
+    E = t.E
     for _ in range(300):
         tau = best.tau + rng.normal(0, 0.3, 4)
         tau += (best.tau @ E - tau @ E) * E / (E @ E)  # stay on the eq. 54 hyperplane
@@ -95,4 +95,4 @@ def test_peak_mode_minimizes_the_largest_physical_wheel_torque(bump_model, bump_
         assert a.feasible and b.feasible
         assert np.abs(b.tau / n).max() <= np.abs(a.tau / n).max() + 1e-7
         assert b.power >= a.power - 1e-9
-        assert b.tau @ t["E"] == pytest.approx(a.tau @ t["E"], rel=1e-9)
+        assert b.tau @ t.E == pytest.approx(a.tau @ t.E, rel=1e-9)

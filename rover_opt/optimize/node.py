@@ -1,0 +1,200 @@
+"""One route node of the design NLP: its block of the decision vector, its equalities and
+inequalities, and its exact first and second derivatives (docs/model.md §8).
+
+Node block x_i, in this order (:class:`NodeLayout`): ``cp`` (nc−1 coordinates other than
+the reference abscissa, which is fixed at the node), ``Gp``, ``Hp`` (rates dc/dσ and d²c/dσ²
+of those coordinates), ``Gnp`` ((nc−1)·nw, column-major: rates for the virtual normal
+speeds), ``tau`` (nw wheel torques, N·m), ``d`` (the free design, scaled; a copy per node),
+``a``, ``b`` (the CG line's end points, m; a copy per node). G, H and Gn are unknowns tied by
+Φ_p·G = −Φ_s·g_s, Φ_p·H = −(Φ_s·g_s' + ∂(Φ_c·G)/∂c·G), Φ_p·Gn = −Φ_ζ rather than a symbolic
+solve.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import casadi as ca
+import numpy as np
+
+from ..checks import GeometricChecks
+from ..dynamics import GRAVITY
+from ..kinematics import CSE
+
+if TYPE_CHECKING:
+    from ..dynamics import RoverModel
+    from .space import DesignSpace, Limits
+
+
+@dataclass(frozen=True)
+class NodeLayout:
+    """Slices of one node's block of the decision vector."""
+
+    slices: dict[str, slice]
+    size: int
+
+    @classmethod
+    def build(cls, nc: int, nw: int, n_free: int) -> NodeLayout:
+        sizes = [("cp", nc - 1), ("Gp", nc - 1), ("Hp", nc - 1), ("Gnp", (nc - 1) * nw),
+                 ("tau", nw), ("d", n_free), ("a", 2), ("b", 2)]
+        out, k = {}, 0
+        for nm, sz in sizes:
+            out[nm] = slice(k, k + sz)
+            k += sz
+        return cls(out, k)
+
+    def __getitem__(self, name: str) -> slice:
+        return self.slices[name]
+
+
+@dataclass(frozen=True)
+class NodeModel:
+    """``node``: a route node's equalities, inequalities and objective pieces (SX), with the
+    name of every row."""
+
+    node: ca.Function
+    eq_names: list[str]
+    ineq_names: list[str]
+
+
+def build_node(model: RoverModel, limits: Limits, speed: float, checks: GeometricChecks
+               ) -> NodeModel:
+    """The per-node function ``(cp, Gp, Hp, Gnp, tau, s, theta) -> eq, ineq, power, cg, rho,
+    tau_phys``: closure and rate equations, eq. 54 at u̇ = 0, and the inequalities ≥ 0
+    (contact, motors, then the enabled geometric checks at ``limits``)."""
+    kin, R = model.kin, model.rover
+    nc, nw, ref = model.nc, model.nw, kin.ref
+    unk = kin.unknown
+    th = ca.SX.sym("theta", len(model.theta0))
+    s = ca.SX.sym("s")
+    cp, Gp, Hp = (ca.SX.sym(n, nc - 1) for n in ("cp", "Gp", "Hp"))
+    Gnp = ca.SX.sym("Gnp", nc - 1, nw)
+    tau = ca.SX.sym("tau", nw)
+
+    def full(xp: Any, xr: Any) -> Any:
+        parts = [None] * nc
+        for k, i in enumerate(unk):
+            parts[i] = xp[k]
+        parts[ref] = xr
+        return ca.vertcat(*parts)
+
+    c = full(cp, s)
+    cl = kin.closure(c=c, theta=th)
+    Jp, Js, g_s, dg_s = cl["phi_p"], cl["phi_s"], cl["g_s"], cl["dg_s"]
+    G = full(Gp, g_s)
+    H = full(Hp, dg_s)
+    # Virtual normal speeds leave the reference abscissa unchanged: that row of Gn is zero.
+    Gn = ca.vertcat(*[Gnp[unk.index(i), :] if i != ref else ca.SX.zeros(1, nw)
+                      for i in range(nc)])
+    jt = kin.closure_rate(c=c, G=G, theta=th)["dphi_G"]
+    eq = [cl["phi"], ca.mtimes(Jp, Gp) + Js * g_s, ca.mtimes(Jp, Hp) + Js * dg_s + jt,
+          ca.vec(ca.mtimes(Jp, Gnp) + cl["phi_zeta"])]
+    kr = model.kane_rows(c=c, G=G, H=H, Gn=Gn, theta=th)
+    u = speed
+    Q = kr["Nr"] * u**2 + GRAVITY * kr["Wr"] + kr["kKr"] - ca.mtimes(kr["Er"], tau)
+    eq.append(-Q[0])  # eq. 54 at u̇ = 0: τ·E = N·u² + g·W + kK
+    Nf, ff = Q[1:1 + nw], Q[1 + nw:]
+    E = kr["Er"][0, :].T
+    n = ca.DM(model.counts)
+    ineq, names = [], []
+
+    def add(expr: Any, name: str) -> None:
+        ineq.append(expr)
+        names.append(name)
+
+    wn = R.wheel_names
+    for j in range(nw):
+        add(Nf[j] - limits.N_min, f"normal force {wn[j]}")
+        add(limits.mu * Nf[j] - ff[j], f"friction {wn[j]} (forward)")
+        add(limits.mu * Nf[j] + ff[j], f"friction {wn[j]} (backward)")
+    if limits.motor:
+        mo = R.motors
+        for j in range(nw):
+            lim = n[j] * mo.stall_torque * (1 - ca.sqrt((E[j] * u) ** 2 + 1e-12) / mo.no_load_speed)
+            add(lim - tau[j], f"motor {wn[j]} (+)")
+            add(lim + tau[j], f"motor {wn[j]} (-)")
+    on = checks.enabled(limits)
+    if on:
+        g = checks.function(c=c, theta=th, limit=np.nan_to_num(checks.limit_vector(limits)))["g"]
+        for i in on:
+            add(g[i], checks.rows[i].name)
+    cg = model.cg(c=c, theta=th)["cg"]
+    power = R.motors.loss_coefficient * ca.sum1(tau**2 / n)
+    rho = 1 / g_s
+    eqv = ca.vertcat(*eq)
+    node = ca.Function("node", [cp, Gp, Hp, Gnp, tau, s, th],
+                       [eqv, ca.vertcat(*ineq), power, cg, rho, tau / n],
+                       ["cp", "Gp", "Hp", "Gnp", "tau", "s", "theta"],
+                       ["eq", "ineq", "power", "cg", "rho", "tau_phys"], CSE)
+    phi = kin.sym.phi_names
+    eq_names = ([f"closure {nm}" for nm in phi] + [f"rate G ({nm})" for nm in phi]
+                + [f"rate H ({nm})" for nm in phi]
+                + [f"rate Gn_{w} ({nm})" for w in wn for nm in phi]
+                + ["equation of motion (eq. 54)"])
+    assert len(eq_names) == eqv.shape[0]
+    return NodeModel(node, eq_names, names)
+
+
+class NodeTranscription:
+    """A node's rows, objective pieces and their exact derivatives as functions of the node
+    block ``x_i`` (with the node's abscissa ``s`` and quadrature weight ``w``).
+
+    Attributes
+    ----------
+    val : casadi.Function
+        ``(x, s, w) -> gn, E, C, e, tau_phys, cg, q, h``: node rows (eq then ineq), energy
+        and CG-straightness contributions, CG-line end rows ``e = [a − cg; b − cg]``,
+        physical-wheel torques, CG, and dc/ds, d²c/ds² of the coordinates (continuity).
+    jac : casadi.Function
+        ``(x, s, w) -> ∂gn/∂x, ∂e/∂x, ∇E, ∇C, ∂q/∂x, ∂h/∂x`` (row vectors for E and C).
+    hess : casadi.Function
+        ``(x, s, w, lam_g, lam_e, wE, wC, wq, wh) -> triu(∇²L)`` of the node's part of the
+        Lagrangian with the given multipliers and weights.
+    """
+
+    def __init__(self, model: RoverModel, space: DesignSpace, nodes: NodeModel,
+                 layout: NodeLayout, speed: float, n: int):
+        nc, nw = model.nc, model.nw
+        L = layout
+        xi = ca.SX.sym("x", layout.size)
+        s, w = ca.SX.sym("s"), ca.SX.sym("w")
+        theta = space.theta_of(xi[L["d"]])
+        out = nodes.node(cp=xi[L["cp"]], Gp=xi[L["Gp"]], Hp=xi[L["Hp"]],
+                         Gnp=ca.reshape(xi[L["Gnp"]], nc - 1, nw), tau=xi[L["tau"]], s=s,
+                         theta=theta)
+        gn = ca.vertcat(out["eq"], out["ineq"])
+        self.n_eq, self.n_in = out["eq"].shape[0], out["ineq"].shape[0]
+        self.ng = gn.shape[0]
+        cg = out["cg"]
+        E = w * out["power"] * out["rho"] / speed
+        Lv = xi[L["b"]] - xi[L["a"]]
+        rel = cg - xi[L["a"]]
+        dist = (rel[0] * Lv[1] - rel[1] * Lv[0]) / ca.norm_2(Lv)
+        C = dist**2 / n
+        e = ca.vertcat(xi[L["a"]] - cg, xi[L["b"]] - cg)
+        # Derivatives along s of the node's coordinates (dc/ds = ρ·G, d²c/ds² = ρ²·H + ρ·ρ'·G)
+        # for the continuity rows that tie consecutive nodes to one branch.
+        c_full = ca.vertcat(xi[L["cp"]][: model.kin.ref], s, xi[L["cp"]][model.kin.ref:])
+        cl = model.kin.closure(c=c_full, theta=theta)
+        rho_s = 1 / cl["g_s"]
+        q = rho_s * xi[L["Gp"]]
+        h = rho_s**2 * xi[L["Hp"]] - rho_s**4 * cl["dg_s"] * xi[L["Gp"]]
+        k = nc - 1
+        lam_g = ca.SX.sym("lam_g", self.ng)
+        lam_e = ca.SX.sym("lam_e", 4)
+        wE, wC = ca.SX.sym("wE"), ca.SX.sym("wC")
+        wq, wh = ca.SX.sym("wq", k), ca.SX.sym("wh", k)
+        lag = (ca.dot(lam_g, gn) + ca.dot(lam_e, e) + wE * E + wC * C + ca.dot(wq, q)
+               + ca.dot(wh, h))
+        self.val = ca.Function("node_val", [xi, s, w], [gn, E, C, e, out["tau_phys"], cg, q, h],
+                               ["x", "s", "w"], ["gn", "E", "C", "e", "tau_phys", "cg", "q", "h"],
+                               CSE)
+        self.jac = ca.Function("node_jac", [xi, s, w],
+                               [ca.jacobian(gn, xi), ca.jacobian(e, xi), ca.gradient(E, xi).T,
+                                ca.gradient(C, xi).T, ca.jacobian(q, xi), ca.jacobian(h, xi)],
+                               ["x", "s", "w"], ["gn", "e", "E", "C", "q", "h"], CSE)
+        self.hess = ca.Function("node_hess", [xi, s, w, lam_g, lam_e, wE, wC, wq, wh],
+                                [ca.triu(ca.hessian(lag, xi)[0])],
+                                ["x", "s", "w", "lam_g", "lam_e", "wE", "wC", "wq", "wh"],
+                                ["hess"], CSE)

@@ -1,0 +1,466 @@
+"""The design NLP over the route, built once and solved many times by Ipopt
+(docs/model.md §8).
+
+Decision vector ``X = [x_0 … x_{n−1}, T_peak]``: one block per route node (layout in
+:mod:`.node`) and the epigraph variable of the peak-torque objective. Every node carries its
+own copy of the free design ``d`` and of the CG line's end points ``a``, ``b``, tied by linear
+consensus rows, so the Hessian of the Lagrangian is block-diagonal over nodes: it and the
+constraint Jacobian are assembled from one small symbolic per-node function evaluated with
+``map`` (exact second derivatives at a fraction of the cost of differentiating the whole
+graph).
+
+Constraint rows, in the order of the registry (:mod:`.rows`): ``nodes`` (each node's
+equalities and inequalities), ``consensus``, ``cg_line``, ``peak_torque``, ``continuity``
+(Hermite steps between consecutive nodes: no branch jump, no dead point crossed between two
+nodes) and ``objectives`` (energy, T_peak, CG-straightness sum: bounded only in ε-constraint
+sweeps).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..checks import GeometricChecks
+from ..dynamics import RoverModel
+from ..util import quiet_stdout, raise_if_interrupted, sigint_flag
+from .diagnostics import binding_constraints, design_sensitivity
+from .node import NodeLayout, NodeTranscription, build_node
+from .rows import RowRegistry
+from .solution import DesignSolution, parse_solution
+from .space import DesignSpace, DesignVariable, Limits
+from .warmstart import WarmStart
+
+OBJECTIVES = ("energy", "peak_torque", "cg_straightness")
+
+#: ``monitor(iteration, objective, constraint_violation) -> None``, called every Ipopt iteration.
+Monitor = Callable[[int, float, float], None]
+
+
+@dataclass
+class DesignResult:
+    """Outcome of :meth:`DesignProblem.solve`.
+
+    Attributes
+    ----------
+    success : bool
+        True only for Ipopt's Solve_Succeeded.
+    status : str
+        Ipopt's return status.
+    cost : float
+        Objective value (weights times objectives normalized by the initial design's values).
+    design : dict
+        All parameter values, free and fixed.
+    theta : ndarray
+        The same in the description's order.
+    objectives : dict
+        energy (J), peak_torque (N·m per physical wheel), cg_straightness (m RMS) at the nodes.
+    stats : dict
+        iterations, solve_seconds, build_seconds, return_status, problem size.
+    binding : list of str
+        The most violated constraints (unsuccessful run) or the active ones (optimal run).
+    x : ndarray
+        The raw solution vector (a warm start for another solve).
+    solution : DesignSolution
+        ``x`` parsed.
+    design_gradient : dict
+        ∂(objective)/∂θ_k of the free parameters from the bound multipliers.
+    """
+
+    success: bool
+    status: str
+    cost: float
+    design: dict[str, float]
+    theta: np.ndarray
+    objectives: dict[str, float]
+    stats: dict[str, Any]
+    binding: list[str] = field(default_factory=list)
+    x: np.ndarray | None = None
+    solution: DesignSolution | None = None
+    design_gradient: dict[str, float] = field(default_factory=dict)
+
+
+class DesignProblem:
+    """The design NLP for one model, route and set of limits.
+
+    Parameters
+    ----------
+    model : RoverModel
+    variables : list of DesignVariable
+        Parameters the study names; those not listed keep the model's values.
+    xs : ndarray
+        Reference wheel contact abscissas of the nodes, m.
+    speed : float
+        Drive speed, m/s.
+    limits : Limits
+        The limits imposed at the nodes (a study passes backed-off ones).
+
+    Attributes
+    ----------
+    space : DesignSpace
+    warm : WarmStart
+        The initial design through the simulator: the default starting point.
+    checks : GeometricChecks
+        The geometric checks (with the reference branch); the verifier uses the same.
+    rows : RowRegistry
+    """
+
+    def __init__(self, model: RoverModel, variables: list[DesignVariable], xs: np.ndarray,
+                 speed: float, limits: Limits):
+        t0 = time.perf_counter()
+        self.model, self.xs, self.speed, self.limits = model, np.asarray(xs, float), speed, limits
+        self.space = DesignSpace(model, variables)
+        self.warm = WarmStart.from_simulator(model, self.space.theta_init, self.xs, speed,
+                                             limits)
+        self.checks = GeometricChecks(model, self.warm.branch)
+        self.nodes = build_node(model, limits, speed, self.checks)
+        self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free)
+        self.node = NodeTranscription(model, self.space, self.nodes, self.layout, speed,
+                                      len(self.xs))
+        self._build()
+        self._solvers: dict[tuple, ca.Function] = {}
+        self.build_seconds = time.perf_counter() - t0
+
+    # ---- conveniences ----------------------------------------------------------------------
+    @property
+    def free(self) -> list[DesignVariable]:
+        return self.space.free
+
+    @property
+    def n_variables(self) -> int:
+        return len(self.lbx)
+
+    def x0(self) -> np.ndarray:
+        """The default starting point: the initial design as the simulator runs it."""
+        return self.warm.vector(self.model, self.space, self.layout)
+
+    def parse(self, x: np.ndarray) -> DesignSolution:
+        """The solution vector as a :class:`DesignSolution`."""
+        return parse_solution(x, self.model, self.space, self.layout, self.xs)
+
+    # ---- transcription ---------------------------------------------------------------------
+    def _build(self) -> None:
+        m, n, L = self.model, len(self.xs), self.layout
+        nw, nc = m.nw, m.nc
+        nxn, ng, k = L.size, self.node.ng, nc - 1
+        N = n * nxn + 1
+        X = ca.MX.sym("X", N)
+        Xn = ca.reshape(X[: n * nxn], nxn, n)
+        T = X[-1]
+        ds = np.diff(self.xs)
+        wts = np.zeros(n)  # trapezoidal quadrature weights of the nodes
+        wts[:-1] += ds / 2
+        wts[1:] += ds / 2
+        S_, W_ = ca.DM(self.xs).T, ca.DM(wts).T
+        v = self.node.val.map(n)(x=Xn, s=S_, w=W_)
+        jb = self.node.jac.map(n)(x=Xn, s=S_, w=W_)
+        rows = self.rows = RowRegistry()
+        ref = f"x_{m.rover.reference_wheel}"
+        names = self.nodes.eq_names + self.nodes.ineq_names
+        xs = self.xs
+
+        # Each node's equalities (= 0) and inequalities (≥ 0).
+        J_node = ca.horzcat(ca.diagcat(*ca.horzsplit(jb["gn"], nxn)), ca.MX(n * ng, 1))
+        n_eq = self.node.n_eq
+        rows.add("nodes", ca.vec(v["gn"]), J_node,
+                 np.tile(np.zeros(ng), n),
+                 np.tile(np.r_[np.zeros(n_eq), np.full(ng - n_eq, np.inf)], n),
+                 lambda r: f"{names[r % ng]} at {ref}={xs[r // ng]:.3f} m")
+        # Consensus: every node's copy of d, a, b equals the next one's.
+        zr = list(range(L["d"].start, L["b"].stop))
+        rows.add("consensus", ca.vec(Xn[zr, 1:] - Xn[zr, :-1]),
+                 self._consensus_jacobian(n, nxn, zr), 0.0, 0.0,
+                 lambda r: f"design copy {r % len(zr)} between nodes {r // len(zr)} and "
+                           f"{r // len(zr) + 1}")
+        # The CG line's ends: a at the first node's CG, b at the last's.
+        eb = ca.horzsplit(jb["e"], nxn)
+        zero = ca.MX(2, nxn)
+        rows.add("cg_line", ca.vertcat(v["e"][0:2, 0], v["e"][2:4, n - 1]),
+                 ca.vertcat(ca.horzcat(eb[0][0:2, :], *([zero] * (n - 1)), ca.MX(2, 1)),
+                            ca.horzcat(*([zero] * (n - 1)), eb[n - 1][2:4, :], ca.MX(2, 1))),
+                 0.0, 0.0, lambda r: ("CG line start", "CG line end")[r // 2])
+        # Peak-torque epigraph: ±τ_j/n_j − T ≤ 0.
+        tpv = ca.vec(v["tau_phys"])
+        wn = m.rover.wheel_names
+        rows.add("peak_torque", ca.vertcat(tpv - T, -tpv - T), self._peak_jacobian(n, nxn),
+                 -np.inf, 0.0,
+                 lambda r: f"peak torque {wn[r % nw]} at {ref}={xs[(r % (nw * n)) // nw]:.3f} m")
+        # Hermite (cubic) step between nodes: a jump to another assembly branch, or a path
+        # through a dead point between two nodes, cannot satisfy it.
+        D1, D2 = ca.DM(ds).T, ca.DM(ds**2 / 12).T
+        cpn = Xn[L["cp"], :]
+        g_cont = ca.vec(cpn[:, 1:] - cpn[:, :-1]
+                        - 0.5 * (v["q"][:, :-1] + v["q"][:, 1:]) * ca.repmat(D1, k, 1)
+                        - (v["h"][:, :-1] - v["h"][:, 1:]) * ca.repmat(D2, k, 1))
+        Icp = ca.DM.zeros(k, nxn)
+        for r_ in range(k):
+            Icp[r_, L["cp"].start + r_] = 1.0
+        qb, hb = ca.horzsplit(jb["q"], nxn), ca.horzsplit(jb["h"], nxn)
+        left = [-Icp - 0.5 * ds[i] * qb[i] - ds[i] ** 2 / 12 * hb[i] for i in range(n - 1)]
+        right = [Icp - 0.5 * ds[i] * qb[i + 1] + ds[i] ** 2 / 12 * hb[i + 1]
+                 for i in range(n - 1)]
+        J_cont = (ca.horzcat(ca.diagcat(*left), ca.MX(k * (n - 1), nxn + 1))
+                  + ca.horzcat(ca.MX(k * (n - 1), nxn), ca.diagcat(*right), ca.MX(k * (n - 1), 1)))
+        # Its tolerance per interval: the coarser the nodes, the larger the Hermite defect of
+        # even the initial (truly continuous) path; a branch jump is O(1) rad.
+        c0 = np.asarray(ca.Function("continuity", [X], [g_cont])(self.x0())).ravel()
+        tol_c = np.maximum(self.limits.continuity, 2 * np.abs(c0))
+        coords = [nm for i, nm in enumerate(m.rover.coordinate_names) if i != m.kin.ref]
+        rows.add("continuity", g_cont, J_cont, -tol_c, tol_c,
+                 lambda r: f"continuity of {coords[r % k]} between {ref}={xs[r // k]:.3f} and "
+                           f"{xs[r // k + 1]:.3f} m")
+        # The objectives as rows: bounded only by ε-constraints.
+        Etot, Ctot = ca.sum2(v["E"]), ca.sum2(v["C"])
+        J_T = ca.DM.triplet([0], [N - 1], ca.DM([1.0]), 1, N)
+        rows.add("objectives", ca.vertcat(Etot, T, Ctot),
+                 ca.vertcat(ca.horzcat(ca.vec(jb["E"]).T, ca.MX(1, 1)), J_T,
+                            ca.horzcat(ca.vec(jb["C"]).T, ca.MX(1, 1))),
+                 -np.inf, np.inf, lambda r: OBJECTIVES[r])
+
+        g, J = rows.g, rows.jacobian
+        p = ca.MX.sym("p", 3)  # objective weights, already divided by their reference values
+        f = p[0] * Etot + p[1] * T + p[2] * Ctot
+        jac_g = ca.Function("jac_g", [X, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rows.size)
+        hess = ca.Function("hess_lag", [X, p, lam_f, lam_g],
+                           [self._hessian(Xn, p, lam_f, lam_g, W_, ds)],
+                           ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+        self.functions = {"g": ca.Function("g", [X], [g]),
+                          "objectives": ca.Function("objectives", [X], [Etot, T, Ctot]),
+                          "nodes": ca.Function("node_values", [X], [v["gn"], v["tau_phys"],
+                                                                    v["cg"]]),
+                          "f": ca.Function("f", [X, p], [f]), "jac_g": jac_g, "hess_lag": hess}
+        self.nlp = {"x": X, "p": p, "f": f, "g": g}
+        self._bounds(N)
+
+    def _hessian(self, Xn: ca.MX, p: ca.MX, lam_f: ca.MX, lg: ca.MX, W_: ca.DM,
+                 ds: np.ndarray) -> ca.MX:
+        """The upper triangle of ∇²(λ_f·f + λ_g·g), block-diagonal over nodes: each node's
+        part of the Lagrangian gets its own rows' multipliers (linear rows contribute
+        nothing)."""
+        n, rows = len(self.xs), self.rows
+        nxn, ng, k = self.layout.size, self.node.ng, self.model.nc - 1
+        LN = ca.reshape(lg[rows["nodes"]], ng, n)
+        le = lg[rows["cg_line"]]
+        LE = ca.horzcat(ca.vertcat(le[0:2], ca.MX(2, 1)), ca.MX(4, max(n - 2, 0)),
+                        ca.vertcat(ca.MX(2, 1), le[2:4]))
+        LC = ca.reshape(lg[rows["continuity"]], k, n - 1)
+        zc = ca.MX(k, 1)
+        # Node i appears in continuity rows i (as the left end) and i−1 (as the right end).
+        LCl, LCr = ca.horzcat(LC, zc), ca.horzcat(zc, LC)
+        Dl, Dr = ca.DM(np.append(ds, 0.0)).T, ca.DM(np.insert(ds, 0, 0.0)).T
+        WQ = -0.5 * (LCl * ca.repmat(Dl, k, 1) + LCr * ca.repmat(Dr, k, 1))
+        WH = (-LCl * ca.repmat(Dl**2 / 12, k, 1) + LCr * ca.repmat(Dr**2 / 12, k, 1))
+        mu_obj = lg[rows["objectives"]]
+        Hb = self.node.hess.map(n)(x=Xn, s=ca.DM(self.xs).T, w=W_, lam_g=LN, lam_e=LE,
+                                   wE=lam_f * p[0] + mu_obj[0], wC=lam_f * p[2] + mu_obj[2],
+                                   wq=WQ, wh=WH)["hess"]
+        return ca.diagcat(*ca.horzsplit(Hb, nxn), ca.MX(1, 1))
+
+    def _consensus_jacobian(self, n: int, nxn: int, zr: list[int]) -> ca.DM:
+        N, k = n * nxn + 1, len(zr)
+        rows, cols, vals = [], [], []
+        for i in range(n - 1):
+            for r, row in enumerate(zr):
+                rows += [i * k + r] * 2
+                cols += [(i + 1) * nxn + row, i * nxn + row]
+                vals += [1.0, -1.0]
+        return ca.DM.triplet(rows, cols, ca.DM(vals), k * (n - 1), N)
+
+    def _peak_jacobian(self, n: int, nxn: int) -> ca.DM:
+        m, N = self.model, n * nxn + 1
+        nw, t0 = m.nw, self.layout["tau"].start
+        rows, cols, vals = [], [], []
+        for i in range(n):
+            for j in range(nw):
+                r = i * nw + j
+                for sgn, off in ((1.0, 0), (-1.0, nw * n)):
+                    rows += [off + r, off + r]
+                    cols += [i * nxn + t0 + j, N - 1]
+                    vals += [sgn / m.counts[j], -1.0]
+        return ca.DM.triplet(rows, cols, ca.DM(vals), 2 * nw * n, N)
+
+    def _bounds(self, N: int) -> None:
+        n, L = len(self.xs), self.layout
+        lbx, ubx = np.full(N, -np.inf), np.full(N, np.inf)
+        lo, hi = self.space.bounds()
+
+        def per_node(name: str) -> list[slice]:
+            return [slice(i * L.size + L[name].start, i * L.size + L[name].stop)
+                    for i in range(n)]
+
+        for sl in per_node("d"):
+            lbx[sl], ubx[sl] = lo, hi
+        lbx[-1] = 0.0
+        if self.limits.rate_factor is not None:
+            # Keep the linkage away from dead points: near one, dc/dσ and d²c/dσ² blow up
+            # (a fold of the closure equations), and nodes could straddle a branch switch.
+            unk = self.model.kin.unknown
+            f = self.limits.rate_factor
+            for name, R in (("Gp", self.warm.G), ("Hp", self.warm.H)):
+                bound = f * np.maximum(np.abs(R[unk]).max(axis=1), 1.0)
+                for sl in per_node(name):
+                    lbx[sl], ubx[sl] = -bound, bound
+        self.lbx, self.ubx = lbx, ubx
+
+    # ---- solving ---------------------------------------------------------------------------
+    def _solver(self, tol: float, max_iter: int, print_level: int, monitor: bool
+                ) -> ca.Function:
+        key = (tol, max_iter, print_level, monitor)
+        if key not in self._solvers:
+            f = self.functions
+            opts = {"jac_g": f["jac_g"], "hess_lag": f["hess_lag"], "print_time": False,
+                    "ipopt.print_level": print_level, "ipopt.sb": "yes", "ipopt.tol": tol,
+                    "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive",
+                    "ipopt.acceptable_iter": 0}
+            if monitor:
+                self._callback = _IterationCallback(self.n_variables, self.rows.size)
+                opts["iteration_callback"] = self._callback
+            with quiet_stdout():
+                self._solvers[key] = ca.nlpsol("design", "ipopt", self.nlp, opts)
+        return self._solvers[key]
+
+    def reference_values(self) -> dict[str, float]:
+        """Objective values at the initial design (used to normalize the weights)."""
+        if not hasattr(self, "_ref"):
+            E, T, C = (float(v) for v in self.functions["objectives"](self.x0()))
+            self._ref = {"energy": E, "peak_torque": T, "cg_straightness": math.sqrt(C)}
+        return self._ref
+
+    def weights_vector(self, weights: dict[str, float]) -> np.ndarray:
+        """The parameter ``p`` of the NLP: each weight over its objective's initial value."""
+        for k in weights:
+            if k not in OBJECTIVES:
+                raise ValueError(f"unknown objective {k!r}; allowed: {', '.join(OBJECTIVES)}")
+        ref = self.reference_values()
+        return np.array([weights.get(k, 0.0)
+                         / max(ref[k] ** (2 if k == "cg_straightness" else 1), 1e-12)
+                         for k in OBJECTIVES])
+
+    def solve(self, weights: dict[str, float], tol: float = 1e-6, max_iter: int = 500,
+              eps_constraints: dict[str, float] | None = None,
+              x0: np.ndarray | None = None, print_level: int = 0,
+              monitor: Monitor | None = None) -> DesignResult:
+        """Minimize Σ_k w_k·J_k/J_k(initial), optionally subject to J_k ≤ ε_k (Pareto sweeps).
+
+        Parameters
+        ----------
+        weights : dict
+            Objective name → weight (≥ 0).
+        tol, max_iter : float, int
+            Ipopt's tolerance and iteration limit.
+        eps_constraints : dict, optional
+            Objective name → upper bound (J, N·m or m).
+        x0 : ndarray, optional
+            Warm start from another solution's ``x`` (default: :meth:`x0`).
+        monitor : callable, optional
+            Called as ``monitor(iteration, objective, constraint_violation)`` each iteration.
+
+        Returns
+        -------
+        DesignResult
+            ``success`` only for Solve_Succeeded.
+
+        Raises
+        ------
+        KeyboardInterrupt
+            On Ctrl-C: Ipopt is stopped at its next iteration and no result is returned.
+        """
+        for k in eps_constraints or {}:
+            if k not in OBJECTIVES:
+                raise ValueError(f"unknown objective {k!r}; allowed: {', '.join(OBJECTIVES)}")
+        p = self.weights_vector(weights)
+        ubg = self.rows.ubg
+        obj_rows = self.rows["objectives"]
+        for k, eps in (eps_constraints or {}).items():
+            ubg[obj_rows.start + OBJECTIVES.index(k)] = eps**2 if k == "cg_straightness" else eps
+        lbg = self.rows.lbg
+        x0 = self.x0() if x0 is None else x0
+        S = self._solver(tol, max_iter, print_level, monitor is not None)
+        if monitor is not None:
+            self._callback.start(monitor, lbg, ubg)
+        t0 = time.perf_counter()
+        with sigint_flag(), quiet_stdout():
+            sol = S(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=lbg, ubg=ubg)
+        # Ipopt turns Ctrl-C into a status; make it an interruption again.
+        raise_if_interrupted()
+        secs = time.perf_counter() - t0
+        st = S.stats()
+        status = st.get("return_status", "unknown")
+        x = np.asarray(sol["x"]).ravel()
+        sl = self.parse(x)
+        E, T, C = (float(v) for v in self.functions["objectives"](x))
+        objs = {"energy": E, "peak_torque": sl.peak_torque,
+                "cg_straightness": math.sqrt(max(C, 0.0))}
+        success = status == "Solve_Succeeded"
+        stats = {"iterations": int(st.get("iter_count", -1)), "solve_seconds": secs,
+                 "build_seconds": self.build_seconds, "return_status": status,
+                 "n_variables": self.n_variables, "n_constraints": self.rows.size}
+        res = DesignResult(success, status, float(sol["f"]), sl.design, sl.theta, objs, stats,
+                           binding_constraints(self, x, sl, success), x, sl)
+        res.design_gradient = design_sensitivity(self, np.asarray(sol["lam_x"]).ravel(), p,
+                                                 objs["cg_straightness"])
+        return res
+
+    def node_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-node rows (eq (n_eq, n), ineq (n_in, n)), physical-wheel torques and CG."""
+        gv, tp, cgv = (np.asarray(v) for v in self.functions["nodes"](x))
+        n_eq = self.node.n_eq
+        return {"eq": gv[:n_eq], "ineq": gv[n_eq:], "tau_phys": tp, "cg": cgv}
+
+
+class _IterationCallback(ca.Callback):
+    """Ipopt's per-iteration hook: reports progress and stops the solve on Ctrl-C."""
+
+    def __init__(self, nx: int, ng: int):
+        ca.Callback.__init__(self)
+        self.nx, self.ng = nx, ng
+        self.monitor: Monitor | None = None
+        self.iteration = 0
+        self.construct("iteration", {})
+
+    def start(self, monitor: Monitor, lbg: np.ndarray, ubg: np.ndarray) -> None:
+        self.monitor, self.lbg, self.ubg, self.iteration = monitor, lbg, ubg, 0
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg: list) -> list:
+        from ..util import interrupted
+
+        if interrupted():
+            return [1]  # User_Requested_Stop; solve() then raises KeyboardInterrupt
+        g = np.asarray(arg[ca.nlpsol_out().index("g")]).ravel()
+        viol = float(max(np.max(self.lbg - g, initial=0.0), np.max(g - self.ubg, initial=0.0)))
+        if self.monitor is not None:
+            self.monitor(self.iteration, float(arg[ca.nlpsol_out().index("f")]), viol)
+        self.iteration += 1
+        return [0]
+
+
+__all__ = ["OBJECTIVES", "DesignProblem", "DesignResult", "DesignVariable", "Limits"]

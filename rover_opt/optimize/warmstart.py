@@ -1,0 +1,72 @@
+"""The NLP's starting point: the initial design run through the simulator (Newton assembly,
+numeric rates and traction-QP torques at every node)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..checks import branch_signs
+from ..traction import TractionController, TractionResult
+
+if TYPE_CHECKING:
+    from ..dynamics import RoverModel
+    from .node import NodeLayout
+    from .space import DesignSpace, Limits
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """The initial design along the route nodes.
+
+    Attributes
+    ----------
+    C : ndarray (n, nc)
+        Assembled coordinates.
+    G, H : ndarray (nc, n)
+        dc/dσ and d²c/dσ².
+    Gn : ndarray (nc, n·nw)
+        Rates for the virtual normal speeds, node after node.
+    traction : list of TractionResult
+        Least-loss torques at each node (with the NLP's limits).
+    branch : dict
+        Transmission cross-product signs at the first node (the reference branch).
+    """
+
+    C: np.ndarray
+    G: np.ndarray
+    H: np.ndarray
+    Gn: np.ndarray
+    traction: list[TractionResult]
+    branch: dict[str, float]
+
+    @classmethod
+    def from_simulator(cls, model: RoverModel, theta: np.ndarray, xs: np.ndarray,
+                       speed: float, limits: Limits) -> WarmStart:
+        C = model.kin.march(xs, theta)
+        r = model.rates.map(len(C))(c=C.T, theta=theta)
+        T = model.evaluate_route(C, theta)
+        tc = TractionController(model, mu=limits.mu, N_min=limits.N_min)
+        traction = [tc.solve(T.at(i), speed) for i in range(len(C))]
+        return cls(C, np.asarray(r["G"]), np.asarray(r["H"]), np.asarray(r["Gn"]), traction,
+                   branch_signs(model, C[0], theta))
+
+    def vector(self, model: RoverModel, space: DesignSpace, layout: NodeLayout) -> np.ndarray:
+        """The decision vector [x_0 … x_{n−1}, T_peak] of this start."""
+        n, L = len(self.C), layout
+        unk, nw = model.kin.unknown, model.nw
+        cg = np.asarray(model.cg.map(n)(c=self.C.T, theta=space.theta_init)["cg"])
+        X = np.zeros((layout.size, n))
+        X[L["cp"]] = self.C[:, unk].T
+        X[L["Gp"]] = self.G[unk, :]
+        X[L["Hp"]] = self.H[unk, :]
+        for i in range(n):
+            X[L["Gnp"], i] = self.Gn[unk, i * nw:(i + 1) * nw].ravel(order="F")
+        X[L["tau"]] = np.array([r.tau for r in self.traction]).T
+        X[L["d"]] = space.d_init()[:, None]
+        X[L["a"]] = cg[:, :1]
+        X[L["b"]] = cg[:, -1:]
+        peak = np.abs(X[L["tau"]] / model.counts[:, None]).max()
+        return np.concatenate([X.ravel(order="F"), [peak]])

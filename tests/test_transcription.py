@@ -1,0 +1,146 @@
+"""The design NLP's transcription against independent computations of the same things: its
+hand-assembled Jacobian and Hessian against CasADi's own differentiation of the whole
+graph, and its node rows against the simulator and the verifier."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from rover_opt import RoverModel, load_rover, load_terrain
+from rover_opt.optimize import DesignProblem, DesignVariable, Limits
+from rover_opt.verify import evaluate_design
+
+from .conftest import BUMP, CEDRA
+
+SPEED = 0.2
+
+
+@pytest.fixture(scope="module")
+def small():
+    """CEDRA over the bump on 6 nodes, five parameters free, every check on."""
+    m = RoverModel(load_rover(CEDRA), load_terrain(BUMP))
+    lo, hi = m.kin.route(m.theta0)
+    xs = np.linspace(lo, hi, 6)
+    names = ("l2", "l5", "l9", "l12", "k", "r")  # r: the continuity rows become nonlinear
+    vs = [DesignVariable(n, m.param(n), 0.8 * m.param(n), 1.2 * m.param(n)) for n in names]
+    lim = Limits.for_rover(m.rover, spring_min=0.05, spring_max=0.3, max_length=1.1,
+                           max_height=0.6)
+    return DesignProblem(m, vs, xs, SPEED, lim)
+
+
+def _points(prob, n=3, seed=0):
+    """The starting point and perturbations of it (off the constraint manifold)."""
+    rng = np.random.default_rng(seed)
+    x0 = prob.x0()
+    return [x0] + [x0 * (1 + 1e-2 * rng.standard_normal(x0.size)) for _ in range(n - 1)]
+
+
+def test_hand_built_jacobian_equals_automatic_differentiation(small):
+    X, g = small.nlp["x"], small.nlp["g"]
+    p = ca.MX.sym("p", 3)
+    ad = ca.Function("ad", [X, p], [ca.jacobian(g, X)])
+    hand = small.functions["jac_g"]
+    w = small.weights_vector({"energy": 1.0})
+    for x in _points(small):
+        J_hand = np.asarray(ca.DM(hand(x=x, p=w)["jac_g_x"]))
+        J_ad = np.asarray(ca.DM(ad(x, w)))
+        scale = np.abs(J_ad).max()
+        assert J_hand.shape == J_ad.shape
+        assert np.abs(J_hand - J_ad).max() <= 1e-9 * scale
+        # The constraint values the solver sees are the registry's.
+        assert np.allclose(np.asarray(hand(x=x, p=w)["g"]).ravel(),
+                           np.asarray(small.functions["g"](x)).ravel(), rtol=0, atol=0)
+
+
+def test_hand_built_hessian_equals_automatic_differentiation(small):
+    X, g, f, p = small.nlp["x"], small.nlp["g"], small.nlp["f"], small.nlp["p"]
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", g.shape[0])
+    lag = lam_f * f + ca.dot(lam_g, g)
+    ad = ca.Function("ad", [X, p, lam_f, lam_g], [ca.triu(ca.hessian(lag, X)[0])])
+    hand = small.functions["hess_lag"]
+    rng = np.random.default_rng(1)
+    for k, x in enumerate(_points(small, 2)):
+        w = small.weights_vector({"energy": 1.0, "peak_torque": 0.5, "cg_straightness": 2.0})
+        lg = rng.standard_normal(g.shape[0])
+        H_hand = np.asarray(ca.DM(hand(x=x, p=w, lam_f=0.7 + k, lam_g=lg)["hess_gamma_x_x"]))
+        H_ad = np.asarray(ca.DM(ad(x, w, 0.7 + k, lg)))
+        scale = np.abs(H_ad).max()
+        assert np.abs(H_hand - H_ad).max() <= 1e-9 * scale
+
+
+def test_registry_names_and_bounds_every_row(small):
+    rows = small.rows
+    assert rows.size == len(rows.lbg) == len(rows.ubg) == small.nlp["g"].shape[0]
+    assert [b.name for b in rows.blocks] == ["nodes", "consensus", "cg_line", "peak_torque",
+                                             "continuity", "objectives"]
+    assert rows.blocks[-1].rows.stop == rows.size
+    labels = [rows.label(i) for i in range(rows.size)]
+    assert labels[0].startswith("closure wheel w2 on ground at x_w2=")
+    assert "envelope length w4-w1 at x_w2=" in " ".join(labels)
+    assert labels[-3:] == ["energy", "peak_torque", "cg_straightness"]
+
+
+def test_nlp_node_rows_equal_the_simulator_and_the_verifier(small):
+    """At the initial design (every node assembled and its torques from the traction QP),
+    the NLP's rows at its nodes equal what the simulator and the verifier compute there."""
+    prob, m = small, small.model
+    x0 = prob.x0()
+    v = prob.node_values(x0)
+    eq, ineq = v["eq"], v["ineq"]
+    # Closure, rate and eq. 54 rows vanish: the start is the simulator's solution.
+    assert np.abs(eq).max() < 1e-8
+    names = prob.nodes.ineq_names
+    th = prob.space.theta_init
+    T = m.evaluate_route(prob.warm.C, th)
+    lim = prob.limits
+    for i in range(len(prob.xs)):
+        tau = prob.warm.traction[i].tau
+        N, f = T.at(i).ground_forces(SPEED, tau)
+        for j, w in enumerate(m.rover.wheel_names):
+            row = {nm: ineq[k, i] for k, nm in enumerate(names)}
+            assert row[f"normal force {w}"] == pytest.approx(N[j] - lim.N_min, abs=1e-8)
+            assert row[f"friction {w} (forward)"] == pytest.approx(lim.mu * N[j] - f[j], abs=1e-8)
+    # The verifier's geometric margins at the node states, with the NLP's limits.
+    _, _, route = evaluate_design(m, th, SPEED, (prob.xs[0], prob.xs[-1]), len(prob.xs), lim,
+                                  prob.checks)
+    assert np.allclose(route.C, prob.warm.C, atol=1e-10)
+    g, _ = prob.checks.evaluate(route.C, th, lim)
+    on = prob.checks.enabled(lim)
+    first = names.index(prob.checks.rows[on[0]].name)
+    assert np.allclose(ineq[first:first + len(on)], g[:, on].T, rtol=0, atol=1e-12)
+    assert len(on) == len(names) - first  # every geometric row of the NLP is a check
+
+
+def test_solution_parser_returns_typed_pieces(small):
+    x0 = small.x0()
+    sol = small.parse(x0)
+    m = small.model
+    assert sol.C.shape == (len(small.xs), m.nc) and np.allclose(sol.C, small.warm.C)
+    assert np.allclose(sol.C[:, m.kin.ref], small.xs)
+    assert sol.tau.shape == (len(small.xs), m.nw)
+    assert np.allclose(sol.tau, [r.tau for r in small.warm.traction])
+    assert np.allclose(sol.theta, small.space.theta_init)
+    assert sol.consensus_gap == 0.0
+    assert sol.T_peak == pytest.approx(np.abs(sol.tau_phys).max())
+
+
+def test_envelope_length_does_not_depend_on_wheel_order(cedra, tmp_path):
+    """Listed front to rear, the rover has the same envelope (the old check always passed)."""
+    from rover_opt.checks import GeometricChecks, branch_signs
+    from rover_opt.mechanism import rover_from_dict
+
+    d = cedra.to_dict()
+    d["wheels"] = list(reversed(d["wheels"]))
+    flipped = rover_from_dict(d)
+    lims = Limits.for_rover(cedra, max_length=0.8)  # shorter than the rover: must fail
+    out = []
+    for rover in (cedra, flipped):
+        m = RoverModel(rover, load_terrain(BUMP))
+        c = m.kin.assemble(-1.0, m.theta0, m.kin.guess(-1.0))
+        ch = GeometricChecks(m, branch_signs(m, c, m.theta0))
+        _, meas = ch.evaluate(c[None, :], m.theta0, lims)
+        out.append(ch.series(meas)["envelope_length"][0])
+        assert ch.violations(np.array([-1.0]), meas, lims)
+    assert out[0] == pytest.approx(out[1], rel=1e-12)
+    assert out[0] == pytest.approx(0.95, abs=2e-3)  # W1 (0, .1) to W4 (.75, .1), + 2r
