@@ -75,8 +75,19 @@ class Leg:
         return float(np.linalg.norm(self.end - self.start))
 
 
+# Only the description's fields and Kinematics(...).assemble/.positions are used, so that the
+# drawing does not depend on the internals of the kinematics.
+
 def _theta(rover: RoverDescription) -> np.ndarray:
     return np.array(list(rover.parameters.values()), dtype=float)
+
+
+def _radius(rover: RoverDescription) -> float:
+    return float(rover.parameters[rover.wheel_radius])
+
+
+def _wheel(rover: RoverDescription, name: str):
+    return next(w for w in rover.wheels if w.name == name)
 
 
 def rest_pose(rover: RoverDescription) -> tuple[Kinematics, np.ndarray, np.ndarray]:
@@ -105,13 +116,14 @@ def rest_pose(rover: RoverDescription) -> tuple[Kinematics, np.ndarray, np.ndarr
     """
     kin = Kinematics(rover, FLAT)
     theta = _theta(rover)
-    ref = rover.ref_index
+    nw = len(rover.wheels)
+    ref = [w.name for w in rover.wheels].index(rover.reference_wheel)
     xg = [w.x_guess for w in rover.wheels]
     c = kin.assemble(xg[ref] - min(xg), theta)
     # Flat ground is translation invariant: shift so that the rearmost contact is at x = 0.
-    shift = float(c[: kin.nw].min())
+    shift = float(c[:nw].min())
     guess = c.copy()
-    guess[: kin.nw] -= shift
+    guess[:nw] -= shift
     c = kin.assemble(float(c[ref]) - shift, theta, guess)
     return kin, c, theta
 
@@ -152,7 +164,8 @@ def dimension_legs(rover: RoverDescription, kin: Kinematics, c: np.ndarray,
     """
     P = kin.positions(c, theta)
     env: dict[str, float] = {n: float(theta[i]) for i, n in enumerate(rover.parameters)}
-    angle_of = {a: float(c[kin.nw + i]) for i, a in enumerate(rover.angles)}
+    nw = len(rover.wheels)
+    angle_of = {a: float(c[nw + i]) for i, a in enumerate(rover.angles)}
     legs: list[Leg] = []
     for name, d in rover.points.items():
         if d.mid:
@@ -333,7 +346,7 @@ def parameter_figure(rover: RoverDescription, path: str | Path, title: str | Non
     kin, c, theta = rest_pose(rover)
     P = kin.positions(c, theta)
     legs = dimension_legs(rover, kin, c, theta)
-    r = float(theta[rover.parameter_names.index(rover.wheel_radius)])
+    r = _radius(rover)
     frames = list(rover.angles)
     colour = {a: FRAME_COLOURS[i % len(FRAME_COLOURS)] for i, a in enumerate(frames)}
     colour[None] = "k"
@@ -374,9 +387,9 @@ def parameter_figure(rover: RoverDescription, path: str | Path, title: str | Non
         placer.block_line(np.array([P[sp.a], P[sp.b]]), half=5.0)
 
     # Root frame: origin and axes of the root wheel's carrier.
-    root = rover.wheels[rover.root_index]
+    root = _wheel(rover, rover.root)
     O = P[root.centre]
-    a_root = float(c[kin.nw + frames.index(root.carrier)])
+    a_root = float(c[len(rover.wheels) + frames.index(root.carrier)])
     axes = [(_rot(a_root) @ np.array([1.0, 0.0]), "x"), (_rot(a_root) @ np.array([0.0, 1.0]), "y")]
     ax_len = 0.6 * r
     for e, _ in axes:

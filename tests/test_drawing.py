@@ -30,12 +30,14 @@ def test_figure_is_written_for_every_rover(tmp_path, name):
 
 def test_rest_pose_is_closed_on_flat_ground_with_the_rear_wheel_at_zero(posed):
     rover, kin, c, theta = posed
-    assert np.abs(np.asarray(kin.closure(c, theta)[0])).max() < 1e-12
-    assert c[: kin.nw].min() == pytest.approx(0.0, abs=1e-12)
+    nw = len(rover.wheels)
+    assert c[:nw].min() == pytest.approx(0.0, abs=1e-12)
     P = kin.positions(c, theta)
-    r = theta[rover.parameter_names.index(rover.wheel_radius)]
-    for w in rover.wheels:
-        assert P[w.centre][1] == pytest.approx(r, abs=1e-12)
+    r = rover.parameters[rover.wheel_radius]
+    for j, w in enumerate(rover.wheels):  # every centre a radius above its contact (x_j, 0)
+        assert np.allclose(P[w.centre], [c[j], r], rtol=0, atol=1e-12), w.name
+    for a, b in rover.loops.values():
+        assert np.allclose(P[a], P[b], rtol=0, atol=1e-12)
 
 
 def test_legs_sum_to_the_assembled_points(posed):
@@ -49,7 +51,7 @@ def test_legs_sum_to_the_assembled_points(posed):
         by_point.setdefault(lg.point, []).append(lg)
     offset_points = [n for n, d in rover.points.items() if not d.mid]
     assert set(by_point) <= set(offset_points)
-    angles = {a: c[kin.nw + i] for i, a in enumerate(rover.angles)}
+    angles = {a: c[len(rover.wheels) + i] for i, a in enumerate(rover.angles)}
     for name in offset_points:
         d = rover.points[name]
         pl = by_point.get(name, [])
