@@ -1,33 +1,107 @@
-"""Command line: a thin layer over the library. ``main(argv) -> int``.
+"""Command line: argument parsing and exit codes over the library. ``main(argv) -> int``.
 
-Exit codes: 0 success; 1 a computed negative outcome (infeasible traction, optimizer not
-converged); 2 bad input (one line on stderr, no traceback).
+Every command is a call into the library, which computes and writes; this module turns
+flags into arguments, results into a short printout, and errors into one line on stderr
+with an exit code (:data:`EXIT_CODES`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
+import math
 import os
 import sys
+import traceback
 from pathlib import Path
-from typing import Any
 
-import numpy as np
-import yaml
-
-from .errors import AssemblyError, ConfigError, RoverOptError, SweepInterrupted
-from .util import staged_folder
+from . import __version__
+from .errors import (
+    AssemblyError,
+    ConfigError,
+    FlagError,
+    RoverOptError,
+    SolverError,
+    SweepIncomplete,
+    UsageError,
+)
+from .runs import RunFolderExists
+from .util import clear_interrupt, interrupted, sigint_flag
 
 DATA = Path(__file__).parent / "data"
+PROG = "rover-opt"
+
+EXIT_CODES = {
+    0: "done",
+    1: "a computed negative outcome: not optimal, traction infeasible, a front incomplete",
+    2: "bad input: one line names the file or flag, the key and what is allowed",
+    3: "a numerical solver failed where it should not, or a sweep's worker died",
+    4: "an internal error (a bug; --debug shows the traceback)",
+    130: "interrupted (Ctrl-C): nothing half-written is left, a rerun resumes or restarts",
+}
+EPILOG = "exit codes:\n" + "\n".join(f"  {k:<5}{v}" for k, v in EXIT_CODES.items())
+
+# Flag limits: beyond them a value is a typo, and the run would take hours or never end.
+MAX_SPEED = 100.0        # m/s
+MAX_STATES = 200_000     # states of an inverse run or a speed-limit scan
+MAX_DT = 0.05            # s, forward run
+MAX_STEPS = 600_000      # time steps of a forward run (60 s at 0.1 ms)
+FORWARD_T_MAX = 60.0     # s
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Shows each option's default (unless it has none to show) and keeps the epilog's
+    layout."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        h = action.help or ""
+        if "%(default)" not in h and action.default not in (None, False, argparse.SUPPRESS) \
+                and action.option_strings:
+            h += " (default: %(default)s)"
+        return h
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
-        raise ConfigError("<command line>", self.prog, message)
+        cmd = self.prog.removeprefix(PROG).strip()
+        raise UsageError(f"{cmd + ': ' if cmd else ''}{message} (see {self.prog} --help)")
+
+
+def _number(lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+            what: str = "") -> object:
+    """An argparse type: a finite float within [lo, hi] ((lo, hi] with ``lo_open``)."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number{what}, got {text!r}") from None
+        rng = (f"{'(' if lo_open else '['}{'-inf' if lo is None else f'{lo:g}'}, "
+               f"{'inf' if hi is None else f'{hi:g}'}]")
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"must be a finite number{what} in {rng}, "
+                                             f"got {text!r}")
+        if (lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and v > hi):
+            raise argparse.ArgumentTypeError(f"must be in {rng}{what}, got {text}")
+        return v
+    return parse
+
+
+def _count(lo: int, hi: int) -> object:
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"must be from {lo} to {hi}, got {v}")
+        return v
+    return parse
 
 
 def _load(args: argparse.Namespace):
+    """The model of ``args.rover`` on ``args.terrain`` (default: the reference bump), with its
+    route checked."""
     from .dynamics import RoverModel
     from .mechanism import load_rover
     from .terrain import check_followable, load_terrain
@@ -41,103 +115,59 @@ def _load(args: argparse.Namespace):
     return model
 
 
-def _lists(a: Any) -> Any:
-    return np.asarray(a, dtype=float).tolist()
+def _route_states(model, step: float, flag: str) -> None:
+    """Refuse a step that puts more than MAX_STATES states on the route."""
+    lo, hi = model.kin.route(model.theta0)
+    n = (hi - lo) / step
+    if n > MAX_STATES:
+        raise FlagError(flag, f"{step:g} m gives {n:.3g} states over the {hi - lo:.3f} m route; "
+                        f"at most {MAX_STATES} (a step of at least {(hi - lo) / MAX_STATES:.2g} m)")
 
 
 def cmd_inspect(args: argparse.Namespace) -> int:
-    from .traction import TractionController
+    import yaml
+
+    from .state import inspect_state
 
     model = _load(args)
-    R = model.rover
-    th = model.theta0
-    u = R.drive.speed if args.u is None else args.u
-    lo, _ = model.kin.route(th)
-    # March from the start of the route so the pose is on the reference branch.
-    xs = np.linspace(lo, args.x2, max(2, int(abs(args.x2 - lo) / 2e-3) + 1))
-    c = model.kin.march(xs, th)[-1]
-    t = model.evaluate(c, th)
-    tc = TractionController(model)
-    qp, eq = tc.solve(t, u), tc.equal(t, u)
-    k = model.spring_stiffness(th)
-    out = {
-        "rover": R.name, "terrain": model.terrain.name, "x2": args.x2, "u": u,
-        "x": _lists(c[: model.nw]),
-        "angles": {a: float(c[model.nw + i]) for i, a in enumerate(R.angles)},
-        "M": t.M, "N": t.N, "W": t.W,
-        "K": t.kK / float(k[0]) if len(k) == 1 else None, "kK": t.kK,
-        "E": _lists(t.E),
-        "contact": {"N_x": _lists(t.Nx0 + t.Nx2 * u**2),
-                    "N_tau": _lists(np.atleast_2d(t.Ntau)),
-                    "f_x": _lists(t.fx0 + t.fx2 * u**2),
-                    "f_tau": _lists(np.atleast_2d(t.ftau))},
-        "traction": {"feasible": qp.feasible, "tau_qp": _lists(qp.tau),
-                     "tau_equal": _lists(eq.tau), "equal_feasible": eq.feasible,
-                     "violations_qp": [v.__dict__ for v in qp.violations],
-                     "violations_equal": [v.__dict__ for v in eq.violations]},
-    }
-    if args.json:
-        print(json.dumps(out, indent=2))
-    else:
-        print(yaml.safe_dump(out, sort_keys=False))
+    lo, hi = model.kin.route(model.theta0)
+    if not lo <= args.x_ref <= hi:
+        raise FlagError("--x-ref", f"{args.x_ref:g} m is outside the route [{lo:.3f}, {hi:.3f}] m "
+                        f"of the reference wheel {model.rover.reference_wheel}")
+    out = inspect_state(model, args.x_ref, args.u, progress=not args.json)
+    print(json.dumps(out, indent=2) if args.json else yaml.safe_dump(out, sort_keys=False))
     return 0
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .report import fig8, rover_snapshots
-    from .simulate import forward_dynamics, inverse_dynamics
+    from .simulate import run_simulation
 
     model = _load(args)
-    R, th = model.rover, model.theta0
-    final = Path(args.out) if args.out else Path("runs") / f"simulate-{R.name}-{args.mode}"
-    with staged_folder(final, args.force) as tmp:
-        progress = not args.quiet
-        if args.mode == "inverse":
-            res = inverse_dynamics(model, th, speed=args.speed, step=args.step, progress=progress)
-            data, C = res.data, res.route.C
-            ok = res.success
-            summary = {"mode": "inverse", "speed": res.speed, "nodes": len(data),
-                       "qp_feasible_everywhere": res.success,
-                       "equal_feasible_everywhere": bool(data["feasible_eq"].all()),
-                       "qp_infeasible": res.infeasible_qp[:20],
-                       "equal_infeasible": res.infeasible_equal[:20],
-                       "energy_qp_J": float(np.trapezoid(data["power_qp"], data["t"])),
-                       "energy_equal_J": float(np.trapezoid(data["power_eq"], data["t"]))}
-            fig8(data, model, tmp / "fig8.png",
-                 f"{R.name}: inverse dynamics at {res.speed} m/s (solid QP, dashed equal)")
-        else:
-            res = forward_dynamics(model, th, speed=args.speed, dt=args.dt,
-                                   stop_at_first=args.stop_at_first, progress=progress)
-            data = res.data
-            C = data[R.coordinate_names].to_numpy()
-            ok = res.reached_end
-            summary = {"mode": "forward", "reached_end": res.reached_end,
-                       "stopped_at_first_event": res.stopped_early,
-                       "events": [{"t0": a, "t1": b, "wheel": w, "kind": k}
-                                  for a, b, w, k in res.events]}
-            fig8(data, model, tmp / "fig8.png", f"{R.name}: forward dynamics, equal torques "
-                 "(PI); shaded: slip (red), lift-off (orange)", tags=("",), events=res.events)
-        cg = np.asarray(model.cg.map(len(C))(C.T, th)[0]).T
-        rover_snapshots(model, C, th, tmp / "rover.png", f"{R.name} on {model.terrain.name}",
-                        cg=cg)
-        data.to_csv(tmp / "series.csv", index=False)
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
-    print(json.dumps(summary, indent=2, default=float))
-    print(f"wrote {final}/ (series.csv, summary.json, fig8.png, rover.png)", file=sys.stderr)
-    return 0 if ok else 1
+    if args.mode == "inverse":
+        _route_states(model, args.step, "--step")
+    elif FORWARD_T_MAX / args.dt > MAX_STEPS:
+        raise FlagError("--dt", f"{args.dt:g} s gives more than {MAX_STEPS} steps in "
+                        f"{FORWARD_T_MAX:g} s; at least {FORWARD_T_MAX / MAX_STEPS:g} s")
+    run = run_simulation(model, args.mode, args.out, args.force, args.speed, args.step, args.dt,
+                         args.stop_at_first, progress=not args.quiet)
+    print(json.dumps(run.summary, indent=2, default=float))
+    print(f"wrote {run.folder}/ (series.csv, summary.json, fig8.png, rover.png)",
+          file=sys.stderr)
+    return 0 if run.success else 1
 
 
 def cmd_speed_limit(args: argparse.Namespace) -> int:
     from .simulate import speed_limit
 
     model = _load(args)
+    _route_states(model, args.step, "--step")
     sl = speed_limit(model, step=args.step, progress=not args.quiet)
     print(json.dumps(sl.__dict__, indent=2, default=float))
     return 0
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from .study import run_study
+    from .study import reasons, run_study
 
     res = run_study(args.study, out=args.out, force=args.force, quick=args.quick,
                     progress=not args.quiet)
@@ -149,42 +179,24 @@ def cmd_study(args: argparse.Namespace) -> int:
     print(f"status: {res.status} (Ipopt: {s['solver_status']}, {s['iterations']} iterations, "
           f"{s['solve_seconds']:.1f} s); wrote {res.folder}/")
     if not res.success:
-        why = s["binding_constraints"][:5] if res.status in ("infeasible", "not_converged") \
-            else s["verification_violations"][:5]
-        print("rover-opt: the design is not reported as optimal: " + "; ".join(why),
-              file=sys.stderr)
+        print(f"{PROG}: the design is not reported as optimal: "
+              + "; ".join(reasons(res.status, s)), file=sys.stderr)
         return 1
     return 0
 
 
 def cmd_pareto(args: argparse.Namespace) -> int:
-    from .dynamics import RoverModel
-    from .report import pareto_figure
-    from .study import load_study
-    from .sweep import METRIC_OF, front_table, is_monotone, run_pareto
+    from .sweep import METRIC_OF, front_table, run_pareto
 
     objs = tuple(o.strip() for o in args.objectives.split(","))
     if len(objs) != 2:
-        raise ConfigError("<command line>", "--objectives", "give two objectives, e.g. "
-                          "energy,peak_torque")
+        raise FlagError("--objectives", "give two objectives, e.g. energy,peak_torque")
     res = run_pareto(args.study, objs, args.points, out=args.out, workers=args.workers,
                      executor=args.executor, scheduler=args.scheduler, force=args.force,
-                     quick=args.quick, progress=not args.quiet)
+                     quick=args.quick, progress=not args.quiet, csv=args.csv)
     a, b = objs
     table = front_table(res.front, a, b)
-    from .util import atomic_write
-    atomic_write(res.folder / "front.csv", table.to_csv(index=False))
-    if args.csv:
-        atomic_write(args.csv, res.store.to_csv(index=False))
-    study, rover, terrain = load_study(args.study, args.quick)
-    pareto_figure(res.front, RoverModel(rover, terrain), METRIC_OF[a], METRIC_OF[b],
-                  res.folder / "front.png", f"{study.name}: {a} vs {b} (ε-constraint)")
-    summary = {"study": study.name, "objectives": [a, b], "points": args.points,
-               "optimal": int((res.front["status"] == "optimal").sum()),
-               "failed": res.n_failed, "monotone": is_monotone(res.front)}
-    atomic_write(res.folder / "summary.json", json.dumps(summary, indent=2))
-    cols = ["idx", "kind", "status", METRIC_OF[a], METRIC_OF[b]]
-    print(table[cols].to_string(index=False))
+    print(table[["idx", "kind", "status", METRIC_OF[a], METRIC_OF[b]]].to_string(index=False))
     print(f"wrote {res.folder}/ (store.sqlite, front.csv, front.png, summary.json)")
     return 0 if res.success else 1
 
@@ -199,93 +211,254 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0 if res.success else 1
 
 
+def cmd_check(args: argparse.Namespace) -> int:
+    """Check a study, rover or terrain file (told apart by its top-level keys) without solving
+    anything; one line on success."""
+    from .study import check_rover, check_study, check_terrain
+    from .validate import mapping, read_yaml
+
+    d = mapping(args.file, "<top>", read_yaml(args.file))
+    kind = "study" if "objective" in d else "rover" if "wheels" in d else \
+        "terrain" if "features" in d or "route" in d else None
+    if kind is None:
+        hint = "; a compare file (has studies): check each study it lists" \
+            if "studies" in d else ""
+        raise ConfigError(args.file, "<top>", "not a study (has objective), a rover (has wheels) "
+                          f"or a terrain (has features or route){hint}")
+    for opt, ok in (("terrain", "rover"), ("rover", "terrain")):
+        if getattr(args, opt) is not None and kind != ok:
+            raise FlagError(f"--{opt}", f"only for checking a {ok}; {args.file} is a {kind}")
+    if kind == "study":
+        i = check_study(args.file)
+        print(f"ok: study {i['name']} (rover {i['rover']}, {i['free']} free parameters, "
+              f"{i['nodes']} nodes, route [{i['route'][0]:.3f}, {i['route'][1]:.3f}] m)")
+    elif kind == "rover":
+        i = check_rover(args.file, args.terrain)
+        print(f"ok: rover {i['name']} ({i['wheels']} wheels, {i['parameters']} parameters, "
+              f"terrain {i['terrain']}, route [{i['route'][0]:.3f}, {i['route'][1]:.3f}] m)")
+    else:
+        if args.rover is None:
+            raise FlagError("--rover", "checking a terrain needs the rover to check it with "
+                            "(e.g. --rover configs/cedra.yaml)")
+        i = check_terrain(args.file, args.rover)
+        n = i["features"]
+        print(f"ok: terrain {i['name']} ({n} feature{'' if n == 1 else 's'}, checked with rover "
+              f"{i['rover']}, route [{i['route'][0]:.3f}, {i['route'][1]:.3f}] m)")
+    return 0
+
+
+def cmd_draw(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from .drawing import parameter_figure
+    from .mechanism import load_rover
+
+    rover = load_rover(args.rover)
+    out = Path(args.out) if args.out else Path(f"{rover.name}_parameters.png")
+    if out.suffix.lower() != ".png":
+        raise FlagError("--out", f"must be a .png file, got {out}")
+    if out.exists() and not args.force:
+        raise FlagError("--out", f"{out} exists; pass --force to replace it, or another --out")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".png")
+    os.close(fd)
+    try:
+        parameter_figure(rover, tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    print(f"wrote {out}")
+    return 0
+
+
+def _umask() -> int:
+    from .runs import umask
+    return umask()
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="rover-opt", description="Rover suspension dynamics and design optimization")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = _Parser(prog=PROG, formatter_class=_Formatter, epilog=EPILOG,
+                description="Rover suspension dynamics and design optimization: Kane's "
+                "equations of closed-chain rovers, traction control, and link dimensions "
+                "chosen by Ipopt. The model: docs/model.md.")
+    p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    p.add_argument("--debug", action="store_true",
+                   help="show the traceback of an internal error")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
 
-    def common(sp: argparse.ArgumentParser) -> None:
+    def command(name: str, help: str, func) -> argparse.ArgumentParser:
+        sp = sub.add_parser(name, help=help, description=help, formatter_class=_Formatter,
+                            epilog=EPILOG)
+        sp.set_defaults(func=func)
+        sp.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+        return sp
+
+    def rover_args(sp: argparse.ArgumentParser) -> None:
         sp.add_argument("rover", help="rover description YAML (e.g. configs/cedra.yaml)")
-        sp.add_argument("--terrain", help="terrain YAML (default: the reference bump)")
+        sp.add_argument("--terrain", help="terrain YAML (default: the paper's reference bump)")
 
-    sp = sub.add_parser("inspect", help="kinematics, eq. 54 terms, ground-force maps at one x2")
-    common(sp)
-    sp.add_argument("--x2", type=float, required=True, help="reference wheel contact x, m")
-    sp.add_argument("--u", type=float, help="speed, m/s (default: the drive speed)")
-    sp.add_argument("--json", action="store_true", help="print JSON (default YAML)")
-    sp.set_defaults(func=cmd_inspect)
+    def out_args(sp: argparse.ArgumentParser, default: str) -> None:
+        sp.add_argument("--out", metavar="DIR", help=f"run folder (default: {default})")
+        sp.add_argument("--force", action="store_true",
+                        help="replace an existing run folder (refused otherwise)")
 
-    sp = sub.add_parser("simulate", help="inverse or forward dynamics over the route")
-    common(sp)
-    sp.add_argument("--mode", choices=("inverse", "forward"), default="inverse")
-    sp.add_argument("--out", help="output folder (default runs/simulate-<rover>-<mode>)")
-    sp.add_argument("--force", action="store_true", help="overwrite an existing folder")
-    sp.add_argument("--speed", type=float, help="speed, m/s (default: the drive speed)")
-    sp.add_argument("--step", type=float, default=1e-3, help="inverse: x2 step, m")
-    sp.add_argument("--dt", type=float, default=2e-3, help="forward: time step, s")
+    def quiet(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("--quiet", action="store_true", help="no progress bars or messages")
+
+    sp = command("inspect", "kinematics, eq. 54 terms, ground-force maps and torques at one "
+                 "position", cmd_inspect)
+    rover_args(sp)
+    sp.add_argument("--x-ref", "--x2", dest="x_ref", required=True, metavar="X",
+                    type=_number(what=" (m)"),
+                    help="contact abscissa of the reference wheel, m, within the route")
+    sp.add_argument("--u", type=_number(-MAX_SPEED, MAX_SPEED, what=" (m/s)"),
+                    help="speed, m/s (default: the rover's drive speed)")
+    sp.add_argument("--json", action="store_true", help="print JSON instead of YAML")
+
+    sp = command("simulate", "inverse or forward dynamics over the route (the paper's Fig. 8)",
+                 cmd_simulate)
+    rover_args(sp)
+    sp.add_argument("--mode", choices=("inverse", "forward"), default="inverse",
+                    help="inverse: constant speed, QP and equal torques; forward: equal "
+                    "torques from a PI speed controller")
+    out_args(sp, "runs/simulate-<rover>-<mode>")
+    sp.add_argument("--speed", type=_number(0, MAX_SPEED, lo_open=True, what=" (m/s)"),
+                    help="speed, m/s (default: the rover's drive speed)")
+    sp.add_argument("--step", type=_number(0, 1.0, lo_open=True, what=" (m)"), default=1e-3,
+                    help="inverse: spacing of the reference abscissa, m")
+    sp.add_argument("--dt", type=_number(0, MAX_DT, lo_open=True, what=" (s)"), default=2e-3,
+                    help="forward: time step, s")
     sp.add_argument("--stop-at-first", action="store_true",
                     help="forward: stop at the first slip or lift-off")
-    sp.add_argument("--quiet", action="store_true", help="no progress bar")
-    sp.set_defaults(func=cmd_simulate)
+    quiet(sp)
 
-    sp = sub.add_parser("study", help="optimize a design (YAML study) and verify it")
+    sp = command("speed-limit", "the highest speed over the route with equal and with QP "
+                 "torques", cmd_speed_limit)
+    rover_args(sp)
+    sp.add_argument("--step", type=_number(0, 1.0, lo_open=True, what=" (m)"), default=5e-3,
+                    help="spacing of the reference abscissa, m")
+    quiet(sp)
+
+    sp = command("study", "optimize a design (a YAML study) and verify it with the simulator",
+                 cmd_study)
     sp.add_argument("study", help="study YAML (e.g. studies/cedra_energy.yaml)")
-    sp.add_argument("--out", help="run folder (default runs/<study name>)")
-    sp.add_argument("--force", action="store_true", help="overwrite an existing run folder")
-    sp.add_argument("--quick", action="store_true", help="the study's quick settings (CI)")
-    sp.add_argument("--quiet", action="store_true", help="no progress lines")
-    sp.set_defaults(func=cmd_study)
+    out_args(sp, "runs/<study name>")
+    sp.add_argument("--quick", action="store_true",
+                    help="the study's quick settings (coarser; for CI)")
+    quiet(sp)
 
-    sp = sub.add_parser("pareto", help="ε-constraint Pareto front of two objectives")
+    sp = command("pareto", "an ε-constraint Pareto front of two objectives (resumable)",
+                 cmd_pareto)
     sp.add_argument("study", help="study YAML (its design, constraints and settings)")
-    sp.add_argument("--objectives", default="energy,peak_torque",
-                    help="two of energy, peak_torque, cg_straightness (default energy,peak_torque)")
-    sp.add_argument("--points", type=int, default=11, help="points on the front, >= 2")
-    sp.add_argument("--out", help="run folder (default runs/pareto-<study>-<a>-<b>)")
-    sp.add_argument("--workers", type=int, default=1, help="parallel worker processes")
-    sp.add_argument("--executor", choices=("pool", "dask"), default="pool")
-    sp.add_argument("--scheduler", help="dask scheduler address (default: a LocalCluster)")
-    sp.add_argument("--csv", help="also export the whole store to this CSV file")
-    sp.add_argument("--force", action="store_true", help="discard an existing store")
+    sp.add_argument("--objectives", default="energy,peak_torque", metavar="A,B",
+                    help="two of energy, peak_torque, cg_straightness")
+    sp.add_argument("--points", type=_count(2, 201), default=11,
+                    help="points on the front, ends included")
+    sp.add_argument("--out", metavar="DIR",
+                    help="run folder, resumed if it holds this sweep (default: "
+                    "runs/pareto-<study>-<a>-<b>)")
+    sp.add_argument("--force", action="store_true",
+                    help="discard what the run folder holds and start over")
+    sp.add_argument("--workers", type=_count(1, 64), default=1, help="parallel processes")
+    sp.add_argument("--executor", choices=("pool", "dask"), default="pool",
+                    help="pool: local processes; dask: a dask.distributed cluster")
+    sp.add_argument("--scheduler", metavar="ADDRESS",
+                    help="dask scheduler address (default: a local cluster)")
+    sp.add_argument("--csv", metavar="FILE", help="also export every stored point to CSV")
     sp.add_argument("--quick", action="store_true", help="the study's quick settings")
-    sp.add_argument("--quiet", action="store_true")
-    sp.set_defaults(func=cmd_pareto)
+    quiet(sp)
 
-    sp = sub.add_parser("compare", help="optimize for several objectives, compare all metrics")
+    sp = command("compare", "optimize for several objectives and score every design on every "
+                 "metric", cmd_compare)
     sp.add_argument("spec", help="compare YAML (e.g. studies/compare_cg_vs_dynamic.yaml)")
-    sp.add_argument("--out", help="run folder (default runs/<name>)")
-    sp.add_argument("--force", action="store_true")
-    sp.add_argument("--quick", action="store_true")
-    sp.add_argument("--quiet", action="store_true")
-    sp.set_defaults(func=cmd_compare)
+    out_args(sp, "runs/<name>")
+    sp.add_argument("--quick", action="store_true", help="the studies' quick settings")
+    quiet(sp)
 
-    sp = sub.add_parser("speed-limit", help="highest speed with equal and with QP torques")
-    common(sp)
-    sp.add_argument("--step", type=float, default=5e-3, help="x2 step, m")
-    sp.add_argument("--quiet", action="store_true")
-    sp.set_defaults(func=cmd_speed_limit)
+    sp = command("check", "check a study, rover or terrain file without solving anything",
+                 cmd_check)
+    sp.add_argument("file", help="study, rover or terrain YAML (told apart by its keys)")
+    sp.add_argument("--terrain", help="for a rover: the terrain to check it on (default: the "
+                    "reference bump)")
+    sp.add_argument("--rover", help="for a terrain: the rover to check it with")
+
+    sp = command("draw", "the rover at rest with every geometric parameter labelled (PNG)",
+                 cmd_draw)
+    sp.add_argument("rover", help="rover description YAML")
+    sp.add_argument("--out", metavar="PNG", help="image file (default: <rover>_parameters.png)")
+    sp.add_argument("--force", action="store_true", help="replace an existing image")
     return p
 
 
+class _TqdmHandler(logging.Handler):
+    """Log lines on stderr that do not break a progress bar."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        from tqdm import tqdm
+        try:
+            tqdm.write(f"{PROG}: {self.format(record)}", file=sys.stderr)
+        except Exception:  # logging must never take a run down
+            self.handleError(record)
+
+
+def _setup_logging(quiet: bool) -> None:
+    log = logging.getLogger("rover_opt")
+    for h in list(log.handlers):
+        if isinstance(h, _TqdmHandler):
+            log.removeHandler(h)
+    log.addHandler(_TqdmHandler())
+    log.setLevel(logging.WARNING if quiet else logging.INFO)
+    log.propagate = False
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; returns the exit code."""
+    """Run the CLI; returns the exit code (see :data:`EXIT_CODES`)."""
+    clear_interrupt()
+    parser = build_parser()
+    debug = "--debug" in (sys.argv[1:] if argv is None else argv)
     try:
-        args = build_parser().parse_args(argv)
-        return int(args.func(args))
-    except (ConfigError, AssemblyError) as e:
-        print(f"rover-opt: error: {e}", file=sys.stderr)
-        return 2
-    except SweepInterrupted as e:
-        print(f"rover-opt: {e}", file=sys.stderr)
-        return 1
-    except RoverOptError as e:
-        print(f"rover-opt: error: {e}", file=sys.stderr)
-        return 2
+        with sigint_flag():
+            args = parser.parse_args(argv)
+            if args.command is None:
+                parser.print_help()
+                return 0
+            _setup_logging(getattr(args, "quiet", False))
+            return int(args.func(args))
+    except SystemExit as e:  # --help, --version
+        return int(e.code or 0)
     except KeyboardInterrupt:
-        print("rover-opt: interrupted", file=sys.stderr)
+        print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    except (ConfigError, AssemblyError, RunFolderExists, UsageError) as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    except SweepIncomplete as e:
+        print(f"{PROG}: {e}", file=sys.stderr)
+        return 1
+    except SolverError as e:
+        if interrupted():
+            print(f"{PROG}: interrupted", file=sys.stderr)
+            return 130
+        print(f"{PROG}: solver failure: {e}", file=sys.stderr)
+        return 3
+    except RoverOptError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
     except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - silence the flush at exit
         return 0
+    except Exception as e:
+        if interrupted():
+            print(f"{PROG}: interrupted", file=sys.stderr)
+            return 130
+        if debug:
+            traceback.print_exc()
+        first = str(e).splitlines()[0] if str(e) else ""
+        print(f"{PROG}: internal error: {type(e).__name__}: {first[:300]} (a bug; rerun with "
+              "--debug for the traceback and please report it)", file=sys.stderr)
+        return 4
 
 
 if __name__ == "__main__":

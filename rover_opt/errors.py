@@ -26,17 +26,52 @@ class ConfigError(RoverOptError):
 
 
 class AssemblyError(RoverOptError):
-    """The closed-chain linkage cannot be assembled at a contact abscissa."""
+    """The closed-chain linkage cannot be assembled at a contact abscissa.
 
-    def __init__(self, loop: str, x_ref: float, detail: str = ""):
-        self.loop, self.x_ref = loop, x_ref
-        msg = f"linkage cannot be assembled at x2 = {x_ref:.4f} m: loop '{loop}' does not close"
-        super().__init__(msg + (f" ({detail})" if detail else ""))
+    Parameters
+    ----------
+    loop : str
+        The closure with the largest residual.
+    x_ref : float
+        Reference wheel contact abscissa, m.
+    detail : str, optional
+        E.g. the residual.
+    source : str, optional
+        The file whose design it is (the rover's, or a study's); prefixes the message.
+    ref_name : str
+        How the reference abscissa is called in the message (``x_<reference wheel>``).
+    """
+
+    def __init__(self, loop: str, x_ref: float, detail: str = "", source: str | None = None,
+                 ref_name: str = "x_ref"):
+        self.loop, self.x_ref, self.detail = loop, x_ref, detail
+        self.source, self.ref_name = source, ref_name
+        msg = (f"linkage cannot be assembled at {ref_name} = {x_ref:.4f} m: loop '{loop}' "
+               "does not close")
+        msg += f" ({detail})" if detail else ""
+        super().__init__(f"{source}: {msg}" if source else msg)
+
+
+class FlagError(ConfigError):
+    """A command-line flag has a value that is not allowed."""
+
+    def __init__(self, flag: str, message: str):
+        self.source, self.key, self.message = "<command line>", flag, message
+        RoverOptError.__init__(self, f"{flag}: {message}")
+
+
+class UsageError(RoverOptError):
+    """The command line cannot be parsed (argparse's complaint, on one line)."""
 
 
 class SolverError(RoverOptError):
-    """A numerical solver failed where it should not (never swallowed)."""
+    """A numerical solver failed where it should not (never swallowed); exit code 3."""
 
 
-class SweepInterrupted(RoverOptError):
-    """A sweep stopped before its end (a worker died); finished points are in the store."""
+class WorkerFailed(SolverError):
+    """A sweep's worker died or crashed; the finished points are in the store (exit code 3)."""
+
+
+class SweepIncomplete(RoverOptError):
+    """A sweep cannot go on for a computed reason, e.g. its end points did not solve
+    (exit code 1, like any negative outcome)."""

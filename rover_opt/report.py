@@ -92,7 +92,7 @@ def draw_rover(ax, kin: Kinematics, c: np.ndarray, theta: np.ndarray, color: str
 
 
 def rover_snapshots(model: RoverModel, C: np.ndarray, theta: np.ndarray, path: Path, title: str,
-                    n: int = 5, cg: np.ndarray | None = None, extra=None) -> None:
+                    n: int = 5, cg: np.ndarray | None = None) -> None:
     """The rover drawn on the terrain at ``n`` instants, with the CG path."""
     fig, ax = plt.subplots(figsize=(12, 4.5))
     lo = C[:, : model.nw].min() - 0.3
@@ -107,8 +107,6 @@ def rover_snapshots(model: RoverModel, C: np.ndarray, theta: np.ndarray, path: P
     if cg is not None:
         ax.plot(cg[:, 0], cg[:, 1], "k--", lw=1, label="CG path")
         ax.legend(loc="upper right")
-    if extra:
-        extra(ax)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -237,6 +235,30 @@ def compare_figure(table, path: Path, title: str) -> None:
         ax.axhline(float(base[m]), color="k", lw=0.8, ls=":")
         ax.grid(alpha=0.3, axis="y")
     fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def sensitivity_figure(sens: dict, path: Path, title: str) -> None:
+    """Relative design sensitivities (∂J/∂θ)·θ/J of the free parameters, from the bound
+    multipliers: nonzero only where a bound is active, it is the objective's relative gain
+    per relative relaxation of that bound."""
+    params = sens["parameters"]
+    names = list(params)
+    vals = np.array([params[n]["relative"] for n in names], dtype=float)
+    at = [params[n]["at"] for n in names]
+    colors = ["C3" if a == "upper bound" else "C0" if a == "lower bound" else "0.6" for a in at]
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * len(names) + 2), 4))
+    ax.bar(range(len(names)), vals, color=colors)
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xticks(range(len(names)), names, rotation=45, ha="right", fontsize=8)
+    ax.set_ylabel(f"(∂J/∂θ)·θ/J   (J: {sens['objective']})")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in ("C3", "C0", "0.6")]
+    ax.legend(handles, ["at its upper bound", "at its lower bound", "interior (zero)"],
+              fontsize=7, loc="best")
+    ax.grid(alpha=0.3, axis="y")
+    ax.set_title(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

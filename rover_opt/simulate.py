@@ -11,7 +11,9 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -326,3 +328,72 @@ def speed_limit(model: RoverModel, theta: np.ndarray | None = None, step: float 
     mu_eq = _mu_needed(model, rt, v_min, "equal") if v_eq is None else None
     mu_qp = _mu_needed(model, rt, v_min, "qp") if v_qp is None else None
     return SpeedLimit(v_eq, v_qp, top, why_eq, why_qp, mu_eq, mu_qp)
+
+
+@dataclass
+class SimulationRun:
+    """What :func:`run_simulation` wrote: its summary, the run folder and whether the run
+    succeeded (inverse: QP torques feasible everywhere; forward: the route's end reached)."""
+
+    summary: dict
+    folder: Path
+    success: bool
+
+
+def run_simulation(model: RoverModel, mode: str = "inverse", out: str | Path | None = None,
+                   force: bool = False, speed: float | None = None, step: float = 1e-3,
+                   dt: float = 2e-3, stop_at_first: bool = False,
+                   progress: bool = True) -> SimulationRun:
+    """Run the paper's inverse or forward simulation and write a run folder: series.csv,
+    summary.json, fig8.png (the paper's Fig. 8 layout) and rover.png.
+
+    Parameters
+    ----------
+    mode : {'inverse', 'forward'}
+    out : str or Path, optional
+        Default ``runs/simulate-<rover>-<mode>``; an existing folder is refused unless
+        ``force``.
+    speed : float, optional
+        m/s (default: the drive speed).
+    step : float
+        Inverse: spacing of the reference abscissa, m.
+    dt : float
+        Forward: time step, s.
+    """
+    from .report import fig8, rover_snapshots
+    from .runs import RunOwner, staged_folder
+
+    R, th = model.rover, model.theta0
+    final = Path(out) if out else Path("runs") / f"simulate-{R.name}-{mode}"
+    with staged_folder(final, RunOwner("simulate", R.name), force) as tmp:
+        if mode == "inverse":
+            res = inverse_dynamics(model, th, speed=speed, step=step, progress=progress)
+            data, C, ok = res.data, res.route.C, res.success
+            summary = {"mode": "inverse", "speed": res.speed, "nodes": len(data),
+                       "qp_feasible_everywhere": res.success,
+                       "equal_feasible_everywhere": bool(data["feasible_eq"].all()),
+                       "qp_infeasible": res.infeasible_qp[:20],
+                       "equal_infeasible": res.infeasible_equal[:20],
+                       "energy_qp_J": float(np.trapezoid(data["power_qp"], data["t"])),
+                       "energy_equal_J": float(np.trapezoid(data["power_eq"], data["t"]))}
+            fig8(data, model, tmp / "fig8.png",
+                 f"{R.name}: inverse dynamics at {res.speed} m/s (solid QP, dashed equal)")
+        elif mode == "forward":
+            fres = forward_dynamics(model, th, speed=speed, dt=dt, stop_at_first=stop_at_first,
+                                    progress=progress)
+            data, ok = fres.data, fres.reached_end
+            C = data[R.coordinate_names].to_numpy()
+            summary = {"mode": "forward", "reached_end": fres.reached_end,
+                       "stopped_at_first_event": fres.stopped_early,
+                       "events": [{"t0": a, "t1": b, "wheel": w, "kind": k}
+                                  for a, b, w, k in fres.events]}
+            fig8(data, model, tmp / "fig8.png", f"{R.name}: forward dynamics, equal torques "
+                 "(PI); shaded: slip (red), lift-off (orange)", tags=("",), events=fres.events)
+        else:
+            raise ValueError(f"mode must be 'inverse' or 'forward', got {mode!r}")
+        cg = np.asarray(model.cg.map(len(C))(c=C.T, theta=th)["cg"]).T
+        rover_snapshots(model, C, th, tmp / "rover.png", f"{R.name} on {model.terrain.name}",
+                        cg=cg)
+        data.to_csv(tmp / "series.csv", index=False)
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    return SimulationRun(summary, final, ok)

@@ -6,7 +6,10 @@ simulator and writes a run folder.
 from __future__ import annotations
 
 import copy
+import dataclasses
+import hashlib
 import json
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -17,16 +20,19 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from . import __version__
 from .dynamics import GRAVITY, RoverModel
 from .errors import ConfigError, RoverOptError
 from .mechanism import RoverDescription, load_rover
 from .optimize import OBJECTIVES, DesignProblem, DesignResult, DesignVariable, Limits
+from .runs import RunOwner, check_writable, staged_folder
 from .terrain import Terrain, check_followable, load_terrain
-from .util import ensure_new, staged_folder
+from .util import Progress
 from .validate import keys, mapping, number, read_yaml
 from .verify import METRIC_NAMES, Metrics, evaluate_design
 
 DATA = Path(__file__).parent / "data"
+log = logging.getLogger("rover_opt")
 CONSTRAINTS = {
     "normal_force": {"min"},
     "friction": {"mu"},
@@ -251,7 +257,22 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain) -> Prepared
     return Prepared(study, model, th0, span, xs, problem)
 
 
-def verify(prep: Prepared, res: DesignResult):
+def study_fingerprint(study: Study, rover: RoverDescription, terrain: Terrain) -> str:
+    """A hash of what a study computes: its resolved settings and the content (not the
+    paths) of its rover and terrain. Two studies with the same fingerprint give the same
+    results; a sweep's store and its workers' caches are keyed by it."""
+    res = study.resolved()
+    res.pop("rover", None)
+    res.pop("terrain", None)
+    res.pop("name", None)
+    res.pop("description", None)
+    ter = {"features": [dataclasses.asdict(f) for f in terrain.features], "route": terrain.route}
+    blob = json.dumps({"study": res, "rover": rover.to_dict(), "terrain": ter,
+                       "version": __version__}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def verify(prep: Prepared, res: DesignResult, progress: bool = False):
     """Re-run an NLP result through the simulator on the study's fine grid.
 
     Returns (metrics, per-state table or None, route or None); a design the simulator cannot
@@ -260,7 +281,7 @@ def verify(prep: Prepared, res: DesignResult):
     st, model = prep.study, prep.model
     try:
         return evaluate_design(model, res.theta, st.speed, prep.span, st.nodes * st.verify_factor,
-                               st.limits, prep.problem.checks, res.solution.C[0])
+                               st.limits, prep.problem.checks, res.solution.C[0], progress)
     except RoverOptError as e:
         return Metrics(*([math.nan] * 6), feasible=False, violations=[f"re-run failed: {e}"]), \
             None, None
@@ -277,29 +298,83 @@ def classify(res: DesignResult, verified: Metrics) -> str:
     return "not_converged"
 
 
+def reasons(status: str, summary: dict) -> list[str]:
+    """Why a study is not optimal, for a one-line report: the binding constraints of an
+    unconverged solve, the re-run's violations otherwise, and always the solver's status."""
+    why = summary["binding_constraints"] if status in ("infeasible", "not_converged") \
+        else summary["verification_violations"]
+    return [f"Ipopt: {summary['solver_status']}"] + list(why[:5])
+
+
+class IpoptProgress:
+    """A progress bar of Ipopt's iterations (objective and constraint violation shown)."""
+
+    def __init__(self, max_iter: int, label: str, enabled: bool):
+        self.bar = Progress(max_iter, label, enabled=enabled, unit="iter")
+
+    def __call__(self, it: int, f: float, viol: float) -> None:
+        self.bar.note(f"objective {f:.5g}, violation {viol:.1e}")
+        self.bar(it + 1)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
 def run_study(path: str | Path, out: str | Path | None = None, force: bool = False,
               quick: bool = False, progress: bool = True) -> StudyResult:
-    """Load, solve, verify and write a study. See the module docstring."""
-    from .report import study_figures
+    """Load, solve, verify and write a study.
 
+    Parameters
+    ----------
+    path : str or Path
+        The study file.
+    out : str or Path, optional
+        The run folder (default ``runs/<study name>``).
+    force : bool
+        Replace an existing run folder (it is refused otherwise, before any work).
+    quick : bool
+        The study's ``quick`` settings (coarser, for CI).
+    progress : bool
+        Progress bars on stderr; messages go to the ``rover_opt`` logger either way.
+
+    Returns
+    -------
+    StudyResult
+        ``status`` is 'optimal' only when Ipopt reports Solve_Succeeded and the simulator's
+        re-run on the fine grid finds every limit met.
+
+    Raises
+    ------
+    ConfigError, RunFolderExists
+        Bad input, or a run folder that may not be replaced; nothing is computed.
+    KeyboardInterrupt
+        Ctrl-C: stops within an Ipopt iteration; no folder is written.
+    """
     study, rover, terrain = load_study(path, quick)
     final = Path(out) if out is not None else Path("runs") / study.name
-    ensure_new(final, force)  # before the work, not only when writing
-    say = (lambda msg: print(msg, flush=True)) if progress else (lambda msg: None)
+    owner = RunOwner("study", study.name, study_fingerprint(study, rover, terrain))
+    check_writable(final, owner, force)  # before the work, not only when writing
+    tag = f"[{study.name}]"
     t0 = time.perf_counter()
-    say(f"[{study.name}] building the NLP: {len([v for v in study.variables if v.free])} "
-        f"design variables, {study.nodes} nodes")
+    log.info("%s building the NLP: %d design variables, %d nodes", tag,
+             sum(v.free for v in study.variables), study.nodes)
     prep = prepare(study, rover, terrain)
     model, th0, span, problem = prep.model, prep.theta0, prep.span, prep.problem
-    say(f"[{study.name}] solving with Ipopt (built in {problem.build_seconds:.1f} s)")
-    res = problem.solve(study.weights, tol=study.tol, max_iter=study.max_iter)
-    say(f"[{study.name}] Ipopt: {res.status} after {res.stats['iterations']} iterations, "
-        f"{res.stats['solve_seconds']:.1f} s")
+    log.info("%s solving with Ipopt: %d variables, %d constraints (built in %.1f s)", tag,
+             problem.n_variables, problem.rows.size, problem.build_seconds)
+    bar = IpoptProgress(study.max_iter, "Ipopt", progress)
+    try:
+        res = problem.solve(study.weights, tol=study.tol, max_iter=study.max_iter, monitor=bar)
+    finally:
+        bar.close()
+    log.info("%s Ipopt: %s after %d iterations, %.1f s", tag, res.status,
+             res.stats["iterations"], res.stats["solve_seconds"])
     n_fine = study.nodes * study.verify_factor
-    say(f"[{study.name}] verifying both designs with the simulator on {n_fine} states")
+    log.info("%s verifying both designs with the simulator on %d states", tag, n_fine)
     m_init, df_init, rt_init = evaluate_design(model, th0, study.speed, span, n_fine,
-                                               study.limits, problem.checks, problem.warm.C[0])
-    m_opt, df_opt, rt_opt = verify(prep, res)
+                                               study.limits, problem.checks, problem.warm.C[0],
+                                               progress)
+    m_opt, df_opt, rt_opt = verify(prep, res, progress)
     status = classify(res, m_opt)
     summary = {
         "study": study.name, "status": status, "solver_status": res.status,
@@ -312,27 +387,66 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
         "optimized": {k: getattr(m_opt, k) for k in METRIC_NAMES},
         "nlp_objectives_at_nodes": res.objectives,
         "design": {v.name: res.design[v.name] for v in study.variables},
+        "design_sensitivity": sensitivity_table(study, res),
         "binding_constraints": res.binding,
         "verification_violations": m_opt.violations[:50],
         "initial_violations": m_init.violations[:20],
     }
-    with staged_folder(final, force) as tmp:
-        (tmp / "study.yaml").write_text(yaml.safe_dump(study.resolved(), sort_keys=False))
-        if df_opt is not None:
-            desc = design_description(rover, model, res.theta, rt_opt.C[0])
-            header = (f"# Optimized by rover-opt study {study.source} ({status}); loads back as "
-                      "a rover config.\n")
-            (tmp / "design.yaml").write_text(header + yaml.safe_dump(desc, sort_keys=False))
-        metrics = pd.DataFrame([{"design": "initial", **summary["initial"]},
-                                {"design": "optimized", **summary["optimized"]}])
-        metrics.to_csv(tmp / "metrics.csv", index=False)
-        df_init.to_csv(tmp / "series_initial.csv", index=False)
-        if df_opt is not None:
-            df_opt.to_csv(tmp / "series_optimized.csv", index=False)
-            study_figures(model, (th0, rt_init.C, df_init), (res.theta, rt_opt.C, df_opt), tmp,
-                          study.name)
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=_json))
+    with staged_folder(final, owner, force) as tmp:
+        write_study_folder(tmp, study, rover, model, res, summary, (th0, rt_init, df_init),
+                           (rt_opt, df_opt))
+    log.info("%s %s; wrote %s/", tag, status, final)
     return StudyResult(status, status == "optimal", res, m_init, m_opt, summary, final)
+
+
+def sensitivity_table(study: Study, res: DesignResult) -> dict:
+    """The design sensitivities for summary.json: per free parameter ∂J/∂θ (in the
+    objective's unit per unit of the parameter), the relative sensitivity (∂J/∂θ)·θ/J and
+    whether the parameter sits at a bound (only there is the sensitivity nonzero)."""
+    single = len([w for w in study.weights.values() if w > 0]) == 1
+    obj = next(k for k, w in study.weights.items() if w > 0) if single else None
+    J = res.objectives[obj] if single else res.cost
+    unit = {"energy": "J", "peak_torque": "N·m", "cg_straightness": "m"}.get(obj, "1")
+    out = {"objective": obj or "weighted sum (normalized)", "unit": f"{unit} per unit of the "
+           "parameter", "parameters": {}}
+    for v in study.variables:
+        if not v.free:
+            continue
+        g = res.design_gradient.get(v.name, 0.0)
+        val = res.design[v.name]
+        at = "lower bound" if abs(val - v.lower) <= 1e-6 * max(1.0, abs(val)) else \
+            "upper bound" if abs(val - v.upper) <= 1e-6 * max(1.0, abs(val)) else "interior"
+        out["parameters"][v.name] = {"d_objective": g, "relative": g * val / J if J else 0.0,
+                                     "value": val, "at": at}
+    return out
+
+
+def write_study_folder(folder: Path, study: Study, rover: RoverDescription, model: RoverModel,
+                       res: DesignResult, summary: dict, initial: tuple, optimized: tuple
+                       ) -> None:
+    """Everything a study writes: study.yaml, design.yaml, metrics.csv, series_*.csv, the
+    figures and summary.json (last: its presence means the folder is complete)."""
+    from .report import sensitivity_figure, study_figures
+
+    th0, rt_init, df_init = initial
+    rt_opt, df_opt = optimized
+    (folder / "study.yaml").write_text(yaml.safe_dump(study.resolved(), sort_keys=False))
+    if df_opt is not None:
+        desc = design_description(rover, model, res.theta, rt_opt.C[0])
+        header = (f"# Optimized by rover-opt study {study.source} ({summary['status']}); loads "
+                  "back as a rover config.\n")
+        (folder / "design.yaml").write_text(header + yaml.safe_dump(desc, sort_keys=False))
+    metrics = pd.DataFrame([{"design": "initial", **summary["initial"]},
+                            {"design": "optimized", **summary["optimized"]}])
+    metrics.to_csv(folder / "metrics.csv", index=False)
+    df_init.to_csv(folder / "series_initial.csv", index=False)
+    if df_opt is not None:
+        df_opt.to_csv(folder / "series_optimized.csv", index=False)
+        study_figures(model, (th0, rt_init.C, df_init), (res.theta, rt_opt.C, df_opt), folder,
+                      study.name)
+    sensitivity_figure(summary["design_sensitivity"], folder / "sensitivity.png",
+                       f"{study.name}: design sensitivities at the optimum")
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=_json))
 
 
 def _json(o: Any) -> Any:

@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
+import logging
+import shutil
+import signal
 import sqlite3
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,12 +27,14 @@ import numpy as np
 import pandas as pd
 
 from . import __version__
-from .errors import ConfigError, SweepInterrupted
+from .errors import ConfigError, FlagError, SweepIncomplete, WorkerFailed
 from .optimize import OBJECTIVES
-from .study import classify, load_study, prepare, verify
+from .runs import RunOwner, atomic_write, check_writable, write_owner
+from .study import classify, load_study, prepare, study_fingerprint, verify
 from .util import Progress
 from .verify import METRIC_NAMES
 
+log = logging.getLogger("rover_opt")
 METRIC_OF = {"energy": "energy_J", "peak_torque": "peak_torque_Nm",
              "cg_straightness": "cg_straightness_m"}
 _CACHE: dict[tuple, Any] = {}
@@ -40,7 +44,8 @@ _CACHE: dict[tuple, Any] = {}
 class PointTask:
     """One point of a sweep, as sent to a worker (plain data: it crosses processes)."""
 
-    study: str
+    study: str            # path of the study file
+    fingerprint: str      # of the study's content: the workers' cache key
     quick: bool
     a: str
     b: str
@@ -50,10 +55,14 @@ class PointTask:
     warm: np.ndarray | None
 
 
-def _prepared(study: str, quick: bool):
-    key = (study, quick)
+def _prepared(task: PointTask):
+    """The study's built problem, once per worker process and study content."""
+    key = (task.fingerprint, task.quick)
     if key not in _CACHE:
-        st, rover, terrain = load_study(study, quick)
+        st, rover, terrain = load_study(task.study, task.quick)
+        if study_fingerprint(st, rover, terrain) != task.fingerprint:
+            raise ConfigError(task.study, "<file>", "the study, its rover or its terrain "
+                              "changed while the sweep was running; rerun to resume")
         _CACHE[key] = prepare(st, rover, terrain)
     return _CACHE[key]
 
@@ -61,7 +70,7 @@ def _prepared(study: str, quick: bool):
 def solve_point(task: PointTask) -> dict:
     """Solve one sweep point and verify it with the simulator (runs in a worker process)."""
     t0 = time.perf_counter()
-    prep = _prepared(task.study, task.quick)
+    prep = _prepared(task)
     st, prob = prep.study, prep.problem
     kw = dict(tol=st.tol, max_iter=st.max_iter, x0=task.warm)
     if task.kind == "min_a":
@@ -159,8 +168,9 @@ class Store:
         self.db.close()
 
 
-def sweep_hash(resolved_study: dict, a: str, b: str, points: int, quick: bool) -> str:
-    blob = json.dumps({"study": resolved_study, "a": a, "b": b, "points": points,
+def sweep_hash(fingerprint: str, a: str, b: str, points: int, quick: bool) -> str:
+    """What a store's points depend on: the study's content and the sweep's settings."""
+    blob = json.dumps({"study": fingerprint, "a": a, "b": b, "points": points,
                        "quick": quick, "version": __version__}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
 
@@ -168,7 +178,7 @@ def sweep_hash(resolved_study: dict, a: str, b: str, points: int, quick: bool) -
 # ---- executors ------------------------------------------------------------------------------
 
 class _Inline:
-    """One worker: solve in this process."""
+    """One worker: solve in this process (Ctrl-C reaches Ipopt through sigint_flag)."""
 
     def __init__(self) -> None:
         self.workers = 1
@@ -187,8 +197,14 @@ class _Inline:
     def wait(self, futures: set) -> set:
         return set(futures)
 
-    def close(self) -> None:
+    def close(self, kill: bool = False) -> None:
         pass
+
+
+def _ignore_sigint() -> None:
+    """Worker processes leave Ctrl-C to their parent, which stops them: a worker's Ipopt
+    must not turn it into a 'not converged' point that would be stored."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 class _Pool:
@@ -196,7 +212,8 @@ class _Pool:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
         self.workers = workers
-        self.ex = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+        self.ex = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                                      initializer=_ignore_sigint)
 
     def submit(self, fn: Callable, arg: Any):
         return self.ex.submit(fn, arg)
@@ -205,7 +222,10 @@ class _Pool:
         from concurrent.futures import FIRST_COMPLETED, wait
         return wait(futures, return_when=FIRST_COMPLETED).done
 
-    def close(self) -> None:
+    def close(self, kill: bool = False) -> None:
+        if kill:  # interrupted: the points in flight are abandoned, not awaited
+            for p in list(getattr(self.ex, "_processes", {}).values()):
+                p.terminate()
         self.ex.shutdown(wait=False, cancel_futures=True)
 
 
@@ -214,7 +234,7 @@ class _Dask:
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:
-            raise ConfigError("<command line>", "--executor", "dask needs dask.distributed: "
+            raise FlagError("--executor", "dask needs dask.distributed: "
                               "pip install 'rover_opt[dask]'") from None
         if scheduler:
             self.client = Client(scheduler)
@@ -232,8 +252,8 @@ class _Dask:
         from dask.distributed import wait
         return set(wait(list(futures), return_when="FIRST_COMPLETED").done)
 
-    def close(self) -> None:
-        self.client.close()
+    def close(self, kill: bool = False) -> None:
+        self.client.close()  # cancels what is in flight
         if self.cluster is not None:
             self.cluster.close()
 
@@ -249,14 +269,30 @@ def make_executor(kind: str, workers: int, scheduler: str | None = None):
 
 @dataclass
 class SweepResult:
-    """``front``: the ``points`` points of the front; ``store``: every stored row, including
-    the helper that minimizes b alone."""
+    """What :func:`run_pareto` produced.
+
+    Attributes
+    ----------
+    front : DataFrame
+        The ``points`` points of the front (one row each, the store's columns).
+    folder : Path
+        The run folder: store.sqlite, front.csv, front.png, summary.json.
+    n_failed : int
+        Front points that are not ``optimal``.
+    success : bool
+        Every point optimal.
+    store : DataFrame
+        Every stored row, including the helper point that minimizes b alone.
+    summary : dict
+        The content of summary.json.
+    """
 
     front: pd.DataFrame
     folder: Path
     n_failed: int
     success: bool
     store: pd.DataFrame | None = None
+    summary: dict = field(default_factory=dict)
 
 
 def dispatch_order(n_eps: int) -> list[int]:
@@ -270,34 +306,79 @@ def dispatch_order(n_eps: int) -> list[int]:
     return out
 
 
+MAX_POINTS = 201
+MAX_WORKERS = 64
+
+
 def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
                out: str | Path | None = None, workers: int = 1, executor: str = "pool",
                scheduler: str | None = None, force: bool = False, quick: bool = False,
-               progress: bool = True) -> SweepResult:
-    """Run (or resume) an ε-constraint sweep; see the module docstring."""
+               progress: bool = True, csv: str | Path | None = None) -> SweepResult:
+    """Run (or resume) an ε-constraint sweep and write its run folder.
+
+    Parameters
+    ----------
+    study_path : str or Path
+        The study file (its design, constraints and settings).
+    objectives : (str, str)
+        a and b: minimize a along the front, with b bounded.
+    points : int
+        Points on the front (2…201), ends included.
+    out : str or Path, optional
+        Run folder (default ``runs/pareto-<study>-<a>-<b>``). A folder made by this sweep of
+        the same study content is resumed; any other folder is refused unless ``force``.
+    workers, executor, scheduler
+        Parallel execution: ``pool`` (processes; inline with one worker) or ``dask``.
+    force : bool
+        Discard what the folder holds and start over.
+    csv : str or Path, optional
+        Also export every stored row to this CSV file.
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    SweepIncomplete
+        The front's end points did not solve (exit code 1).
+    WorkerFailed
+        A worker died; the finished points stay in the store and a rerun resumes.
+    KeyboardInterrupt
+        Ctrl-C: workers are stopped at once and nothing of the interrupted points is stored.
+    """
     a, b = objectives
     for o in objectives:
         if o not in OBJECTIVES:
-            raise ConfigError("<command line>", "--objectives",
-                              f"unknown objective {o!r}; allowed: {', '.join(OBJECTIVES)}")
+            raise FlagError("--objectives",
+                            f"unknown objective {o!r}; allowed: {', '.join(OBJECTIVES)}")
     if a == b:
-        raise ConfigError("<command line>", "--objectives", "needs two different objectives")
-    if points < 2:
-        raise ConfigError("<command line>", "--points", f"must be at least 2, got {points}")
-    if workers < 1:
-        raise ConfigError("<command line>", "--workers", f"must be at least 1, got {workers}")
-    study, _, _ = load_study(study_path, quick)
+        raise FlagError("--objectives", "needs two different objectives")
+    if not 2 <= points <= MAX_POINTS:
+        raise FlagError("--points", f"must be from 2 to {MAX_POINTS}, got {points}")
+    if not 1 <= workers <= MAX_WORKERS:
+        raise FlagError("--workers", f"must be from 1 to {MAX_WORKERS}, got {workers}")
+    study, rover, terrain = load_study(study_path, quick)
+    fp = study_fingerprint(study, rover, terrain)
     folder = Path(out) if out else Path("runs") / f"pareto-{study.name}-{a}-{b}"
+    h = sweep_hash(fp, a, b, points, quick)
+    owner = RunOwner("pareto", study.name, h)
+    resume = check_writable(folder, owner, force, resume=True)
+    if not resume and folder.exists() and any(folder.iterdir()):
+        shutil.rmtree(folder)  # force: what was there is discarded
+    folder.mkdir(parents=True, exist_ok=True)
+    write_owner(folder, owner)
     db = folder / "store.sqlite"
-    if force and db.exists():
-        db.unlink()
-    h = sweep_hash(study.resolved(), a, b, points, quick)
     store = Store(db, h, {"study": str(study_path), "objectives": [a, b], "points": points,
                           "quick": quick})
     done = store.finished()
+    if done:
+        log.info("[%s] resuming: %d of %d points already in %s", study.name,
+                 sum(1 for i in done if i < points), points, db)
     path = str(Path(study_path).resolve())
     ex = make_executor(executor, workers, scheduler)
-    bar = Progress(points + 1, f"pareto {a}-{b}", enabled=progress)
+    bar = Progress(points, f"pareto {a}-{b}", enabled=progress, unit="pt")
+    _report(bar, done, points)
     try:
         def run(tasks: list[PointTask], ready: Callable[[PointTask], bool] | None = None,
                 make: Callable[[int], PointTask] | None = None) -> None:
@@ -322,7 +403,7 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
                     except (KeyboardInterrupt, ConfigError):
                         raise
                     except Exception as e:  # a killed worker or a crash inside one
-                        raise SweepInterrupted(
+                        raise WorkerFailed(
                             f"point {t.index} failed in its worker ({type(e).__name__}: {e}); "
                             f"{len(done)} finished points are in {db}; rerun the same command "
                             "to resume") from None
@@ -331,13 +412,13 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
                     _report(bar, done, points)
 
         raw = points  # store index of the helper point that minimizes b alone
-        ends = [PointTask(path, quick, a, b, i, k, None, None)
+        ends = [PointTask(path, fp, quick, a, b, i, k, None, None)
                 for i, k in ((0, "min_a"), (raw, "min_b_raw")) if i not in done]
         run(ends)
         if not (done[0]["success"] and done[raw]["success"]):
             bad = [done[i]["status"] for i in (0, raw)]
-            raise SweepInterrupted(f"the front's end points did not solve ({bad[0]}, "
-                                   f"{bad[1]}); nothing to sweep between")
+            raise SweepIncomplete(f"the front's end points did not solve (min {a}: {bad[0]}, "
+                                  f"min {b}: {bad[1]}); nothing to sweep between")
         n_eps = points - 2
         b_hi, b_lo = done[0]["nlp_b"], done[raw]["nlp_b"]
         eps = {1: b_lo * (1 + 1e-3)}
@@ -354,27 +435,57 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
             return source(t.index) in done
 
         def make(idx: int) -> PointTask:
-            return PointTask(path, quick, a, b, idx, "min_b" if idx == 1 else "eps", eps[idx],
-                             done[source(idx)]["x"])
+            return PointTask(path, fp, quick, a, b, idx, "min_b" if idx == 1 else "eps",
+                             eps[idx], done[source(idx)]["x"])
 
-        todo = [PointTask(path, quick, a, b, i, "eps", None, None) for i in order[2:]
+        todo = [PointTask(path, fp, quick, a, b, i, "eps", None, None) for i in order[2:]
                 if i not in done]
         run(todo, ready, make)
+    except BaseException as e:
+        # Ctrl-C: stop the workers at once; what they were solving is abandoned, not stored.
+        ex.close(kill=isinstance(e, KeyboardInterrupt))
+        store.close()
+        raise
     finally:
         bar.close()
-        ex.close()
+    ex.close()
     everything = store.dataframe()
     store.close()
     front = everything[everything["kind"] != "min_b_raw"].reset_index(drop=True)
-    return SweepResult(front, folder, int((front["status"] != "optimal").sum()),
-                       bool((front["status"] == "optimal").all()), everything)
+    res = SweepResult(front, folder, int((front["status"] != "optimal").sum()),
+                      bool((front["status"] == "optimal").all()), everything)
+    res.summary = write_sweep_outputs(res, study, rover, terrain, (a, b), points, csv)
+    return res
+
+
+def write_sweep_outputs(res: SweepResult, study, rover, terrain, objectives: tuple[str, str],
+                        points: int, csv: str | Path | None = None) -> dict:
+    """front.csv, front.png and summary.json in the run folder (and the store as CSV)."""
+    from .dynamics import RoverModel
+    from .report import pareto_figure
+
+    a, b = objectives
+    table = front_table(res.front, a, b)
+    atomic_write(res.folder / "front.csv", table.to_csv(index=False))
+    if csv:
+        atomic_write(csv, res.store.to_csv(index=False))
+    pareto_figure(res.front, RoverModel(rover, terrain), METRIC_OF[a], METRIC_OF[b],
+                  res.folder / "front.png", f"{study.name}: {a} vs {b} (ε-constraint)")
+    summary = {"study": study.name, "objectives": [a, b], "points": points,
+               "optimal": int((res.front["status"] == "optimal").sum()),
+               "failed": res.n_failed, "monotone": is_monotone(res.front),
+               "statuses": {int(i): s for i, s in zip(res.front["idx"], res.front["status"],
+                                                      strict=True)}}
+    atomic_write(res.folder / "summary.json", json.dumps(summary, indent=2))
+    return summary
 
 
 def _report(bar: Progress, done: dict, points: int) -> None:
-    n = len(done)
-    failed = sum(1 for r in done.values() if r["status"] != "optimal")
-    bar.label = f"pareto: {n}/{points} done, {failed} failed"
-    bar(n)
+    """Count the front's points (the user's), not the helper that minimizes b alone."""
+    front = [r for i, r in done.items() if i < points]
+    failed = sum(1 for r in front if r["status"] != "optimal")
+    bar.note(f"{failed} failed" if failed else "")
+    bar(len(front))
 
 
 def front_table(front: pd.DataFrame, a: str, b: str) -> pd.DataFrame:

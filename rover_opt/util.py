@@ -6,14 +6,10 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import shutil
 import signal
 import sys
-import tempfile
 import threading
-import time
 from collections.abc import Iterator
-from pathlib import Path
 
 _INTERRUPTED = threading.Event()
 
@@ -75,74 +71,37 @@ def quiet_stdout() -> Iterator[None]:
         os.close(saved)
 
 
-def atomic_write(path: str | Path, data: str | bytes) -> None:
-    """Write a file so that readers see either the old or the complete new content."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data.encode() if isinstance(data, str) else data)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
-def ensure_new(final: Path, force: bool) -> None:
-    """Refuse to replace an existing run folder unless ``force``."""
-    from .errors import ConfigError
-
-    if final.exists() and not force:
-        raise ConfigError(str(final), "--out", "exists; pass --force to overwrite")
-
-
-@contextlib.contextmanager
-def staged_folder(final: str | Path, force: bool) -> Iterator[Path]:
-    """Write a run folder into a hidden sibling and rename it into place when complete, so
-    an interrupted run leaves nothing that looks finished and never half-replaces old
-    results."""
-    final = Path(final)
-    ensure_new(final, force)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.partial-"))
-    try:
-        yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if final.exists():
-        shutil.rmtree(final)
-    tmp.rename(final)
-
-
 class Progress:
-    """A one-line progress bar on stderr (silent when ``enabled`` is False or not a TTY-like
-    stream is wanted)."""
+    """A progress bar on stderr (tqdm), silent when ``enabled`` is False.
 
-    def __init__(self, total: int, label: str, enabled: bool = True, stream=None):
-        self.total, self.label, self.enabled = max(total, 1), label, enabled
-        self.stream = stream or sys.stderr
-        self.t0 = time.perf_counter()
-        self._last = -1.0
+    ``bar(i)`` sets the count of finished items; ``bar.note(text)`` sets the text after
+    the bar; ``bar.close()`` ends it.
+    """
+
+    def __init__(self, total: int | None, label: str, enabled: bool = True, unit: str = "it"):
+        from tqdm import tqdm
+
+        self.enabled = enabled
+        self._bar = tqdm(total=total, desc=label, disable=not enabled, file=sys.stderr,
+                         unit=unit, mininterval=0.25, leave=False, dynamic_ncols=True)
 
     def __call__(self, i: int) -> None:
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if now - self._last < 0.1 and i < self.total:
-            return
-        self._last = now
-        frac = min(i / self.total, 1.0)
-        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-        el = now - self.t0
-        eta = el * (1 - frac) / frac if frac > 0 else 0.0
-        self.stream.write(f"\r{self.label} [{bar}] {100 * frac:5.1f}%  {el:5.1f}s  eta {eta:5.1f}s")
-        self.stream.flush()
+        if self.enabled and i > self._bar.n:
+            self._bar.update(i - self._bar.n)
+
+    def note(self, text: str) -> None:
+        if self.enabled:
+            self._bar.set_postfix_str(text, refresh=False)
+
+    def set_label(self, label: str) -> None:
+        if self.enabled:
+            self._bar.set_description_str(label, refresh=False)
 
     def close(self) -> None:
-        if self.enabled:
-            self(self.total)
-            self.stream.write("\n")
-            self.stream.flush()
+        self._bar.close()
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

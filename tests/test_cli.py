@@ -121,8 +121,10 @@ def test_missing_file_and_bad_arguments(capsys):
     assert main(["simulate", str(CEDRA), "--terrain", str(BUMP), "--mode", "sideways"]) == 2
 
 
-def test_unassemblable_design_names_loop_and_x2(tmp_path, capsys):
+def test_unassemblable_design_names_file_loop_and_asked_position(tmp_path, capsys):
     p = _edit(tmp_path, lambda d: d["parameters"].update(l9=0.02))
     assert main(["inspect", str(p), "--x2", "0.0"]) == 2
     err = capsys.readouterr().err
-    assert "cannot be assembled at x2 =" in err and "loop '" in err
+    assert len(err.strip().splitlines()) == 1
+    assert f"{p}: linkage cannot be assembled at x_w2 = -1.7350 m" in err and "loop '" in err
+    assert "to the asked 0.0000 m" in err

@@ -65,5 +65,5 @@ def test_route_stays_on_the_reference_branch(bump_model, bump_route):
 def test_unassemblable_linkage_names_loop_and_x2(cedra):
     bad = cedra.with_parameters(l9=0.02)
     m = RoverModel(bad, FLAT)
-    with pytest.raises(AssemblyError, match=r"x2 = 0\.2000.*four_bar|x2 = 0\.2000.*wheel"):
+    with pytest.raises(AssemblyError, match=r"cedra\.yaml: .* at x_w2 = 0\.2000 m: loop .four_bar"):
         m.kin.assemble(0.2, m.theta0)

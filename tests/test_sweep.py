@@ -95,7 +95,9 @@ def test_cli_writes_front_files_and_csv(tmp_path, clean, capsys):
 @pytest.mark.parametrize("args,msg", [
     (["--objectives", "energy,comfort"], "unknown objective 'comfort'"),
     (["--objectives", "energy"], "give two objectives"),
-    (["--points", "1"], "--points: must be at least 2"),
+    (["--points", "1"], "argument --points: must be from 2 to 201, got 1"),
+    (["--workers", "0"], "argument --workers: must be from 1 to 64, got 0"),
+    (["--points", "2.5"], "argument --points: must be a whole number, got '2.5'"),
     (["--objectives", "energy,energy"], "two different objectives"),
 ])
 def test_bad_sweep_arguments(tmp_path, capsys, args, msg):
@@ -110,7 +112,9 @@ def test_store_of_another_study_is_refused_and_unchanged(clean, capsys):
     code = main(["pareto", str(STUDY), "--objectives", "energy,cg_straightness", "--points", "3",
                  "--quick", "--out", str(clean.folder), "--quiet"])
     assert code == 2
-    assert "different study" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "made by `rover-opt pareto` for cedra_energy; for different settings" in err
+    assert "--force" in err and "--out" in err and len(err.strip().splitlines()) == 1
     assert db.read_bytes() == before
 
 

@@ -1,0 +1,180 @@
+"""Run folders: written whole or not at all, owned by the command and study that made them.
+
+A run folder is written into a hidden sibling ``.NAME.partial-PID-XXXX`` and renamed into
+place only when complete, so an interrupted run (Ctrl-C, a crash, SIGKILL) leaves nothing
+that looks finished and never half-replaces old results; partial folders of processes that
+no longer exist are removed by the next run. Every run folder carries a small marker file
+naming the command and the study that made it: no command writes into a folder made by
+another command or another study without ``force``. Files and folders get the user's umask.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from .errors import RoverOptError
+
+MARKER = ".rover-opt-run.json"
+
+
+class RunFolderExists(RoverOptError):
+    """The output folder exists and is not this run's to replace (exit code 2)."""
+
+    def __init__(self, folder: Path, owner: RunOwner | None, why: str = ""):
+        self.folder = folder
+        made = (f"made by `rover-opt {owner.command}` for {owner.study}" if owner
+                else "not made by rover-opt" if any(folder.iterdir()) else "empty")
+        msg = f"{folder}: the run folder exists ({made}{'; ' + why if why else ''})"
+        super().__init__(msg + "; pass --force to replace it, or --out DIR to write elsewhere")
+
+
+@dataclass(frozen=True)
+class RunOwner:
+    """Who made a run folder: the command, the study (or rover) name, and a fingerprint of
+    the study's content (commands that resume, like ``pareto``, compare it)."""
+
+    command: str
+    study: str
+    fingerprint: str = ""
+
+
+def read_owner(folder: Path) -> RunOwner | None:
+    """The owner recorded in ``folder`` (None if there is no readable marker)."""
+    try:
+        d = json.loads((Path(folder) / MARKER).read_text())
+        return RunOwner(str(d["command"]), str(d["study"]), str(d.get("fingerprint", "")))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def write_owner(folder: Path, owner: RunOwner) -> None:
+    atomic_write(Path(folder) / MARKER, json.dumps({**asdict(owner), "written": time.time()}))
+
+
+def check_writable(final: Path, owner: RunOwner, force: bool, resume: bool = False) -> bool:
+    """Whether ``final`` may be written by ``owner``; raise :class:`RunFolderExists` if not.
+
+    Returns True when the folder exists and is to be resumed (``resume`` and the same
+    command, study and fingerprint), False when it is new, empty or to be replaced (force).
+    """
+    final = Path(final)
+    if not final.exists():
+        return False
+    if not final.is_dir():
+        raise RunFolderExists(final, None, "it is a file")
+    if force:
+        return False
+    found = read_owner(final)
+    if found is None and not any(final.iterdir()):
+        return False
+    if resume and found is not None and found.command == owner.command \
+            and found.study == owner.study:
+        if found.fingerprint == owner.fingerprint:
+            return True
+        raise RunFolderExists(final, found, "for different settings or a different study, "
+                              "rover or terrain content")
+    raise RunFolderExists(final, found)
+
+
+def umask() -> int:
+    """The process's file-creation mask."""
+    old = os.umask(0)
+    os.umask(old)
+    return old
+
+
+def _chmod_tree(path: Path, mask: int) -> None:
+    """Give a staged tree the modes a plain mkdir/open would (mkdtemp/mkstemp use 0700/0600)."""
+    os.chmod(path, 0o777 & ~mask)
+    for root, dirs, files in os.walk(path):
+        for d in dirs:
+            os.chmod(os.path.join(root, d), 0o777 & ~mask)
+        for f in files:
+            p = os.path.join(root, f)
+            if not os.path.islink(p):
+                os.chmod(p, 0o666 & ~mask)
+
+
+def atomic_write(path: str | Path, data: str | bytes) -> None:
+    """Write a file so that readers see either the old or the complete new content."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+        os.chmod(tmp, 0o666 & ~umask())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_partials(final: Path) -> list[Path]:
+    """Remove ``.NAME.partial-PID-*`` siblings of ``final`` left by processes that are gone."""
+    final = Path(final)
+    removed = []
+    if not final.parent.is_dir():
+        return removed
+    for p in final.parent.glob(f".{final.name}.partial-*"):
+        try:
+            pid = int(p.name[len(final.name) + len(".partial-") + 1:].split("-")[0])
+        except ValueError:
+            continue
+        if pid != os.getpid() and not _alive(pid):
+            shutil.rmtree(p, ignore_errors=True)
+            removed.append(p)
+    return removed
+
+
+@contextlib.contextmanager
+def staged_folder(final: str | Path, owner: RunOwner, force: bool) -> Iterator[Path]:
+    """A hidden sibling to write a run folder into, renamed to ``final`` when complete.
+
+    Raises :class:`RunFolderExists` (before any work) if ``final`` exists and ``force`` is
+    not given. An exception or Ctrl-C inside removes the partial folder and leaves any old
+    ``final`` untouched.
+    """
+    final = Path(final)
+    check_writable(final, owner, force)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_partials(final)
+    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.partial-{os.getpid()}-"))
+    try:
+        yield tmp
+        write_owner(tmp, owner)
+        _chmod_tree(tmp, umask())
+        if final.exists():
+            # Move the old folder aside first, so that a failure here loses nothing.
+            old = final.with_name(f".{final.name}.partial-{os.getpid()}-old")
+            os.rename(final, old)
+            os.rename(tmp, final)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+__all__ = ["MARKER", "RunFolderExists", "RunOwner", "atomic_write", "check_writable",
+           "read_owner", "remove_stale_partials", "staged_folder", "write_owner"]
