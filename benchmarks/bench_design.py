@@ -29,12 +29,12 @@ ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "studies" / "cedra_energy.yaml"
 
 
-def solve_once() -> tuple[float, object, object, object, tuple]:
+def solve_once() -> tuple[float, object, object, object]:
     t0 = time.perf_counter()
     study, rover, terrain = load_study(STUDY)
     prep = prepare(study, rover, terrain)  # model, route and NLP exactly as `rover-opt study`
     res = prep.problem.solve(study.weights, tol=study.tol, max_iter=study.max_iter)
-    return time.perf_counter() - t0, res, study, prep.model, prep.span
+    return time.perf_counter() - t0, res, study, prep
 
 
 def main() -> None:
@@ -44,7 +44,7 @@ def main() -> None:
     args = ap.parse_args()
     times, res = [], None
     for _ in range(args.runs):
-        t, res, study, model, span = solve_once()
+        t, res, study, prep = solve_once()
         assert res.status == "Solve_Succeeded", res.status
         times.append(t)
     t_nlp = float(np.median(times))
@@ -52,6 +52,7 @@ def main() -> None:
     lo = np.array([v.lower for v in study.variables])
     hi = np.array([v.upper for v in study.variables])
     x0 = np.array([v.initial for v in study.variables])
+    model, span = prep.model, prep.span
     c_start = model.kin.assemble(span[0], model.theta0)
     penalty_base = 100.0
 
@@ -59,7 +60,7 @@ def main() -> None:
         th = model.theta(**dict(zip(names, values, strict=True)))
         try:
             m, _, _ = evaluate_design(model, th, study.speed, span, study.nodes, study.limits,
-                                      c_start)
+                                      checks=prep.problem.checks, c0=c_start)
         except (RoverOptError, np.linalg.LinAlgError):
             return penalty_base * 2
         return m.energy_J + (penalty_base + len(m.violations) if not m.feasible else 0.0)

@@ -55,15 +55,35 @@ class CheckRow:
     subject: str
 
 
-def branch_signs(model: RoverModel, c: np.ndarray, theta: np.ndarray) -> dict[str, float]:
-    """Sign of the transmission cross product at each checked joint, at an assembled state:
-    the assembly branch the transmission check holds the linkage on."""
+@dataclass(frozen=True)
+class ReferencePose:
+    """What the checks take from the reference design's pose at the start of the route.
+
+    Attributes
+    ----------
+    branch : dict
+        Sign of the transmission cross product at each checked joint: the assembly branch
+        the transmission check holds the linkage on.
+    rear, front : str
+        The rearmost and frontmost wheels (by position, not by the order they are listed
+        in): the envelope length is measured between them.
+    """
+
+    branch: dict[str, float]
+    rear: str
+    front: str
+
+
+def reference_pose(model: RoverModel, c: np.ndarray, theta: np.ndarray) -> ReferencePose:
+    """The :class:`ReferencePose` of an assembled state."""
+    R = model.rover
     P = model.kin.positions(c, theta)
-    out = {}
-    for a, j, b in model.rover.checks.transmission:
+    branch = {}
+    for a, j, b in R.checks.transmission:
         u1, u2 = P[a] - P[j], P[b] - P[j]
-        out[j] = float(np.sign(u1[0] * u2[1] - u1[1] * u2[0]))
-    return out
+        branch[j] = float(np.sign(u1[0] * u2[1] - u1[1] * u2[0]))
+    x = {w.name: P[w.centre][0] for w in R.wheels}
+    return ReferencePose(branch, min(x, key=x.get), max(x, key=x.get))
 
 
 class GeometricChecks:
@@ -72,9 +92,8 @@ class GeometricChecks:
     Parameters
     ----------
     model : RoverModel
-    branch : dict
-        Sign of each transmission joint's cross product on the reference branch
-        (:func:`branch_signs`).
+    pose : ReferencePose
+        Branch and extreme wheels of the reference design (:func:`reference_pose`).
 
     Attributes
     ----------
@@ -84,9 +103,10 @@ class GeometricChecks:
         :meth:`limit_vector`.
     """
 
-    def __init__(self, model: RoverModel, branch: dict[str, float]):
+    def __init__(self, model: RoverModel, pose: ReferencePose):
         R, kin = model.rover, model.kin
-        self.model, self.branch = model, dict(branch)
+        self.model, self.pose = model, pose
+        branch = pose.branch
         c = ca.SX.sym("c", kin.nc)
         theta = ca.SX.sym("theta", len(model.theta0))
         P = kin.points_fun(c=c, theta=theta)["P"]
@@ -122,13 +142,12 @@ class GeometricChecks:
             length = ca.norm_2(at[sp.b] - at[sp.a])
             add(f"spring {sp.name} stroke (min)", "spring_min", 1, "m", sp.name, length)
             add(f"spring {sp.name} stroke (max)", "spring_max", -1, "m", sp.name, length)
-        # Every ordered pair: the envelope does not depend on the order wheels are listed in.
-        for wi in R.wheels:
-            for wj in R.wheels:
-                if wi.name != wj.name:
-                    pair = f"{wi.name}-{wj.name}"
-                    add(f"envelope length {pair}", "max_length", -1, "m", pair,
-                        centre[wi.name][0] - centre[wj.name][0] + 2 * r)
+        # Between the extreme wheels of the reference pose, whatever order they are listed in
+        # (the verifier also checks that they stay the extremes along the route). One row,
+        # not one per pair: inactive rows would still steer Ipopt's barrier path.
+        pair = f"{pose.front}-{pose.rear}"
+        add(f"envelope length {pair}", "max_length", -1, "m", pair,
+            centre[pose.front][0] - centre[pose.rear][0] + 2 * r)
         for p in sorted({p for ln in R.links for p in ln}):
             add(f"envelope height {p}", "max_height", -1, "m", p, height(p))
         self.rows = tuple(rows)
@@ -185,6 +204,26 @@ class GeometricChecks:
                            f"{op} {_show(row, lim[i])}")
         return out
 
+    def extremes_kept(self, xs: np.ndarray, C: np.ndarray, theta: np.ndarray,
+                      ref_name: str = "x_ref") -> list[str]:
+        """The envelope length is measured between the reference pose's rearmost and
+        frontmost wheels; a message (at the first such state) if another wheel is further
+        out somewhere along the route, where that measure would understate the length."""
+        R, kin = self.model.rover, self.model.kin
+        P = np.asarray(kin.points_fun.map(len(C))(c=C.T, theta=theta)["P"])
+        npt = len(kin.point_names)
+        x = np.array([P[0, kin.point_names.index(w.centre)::npt] for w in R.wheels])
+        names = R.wheel_names
+        for side, want, k in (("rearmost", self.pose.rear, np.argmin(x, axis=0)),
+                              ("frontmost", self.pose.front, np.argmax(x, axis=0))):
+            j = names.index(want)
+            bad = np.nonzero((k != j) & (np.abs(x[k, np.arange(len(C))] - x[j]) > 1e-9))[0]
+            if bad.size:
+                i = int(bad[0])
+                return [f"{ref_name}={xs[i]:.3f} m: wheel {names[k[i]]} is {side}, not "
+                        f"{want}: the envelope length check does not hold there"]
+        return []
+
     def series(self, measure: np.ndarray) -> dict[str, np.ndarray]:
         """Per-state columns for reports: clearance_<p> (m), transmission_<j>_deg (deg, negative
         once the linkage left its branch), spring_<name>_length (m), envelope_length and
@@ -220,4 +259,4 @@ def _show(row: CheckRow, v: float) -> str:
     return f"{v:.4g} {row.unit}"
 
 
-__all__ = ["CheckRow", "GeometricChecks", "branch_signs"]
+__all__ = ["CheckRow", "GeometricChecks", "ReferencePose", "reference_pose"]

@@ -12,6 +12,7 @@ import json
 import logging
 import math
 import os
+import re
 import sys
 import traceback
 from pathlib import Path
@@ -63,6 +64,11 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # Let "--x-ref -1e3" be a value, as "--x-ref -1000" is (argparse knows no exponents).
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
     def error(self, message: str) -> None:  # one line, exit 2
         cmd = self.prog.removeprefix(PROG).strip()
         raise UsageError(f"{cmd + ': ' if cmd else ''}{message} (see {self.prog} --help)")

@@ -281,7 +281,8 @@ def verify(prep: Prepared, res: DesignResult, progress: bool = False):
     st, model = prep.study, prep.model
     try:
         return evaluate_design(model, res.theta, st.speed, prep.span, st.nodes * st.verify_factor,
-                               st.limits, prep.problem.checks, res.solution.C[0], progress)
+                               st.limits, checks=prep.problem.checks, c0=res.solution.C[0],
+                               progress=progress)
     except RoverOptError as e:
         return Metrics(*([math.nan] * 6), feasible=False, violations=[f"re-run failed: {e}"]), \
             None, None
@@ -372,8 +373,8 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
     n_fine = study.nodes * study.verify_factor
     log.info("%s verifying both designs with the simulator on %d states", tag, n_fine)
     m_init, df_init, rt_init = evaluate_design(model, th0, study.speed, span, n_fine,
-                                               study.limits, problem.checks, problem.warm.C[0],
-                                               progress)
+                                               study.limits, checks=problem.checks,
+                                               c0=problem.warm.C[0], progress=progress)
     m_opt, df_opt, rt_opt = verify(prep, res, progress)
     status = classify(res, m_opt)
     summary = {

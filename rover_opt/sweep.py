@@ -226,7 +226,7 @@ class _Pool:
         if kill:  # interrupted: the points in flight are abandoned, not awaited
             for p in list(getattr(self.ex, "_processes", {}).values()):
                 p.terminate()
-        self.ex.shutdown(wait=False, cancel_futures=True)
+        self.ex.shutdown(wait=kill, cancel_futures=True)
 
 
 class _Dask:
@@ -474,7 +474,7 @@ def write_sweep_outputs(res: SweepResult, study, rover, terrain, objectives: tup
     summary = {"study": study.name, "objectives": [a, b], "points": points,
                "optimal": int((res.front["status"] == "optimal").sum()),
                "failed": res.n_failed, "monotone": is_monotone(res.front),
-               "statuses": {int(i): s for i, s in zip(res.front["idx"], res.front["status"],
+               "statuses": {str(int(i)): s for i, s in zip(res.front["idx"], res.front["status"],
                                                       strict=True)}}
     atomic_write(res.folder / "summary.json", json.dumps(summary, indent=2))
     return summary

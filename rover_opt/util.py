@@ -79,26 +79,29 @@ class Progress:
     """
 
     def __init__(self, total: int | None, label: str, enabled: bool = True, unit: str = "it"):
-        from tqdm import tqdm
-
         self.enabled = enabled
-        self._bar = tqdm(total=total, desc=label, disable=not enabled, file=sys.stderr,
-                         unit=unit, mininterval=0.25, leave=False, dynamic_ncols=True)
+        self._bar = None
+        if enabled:  # even a disabled tqdm makes a multiprocessing lock, e.g. in every worker
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, desc=label, file=sys.stderr, unit=unit,
+                             mininterval=0.25, leave=False, dynamic_ncols=True)
 
     def __call__(self, i: int) -> None:
-        if self.enabled and i > self._bar.n:
+        if self._bar is not None and i > self._bar.n:
             self._bar.update(i - self._bar.n)
 
     def note(self, text: str) -> None:
-        if self.enabled:
+        if self._bar is not None:
             self._bar.set_postfix_str(text, refresh=False)
 
     def set_label(self, label: str) -> None:
-        if self.enabled:
+        if self._bar is not None:
             self._bar.set_description_str(label, refresh=False)
 
     def close(self) -> None:
-        self._bar.close()
+        if self._bar is not None:
+            self._bar.close()
 
     def __enter__(self) -> Progress:
         return self

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from .checks import GeometricChecks, branch_signs
+from .checks import GeometricChecks, reference_pose
 from .dynamics import RoverModel
 from .optimize import Limits
 from .simulate import Route, build_route
@@ -56,7 +56,7 @@ def cg_straightness(cg: np.ndarray) -> float:
 
 
 def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tuple[float, float],
-                    n_points: int, limits: Limits, checks: GeometricChecks | None = None,
+                    n_points: int, limits: Limits, *, checks: GeometricChecks | None = None,
                     c0: np.ndarray | None = None, progress: bool = False
                     ) -> tuple[Metrics, pd.DataFrame, Route]:
     """Simulate ``theta`` at constant ``speed`` (m/s) over ``span`` (m) with ``n_points``
@@ -65,8 +65,8 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     Parameters
     ----------
     checks : GeometricChecks, optional
-        The geometric checks with the reference branch (a design problem's ``checks``);
-        default: built with the branch of this design's first state.
+        The geometric checks with the reference pose (a design problem's ``checks``);
+        default: built with this design's first state as the reference.
     c0 : ndarray, optional
         Warm start of the first assembly (selects the branch).
 
@@ -79,7 +79,7 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     route = build_route(model, theta, span=span, n_points=n_points, c0=c0, progress=progress)
     xs, C, sigma = route.xs, route.C, route.sigma
     if checks is None:
-        checks = GeometricChecks(model, branch_signs(model, C[0], theta))
+        checks = GeometricChecks(model, reference_pose(model, C[0], theta))
     loss = TractionController(model, mu=limits.mu, N_min=limits.N_min)
     peak = TractionController(model, mu=limits.mu, N_min=limits.N_min, objective="peak")
     n = model.counts
@@ -107,6 +107,8 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     for col, values in checks.series(measure).items():
         df[col] = values
     viol += checks.violations(xs, measure, limits, ref)
+    if limits.max_length is not None:
+        viol += checks.extremes_kept(xs, C, theta, ref)
     clear = [measure[:, i] for i, rw in enumerate(checks.rows) if rw.kind == "clearance"]
     Nmat = df[[f"N_{w}" for w in R.wheel_names]].to_numpy()
     use = df[[f"use_{w}" for w in R.wheel_names]].to_numpy()

@@ -128,3 +128,90 @@ def test_unassemblable_design_names_file_loop_and_asked_position(tmp_path, capsy
     assert len(err.strip().splitlines()) == 1
     assert f"{p}: linkage cannot be assembled at x_w2 = -1.7350 m" in err and "loop '" in err
     assert "to the asked 0.0000 m" in err
+
+
+def test_help_lists_exit_codes_and_defaults(capsys):
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for code in ("0", "1", "2", "3", "4", "130"):
+        assert f"\n  {code:<5}" in out, code
+    assert main(["simulate", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "(default: 0.001)" in out and "(default: inverse)" in out and "exit codes:" in out
+    # Every option of every command says what it is.
+    from rover_opt.cli import build_parser
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    for name, sp in sub.choices.items():
+        for act in sp._actions:
+            if act.option_strings and act.dest not in ("help", "debug"):
+                assert act.help, f"{name} {act.option_strings}"
+
+
+def test_version_and_plain_usage(capsys):
+    from rover_opt import __version__
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"rover-opt {__version__}"
+    assert main([]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: rover-opt") and "study" in out and "pareto" in out
+
+
+def test_a_solver_failure_is_exit_3(monkeypatch, capsys):
+    from rover_opt.errors import SolverError
+    from rover_opt.traction import TractionController
+
+    def fail(*a, **k):
+        raise SolverError("traction QP solver failed: QP_INFEASIBLE")
+
+    monkeypatch.setattr(TractionController, "solve", fail)
+    assert main(["inspect", str(CEDRA), "--x2", "0.1"]) == 3
+    err = capsys.readouterr().err
+    assert err.strip() == "rover-opt: solver failure: traction QP solver failed: QP_INFEASIBLE"
+
+
+def test_an_internal_error_is_one_line_and_exit_4(monkeypatch, capsys):
+    import rover_opt.state as state
+
+    def bug(*a, **k):
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setattr(state, "inspect_state", bug)
+    assert main(["inspect", str(CEDRA), "--x2", "0.1"]) == 4
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "internal error: ZeroDivisionError: float division by zero" in err
+    assert main(["inspect", str(CEDRA), "--x2", "0.1", "--debug"]) == 4
+    assert "Traceback" in capsys.readouterr().err
+
+
+BAD_FLAGS = [
+    (["inspect", str(CEDRA), "--x2", "nan"], r"inspect: argument --x-ref/--x2: must be a finite"),
+    (["inspect", str(CEDRA), "--x2", "inf"], r"argument --x-ref/--x2: must be a finite"),
+    (["inspect", str(CEDRA), "--x2", "100"],
+     r"--x-ref: 100 m is outside the route \[-1\.735, 1\.385\] m of the reference wheel w2"),
+    (["inspect", str(CEDRA), "--x2", "-1e3"], r"--x-ref: -1000 m is outside the route"),
+    (["inspect", str(CEDRA), "--x2", "0", "--u", "nan"], r"argument --u: must be a finite"),
+    (["inspect", str(CEDRA), "--x2", "0", "--u", "1e300"],
+     r"argument --u: must be in \[-100, 100\] \(m/s\), got 1e300"),
+    (["simulate", str(CEDRA), "--step", "0"], r"argument --step: must be in \(0, 1\]"),
+    (["simulate", str(CEDRA), "--step", "-1"], r"argument --step: must be in \(0, 1\]"),
+    (["simulate", str(CEDRA), "--step", "1e-9"],
+     r"--step: 1e-09 m gives 3\.12e\+09 states over the 3\.120 m route; at most 200000"),
+    (["simulate", str(CEDRA), "--mode", "forward", "--dt", "1e-7"], r"--dt: 1e-07 s gives more"),
+    (["simulate", str(CEDRA), "--speed", "0"], r"argument --speed: must be in \(0, 100\]"),
+    (["speed-limit", str(CEDRA), "--step", "0"], r"argument --step: must be in \(0, 1\]"),
+    (["inspect", str(CEDRA)], r"inspect: the following arguments are required: --x-ref/--x2"),
+    (["frobnicate"], r"argument COMMAND: invalid choice: 'frobnicate'"),
+]
+
+
+@pytest.mark.parametrize("argv,msg", BAD_FLAGS)
+def test_bad_flags_are_one_line_errors(capsys, argv, msg):
+    import re
+    t0 = __import__("time").perf_counter()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and err.startswith("rover-opt: error: "), err
+    assert re.search(msg, err), err
+    assert __import__("time").perf_counter() - t0 < 5  # refused, not walked to

@@ -61,12 +61,16 @@ def test_qp_beats_any_feasible_random_torque(bump_model, bump_route):
     best = tc.solve(t, 0.2)
     assert best.feasible
     E = t.E
+    feasible = 0
     for _ in range(300):
         tau = best.tau + rng.normal(0, 0.3, 4)
         tau += (best.tau @ E - tau @ E) * E / (E @ E)  # stay on the eq. 54 hyperplane
         r = tc.assess(t, 0.2, tau)
         if r.feasible:
+            feasible += 1
             assert r.power >= best.power - 1e-9
+    # The comparison is not empty: many random torques are feasible, none is cheaper.
+    assert feasible >= 50, feasible
 
 
 def test_infeasible_traction_is_reported_not_raised(bump_model, bump_route):

@@ -92,9 +92,11 @@ def test_infeasible_study_exits_nonzero_with_binding_constraints(tmp_path, capsy
     out = tmp_path / "run"
     assert main(["study", str(p), "--quick", "--out", str(out), "--quiet"]) == 1
     s = json.loads((out / "summary.json").read_text())
-    assert s["status"] in ("infeasible", "not_converged") and s["status"] != "optimal"
+    # Ipopt either proves it infeasible or runs out of iterations: never a design reported.
+    assert s["status"] in ("infeasible", "not_converged")
     assert any(b.startswith("clearance P_m") for b in s["binding_constraints"])
-    assert "not reported as optimal" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"not reported as optimal: Ipopt: {s['solver_status']}; clearance P_m" in err
 
 
 BAD = [

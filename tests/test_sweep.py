@@ -80,6 +80,20 @@ def test_dask_and_process_pool_give_the_same_front(tmp_path, clean):
     assert np.allclose(a[cols], c[cols], rtol=1e-4)
 
 
+def test_run_pareto_from_python_writes_what_the_cli_writes(tmp_path, clean, capsys):
+    out = clean.folder
+    names = ("front.csv", "front.png", "summary.json", "store.sqlite")
+    for f in names:
+        assert (out / f).stat().st_size > 0, f
+    from_python = {f: (out / f).read_bytes() for f in ("front.csv", "summary.json")}
+    s = json.loads(from_python["summary.json"])
+    assert s == clean.summary and s["optimal"] == 3 and s["monotone"] is True
+    # The CLI on the finished folder resumes, computes nothing and writes the same files.
+    assert main(["pareto", str(STUDY), "--objectives", "energy,peak_torque", "--points", "3",
+                 "--quick", "--out", str(out), "--quiet"]) == 0
+    assert {f: (out / f).read_bytes() for f in ("front.csv", "summary.json")} == from_python
+
+
 def test_cli_writes_front_files_and_csv(tmp_path, clean, capsys):
     out = clean.folder
     csv = tmp_path / "all.csv"

@@ -103,7 +103,7 @@ def test_nlp_node_rows_equal_the_simulator_and_the_verifier(small):
             assert row[f"friction {w} (forward)"] == pytest.approx(lim.mu * N[j] - f[j], abs=1e-8)
     # The verifier's geometric margins at the node states, with the NLP's limits.
     _, _, route = evaluate_design(m, th, SPEED, (prob.xs[0], prob.xs[-1]), len(prob.xs), lim,
-                                  prob.checks)
+                                  checks=prob.checks)
     assert np.allclose(route.C, prob.warm.C, atol=1e-10)
     g, _ = prob.checks.evaluate(route.C, th, lim)
     on = prob.checks.enabled(lim)
@@ -127,7 +127,7 @@ def test_solution_parser_returns_typed_pieces(small):
 
 def test_envelope_length_does_not_depend_on_wheel_order(cedra, tmp_path):
     """Listed front to rear, the rover has the same envelope (the old check always passed)."""
-    from rover_opt.checks import GeometricChecks, branch_signs
+    from rover_opt.checks import GeometricChecks, reference_pose
     from rover_opt.mechanism import rover_from_dict
 
     d = cedra.to_dict()
@@ -138,9 +138,25 @@ def test_envelope_length_does_not_depend_on_wheel_order(cedra, tmp_path):
     for rover in (cedra, flipped):
         m = RoverModel(rover, load_terrain(BUMP))
         c = m.kin.assemble(-1.0, m.theta0, m.kin.guess(-1.0))
-        ch = GeometricChecks(m, branch_signs(m, c, m.theta0))
+        ch = GeometricChecks(m, reference_pose(m, c, m.theta0))
+        assert (ch.pose.rear, ch.pose.front) == ("w1", "w4")
         _, meas = ch.evaluate(c[None, :], m.theta0, lims)
         out.append(ch.series(meas)["envelope_length"][0])
         assert ch.violations(np.array([-1.0]), meas, lims)
     assert out[0] == pytest.approx(out[1], rel=1e-12)
     assert out[0] == pytest.approx(0.95, abs=2e-3)  # W1 (0, .1) to W4 (.75, .1), + 2r
+
+
+def test_verifier_reports_when_the_envelope_extremes_change(cedra):
+    """The length row is measured between the reference pose's extreme wheels; were another
+    wheel further out, the verifier says so instead of trusting the row."""
+    from rover_opt.checks import GeometricChecks, ReferencePose
+
+    m = RoverModel(cedra, load_terrain(BUMP))
+    c = m.kin.assemble(-1.0, m.theta0, m.kin.guess(-1.0))
+    right = GeometricChecks(m, ReferencePose({"B": -1.0}, "w1", "w4"))
+    wrong = GeometricChecks(m, ReferencePose({"B": -1.0}, "w2", "w4"))
+    assert right.extremes_kept(np.array([-1.0]), c[None, :], m.theta0) == []
+    msg = wrong.extremes_kept(np.array([-1.0]), c[None, :], m.theta0)
+    assert msg == ["x_ref=-1.000 m: wheel w1 is rearmost, not w2: the envelope length check "
+                   "does not hold there"]

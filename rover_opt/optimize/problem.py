@@ -118,7 +118,7 @@ class DesignProblem:
         self.space = DesignSpace(model, variables)
         self.warm = WarmStart.from_simulator(model, self.space.theta_init, self.xs, speed,
                                              limits)
-        self.checks = GeometricChecks(model, self.warm.branch)
+        self.checks = GeometricChecks(model, self.warm.pose)
         self.nodes = build_node(model, limits, speed, self.checks)
         self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free)
         self.node = NodeTranscription(model, self.space, self.nodes, self.layout, speed,

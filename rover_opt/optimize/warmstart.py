@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..checks import branch_signs
+from ..checks import ReferencePose, reference_pose
 from ..traction import TractionController, TractionResult
 
 if TYPE_CHECKING:
@@ -31,8 +31,8 @@ class WarmStart:
         Rates for the virtual normal speeds, node after node.
     traction : list of TractionResult
         Least-loss torques at each node (with the NLP's limits).
-    branch : dict
-        Transmission cross-product signs at the first node (the reference branch).
+    pose : ReferencePose
+        Branch and extreme wheels at the first node: what the geometric checks hold.
     """
 
     C: np.ndarray
@@ -40,7 +40,7 @@ class WarmStart:
     H: np.ndarray
     Gn: np.ndarray
     traction: list[TractionResult]
-    branch: dict[str, float]
+    pose: ReferencePose
 
     @classmethod
     def from_simulator(cls, model: RoverModel, theta: np.ndarray, xs: np.ndarray,
@@ -51,7 +51,7 @@ class WarmStart:
         tc = TractionController(model, mu=limits.mu, N_min=limits.N_min)
         traction = [tc.solve(T.at(i), speed) for i in range(len(C))]
         return cls(C, np.asarray(r["G"]), np.asarray(r["H"]), np.asarray(r["Gn"]), traction,
-                   branch_signs(model, C[0], theta))
+                   reference_pose(model, C[0], theta))
 
     def vector(self, model: RoverModel, space: DesignSpace, layout: NodeLayout) -> np.ndarray:
         """The decision vector [x_0 … x_{n−1}, T_peak] of this start."""
