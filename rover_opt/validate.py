@@ -3,44 +3,228 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 import yaml
+from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from .errors import ConfigError
 
+# A description file is a few kB; anything this large is not one (and reading it is bounded).
+MAX_FILE_BYTES = 1_000_000
+# Deeper YAML nesting than this is refused before PyYAML's recursive composer overflows.
+MAX_NESTING = 50
+# Names (of rovers, terrains, studies) become run-folder names: keep them short and path-free.
+MAX_NAME_CHARS = 100
+
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+# YAML 1.1 (PyYAML) reads 1e-6 and 1.0e9 as strings; designers mean numbers, and our own
+# messages print limits that way (1e-06), so such scalars resolve to floats here.
+_EXP_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
+
+
+class _TooDeep(Exception):
+    def __init__(self, line: int):
+        self.line = line
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader with a nesting limit and exponent floats (duplicate keys: see read_yaml)."""
+
+    def __init__(self, stream: str):
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Node | None, index: Any) -> Node | None:
+        self._depth += 1
+        try:
+            if self._depth > MAX_NESTING:
+                raise _TooDeep(self.peek_event().start_mark.line + 1)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _EXP_FLOAT, list("-+0123456789."))
+
+
+def _check_duplicate_keys(root: Node, src: str) -> None:
+    """Refuse a mapping that repeats a key (PyYAML would silently keep the last one)."""
+    stack: list[tuple[Node, str]] = [(root, "")]
+    seen_nodes: set[int] = set()
+    while stack:
+        node, path = stack.pop()
+        if id(node) in seen_nodes:  # aliases share nodes (and may be recursive)
+            continue
+        seen_nodes.add(id(node))
+        if isinstance(node, MappingNode):
+            first: dict[tuple[str, str], int] = {}
+            for k, v in node.value:
+                if isinstance(k, ScalarNode) and k.tag != _MERGE_TAG:
+                    key = f"{path}.{k.value}" if path else str(k.value)
+                    line = k.start_mark.line + 1
+                    if (k.tag, k.value) in first:
+                        raise ConfigError(src, key, f"duplicate key at line {line} (first at line "
+                                          f"{first[(k.tag, k.value)]}); a key may appear only "
+                                          "once in a mapping")
+                    first[(k.tag, k.value)] = line
+                else:
+                    key = path
+                stack.append((v, key))
+        elif isinstance(node, SequenceNode):
+            stack.extend((v, f"{path}[{i}]") for i, v in enumerate(node.value))
+
 
 def read_yaml(path: str | Path) -> Any:
-    """Parse a YAML file, turning a missing file or bad syntax into a ConfigError."""
-    path = Path(path)
+    """Parse a YAML file; every way it can fail is a ConfigError with key ``<file>`` (or the
+    dotted key of a duplicate).
+
+    Refused: a missing or unreadable file (directory, permission), more than
+    ``MAX_FILE_BYTES`` bytes, text that is not UTF-8, bad YAML syntax, nesting deeper than
+    ``MAX_NESTING`` levels, and a key repeated within one mapping.
+    """
+    src = str(path)
     try:
-        return yaml.safe_load(path.read_text())
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
-        raise ConfigError(str(path), "<file>", "file not found") from None
+        raise ConfigError(src, "<file>", "file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(src, "<file>", "is a directory, not a file") from None
+    except PermissionError:
+        raise ConfigError(src, "<file>", "cannot be read (permission denied)") from None
+    except (OSError, ValueError) as e:  # ValueError: e.g. a NUL byte in the path
+        raise ConfigError(src, "<file>", f"cannot be read ({getattr(e, 'strerror', None) or e})") \
+            from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(src, "<file>", f"larger than {MAX_FILE_BYTES} bytes; a description "
+                          "file is a few kB")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ConfigError(src, "<file>", f"not UTF-8 text (byte 0x{data[e.start]:02x} at offset "
+                          f"{e.start})") from None
+    loader = _Loader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_duplicate_keys(node, src)
+        return loader.construct_document(node)
+    except _TooDeep as e:
+        raise ConfigError(src, "<file>", f"nested deeper than {MAX_NESTING} levels (line "
+                          f"{e.line})") from None
+    except yaml.MarkedYAMLError as e:
+        where = f" at line {e.problem_mark.line + 1}" if e.problem_mark is not None else ""
+        raise ConfigError(src, "<file>", f"not valid YAML ({e.problem or e.context}{where})") \
+            from None
     except yaml.YAMLError as e:
-        first = str(e).splitlines()[0]
-        raise ConfigError(str(path), "<file>", f"not valid YAML ({first})") from None
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ConfigError(src, "<file>", f"not valid YAML ({first})") from None
+    finally:
+        loader.dispose()
 
 
-def number(src: str, key: str, v: Any, positive: bool = False, nonneg: bool = False) -> float:
-    """A finite float (optionally > 0 or >= 0), else a ConfigError."""
+def _allowed(lo: float | None, hi: float | None, lo_open: bool) -> str:
+    if lo is not None and hi is not None:
+        return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+    if lo is not None:
+        return f"{'>' if lo_open else '>='} {lo:g}"
+    return f"<= {hi:g}"
+
+
+def number(src: str, key: str, v: Any, positive: bool = False, nonneg: bool = False, *,
+           lo: float | None = None, hi: float | None = None, unit: str = "",
+           what: str = "") -> float:
+    """A finite float, else a ConfigError.
+
+    Parameters
+    ----------
+    positive, nonneg : bool
+        Require > 0 or >= 0.
+    lo, hi : float, optional
+        Inclusive bounds (with ``positive`` the lower one is 0, exclusive).
+    unit, what : str
+        For the message, e.g. ``unit="m"``, ``what="a mass"``.
+    """
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ConfigError(src, key, f"must be a number, got {v!r}")
-    x = float(v)
+    try:
+        x = float(v)
+    except OverflowError:  # an integer literal beyond the float range
+        x = math.inf
     if not math.isfinite(x):
         raise ConfigError(src, key, f"must be a finite number, got {v!r}")
-    if positive and x <= 0:
-        raise ConfigError(src, key, f"must be > 0, got {x:g}")
-    if nonneg and x < 0:
-        raise ConfigError(src, key, f"must be >= 0, got {x:g}")
+    label = f" ({what})" if what else ""
+    u = f" {unit}" if unit else ""
+    if lo is None and hi is None:
+        if positive and x <= 0:
+            raise ConfigError(src, key, f"must be > 0{label}, got {x:g}")
+        if nonneg and x < 0:
+            raise ConfigError(src, key, f"must be >= 0{label}, got {x:g}")
+        return x
+    low = lo if lo is not None else (0.0 if positive or nonneg else None)
+    if (low is not None and (x <= low if positive else x < low)) or (hi is not None and x > hi):
+        raise ConfigError(src, key, f"must be {_allowed(low, hi, positive)}{u}{label}, "
+                          f"got {x:g}")
     return x
 
 
-def mapping(src: str, key: str, v: Any) -> dict:
-    """``v`` if it is a mapping, else a ConfigError."""
+def integer(src: str, key: str, v: Any, lo: int | None = None, hi: int | None = None) -> int:
+    """An integer (a float with no fractional part such as 100.0 is accepted, a bool is not)
+    within ``[lo, hi]``, else a ConfigError."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(src, key, f"must be a number (an integer), got {v!r}")
+    if isinstance(v, float) and not (math.isfinite(v) and v.is_integer()):
+        raise ConfigError(src, key, f"must be an integer, got {v!r}")
+    n = int(v)
+    if (lo is not None and n < lo) or (hi is not None and n > hi):
+        rng = f"in [{lo}, {hi}]" if lo is not None and hi is not None else \
+            (f">= {lo}" if lo is not None else f"<= {hi}")
+        raise ConfigError(src, key, f"must be an integer {rng}, got {n}")
+    return n
+
+
+def mapping(src: str, key: str, v: Any, max_len: int | None = None) -> dict:
+    """``v`` if it is a mapping (of at most ``max_len`` entries), else a ConfigError."""
     if not isinstance(v, dict):
-        raise ConfigError(src, key, f"must be a mapping, got {type(v).__name__}")
+        got = "an empty document" if v is None and key == "<top>" else type(v).__name__
+        raise ConfigError(src, key, f"must be a mapping, got {got}")
+    if max_len is not None and len(v) > max_len:
+        raise ConfigError(src, key, f"has {len(v)} entries; at most {max_len}")
+    return v
+
+
+def sequence(src: str, key: str, v: Any, max_len: int | None = None) -> list:
+    """``v`` if it is a list (of at most ``max_len`` items), else a ConfigError."""
+    if not isinstance(v, list):
+        raise ConfigError(src, key, f"must be a list, got {type(v).__name__}")
+    if max_len is not None and len(v) > max_len:
+        raise ConfigError(src, key, f"has {len(v)} items; at most {max_len}")
+    return v
+
+
+def label(src: str, key: str, v: Any) -> str:
+    """A name that may become a folder name: text (or an integer) of 1 to ``MAX_NAME_CHARS``
+    printable characters without ``/`` or ``\\`` and not starting with a dot."""
+    if isinstance(v, bool) or not isinstance(v, (str, int)):
+        raise ConfigError(src, key, f"must be a text, got {type(v).__name__}")
+    s = str(v)
+    if not 1 <= len(s) <= MAX_NAME_CHARS or not s.isprintable() or "/" in s or "\\" in s \
+            or s.startswith("."):
+        raise ConfigError(src, key, f"must be 1 to {MAX_NAME_CHARS} printable characters without "
+                          f"'/' or '\\' and not starting with '.', got {s[:40]!r}")
+    return s
+
+
+def choice(src: str, key: str, v: Any, allowed: Any, what: str) -> str:
+    """``v`` if it is a string among ``allowed`` (names of ``what``), else a ConfigError."""
+    if not isinstance(v, str) or v not in allowed:
+        names = ", ".join(map(str, allowed))
+        raise ConfigError(src, key, f"{v!r} is not one of {what}" + (f"; {what}: {names}"
+                                                                     if names else ""))
     return v
 
 
