@@ -26,12 +26,25 @@ class ConfigError(RoverOptError):
 
 
 class AssemblyError(RoverOptError):
-    """The closed-chain linkage cannot be assembled at a contact abscissa."""
+    """The closed-chain linkage cannot be assembled at a contact abscissa.
 
-    def __init__(self, loop: str, x_ref: float, detail: str = ""):
-        self.loop, self.x_ref = loop, x_ref
+    Parameters
+    ----------
+    loop : str
+        The closure with the largest residual.
+    x_ref : float
+        Reference wheel contact abscissa, m.
+    detail : str, optional
+        E.g. the residual.
+    source : str, optional
+        The file whose design it is (the rover's, or a study's); prefixes the message.
+    """
+
+    def __init__(self, loop: str, x_ref: float, detail: str = "", source: str | None = None):
+        self.loop, self.x_ref, self.detail, self.source = loop, x_ref, detail, source
         msg = f"linkage cannot be assembled at x2 = {x_ref:.4f} m: loop '{loop}' does not close"
-        super().__init__(msg + (f" ({detail})" if detail else ""))
+        msg += f" ({detail})" if detail else ""
+        super().__init__(f"{source}: {msg}" if source else msg)
 
 
 class SolverError(RoverOptError):

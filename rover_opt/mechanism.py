@@ -10,19 +10,30 @@ The machinery in :mod:`rover_opt.kinematics` and :mod:`rover_opt.dynamics` reads
 from __future__ import annotations
 
 import copy
+import keyword
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
-from .expr import names_in
-from .validate import keys, mapping, number, read_yaml
+from .expr import ExprError, names_in, value
+from .validate import choice, integer, keys, label, mapping, number, read_yaml, sequence
 
 TOP_KEYS = {"name", "description", "parameters", "positive", "angles", "root", "reference_wheel",
             "wheel", "wheels", "points", "loops", "bodies", "springs", "motors", "ground",
             "drive", "links", "checks"}
 REQUIRED = ("parameters", "angles", "root", "reference_wheel", "wheel", "wheels", "points",
             "bodies", "motors", "ground", "drive")
+
+# Limits of a description: generous, but beyond them a value was mistyped (and would make the
+# route, and every scan along it, absurdly long).
+MAX_WHEEL_RADIUS = 10.0   # m
+MAX_X_GUESS = 20.0        # m, |x_guess| of any wheel
+MAX_SPEED = 100.0         # m/s: drive speed and top speed (and a study's speed)
+MAX_WHEELS = 20           # planar wheels
+MAX_WHEEL_COUNT = 10      # physical wheels a planar wheel stands for
+MAX_ENTRIES = 200         # entries of parameters, angles, points, loops, bodies, springs, links
 
 
 @dataclass(frozen=True)
@@ -190,22 +201,121 @@ class RoverDescription:
         out["parameters"] = {k: float(v) for k, v in self.parameters.items()}
         return out
 
+    @property
+    def physical_parameters(self) -> dict[str, str]:
+        """Parameters that a mass, inertia, spring stiffness or free length, or the wheel radius
+        is written with directly (they must stay > 0): name → the first key using it."""
+        out: dict[str, str] = {}
+        for key, e, _ in physical_quantities(self):
+            if isinstance(e, str) and e.strip() in self.parameters:
+                out.setdefault(e.strip(), key)
+        return out
+
+
+def physical_quantities(rover: RoverDescription) -> list[tuple[str, str | float, str]]:
+    """Every quantity of a description that must be > 0, as ``(key, expression, what)``.
+
+    ``what`` names the quantity with its unit, e.g. ``"a mass, kg"``: the wheel radius (m),
+    wheel and body masses (kg) and inertias (kg·m²), spring stiffness (N/m) and free length (m).
+    """
+    out: list[tuple[str, str | float, str]] = [
+        ("wheel.radius", rover.wheel_radius, "the wheel radius, m"),
+        ("wheel.mass", rover.wheel_mass, "a mass, kg"),
+        ("wheel.inertia", rover.wheel_inertia, "an inertia, kg·m²")]
+    for b in rover.bodies:
+        out += [(f"bodies.{b.name}.mass", b.mass, "a mass, kg"),
+                (f"bodies.{b.name}.inertia", b.inertia, "an inertia, kg·m²")]
+    for i, sp in enumerate(rover.springs):
+        out += [(f"springs[{i}].stiffness", sp.stiffness, "a spring stiffness, N/m"),
+                (f"springs[{i}].free_length", sp.free_length, "a spring free length, m")]
+    return out
+
+
+def check_parameter_values(rover: RoverDescription, values: Mapping[str, float], source: str,
+                           param_key: Callable[[str], str] | None = None,
+                           expr_key: Callable[[str], str] | None = None) -> None:
+    """Refuse parameter values at which a description is impossible.
+
+    Every expression must have a finite real value; every physical quantity
+    (:func:`physical_quantities`) must be > 0 whatever ``positive`` says; the wheel radius must
+    be at most ``MAX_WHEEL_RADIUS`` m; parameters listed under ``positive`` must be > 0.
+
+    Parameters
+    ----------
+    rover : RoverDescription
+    values : mapping of str to float
+        A value for every parameter (SI units).
+    source : str
+        The file to name in the error.
+    param_key, expr_key : callable, optional
+        Map a parameter name, or the key of an expression in the description, to the key
+        reported (default ``parameters.<name>`` and the key itself).
+
+    Raises
+    ------
+    ConfigError
+    """
+    pk = param_key or (lambda n: f"parameters.{n}")
+    ek = expr_key or (lambda k: k)
+
+    def fail(key: str, msg: str) -> ConfigError:
+        rk = ek(key)
+        return ConfigError(source, rk, msg if rk == key else f"{key}: {msg}")
+
+    r = values[rover.wheel_radius]
+    if not 0 < r <= MAX_WHEEL_RADIUS:
+        raise ConfigError(source, pk(rover.wheel_radius), f"must be in (0, {MAX_WHEEL_RADIUS:g}] "
+                          f"m (the wheel radius), got {r:g}")
+    for key, e, what in physical_quantities(rover)[1:]:
+        try:
+            v = value(e, values)
+        except ExprError as err:
+            raise fail(key, str(err)) from None
+        if v > 0:
+            continue
+        name = e.strip() if isinstance(e, str) else None
+        if name in values:
+            raise ConfigError(source, pk(name), f"must be > 0 ({what}, used as {key}), got {v:g}")
+        if name is None:
+            raise fail(key, f"must be > 0 ({what}), got {v:g}")
+        raise fail(key, f"must be > 0 ({what}); '{e}' = {v:g} at the parameter values")
+    for name in rover.positive:
+        if values[name] <= 0:
+            raise ConfigError(source, pk(name), f"must be > 0 (listed under positive), got "
+                              f"{values[name]:g}")
+    for pname, p in rover.points.items():
+        for i, e in enumerate(p.offset):
+            try:
+                value(e, values)
+            except ExprError as err:
+                raise fail(f"points.{pname}[2][{i}]", str(err)) from None
+
 
 # ---- parsing ---------------------------------------------------------------------------------
 
 def _expr(src: str, key: str, v: Any, params: dict) -> str | float:
+    """A number or a valid expression of the parameters (its value is checked later, by
+    :func:`check_parameter_values`)."""
     if isinstance(v, bool) or not isinstance(v, (int, float, str)):
         raise ConfigError(src, key, f"must be a number or an expression of parameters, got {v!r}")
     if isinstance(v, (int, float)):
         return number(src, key, v)
     try:
         used = names_in(v)
-    except SyntaxError:
-        raise ConfigError(src, key, f"'{v}' is not a valid expression") from None
+    except ExprError as e:
+        raise ConfigError(src, key, str(e)) from None
     unknown = sorted(used - set(params) - {"pi"})
     if unknown:
         raise ConfigError(src, key, f"unknown parameter {unknown[0]!r} in '{v}'")
     return v
+
+
+def _parameter_name(src: str, key: str, name: str) -> str:
+    # Expressions refer to parameters by name, so a name must be one they can spell.
+    if not name.isidentifier() or keyword.iskeyword(name) or name == "pi":
+        raise ConfigError(src, key, f"{name!r} is not a usable parameter name (letters, digits "
+                          "and _, not starting with a digit; not pi or a Python keyword)")
+    return name
 
 
 def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
@@ -215,22 +325,30 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
     ------
     ConfigError
         Naming the file and the dotted key, for unknown or missing keys, non-numbers, NaN,
-        non-positive values of parameters listed under ``positive``, and dangling references.
+        values outside the limits (``MAX_*`` of this module), expressions that are not allowed
+        or have no finite value, non-positive masses, inertias, spring stiffness and free
+        length or wheel radius (:func:`check_parameter_values`), non-positive values of
+        parameters listed under ``positive``, a top speed below the drive speed, and dangling
+        references.
     """
     src = source
     d = mapping(src, "<top>", data)
     keys(src, "", d, TOP_KEYS, REQUIRED)
+    name = label(src, "name", d.get("name", "rover"))
+    if "description" in d and not isinstance(d["description"], str):
+        raise ConfigError(src, "description", "must be a text")
 
-    params_raw = mapping(src, "parameters", d["parameters"])
-    params = {str(k): number(src, f"parameters.{k}", v) for k, v in params_raw.items()}
-    positive = tuple(d.get("positive", []) or [])
-    for name in positive:
-        if name not in params:
-            raise ConfigError(src, "positive", f"{name!r} is not a parameter")
-        if params[name] <= 0:
-            raise ConfigError(src, f"parameters.{name}", f"must be > 0, got {params[name]:g}")
+    params_raw = mapping(src, "parameters", d["parameters"], MAX_ENTRIES)
+    params = {_parameter_name(src, f"parameters.{k}", str(k)): number(src, f"parameters.{k}", v)
+              for k, v in params_raw.items()}
+    positive_raw = d.get("positive", []) or []
+    if not isinstance(positive_raw, list):
+        raise ConfigError(src, "positive", f"must be a list of parameter names, e.g. [l1, r], "
+                          f"got {type(positive_raw).__name__}")
+    positive = tuple(choice(src, f"positive[{i}]", n, params, "parameters")
+                     for i, n in enumerate(positive_raw))
 
-    angles_raw = mapping(src, "angles", d["angles"])
+    angles_raw = mapping(src, "angles", d["angles"], MAX_ENTRIES)
     angles = {str(k): number(src, f"angles.{k}", v) for k, v in angles_raw.items()}
     for a in angles:
         if a in params:
@@ -238,94 +356,97 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
 
     wheel = mapping(src, "wheel", d["wheel"])
     keys(src, "wheel", wheel, {"radius", "mass", "inertia"}, ("radius", "mass", "inertia"))
-    if wheel["radius"] not in params:
-        raise ConfigError(src, "wheel.radius", "must name a parameter (e.g. r)")
+    if not isinstance(wheel["radius"], str) or wheel["radius"] not in params:
+        raise ConfigError(src, "wheel.radius", f"must name a parameter (e.g. r), got "
+                          f"{wheel['radius']!r}")
     wmass = _expr(src, "wheel.mass", wheel["mass"], params)
     winertia = _expr(src, "wheel.inertia", wheel["inertia"], params)
 
-    if not isinstance(d["wheels"], list) or len(d["wheels"]) < 2:
+    wheels_raw = d["wheels"]
+    if not isinstance(wheels_raw, list) or len(wheels_raw) < 2:
         raise ConfigError(src, "wheels", "must be a list of at least two wheels")
+    sequence(src, "wheels", wheels_raw, MAX_WHEELS)
     wheels = []
-    for i, w in enumerate(d["wheels"]):
+    for i, w in enumerate(wheels_raw):
         key = f"wheels[{i}]"
         w = mapping(src, key, w)
         keys(src, key, w, {"name", "centre", "carrier", "count", "x_guess"},
               ("name", "centre", "carrier"))
-        if w["carrier"] not in angles:
-            raise ConfigError(src, key + ".carrier", f"{w['carrier']!r} is not one of angles")
-        count = w.get("count", 1)
-        if not isinstance(count, int) or isinstance(count, bool) or count < 1:
-            raise ConfigError(src, key + ".count", f"must be a positive integer, got {count!r}")
-        wheels.append(Wheel(str(w["name"]), str(w["centre"]), str(w["carrier"]), count,
-                            number(src, key + ".x_guess", w.get("x_guess", 0.0))))
+        carrier = choice(src, key + ".carrier", w["carrier"], angles, "angles")
+        count = integer(src, key + ".count", w.get("count", 1), 1, MAX_WHEEL_COUNT)
+        x_guess = number(src, key + ".x_guess", w.get("x_guess", 0.0), lo=-MAX_X_GUESS,
+                         hi=MAX_X_GUESS, unit="m")
+        wheels.append(Wheel(str(w["name"]), str(w["centre"]), carrier, count, x_guess))
     names = [w.name for w in wheels]
     if len(set(names)) != len(names):
         raise ConfigError(src, "wheels", "wheel names must be unique")
     for k in ("root", "reference_wheel"):
-        if d[k] not in names:
+        if not isinstance(d[k], str) or d[k] not in names:
             raise ConfigError(src, k, f"{d[k]!r} is not a wheel; wheels: {', '.join(names)}")
     root_centre = wheels[names.index(d["root"])].centre
 
-    pts_raw = mapping(src, "points", d["points"])
+    pts_raw = mapping(src, "points", d["points"], MAX_ENTRIES)
     points: dict[str, PointDef] = {}
-    for name, p in pts_raw.items():
-        key = f"points.{name}"
-        if name == root_centre:
+    for pname, p in pts_raw.items():
+        pname = str(pname)
+        key = f"points.{pname}"
+        if pname == root_centre:
             raise ConfigError(src, key, "the root wheel's centre lies on its path; do not "
                               "define it")
         if isinstance(p, dict):
             keys(src, key, p, {"mid"}, ("mid",))
             m = p["mid"]
-            if not (isinstance(m, list) and len(m) == 2):
+            if not (isinstance(m, list) and len(m) == 2 and all(isinstance(x, str) for x in m)):
                 raise ConfigError(src, key + ".mid", "must be a list of two point names")
-            points[name] = PointDef(mid=(str(m[0]), str(m[1])))
+            points[pname] = PointDef(mid=(m[0], m[1]))
             continue
         if not (isinstance(p, list) and len(p) == 3 and isinstance(p[2], list) and len(p[2]) == 2):
             raise ConfigError(src, key, "must be [base, angle, [dx, dy]] or {mid: [a, b]}")
         base, ang, off = p
-        if ang is not None and ang not in angles:
+        if not isinstance(base, str):
+            raise ConfigError(src, key, f"base must be a point name, got {base!r}")
+        if ang is not None and (not isinstance(ang, str) or ang not in angles):
             raise ConfigError(src, key, f"angle {ang!r} is not one of angles")
-        points[name] = PointDef(base=str(base), angle=ang,
-                                offset=(_expr(src, key + "[2][0]", off[0], params),
-                                        _expr(src, key + "[2][1]", off[1], params)))
+        points[pname] = PointDef(base=base, angle=ang,
+                                 offset=(_expr(src, key + "[2][0]", off[0], params),
+                                         _expr(src, key + "[2][1]", off[1], params)))
     known = set(points) | {root_centre}
-    for name, p in points.items():
+    for pname, p in points.items():
         refs = p.mid if p.mid else (p.base,)
         for r in refs:
             if r not in known:
-                raise ConfigError(src, f"points.{name}", f"refers to unknown point {r!r}")
+                raise ConfigError(src, f"points.{pname}", f"refers to unknown point {r!r}")
     _check_acyclic(src, points, root_centre)
 
-    def point_ref(key: str, name: Any) -> str:
-        if name not in known:
-            raise ConfigError(src, key, f"unknown point {name!r}")
-        return str(name)
+    def point_ref(key: str, pname: Any) -> str:
+        if not isinstance(pname, str) or pname not in known:
+            raise ConfigError(src, key, f"unknown point {pname!r}")
+        return pname
 
     for i, w in enumerate(wheels):
         if w.name != d["root"]:
             point_ref(f"wheels[{i}].centre", w.centre)
 
-    loops_raw = mapping(src, "loops", d.get("loops", {}) or {})
+    loops_raw = mapping(src, "loops", d.get("loops", {}) or {}, MAX_ENTRIES)
     loops = {}
-    for name, pair in loops_raw.items():
+    for lname, pair in loops_raw.items():
         if not (isinstance(pair, list) and len(pair) == 2):
-            raise ConfigError(src, f"loops.{name}", "must be a list of two points that coincide")
-        loops[str(name)] = tuple(point_ref(f"loops.{name}", p) for p in pair)
+            raise ConfigError(src, f"loops.{lname}", "must be a list of two points that coincide")
+        loops[str(lname)] = tuple(point_ref(f"loops.{lname}", p) for p in pair)
 
-    bodies_raw = mapping(src, "bodies", d["bodies"])
+    bodies_raw = mapping(src, "bodies", d["bodies"], MAX_ENTRIES)
     bodies = []
-    for name, b in bodies_raw.items():
-        key = f"bodies.{name}"
+    for bname, b in bodies_raw.items():
+        key = f"bodies.{bname}"
         b = mapping(src, key, b)
         keys(src, key, b, {"angle", "mass", "inertia", "com"}, ("angle", "mass", "inertia", "com"))
-        if b["angle"] not in angles:
-            raise ConfigError(src, key + ".angle", f"{b['angle']!r} is not one of angles")
-        bodies.append(Body(str(name), b["angle"], _expr(src, key + ".mass", b["mass"], params),
+        bodies.append(Body(str(bname), choice(src, key + ".angle", b["angle"], angles, "angles"),
+                           _expr(src, key + ".mass", b["mass"], params),
                            _expr(src, key + ".inertia", b["inertia"], params),
                            point_ref(key + ".com", b["com"])))
 
     springs = []
-    for i, s in enumerate(d.get("springs", []) or []):
+    for i, s in enumerate(sequence(src, "springs", d.get("springs", []) or [], MAX_ENTRIES)):
         key = f"springs[{i}]"
         s = mapping(src, key, s)
         keys(src, key, s, {"name", "from", "to", "stiffness", "free_length"},
@@ -346,13 +467,17 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
                     number(src, "ground.N_min", gr.get("N_min", 0.0), nonneg=True))
     dr = mapping(src, "drive", d["drive"])
     keys(src, "drive", dr, {"speed", "top_speed", "kp", "ki"}, ("speed", "top_speed"))
-    speeds = (number(src, f"drive.{k}", dr[k], positive=True) for k in ("speed", "top_speed"))
-    drive = Drive(*speeds,
+    speed, top = (number(src, f"drive.{k}", dr[k], positive=True, hi=MAX_SPEED, unit="m/s")
+                  for k in ("speed", "top_speed"))
+    if top < speed:
+        raise ConfigError(src, "drive.top_speed", f"must be >= drive.speed ({speed:g} m/s), got "
+                          f"{top:g}")
+    drive = Drive(speed, top,
                   kp=number(src, "drive.kp", dr.get("kp", 3.0), positive=True),
                   ki=number(src, "drive.ki", dr.get("ki", 6.0), nonneg=True))
 
     links = []
-    for i, ln in enumerate(d.get("links", []) or []):
+    for i, ln in enumerate(sequence(src, "links", d.get("links", []) or [], MAX_ENTRIES)):
         if not isinstance(ln, list) or len(ln) < 2:
             raise ConfigError(src, f"links[{i}]", "must be a list of at least two points")
         links.append(tuple(point_ref(f"links[{i}]", p) for p in ln))
@@ -360,14 +485,18 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
     ch = mapping(src, "checks", d.get("checks", {}) or {})
     keys(src, "checks", ch, {"same_track", "clearance_points", "transmission"})
     pairs = []
-    for i, pr in enumerate(ch.get("same_track", []) or []):
-        if not (isinstance(pr, list) and len(pr) == 2 and all(w in names for w in pr)):
+    for i, pr in enumerate(sequence(src, "checks.same_track", ch.get("same_track", []) or [],
+                                    MAX_ENTRIES)):
+        if not (isinstance(pr, list) and len(pr) == 2
+                and all(isinstance(w, str) and w in names for w in pr)):
             raise ConfigError(src, f"checks.same_track[{i}]", "must be two wheel names")
-        pairs.append((str(pr[0]), str(pr[1])))
-    clear = tuple(point_ref(f"checks.clearance_points[{i}]", p)
-                  for i, p in enumerate(ch.get("clearance_points", []) or []))
+        pairs.append((pr[0], pr[1]))
+    clear = tuple(point_ref(f"checks.clearance_points[{i}]", p) for i, p in enumerate(
+        sequence(src, "checks.clearance_points", ch.get("clearance_points", []) or [],
+                 MAX_ENTRIES)))
     trans = []
-    for i, tr in enumerate(ch.get("transmission", []) or []):
+    for i, tr in enumerate(sequence(src, "checks.transmission", ch.get("transmission", []) or [],
+                                    MAX_ENTRIES)):
         if not (isinstance(tr, list) and len(tr) == 3):
             raise ConfigError(src, f"checks.transmission[{i}]", "must be [a, joint, b]")
         trans.append(tuple(point_ref(f"checks.transmission[{i}]", p) for p in tr))
@@ -379,13 +508,15 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         raise ConfigError(src, "loops", f"{n_eq} closure equations for {n_unknown} unknown "
                           "coordinates: a one-degree-of-freedom rover needs them equal")
 
-    return RoverDescription(
-        name=str(d.get("name", "rover")), parameters=params, positive=positive, angles=angles,
-        root=str(d["root"]), reference_wheel=str(d["reference_wheel"]),
-        wheel_radius=str(wheel["radius"]), wheel_mass=wmass, wheel_inertia=winertia,
+    rover = RoverDescription(
+        name=name, parameters=params, positive=positive, angles=angles,
+        root=d["root"], reference_wheel=d["reference_wheel"],
+        wheel_radius=wheel["radius"], wheel_mass=wmass, wheel_inertia=winertia,
         wheels=tuple(wheels), points=points, loops=loops, bodies=tuple(bodies),
         springs=tuple(springs), motors=motors, ground=ground, drive=drive, links=tuple(links),
         checks=checks, source=src, raw=copy.deepcopy(d))
+    check_parameter_values(rover, params, src)
+    return rover
 
 
 def _check_acyclic(src: str, points: dict[str, PointDef], root: str) -> None:
