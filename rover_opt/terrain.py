@@ -15,9 +15,22 @@ import casadi as ca
 import numpy as np
 
 from .errors import ConfigError
-from .validate import number, read_yaml
+from .validate import label, mapping, number, read_yaml, sequence
 
 FEATURE_TYPES = ("bump",)
+
+# Limits of a terrain (generous; beyond them a value was mistyped). Every sample and scan
+# along a route grows with these, so they also bound the work.
+MAX_FEATURE_HEIGHT = 10.0   # m, |height| of a feature
+MIN_FEATURE_WIDTH = 1e-6    # m
+MAX_FEATURE_WIDTH = 100.0   # m
+MAX_ABS_X = 1000.0          # m, |centre| of a feature and |route.start|, |route.end|
+MAX_ROUTE_LENGTH = 100.0    # m, the reference wheel's route (given or derived, margins included)
+MAX_FEATURES = 50           # the profile is evaluated on every feature's grid: cost ~ count²
+# Followability is sampled on each feature's own grid: its centre ± k·width/SAMPLES_PER_WIDTH
+# over its support (±4.6 widths), which resolves a Gaussian's curvature peaks for any width.
+SAMPLES_PER_WIDTH = 200
+_HALF_SAMPLES = int(4.6 * SAMPLES_PER_WIDTH)
 
 
 @dataclass(frozen=True)
@@ -112,34 +125,51 @@ class Terrain:
         hi = max(f.support[1] for f in self.features)
         return lo, hi
 
-    def unfollowable_ranges(self, radius: float, x_range: tuple[float, float] | None = None,
-                            step: float = 2e-4) -> list[tuple[float, float]]:
+    def _samples(self, x_range: tuple[float, float] | None = None) -> np.ndarray:
+        """Abscissas on each feature's own grid (its centre ± k·width/SAMPLES_PER_WIDTH over its
+        support), merged and sorted, restricted to ``x_range``: a feature is sampled the same
+        way wherever it lies, however narrow it is."""
+        t = np.arange(-_HALF_SAMPLES, _HALF_SAMPLES + 1) / SAMPLES_PER_WIDTH
+        xs = np.concatenate([f.centre + f.width * t for f in self.features]) if self.features \
+            else np.empty(0)
+        if x_range is not None:
+            xs = xs[(xs >= x_range[0]) & (xs <= x_range[1])]
+        return np.unique(xs)
+
+    def _curvature(self, xs: np.ndarray) -> np.ndarray:
+        """κ = y''/(1 + y'²)^{3/2} of the whole profile at ``xs`` (1/m, > 0 concave)."""
+        if len(xs) == 0:
+            return np.empty(0)
+        f = self.profile_function().map(len(xs))
+        _, dy, ddy = (np.asarray(v).ravel() for v in f(xs.reshape(1, -1)))
+        return ddy / (1 + dy**2) ** 1.5
+
+    def unfollowable_ranges(self, radius: float, x_range: tuple[float, float] | None = None
+                            ) -> list[tuple[float, float]]:
         """x-ranges where a wheel of ``radius`` cannot follow the ground.
 
         The offset path is valid where the concave radius of curvature is ≥ r, i.e.
-        where r·κ < 1 with κ = y''/(1 + y'²)^{3/2} (DESIGN.md §2).
+        where r·κ < 1 with κ = y''/(1 + y'²)^{3/2} (DESIGN.md §2). The whole profile is
+        evaluated on every feature's own grid (see ``SAMPLES_PER_WIDTH``), so the answer does
+        not depend on where a fixed grid would fall and costs the same for any span.
 
         Parameters
         ----------
         radius : float
             Wheel radius r, m.
         x_range : (float, float), optional
-            Range to scan, m; default: the terrain span with a margin.
-        step : float
-            Scan step, m.
+            Range to check, m; default: the whole terrain.
 
         Returns
         -------
         list of (float, float)
-            Closed x-ranges (m), empty when the wheel can follow everywhere.
+            Closed x-ranges (m) spanned by the samples where r·κ ≥ 1, in order; empty when the
+            wheel can follow everywhere.
         """
-        lo, hi = x_range if x_range is not None else self.span
-        if hi <= lo:
+        if x_range is not None and x_range[1] <= x_range[0]:
             return []
-        xs = np.arange(lo, hi + step, step)
-        _, dy, ddy = (np.asarray(v).ravel() for v in self.profile_function()(xs))
-        kappa = ddy / (1 + dy**2) ** 1.5
-        bad = radius * kappa >= 1.0
+        xs = self._samples(x_range)
+        bad = radius * self._curvature(xs) >= 1.0
         out: list[tuple[float, float]] = []
         i = 0
         while i < len(xs):
@@ -154,28 +184,74 @@ class Terrain:
         return out
 
     def min_concave_radius(self) -> float:
-        """Smallest concave radius of curvature over the span, m (inf if none)."""
-        lo, hi = self.span
-        if hi <= lo:
-            return math.inf
-        xs = np.linspace(lo, hi, 20001)
-        _, dy, ddy = (np.asarray(v).ravel() for v in self.profile_function()(xs))
-        kappa = ddy / (1 + dy**2) ** 1.5
-        kmax = kappa.max()
+        """Smallest concave radius of curvature of the ground, m (inf if none), sampled on
+        every feature's own grid like :meth:`unfollowable_ranges`."""
+        kappa = self._curvature(self._samples())
+        kmax = kappa.max() if len(kappa) else 0.0
         return math.inf if kmax <= 0 else float(1 / kmax)
 
 
 FLAT = Terrain()
 
 
+def _fmt_range(a: float, b: float) -> str:
+    """``[a, b]`` with as many decimals (3 at least) as show that the ends differ and that a
+    non-zero end is not zero."""
+    for d in range(3, 13):
+        fa, fb = f"{a:.{d}f}", f"{b:.{d}f}"
+        if (fa != fb or a == b) and (float(fa) != 0 or a == 0) and (float(fb) != 0 or b == 0):
+            return f"[{fa}, {fb}]"
+    return f"[{a!r}, {b!r}]"
+
+
+def check_route(terrain: Terrain, route: tuple[float, float], radius: float,
+                source: str) -> None:
+    """Refuse a route of the reference wheel that is not a finite interval, is longer than
+    ``MAX_ROUTE_LENGTH``, or where a wheel of ``radius`` cannot follow the ground.
+
+    Every command that derives a route (``Kinematics.route``, with or without a study's
+    margin) checks it here.
+
+    Parameters
+    ----------
+    terrain : Terrain
+    route : (float, float)
+        Start and end of the reference wheel's contact abscissa, m.
+    radius : float
+        Wheel radius, m.
+    source : str
+        The terrain file, named in the error.
+
+    Raises
+    ------
+    ConfigError
+        Key ``route`` when the terrain gives its route, else ``features`` (the route is derived
+        from them), with a hint to give the terrain a ``route``.
+    """
+    a, b = float(route[0]), float(route[1])
+    given = terrain.route is not None
+    key = "route" if given else "features"
+    if not (math.isfinite(a) and math.isfinite(b) and a < b):
+        raise ConfigError(source, key, f"the route [{a:g}, {b:g}] m is not a finite interval")
+    if b - a > MAX_ROUTE_LENGTH:
+        hint = "" if given else ("; the route is derived from the features: give the terrain a "
+                                 f"`route: {{start, end}}` at most {MAX_ROUTE_LENGTH:g} m long")
+        raise ConfigError(source, key, f"the route of the reference wheel [{a:.3f}, {b:.3f}] m "
+                          f"is {b - a:.4g} m long; at most {MAX_ROUTE_LENGTH:g} m{hint}")
+    bad = terrain.unfollowable_ranges(radius, (a, b))
+    if bad:
+        raise ConfigError(source, "features", f"a wheel of radius {radius:g} m cannot follow the "
+                          f"ground for x in {_fmt_range(*bad[0])} m (concave radius < r)")
+
+
 def check_followable(terrain: Terrain, radius: float, x_range: tuple[float, float],
                      source: str) -> None:
-    """Raise a ConfigError naming the x-range where a wheel of ``radius`` leaves the ground."""
-    bad = terrain.unfollowable_ranges(radius, x_range)
-    if bad:
-        a, b = bad[0]
-        raise ConfigError(source, "features", f"a wheel of radius {radius:g} m cannot follow the "
-                          f"ground for x in [{a:.3f}, {b:.3f}] m (concave radius < r)")
+    """Raise a ConfigError naming the x-range where a wheel of ``radius`` leaves the ground.
+
+    The same checks as :func:`check_route` (its route length limit included), under the name
+    existing callers use.
+    """
+    check_route(terrain, x_range, radius, source)
 
 
 def reference_bump(r: float = 0.10) -> Terrain:
@@ -186,25 +262,34 @@ def reference_bump(r: float = 0.10) -> Terrain:
 def terrain_from_dict(data: Any, source: str = "<dict>") -> Terrain:
     """Build a :class:`Terrain` from a mapping (the YAML ``terrain`` document).
 
-    Keys: ``name`` (str), ``features`` (list of ``{type: bump, height, width, centre}``),
+    Keys: ``name`` (str), ``features`` (list of ``{type: bump, height, width, centre}``, m),
     ``route`` (optional ``{start, end}``: reference wheel contact abscissa, m).
+
+    Raises
+    ------
+    ConfigError
+        For unknown or missing keys, non-numbers, and values beyond the limits of this module:
+        |height| ≤ ``MAX_FEATURE_HEIGHT``, width in [``MIN_FEATURE_WIDTH``,
+        ``MAX_FEATURE_WIDTH``], |centre|, |route.start|, |route.end| ≤ ``MAX_ABS_X``, at most
+        ``MAX_FEATURES`` features and a route at most ``MAX_ROUTE_LENGTH`` long.
     """
-    if not isinstance(data, dict):
-        raise ConfigError(source, "<top>", "a terrain file must be a mapping")
+    d = mapping(source, "<top>", data)
     allowed = {"name", "features", "route"}
-    for k in data:
+    for k in d:
         if k not in allowed:
             raise ConfigError(source, str(k), f"unknown key; allowed: {', '.join(sorted(allowed))}")
+    name = label(source, "name", d.get("name", "terrain"))
     feats = []
-    raw = data.get("features", []) or []
+    raw = d.get("features", []) or []
     if not isinstance(raw, list):
         raise ConfigError(source, "features", "must be a list")
+    sequence(source, "features", raw, MAX_FEATURES)
     for i, f in enumerate(raw):
         key = f"features[{i}]"
         if not isinstance(f, dict):
             raise ConfigError(source, key, "must be a mapping")
         typ = f.get("type")
-        if typ not in FEATURE_TYPES:
+        if not isinstance(typ, str) or typ not in FEATURE_TYPES:
             raise ConfigError(source, key + ".type", f"unknown {typ!r}; allowed: {FEATURE_TYPES}")
         for k in f:
             if k not in ("type", "height", "width", "centre"):
@@ -213,18 +298,29 @@ def terrain_from_dict(data: Any, source: str = "<dict>") -> Terrain:
         for k in ("height", "width"):
             if k not in f:
                 raise ConfigError(source, f"{key}.{k}", "missing")
-        feats.append(Bump(number(source, key + ".height", f["height"]),
-                          number(source, key + ".width", f["width"], positive=True),
-                          number(source, key + ".centre", f.get("centre", 0.0))))
+        w = f["width"]
+        if isinstance(w, (int, float)) and not isinstance(w, bool) and w <= 0:
+            raise ConfigError(source, key + ".width", f"must be > 0, got {w:g}")
+        feats.append(Bump(
+            number(source, key + ".height", f["height"], lo=-MAX_FEATURE_HEIGHT,
+                   hi=MAX_FEATURE_HEIGHT, unit="m"),
+            number(source, key + ".width", w, lo=MIN_FEATURE_WIDTH, hi=MAX_FEATURE_WIDTH,
+                   unit="m"),
+            number(source, key + ".centre", f.get("centre", 0.0), lo=-MAX_ABS_X, hi=MAX_ABS_X,
+                   unit="m")))
     route = None
-    if "route" in data:
-        rt = data["route"]
+    if "route" in d:
+        rt = d["route"]
         if not isinstance(rt, dict) or set(rt) != {"start", "end"}:
             raise ConfigError(source, "route", "must be a mapping with keys start and end (m)")
-        route = (number(source, "route.start", rt["start"]), number(source, "route.end", rt["end"]))
+        route = tuple(number(source, f"route.{k}", rt[k], lo=-MAX_ABS_X, hi=MAX_ABS_X, unit="m")
+                      for k in ("start", "end"))
         if route[1] <= route[0]:
             raise ConfigError(source, "route.end", "must be greater than route.start")
-    return Terrain(features=tuple(feats), name=str(data.get("name", "terrain")), route=route)
+        if route[1] - route[0] > MAX_ROUTE_LENGTH:
+            raise ConfigError(source, "route.end", f"the route is {route[1] - route[0]:g} m long; "
+                              f"at most {MAX_ROUTE_LENGTH:g} m")
+    return Terrain(features=tuple(feats), name=name, route=route)
 
 
 def load_terrain(path: str | Path) -> Terrain:
