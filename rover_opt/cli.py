@@ -200,6 +200,44 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0 if res.success else 1
 
 
+def cmd_check(args: argparse.Namespace) -> int:
+    """Check a study, rover or terrain file (told apart by its top-level keys) without solving
+    anything; one line on success, a ConfigError or AssemblyError (exit 2) otherwise."""
+    from .study import check_rover, check_study, check_terrain
+    from .validate import mapping, read_yaml
+
+    d = mapping(args.file, "<top>", read_yaml(args.file))
+    kind = "study" if "objective" in d else "rover" if "wheels" in d else \
+        "terrain" if "features" in d or "route" in d else None
+    if kind is None:
+        hint = "; a compare file (has studies): check each study it lists" \
+            if "studies" in d else ""
+        raise ConfigError(args.file, "<top>", "not a study (has objective), a rover (has wheels) "
+                          f"or a terrain (has features or route){hint}")
+    for opt, ok in (("terrain", "rover"), ("rover", "terrain")):
+        if getattr(args, opt) is not None and kind != ok:
+            raise ConfigError("<command line>", f"--{opt}", f"only for checking a {ok}; "
+                              f"{args.file} is a {kind}")
+    if kind == "study":
+        i = check_study(args.file)
+        print(f"ok: study {i['name']} (rover {i['rover']}, {i['free']} free parameters, "
+              f"{i['nodes']} nodes, route [{i['route'][0]:.3f}, {i['route'][1]:.3f}] m)")
+    elif kind == "rover":
+        i = check_rover(args.file, args.terrain)
+        print(f"ok: rover {i['name']} ({i['wheels']} wheels, {i['parameters']} parameters, "
+              f"terrain {i['terrain']}, route [{i['route'][0]:.3f}, {i['route'][1]:.3f}] m)")
+    else:
+        rover = args.rover or Path(__file__).resolve().parents[1] / "configs" / "cedra.yaml"
+        if not Path(rover).is_file():
+            raise ConfigError("<command line>", "--rover", "give the rover to check the terrain "
+                              "with (configs/cedra.yaml is not next to the package)")
+        i = check_terrain(args.file, rover)
+        n = i["features"]
+        print(f"ok: terrain {i['name']} ({n} feature{'' if n == 1 else 's'}, checked with rover "
+              f"{i['rover']}, route [{i['route'][0]:.3f}, {i['route'][1]:.3f}] m)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="rover-opt", description="Rover suspension dynamics and design optimization")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -264,6 +302,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--step", type=float, default=5e-3, help="x2 step, m")
     sp.add_argument("--quiet", action="store_true")
     sp.set_defaults(func=cmd_speed_limit)
+
+    sp = sub.add_parser("check", help="check a study, rover or terrain file without solving")
+    sp.add_argument("file", help="study, rover or terrain YAML (told apart by its keys)")
+    sp.add_argument("--terrain", help="rover: the terrain to check it on (default: the bump)")
+    sp.add_argument("--rover", help="terrain: the rover to check it with (default: "
+                    "configs/cedra.yaml)")
+    sp.set_defaults(func=cmd_check)
     return p
 
 

@@ -40,6 +40,15 @@ CONSTRAINTS = {
 }
 STUDY_KEYS = {"name", "description", "rover", "terrain", "objective", "speed", "nodes",
               "verify_factor", "design", "constraints", "solver", "quick", "route_margin"}
+# Limits of a study (generous; beyond them a value was mistyped, and the NLP or the
+# verification would take hours). The study's speed shares the rover's MAX_SPEED.
+MIN_NODES = 5
+MAX_NODES = 1000
+MIN_VERIFY_FACTOR = 10         # the verification grid is at least 10x the NLP nodes
+MAX_VERIFY_FACTOR = 100
+MAX_VERIFY_STATES = 100_000    # nodes x verify_factor
+MAX_SOLVER_ITER = 100_000
+MAX_ROUTE_MARGIN = 10.0        # m
 
 
 @dataclass(frozen=True)
@@ -76,15 +85,46 @@ class Study:
 
 
 def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescription, Terrain]:
-    """Parse and validate a study file (and the rover and terrain it names)."""
+    """Parse and validate a study file (and the rover and terrain it names).
+
+    Besides keys and types: integers (``nodes``, ``verify_factor``, ``solver.max_iter`` and
+    their ``quick`` values) must be integers within the limits of this module, the design
+    must have a free variable, a free variable that a physical quantity is written with must
+    have a lower bound > 0, the rover must be possible at the initial values, and the route
+    (the default one widened by ``route_margin``) must pass
+    :func:`~rover_opt.terrain.check_route`. The ``quick`` section is checked even when not used.
+
+    Raises
+    ------
+    ConfigError
+        Naming the study file (or the rover or terrain file at fault) and the dotted key.
+    """
+    from .kinematics import Kinematics
+    from .mechanism import MAX_SPEED, check_parameter_values
+    from .terrain import check_route
+    from .validate import integer, label
+
     path = Path(path)
     src = str(path)
     d = mapping(src, "<top>", read_yaml(path))
     keys(src, "", d, STUDY_KEYS, ("rover", "objective", "design"))
+    name = label(src, "name", d.get("name", path.stem))
+    if "description" in d and not isinstance(d["description"], str):
+        raise ConfigError(src, "description", "must be a text")
     base = path.resolve().parent
-    rover_path = (base / d["rover"]).resolve()
+
+    def file_key(k: str) -> Path:
+        v = d[k]
+        if not isinstance(v, str) or not v.strip() or "\0" in v:
+            raise ConfigError(src, k, f"must be the path of a {k} file, got {v!r}")
+        p = (base / v).resolve()
+        if not p.is_file():
+            raise ConfigError(src, k, f"{'no such file' if not p.exists() else 'not a file'}: {p}")
+        return p
+
+    rover_path = file_key("rover")
     rover = load_rover(rover_path)
-    terrain_path = (base / d["terrain"]).resolve() if d.get("terrain") else DATA / "bump.yaml"
+    terrain_path = file_key("terrain") if d.get("terrain") is not None else DATA / "bump.yaml"
     terrain = load_terrain(terrain_path)
 
     obj = d["objective"]
@@ -101,15 +141,16 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         raise ConfigError(src, "objective", "needs at least one positive weight")
 
     des = mapping(src, "design", d["design"])
+    physical = rover.physical_parameters
     variables = []
-    for name, spec in des.items():
-        key = f"design.{name}"
-        if name not in rover.parameters:
+    for vname, spec in des.items():
+        key = f"design.{vname}"
+        if vname not in rover.parameters:
             raise ConfigError(src, key, f"not a parameter of rover '{rover.name}'; parameters: "
                               + ", ".join(rover.parameters))
         spec = mapping(src, key, spec if spec is not None else {})
         keys(src, key, spec, {"lower", "upper", "initial", "free"})
-        init = number(src, key + ".initial", spec.get("initial", rover.parameters[name]))
+        init = number(src, key + ".initial", spec.get("initial", rover.parameters[vname]))
         lo = number(src, key + ".lower", spec["lower"]) if "lower" in spec else -math.inf
         hi = number(src, key + ".upper", spec["upper"]) if "upper" in spec else math.inf
         free = spec.get("free", True)
@@ -119,9 +160,19 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
             raise ConfigError(src, key + ".lower", f"lower bound {lo:g} is above upper {hi:g}")
         if free and not (lo <= init <= hi):
             raise ConfigError(src, key + ".initial", f"{init:g} is outside [{lo:g}, {hi:g}]")
-        if name in rover.positive and free and lo <= 0:
-            raise ConfigError(src, key + ".lower", f"{name} must stay > 0; give a lower bound > 0")
-        variables.append(DesignVariable(name, init, lo, hi, free))
+        if free and lo <= 0 and (vname in rover.positive or vname in physical):
+            why = f"{vname} is used as {physical[vname]}" if vname in physical \
+                else f"{vname} is listed under positive in the rover"
+            raise ConfigError(src, key + ".lower", f"{why} and must stay > 0; give a lower "
+                              f"bound > 0, got {lo:g}")
+        variables.append(DesignVariable(vname, init, lo, hi, free))
+    if not any(v.free for v in variables):
+        raise ConfigError(src, "design", "needs at least one free parameter (a mapping of "
+                          "parameter names to {lower, upper}); nothing to optimize")
+    initial = dict(rover.parameters)
+    initial.update({v.name: v.initial for v in variables})
+    check_parameter_values(rover, initial, src, param_key=lambda n: f"design.{n}.initial",
+                           expr_key=lambda k: "design")
 
     cons = mapping(src, "constraints", d.get("constraints", {}) or {})
     lim: dict[str, Any] = {"N_min": rover.ground.N_min, "mu": rover.ground.mu}
@@ -134,6 +185,10 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
             spec = {"off": True}
         spec = mapping(src, key, spec)
         keys(src, key, spec, CONSTRAINTS[cname] | {"off"})
+        for flag in ("off", "enabled"):
+            if flag in spec and not isinstance(spec[flag], bool):
+                raise ConfigError(src, f"{key}.{flag}", f"must be true or false, got "
+                                  f"{spec[flag]!r}")
         off = spec.get("off", False)
 
         def val(k: str, positive: bool = False, _spec=spec, _key=key) -> float | None:
@@ -145,7 +200,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         elif cname == "friction":
             lim["mu"] = val("mu", True) if "mu" in spec else lim["mu"]
         elif cname == "motor":
-            lim["motor"] = bool(spec.get("enabled", True)) and not off
+            lim["motor"] = spec.get("enabled", True) and not off
         elif cname == "clearance":
             lim["clearance"] = None if off else val("min")
         elif cname == "wheel_gap":
@@ -157,6 +212,10 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         elif cname == "spring_stroke":
             lim["spring_min"], lim["spring_max"] = (None, None) if off else (val("min"),
                                                                             val("max"))
+            if None not in (lim["spring_min"], lim["spring_max"]) and \
+                    lim["spring_min"] > lim["spring_max"]:
+                raise ConfigError(src, key + ".min", f"must be <= {key}.max "
+                                  f"({lim['spring_max']:g} m), got {lim['spring_min']:g}")
         elif cname == "rates":
             lim["rate_factor"] = None if off else val("factor", True)
         elif cname == "envelope":
@@ -164,31 +223,46 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
                 val("length", True), val("height", True))
     limits = Limits(**lim)
 
+    def grid(prefix: str, section: dict, nodes_default: int, vf_default: int) -> tuple[int, int]:
+        n = integer(src, f"{prefix}nodes", section.get("nodes", nodes_default), MIN_NODES,
+                    MAX_NODES)
+        f = integer(src, f"{prefix}verify_factor", section.get("verify_factor", vf_default),
+                    MIN_VERIFY_FACTOR, MAX_VERIFY_FACTOR)
+        if n * f > MAX_VERIFY_STATES:
+            raise ConfigError(src, f"{prefix}verify_factor", f"nodes x verify_factor = {n} x {f} "
+                              f"= {n * f} verification states; at most {MAX_VERIFY_STATES}")
+        return n, f
+
     solver = mapping(src, "solver", d.get("solver", {}) or {})
     keys(src, "solver", solver, {"tol", "max_iter", "backoff"})
     backoff = number(src, "solver.backoff", solver.get("backoff", 0.02), nonneg=True)
     if backoff >= 0.5:
         raise ConfigError(src, "solver.backoff", "must be below 0.5 (a fraction of each limit)")
     tol = number(src, "solver.tol", solver.get("tol", 1e-6), positive=True)
-    max_iter = int(number(src, "solver.max_iter", solver.get("max_iter", 500), positive=True))
-    nodes = int(number(src, "nodes", d.get("nodes", 100), positive=True))
-    vf = int(number(src, "verify_factor", d.get("verify_factor", 10), positive=True))
+    max_iter = integer(src, "solver.max_iter", solver.get("max_iter", 500), 1, MAX_SOLVER_ITER)
+    nodes, vf = grid("", d, 100, 10)
+    q = mapping(src, "quick", d.get("quick", {}) or {})
+    keys(src, "quick", q, {"nodes", "tol", "verify_factor", "max_iter", "backoff"})
+    q_backoff = number(src, "quick.backoff", q.get("backoff", backoff), nonneg=True)
+    if q_backoff >= 0.5:
+        raise ConfigError(src, "quick.backoff", "must be below 0.5 (a fraction of each limit)")
+    q_nodes, q_vf = grid("quick.", q, 30, vf)
+    q_tol = number(src, "quick.tol", q.get("tol", 1e-5), positive=True)
+    q_max_iter = integer(src, "quick.max_iter", q.get("max_iter", max_iter), 1, MAX_SOLVER_ITER)
     if quick:
-        q = mapping(src, "quick", d.get("quick", {}) or {})
-        keys(src, "quick", q, {"nodes", "tol", "verify_factor", "max_iter", "backoff"})
-        backoff = number(src, "quick.backoff", q.get("backoff", backoff), nonneg=True)
-        nodes = int(number(src, "quick.nodes", q.get("nodes", 30), positive=True))
-        tol = number(src, "quick.tol", q.get("tol", 1e-5), positive=True)
-        vf = int(number(src, "quick.verify_factor", q.get("verify_factor", vf), positive=True))
-        max_iter = int(number(src, "quick.max_iter", q.get("max_iter", max_iter), positive=True))
-    if nodes < 5:
-        raise ConfigError(src, "nodes", "must be at least 5")
-    if vf < 10:
-        raise ConfigError(src, "verify_factor", "must be at least 10 (verification grid ≥ 10× "
-                          "the NLP nodes)")
-    speed = number(src, "speed", d.get("speed", rover.drive.speed), positive=True)
-    margin = number(src, "route_margin", d.get("route_margin", 0.15), nonneg=True)
-    study = Study(str(d.get("name", path.stem)), src, rover_path, Path(terrain_path), weights,
+        backoff, nodes, tol, vf, max_iter = q_backoff, q_nodes, q_tol, q_vf, q_max_iter
+    speed = number(src, "speed", d.get("speed", rover.drive.speed), positive=True, hi=MAX_SPEED,
+                   unit="m/s")
+    margin = number(src, "route_margin", d.get("route_margin", 0.15), nonneg=True,
+                    hi=MAX_ROUTE_MARGIN, unit="m")
+
+    # The route as prepare() derives it, checked while the error can still name the input.
+    th0 = np.array([initial[n] for n in rover.parameter_names], dtype=float)
+    lo, hi = Kinematics(rover, terrain).route(th0)
+    check_route(terrain, (lo - margin, hi + margin), initial[rover.wheel_radius],
+                str(terrain_path))
+
+    study = Study(name, src, rover_path, Path(terrain_path), weights,
                   speed, nodes, vf, tuple(variables), limits, tol, max_iter, margin, backoff, d)
     return study, rover, terrain
 
@@ -342,3 +416,87 @@ def _json(o: Any) -> Any:
     if isinstance(o, np.ndarray):
         return o.tolist()
     return str(o)
+
+
+def check_study(path: str | Path, quick: bool = False) -> dict:
+    """Check a study file without building its NLP.
+
+    Loads and validates the study, its rover and terrain (:func:`load_study`), builds the
+    model, derives the route as :func:`prepare` does (the default route widened by
+    ``route_margin``), checks it (length, followability) and assembles the initial design at
+    its start.
+
+    Returns
+    -------
+    dict
+        ``name``, ``rover``, ``terrain``, ``free`` (number of free design variables), ``nodes``
+        and ``route`` ((start, end), m).
+
+    Raises
+    ------
+    ConfigError
+        For any bad input (naming the file at fault).
+    AssemblyError
+        If the initial design cannot be assembled at the route start; it names the study when
+        the study changes initial values, else the rover file.
+    """
+    from .errors import AssemblyError
+    from .terrain import check_route
+
+    study, rover, terrain = load_study(path, quick)
+    model = RoverModel(rover, terrain)
+    th0 = model.theta0.copy()
+    names = rover.parameter_names
+    for v in study.variables:
+        th0[names.index(v.name)] = v.initial
+    lo, hi = model.kin.route(th0)
+    span = (lo - study.route_margin, hi + study.route_margin)
+    check_route(terrain, span, model.param(rover.wheel_radius, th0), str(study.terrain_path))
+    try:
+        model.kin.assemble(span[0], th0)
+    except AssemblyError as e:
+        if any(v.initial != rover.parameters[v.name] for v in study.variables):
+            raise AssemblyError(e.loop, e.x_ref, e.detail + "; the study's initial design",
+                                source=study.source) from None
+        raise
+    return {"name": study.name, "rover": rover.name, "terrain": terrain.name,
+            "free": sum(v.free for v in study.variables), "nodes": study.nodes,
+            "route": (float(span[0]), float(span[1]))}
+
+
+def check_rover(path: str | Path, terrain_path: str | Path | None = None) -> dict:
+    """Check a rover file on a terrain (default: the package's reference bump).
+
+    Loads both, builds the model, checks the default route (length, followability) and
+    assembles the rover at the route start.
+
+    Returns
+    -------
+    dict
+        ``name``, ``wheels``, ``parameters`` (counts), ``terrain`` and ``route`` ((start, end),
+        m).
+
+    Raises
+    ------
+    ConfigError, AssemblyError
+        Naming the file at fault.
+    """
+    from .terrain import check_route
+
+    rover = load_rover(path)
+    tpath = Path(terrain_path) if terrain_path is not None else DATA / "bump.yaml"
+    terrain = load_terrain(tpath)
+    model = RoverModel(rover, terrain)
+    route = model.kin.route(model.theta0)
+    check_route(terrain, route, model.param(rover.wheel_radius), str(tpath))
+    model.kin.assemble(route[0], model.theta0)
+    return {"name": rover.name, "wheels": rover.n_wheels, "parameters": len(rover.parameters),
+            "terrain": terrain.name, "route": (float(route[0]), float(route[1]))}
+
+
+def check_terrain(path: str | Path, rover_path: str | Path) -> dict:
+    """Check a terrain file with a rover: :func:`check_rover` on it, plus ``features`` (the
+    number of features) in the result."""
+    info = check_rover(rover_path, path)
+    return {"name": info["terrain"], "rover": info["name"],
+            "features": len(load_terrain(path).features), "route": info["route"]}
