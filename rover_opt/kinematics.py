@@ -202,7 +202,7 @@ class Kinematics:
             return c
         phi = np.asarray(self.closure(c, theta)[0]).ravel()
         worst = self.sym.phi_names[int(np.nanargmax(np.abs(np.nan_to_num(phi, nan=np.inf))))]
-        raise AssemblyError(worst, x_ref, f"residual {np.nanmax(np.abs(phi)):.2e} m",
+        raise AssemblyError(worst, x_ref, f"residual {np.fmax.reduce(np.abs(phi)):.2e} m",
                             source=self.rover.source)
 
     def rates(self, c: np.ndarray, theta: np.ndarray) -> np.ndarray:

@@ -28,12 +28,16 @@ REQUIRED = ("parameters", "angles", "root", "reference_wheel", "wheel", "wheels"
 
 # Limits of a description: generous, but beyond them a value was mistyped (and would make the
 # route, and every scan along it, absurdly long).
+MIN_WHEEL_RADIUS = 1e-3   # m (a smaller one overflows the wheel rates E ~ 1/r)
 MAX_WHEEL_RADIUS = 10.0   # m
 MAX_X_GUESS = 20.0        # m, |x_guess| of any wheel
 MAX_SPEED = 100.0         # m/s: drive speed and top speed (and a study's speed)
 MAX_WHEELS = 20           # planar wheels
 MAX_WHEEL_COUNT = 10      # physical wheels a planar wheel stands for
 MAX_ENTRIES = 200         # entries of parameters, angles, points, loops, bodies, springs, links
+# No parameter, offset, mass, stiffness, motor, ground or controller constant of a rover is
+# larger in SI units; larger ones (1e300) overflow to NaN in the dynamics instead of failing.
+MAX_MAGNITUDE = 1e6
 
 
 @dataclass(frozen=True)
@@ -238,7 +242,8 @@ def check_parameter_values(rover: RoverDescription, values: Mapping[str, float],
 
     Every expression must have a finite real value; every physical quantity
     (:func:`physical_quantities`) must be > 0 whatever ``positive`` says; the wheel radius must
-    be at most ``MAX_WHEEL_RADIUS`` m; parameters listed under ``positive`` must be > 0.
+    be in [``MIN_WHEEL_RADIUS``, ``MAX_WHEEL_RADIUS``] m and every expression at most
+    ``MAX_MAGNITUDE`` in size; parameters listed under ``positive`` must be > 0.
 
     Parameters
     ----------
@@ -263,14 +268,15 @@ def check_parameter_values(rover: RoverDescription, values: Mapping[str, float],
         return ConfigError(source, rk, msg if rk == key else f"{key}: {msg}")
 
     r = values[rover.wheel_radius]
-    if not 0 < r <= MAX_WHEEL_RADIUS:
-        raise ConfigError(source, pk(rover.wheel_radius), f"must be in (0, {MAX_WHEEL_RADIUS:g}] "
-                          f"m (the wheel radius), got {r:g}")
+    if not MIN_WHEEL_RADIUS <= r <= MAX_WHEEL_RADIUS:
+        raise ConfigError(source, pk(rover.wheel_radius), f"must be in [{MIN_WHEEL_RADIUS:g}, "
+                          f"{MAX_WHEEL_RADIUS:g}] m (the wheel radius), got {r:g}")
+    for name, v in values.items():
+        if abs(v) > MAX_MAGNITUDE:
+            raise ConfigError(source, pk(name), f"must be in [-{MAX_MAGNITUDE:g}, "
+                              f"{MAX_MAGNITUDE:g}], got {v:g}")
     for key, e, what in physical_quantities(rover)[1:]:
-        try:
-            v = value(e, values)
-        except ExprError as err:
-            raise fail(key, str(err)) from None
+        v = _value(e, values, key, fail)
         if v > 0:
             continue
         name = e.strip() if isinstance(e, str) else None
@@ -285,10 +291,19 @@ def check_parameter_values(rover: RoverDescription, values: Mapping[str, float],
                               f"{values[name]:g}")
     for pname, p in rover.points.items():
         for i, e in enumerate(p.offset):
-            try:
-                value(e, values)
-            except ExprError as err:
-                raise fail(f"points.{pname}[2][{i}]", str(err)) from None
+            _value(e, values, f"points.{pname}[2][{i}]", fail)
+
+
+def _value(e: str | float, values: Mapping[str, float], key: str,
+           fail: Callable[[str, str], ConfigError]) -> float:
+    try:
+        v = value(e, values)
+    except ExprError as err:
+        raise fail(key, str(err)) from None
+    if abs(v) > MAX_MAGNITUDE:
+        raise fail(key, f"must be in [-{MAX_MAGNITUDE:g}, {MAX_MAGNITUDE:g}]; '{e}' = {v:g} at "
+                   "the parameter values")
+    return v
 
 
 # ---- parsing ---------------------------------------------------------------------------------
@@ -299,7 +314,7 @@ def _expr(src: str, key: str, v: Any, params: dict) -> str | float:
     if isinstance(v, bool) or not isinstance(v, (int, float, str)):
         raise ConfigError(src, key, f"must be a number or an expression of parameters, got {v!r}")
     if isinstance(v, (int, float)):
-        return number(src, key, v)
+        return number(src, key, v, lo=-MAX_MAGNITUDE, hi=MAX_MAGNITUDE)
     try:
         used = names_in(v)
     except ExprError as e:
@@ -308,6 +323,10 @@ def _expr(src: str, key: str, v: Any, params: dict) -> str | float:
     if unknown:
         raise ConfigError(src, key, f"unknown parameter {unknown[0]!r} in '{v}'")
     return v
+
+
+def _bounded(src: str, key: str, v: Any, unit: str = "") -> float:
+    return number(src, key, v, lo=-MAX_MAGNITUDE, hi=MAX_MAGNITUDE, unit=unit)
 
 
 def _parameter_name(src: str, key: str, name: str) -> str:
@@ -349,7 +368,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
                      for i, n in enumerate(positive_raw))
 
     angles_raw = mapping(src, "angles", d["angles"], MAX_ENTRIES)
-    angles = {str(k): number(src, f"angles.{k}", v) for k, v in angles_raw.items()}
+    angles = {str(k): _bounded(src, f"angles.{k}", v, "rad") for k, v in angles_raw.items()}
     for a in angles:
         if a in params:
             raise ConfigError(src, f"angles.{a}", "name clashes with a parameter")
@@ -459,12 +478,13 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
     mo = mapping(src, "motors", d["motors"])
     keys(src, "motors", mo, {"stall_torque", "no_load_speed", "loss_coefficient"},
           ("stall_torque", "no_load_speed", "loss_coefficient"))
-    motors = Motors(*(number(src, f"motors.{k}", mo[k], positive=True)
+    motors = Motors(*(number(src, f"motors.{k}", mo[k], positive=True, hi=MAX_MAGNITUDE)
                       for k in ("stall_torque", "no_load_speed", "loss_coefficient")))
     gr = mapping(src, "ground", d["ground"])
     keys(src, "ground", gr, {"mu", "N_min"}, ("mu",))
-    ground = Ground(number(src, "ground.mu", gr["mu"], positive=True),
-                    number(src, "ground.N_min", gr.get("N_min", 0.0), nonneg=True))
+    ground = Ground(number(src, "ground.mu", gr["mu"], positive=True, hi=MAX_MAGNITUDE),
+                    number(src, "ground.N_min", gr.get("N_min", 0.0), nonneg=True,
+                           hi=MAX_MAGNITUDE, unit="N"))
     dr = mapping(src, "drive", d["drive"])
     keys(src, "drive", dr, {"speed", "top_speed", "kp", "ki"}, ("speed", "top_speed"))
     speed, top = (number(src, f"drive.{k}", dr[k], positive=True, hi=MAX_SPEED, unit="m/s")
@@ -473,8 +493,8 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         raise ConfigError(src, "drive.top_speed", f"must be >= drive.speed ({speed:g} m/s), got "
                           f"{top:g}")
     drive = Drive(speed, top,
-                  kp=number(src, "drive.kp", dr.get("kp", 3.0), positive=True),
-                  ki=number(src, "drive.ki", dr.get("ki", 6.0), nonneg=True))
+                  kp=number(src, "drive.kp", dr.get("kp", 3.0), positive=True, hi=MAX_MAGNITUDE),
+                  ki=number(src, "drive.ki", dr.get("ki", 6.0), nonneg=True, hi=MAX_MAGNITUDE))
 
     links = []
     for i, ln in enumerate(sequence(src, "links", d.get("links", []) or [], MAX_ENTRIES)):

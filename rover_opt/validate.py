@@ -129,7 +129,7 @@ def read_yaml(path: str | Path) -> Any:
 
 def _allowed(lo: float | None, hi: float | None, lo_open: bool) -> str:
     if lo is not None and hi is not None:
-        return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+        return f"> {lo:g} and <= {hi:g}" if lo_open else f"in [{lo:g}, {hi:g}]"
     if lo is not None:
         return f"{'>' if lo_open else '>='} {lo:g}"
     return f"<= {hi:g}"
