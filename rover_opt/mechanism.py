@@ -18,7 +18,7 @@ from typing import Any
 
 from .errors import ConfigError
 from .expr import ExprError, names_in, value
-from .validate import choice, integer, keys, label, mapping, number, read_yaml, sequence
+from .validate import brief, choice, integer, keys, label, mapping, number, read_yaml, sequence
 
 TOP_KEYS = {"name", "description", "parameters", "positive", "angles", "root", "reference_wheel",
             "wheel", "wheels", "points", "loops", "bodies", "springs", "motors", "ground",
@@ -312,7 +312,8 @@ def _expr(src: str, key: str, v: Any, params: dict) -> str | float:
     """A number or a valid expression of the parameters (its value is checked later, by
     :func:`check_parameter_values`)."""
     if isinstance(v, bool) or not isinstance(v, (int, float, str)):
-        raise ConfigError(src, key, f"must be a number or an expression of parameters, got {v!r}")
+        raise ConfigError(src, key, "must be a number or an expression of parameters, got "
+                          + brief(v))
     if isinstance(v, (int, float)):
         return number(src, key, v, lo=-MAX_MAGNITUDE, hi=MAX_MAGNITUDE)
     try:
@@ -332,8 +333,8 @@ def _bounded(src: str, key: str, v: Any, unit: str = "") -> float:
 def _parameter_name(src: str, key: str, name: str) -> str:
     # Expressions refer to parameters by name, so a name must be one they can spell.
     if not name.isidentifier() or keyword.iskeyword(name) or name == "pi":
-        raise ConfigError(src, key, f"{name!r} is not a usable parameter name (letters, digits "
-                          "and _, not starting with a digit; not pi or a Python keyword)")
+        raise ConfigError(src, key, f"{brief(name)} is not a usable parameter name (letters, "
+                          "digits and _, not starting with a digit; not pi or a Python keyword)")
     return name
 
 
@@ -377,7 +378,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
     keys(src, "wheel", wheel, {"radius", "mass", "inertia"}, ("radius", "mass", "inertia"))
     if not isinstance(wheel["radius"], str) or wheel["radius"] not in params:
         raise ConfigError(src, "wheel.radius", f"must name a parameter (e.g. r), got "
-                          f"{wheel['radius']!r}")
+                          f"{brief(wheel['radius'])}")
     wmass = _expr(src, "wheel.mass", wheel["mass"], params)
     winertia = _expr(src, "wheel.inertia", wheel["inertia"], params)
 
@@ -401,7 +402,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         raise ConfigError(src, "wheels", "wheel names must be unique")
     for k in ("root", "reference_wheel"):
         if not isinstance(d[k], str) or d[k] not in names:
-            raise ConfigError(src, k, f"{d[k]!r} is not a wheel; wheels: {', '.join(names)}")
+            raise ConfigError(src, k, f"{brief(d[k])} is not a wheel; wheels: {', '.join(names)}")
     root_centre = wheels[names.index(d["root"])].centre
 
     pts_raw = mapping(src, "points", d["points"], MAX_ENTRIES)
@@ -423,9 +424,9 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
             raise ConfigError(src, key, "must be [base, angle, [dx, dy]] or {mid: [a, b]}")
         base, ang, off = p
         if not isinstance(base, str):
-            raise ConfigError(src, key, f"base must be a point name, got {base!r}")
+            raise ConfigError(src, key, f"base must be a point name, got {brief(base)}")
         if ang is not None and (not isinstance(ang, str) or ang not in angles):
-            raise ConfigError(src, key, f"angle {ang!r} is not one of angles")
+            raise ConfigError(src, key, f"angle {brief(ang)} is not one of angles")
         points[pname] = PointDef(base=base, angle=ang,
                                  offset=(_expr(src, key + "[2][0]", off[0], params),
                                          _expr(src, key + "[2][1]", off[1], params)))
@@ -439,7 +440,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
 
     def point_ref(key: str, pname: Any) -> str:
         if not isinstance(pname, str) or pname not in known:
-            raise ConfigError(src, key, f"unknown point {pname!r}")
+            raise ConfigError(src, key, f"unknown point {brief(pname)}")
         return pname
 
     for i, w in enumerate(wheels):

@@ -102,7 +102,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     from .kinematics import Kinematics
     from .mechanism import MAX_SPEED, check_parameter_values
     from .terrain import check_route
-    from .validate import integer, label
+    from .validate import brief, integer, label
 
     path = Path(path)
     src = str(path)
@@ -116,7 +116,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     def file_key(k: str) -> Path:
         v = d[k]
         if not isinstance(v, str) or not v.strip() or "\0" in v:
-            raise ConfigError(src, k, f"must be the path of a {k} file, got {v!r}")
+            raise ConfigError(src, k, f"must be the path of a {k} file, got {brief(v)}")
         p = (base / v).resolve()
         if not p.is_file():
             raise ConfigError(src, k, f"{'no such file' if not p.exists() else 'not a file'}: {p}")
@@ -188,7 +188,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         for flag in ("off", "enabled"):
             if flag in spec and not isinstance(spec[flag], bool):
                 raise ConfigError(src, f"{key}.{flag}", f"must be true or false, got "
-                                  f"{spec[flag]!r}")
+                                  f"{brief(spec[flag])}")
         off = spec.get("off", False)
 
         def val(k: str, positive: bool = False, _spec=spec, _key=key) -> float | None:

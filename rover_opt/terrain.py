@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import ConfigError
-from .validate import label, mapping, number, read_yaml, sequence
+from .validate import brief, label, mapping, number, read_yaml, sequence
 
 FEATURE_TYPES = ("bump",)
 
@@ -290,7 +290,8 @@ def terrain_from_dict(data: Any, source: str = "<dict>") -> Terrain:
             raise ConfigError(source, key, "must be a mapping")
         typ = f.get("type")
         if not isinstance(typ, str) or typ not in FEATURE_TYPES:
-            raise ConfigError(source, key + ".type", f"unknown {typ!r}; allowed: {FEATURE_TYPES}")
+            raise ConfigError(source, key + ".type",
+                              f"unknown {brief(typ)}; allowed: {FEATURE_TYPES}")
         for k in f:
             if k not in ("type", "height", "width", "centre"):
                 raise ConfigError(source, f"{key}.{k}",

@@ -127,6 +127,12 @@ def read_yaml(path: str | Path) -> Any:
         loader.dispose()
 
 
+def brief(v: Any, n: int = 60) -> str:
+    """``repr(v)`` cut to ``n`` characters, for one-line messages."""
+    r = repr(v)
+    return r if len(r) <= n else r[: n - 3] + "..."
+
+
 def _allowed(lo: float | None, hi: float | None, lo_open: bool) -> str:
     if lo is not None and hi is not None:
         return f"> {lo:g} and <= {hi:g}" if lo_open else f"in [{lo:g}, {hi:g}]"
@@ -150,13 +156,13 @@ def number(src: str, key: str, v: Any, positive: bool = False, nonneg: bool = Fa
         For the message, e.g. ``unit="m"``, ``what="a mass"``.
     """
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(src, key, f"must be a number, got {v!r}")
+        raise ConfigError(src, key, f"must be a number, got {brief(v)}")
     try:
         x = float(v)
     except OverflowError:  # an integer literal beyond the float range
         x = math.inf
     if not math.isfinite(x):
-        raise ConfigError(src, key, f"must be a finite number, got {v!r}")
+        raise ConfigError(src, key, f"must be a finite number, got {brief(v)}")
     label = f" ({what})" if what else ""
     u = f" {unit}" if unit else ""
     if lo is None and hi is None:
@@ -176,9 +182,9 @@ def integer(src: str, key: str, v: Any, lo: int | None = None, hi: int | None = 
     """An integer (a float with no fractional part such as 100.0 is accepted, a bool is not)
     within ``[lo, hi]``, else a ConfigError."""
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(src, key, f"must be a number (an integer), got {v!r}")
+        raise ConfigError(src, key, f"must be a number (an integer), got {brief(v)}")
     if isinstance(v, float) and not (math.isfinite(v) and v.is_integer()):
-        raise ConfigError(src, key, f"must be an integer, got {v!r}")
+        raise ConfigError(src, key, f"must be an integer, got {brief(v)}")
     n = int(v)
     if (lo is not None and n < lo) or (hi is not None and n > hi):
         rng = f"in [{lo}, {hi}]" if lo is not None and hi is not None else \
@@ -223,7 +229,7 @@ def choice(src: str, key: str, v: Any, allowed: Any, what: str) -> str:
     """``v`` if it is a string among ``allowed`` (names of ``what``), else a ConfigError."""
     if not isinstance(v, str) or v not in allowed:
         names = ", ".join(map(str, allowed))
-        raise ConfigError(src, key, f"{v!r} is not one of {what}" + (f"; {what}: {names}"
+        raise ConfigError(src, key, f"{brief(v)} is not one of {what}" + (f"; {what}: {names}"
                                                                      if names else ""))
     return v
 
@@ -232,7 +238,8 @@ def keys(src: str, key: str, d: dict, allowed: set[str], required: tuple[str, ..
     """Reject unknown keys and report missing ones, naming the dotted key."""
     for k in d:
         if k not in allowed:
-            raise ConfigError(src, f"{key}.{k}" if key else str(k),
+            name = str(k)[:60]
+            raise ConfigError(src, f"{key}.{name}" if key else name,
                               f"unknown key; allowed: {', '.join(sorted(allowed))}")
     for k in required:
         if k not in d:

@@ -351,7 +351,7 @@ BAD_STUDIES = [
      r"constraints\.motor\.enabled: must be true or false, got 'no'"),
     (lambda d: d["constraints"]["spring_stroke"].update(min=0.4),
      r"constraints\.spring_stroke\.min: must be <= constraints\.spring_stroke\.max \(0\.3 m\)"),
-    (lambda d: d.update(name="/tmp/elsewhere"), r"name: must be 1 to 100 printable characters"),
+    (lambda d: d.update(name="runs/../../elsewhere"), r"name: must be 1 to 100 printable"),
 ]
 
 
@@ -444,3 +444,11 @@ def test_check_command_refusals(tmp_path, capsys):
     assert "<command line>: --terrain: only for checking a rover" in capsys.readouterr().err
     assert main(["check", str(CEDRA), "--terrain", str(ROOT / "configs" / "two_bumps.yaml")]) == 0
     assert "terrain two_bumps" in capsys.readouterr().out
+
+
+def test_a_huge_value_is_cut_in_the_message(tmp_path, capsys):
+    p = _rover(tmp_path, lambda d: d["parameters"].update(l3="x" * 100_000))
+    assert main(["inspect", str(p), "--x2", "0.0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and len(err) < 300
+    assert f"{p}: parameters.l3: must be a number, got 'xxx" in err and err.endswith("...\n")
