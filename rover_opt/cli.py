@@ -243,10 +243,11 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(f"ok: rover {i['name']} ({i['wheels']} wheels, {i['parameters']} parameters, "
               f"terrain {i['terrain']}, route [{i['route'][0]:.3f}, {i['route'][1]:.3f}] m)")
     else:
-        if args.rover is None:
-            raise FlagError("--rover", "checking a terrain needs the rover to check it with "
-                            "(e.g. --rover configs/cedra.yaml)")
-        i = check_terrain(args.file, args.rover)
+        rover = args.rover or Path(__file__).resolve().parents[1] / "configs" / "cedra.yaml"
+        if not Path(rover).is_file():
+            raise FlagError("--rover", "give the rover to check the terrain with "
+                            "(configs/cedra.yaml is not next to the package)")
+        i = check_terrain(args.file, rover)
         n = i["features"]
         print(f"ok: terrain {i['name']} ({n} feature{'' if n == 1 else 's'}, checked with rover "
               f"{i['rover']}, route [{i['route'][0]:.3f}, {i['route'][1]:.3f}] m)")
@@ -388,7 +389,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("file", help="study, rover or terrain YAML (told apart by its keys)")
     sp.add_argument("--terrain", help="for a rover: the terrain to check it on (default: the "
                     "reference bump)")
-    sp.add_argument("--rover", help="for a terrain: the rover to check it with")
+    sp.add_argument("--rover", help="for a terrain: the rover to check it with (default: the "
+                    "repository's configs/cedra.yaml)")
 
     sp = command("draw", "the rover at rest with every geometric parameter labelled (PNG)",
                  cmd_draw)

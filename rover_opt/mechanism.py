@@ -113,7 +113,7 @@ class Drive:
 
 @dataclass(frozen=True)
 class Checks:
-    """Geometric features the design study constrains (DESIGN.md §6).
+    """Geometric features the design study constrains (docs/model.md §8.3).
 
     Attributes
     ----------

@@ -571,7 +571,7 @@ def check_study(path: str | Path, quick: bool = False) -> dict:
     except AssemblyError as e:
         if any(v.initial != rover.parameters[v.name] for v in study.variables):
             raise AssemblyError(e.loop, e.x_ref, e.detail + "; the study's initial design",
-                                source=study.source) from None
+                                source=study.source, ref_name=e.ref_name) from None
         raise
     return {"name": study.name, "rover": rover.name, "terrain": terrain.name,
             "free": sum(v.free for v in study.variables), "nodes": study.nodes,

@@ -1,4 +1,4 @@
-"""Ground profiles y = y_g(x) and the wheel-centre offset path O(x) (DESIGN.md §2).
+"""Ground profiles y = y_g(x) and the wheel-centre offset path O(x) (docs/model.md §2).
 
 A terrain is a sum of features on flat ground at y = 0. Every quantity is a CasADi
 expression with exact derivatives, so the same terrain serves simulation and the NLP.
@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import ConfigError
-from .validate import brief, label, mapping, number, read_yaml, sequence
+from .validate import brief, keys, label, mapping, number, read_yaml, sequence
 
 FEATURE_TYPES = ("bump",)
 
@@ -149,7 +149,7 @@ class Terrain:
         """x-ranges where a wheel of ``radius`` cannot follow the ground.
 
         The offset path is valid where the concave radius of curvature is ≥ r, i.e.
-        where r·κ < 1 with κ = y''/(1 + y'²)^{3/2} (DESIGN.md §2). The whole profile is
+        where r·κ < 1 with κ = y''/(1 + y'²)^{3/2} (docs/model.md §2). The whole profile is
         evaluated on every feature's own grid (see ``SAMPLES_PER_WIDTH``), so the answer does
         not depend on where a fixed grid would fall and costs the same for any span.
 
@@ -274,10 +274,7 @@ def terrain_from_dict(data: Any, source: str = "<dict>") -> Terrain:
         ``MAX_FEATURES`` features and a route at most ``MAX_ROUTE_LENGTH`` long.
     """
     d = mapping(source, "<top>", data)
-    allowed = {"name", "features", "route"}
-    for k in d:
-        if k not in allowed:
-            raise ConfigError(source, str(k), f"unknown key; allowed: {', '.join(sorted(allowed))}")
+    keys(source, "", d, {"name", "features", "route"})
     name = label(source, "name", d.get("name", "terrain"))
     feats = []
     raw = d.get("features", []) or []
@@ -286,19 +283,12 @@ def terrain_from_dict(data: Any, source: str = "<dict>") -> Terrain:
     sequence(source, "features", raw, MAX_FEATURES)
     for i, f in enumerate(raw):
         key = f"features[{i}]"
-        if not isinstance(f, dict):
-            raise ConfigError(source, key, "must be a mapping")
+        f = mapping(source, key, f)
         typ = f.get("type")
         if not isinstance(typ, str) or typ not in FEATURE_TYPES:
             raise ConfigError(source, key + ".type",
                               f"unknown {brief(typ)}; allowed: {FEATURE_TYPES}")
-        for k in f:
-            if k not in ("type", "height", "width", "centre"):
-                raise ConfigError(source, f"{key}.{k}",
-                                  "unknown key; allowed: type, height, width, centre")
-        for k in ("height", "width"):
-            if k not in f:
-                raise ConfigError(source, f"{key}.{k}", "missing")
+        keys(source, key, f, {"type", "height", "width", "centre"}, ("height", "width"))
         w = f["width"]
         if isinstance(w, (int, float)) and not isinstance(w, bool) and w <= 0:
             raise ConfigError(source, key + ".width", f"must be > 0, got {w:g}")

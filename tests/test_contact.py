@@ -63,7 +63,8 @@ def test_flat_ground_statics(request, name):
 
 
 def test_rocker_bogie_rest_pose_and_statics_follow_design():
-    """DESIGN.md §7's flat pose, and the weight carried by its three planar wheels."""
+    """The rocker-bogie's flat pose (docs/model.md §3.5), and the weight carried by its three
+    planar wheels."""
     from rover_opt import RoverModel, load_rover
     from rover_opt.terrain import FLAT
 
@@ -84,7 +85,8 @@ def test_rocker_bogie_rest_pose_and_statics_follow_design():
 
 
 def test_reference_rover_shares_weight_almost_equally(flat_model):
-    """DESIGN.md §3: at rest the spring shares the weight almost equally over the six wheels."""
+    """docs/model.md §3.4: at rest the spring shares the weight almost equally over the six
+    wheels."""
     m = flat_model
     t = m.evaluate(m.kin.assemble(0.3, m.theta0))
     N, _ = t.ground_forces(0.0, np.zeros(4))

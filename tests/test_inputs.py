@@ -406,7 +406,7 @@ def test_assembly_error_names_the_rover_file(tmp_path, capsys):
     p = _rover(tmp_path, lambda d: d["parameters"].update(l9=0.02))
     assert main(["inspect", str(p), "--x2", "0.0"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith(f"rover-opt: error: {p}: linkage cannot be assembled at x2 = ")
+    assert err.startswith(f"rover-opt: error: {p}: linkage cannot be assembled at x_w2 = ")
     with pytest.raises(AssemblyError) as e:
         check_rover(p)
     assert e.value.source == str(p) and e.value.loop == "four_bar"
@@ -415,7 +415,7 @@ def test_assembly_error_names_the_rover_file(tmp_path, capsys):
 def test_unassemblable_initial_design_names_the_study(tmp_path):
     p = _study(tmp_path, lambda d: d["design"].update(l9={"initial": 0.02, "lower": 0.01,
                                                            "upper": 0.3}))
-    with pytest.raises(AssemblyError, match=re.escape(f"{p}: linkage cannot be assembled at x2 = "
+    with pytest.raises(AssemblyError, match=re.escape(f"{p}: linkage cannot be assembled at x_w2 = "
                                                       "-1.8850 m: loop 'four_bar'")):
         check_study(p)
 
@@ -441,7 +441,7 @@ def test_check_command_refusals(tmp_path, capsys):
     assert main(["check", str(ROOT / "studies" / "compare_cg_vs_dynamic.yaml")]) == 2
     assert "a compare file (has studies): check each study it lists" in capsys.readouterr().err
     assert main(["check", str(ENERGY), "--terrain", str(BUMP)]) == 2
-    assert "<command line>: --terrain: only for checking a rover" in capsys.readouterr().err
+    assert "rover-opt: error: --terrain: only for checking a rover" in capsys.readouterr().err
     assert main(["check", str(CEDRA), "--terrain", str(ROOT / "configs" / "two_bumps.yaml")]) == 0
     assert "terrain two_bumps" in capsys.readouterr().out
 
