@@ -170,12 +170,16 @@ class Terrain:
             return []
         xs = self._samples(x_range)
         bad = radius * self._curvature(xs) >= 1.0
+        # Consecutive samples further apart than any grid's step lie on different features with
+        # unsampled (flat) ground between them: a range does not run across that gap.
+        step = max((f.width for f in self.features), default=0.0) / SAMPLES_PER_WIDTH
+        joined = np.diff(xs) <= 1.5 * step
         out: list[tuple[float, float]] = []
         i = 0
         while i < len(xs):
             if bad[i]:
                 j = i
-                while j + 1 < len(xs) and bad[j + 1]:
+                while j + 1 < len(xs) and bad[j + 1] and joined[j]:
                     j += 1
                 out.append((float(xs[i]), float(xs[j])))
                 i = j + 1

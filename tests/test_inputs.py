@@ -452,3 +452,10 @@ def test_a_huge_value_is_cut_in_the_message(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and len(err) < 300
     assert f"{p}: parameters.l3: must be a number, got 'xxx" in err and err.endswith("...\n")
+
+
+def test_unfollowable_ranges_do_not_span_flat_ground_between_features():
+    # Both needles are still too sharp at the edge of their sampled support (±4.6 widths).
+    T = Terrain((Bump(0.225, 2e-5, 0.0), Bump(0.225, 2e-5, 0.01)))
+    bad = T.unfollowable_ranges(0.1)
+    assert len(bad) == 4 and not any(a < 0.005 < b for a, b in bad)
