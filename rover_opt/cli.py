@@ -207,8 +207,11 @@ def cmd_check(args: argparse.Namespace) -> int:
     from .validate import mapping, read_yaml
 
     d = mapping(args.file, "<top>", read_yaml(args.file))
-    kind = "study" if "objective" in d else "rover" if "wheels" in d else \
-        "terrain" if "features" in d or "route" in d else None
+    # Keys only one kind has, so that a file missing one (e.g. objective) still gets its
+    # loader's "missing" message.
+    kind = "study" if {"objective", "design", "rover"} & set(d) else \
+        "rover" if {"wheels", "parameters", "points", "bodies"} & set(d) else \
+        "terrain" if {"features", "route"} & set(d) else None
     if kind is None:
         hint = "; a compare file (has studies): check each study it lists" \
             if "studies" in d else ""

@@ -29,6 +29,11 @@ _WHAT = {ast.Mod: "'%'", ast.FloorDiv: "'//'", ast.MatMult: "'@'",
          ast.Lambda: "a lambda", ast.NamedExpr: "':='"}
 
 
+def _q(text: str) -> str:
+    """``text`` in quotes that it does not contain itself."""
+    return f"'{text}'" if "'" not in text else f'"{text}"'
+
+
 class ExprError(ValueError):
     """An expression that is not allowed, or has no finite real value (message for users)."""
 
@@ -42,7 +47,7 @@ def _refuse(text: str, node: ast.AST) -> ExprError:
         what = _WHAT.get(type(node.op), type(node.op).__name__)
     else:
         what = _WHAT.get(type(node), f"a {type(node).__name__.lower()}")
-    return ExprError(f"'{text}' uses {what}; allowed: {_ALLOWED}")
+    return ExprError(f"{_q(text)} uses {what}; allowed: {_ALLOWED}")
 
 
 @lru_cache(maxsize=4096)
@@ -60,7 +65,7 @@ def parse(text: str) -> ast.Expression:
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except (SyntaxError, ValueError, RecursionError, MemoryError):
-        raise ExprError(f"'{text}' is not a valid expression ({_ALLOWED})") from None
+        raise ExprError(f"{_q(text)} is not a valid expression ({_ALLOWED})") from None
     for node in ast.walk(tree.body):
         if isinstance(node, ast.Constant):
             v = node.value
@@ -146,9 +151,9 @@ def value(text: str | float | int, env: Mapping[str, float]) -> float:
 
     def check(x: Any) -> float:
         if isinstance(x, complex):
-            raise ExprError(f"'{text}' has no real value at the parameter values")
+            raise ExprError(f"{_q(text)} has no real value at the parameter values")
         if not math.isfinite(x):
-            raise ExprError(f"'{text}' is not finite at the parameter values")
+            raise ExprError(f"{_q(text)} is not finite at the parameter values")
         return float(x)
 
     def ev(node: ast.AST) -> float:
@@ -156,21 +161,21 @@ def value(text: str | float | int, env: Mapping[str, float]) -> float:
             try:
                 return check(float(node.value))
             except OverflowError:  # an integer literal beyond the float range
-                raise ExprError(f"'{text}' overflows (a number beyond 1e308)") from None
+                raise ExprError(f"{_q(text)} overflows (a number beyond 1e308)") from None
         if isinstance(node, ast.Name):
             if node.id == "pi":
                 return math.pi
             if node.id not in env:
-                raise ExprError(f"unknown parameter {node.id!r} in '{text}'")
+                raise ExprError(f"unknown parameter {node.id!r} in {_q(text)}")
             return check(float(env[node.id]))
         if isinstance(node, ast.BinOp):
             a, b = ev(node.left), ev(node.right)
             try:
                 return check(_BINOPS[type(node.op)](a, b))
             except ZeroDivisionError:
-                raise ExprError(f"'{text}' divides by zero at the parameter values") from None
+                raise ExprError(f"{_q(text)} divides by zero at the parameter values") from None
             except OverflowError:
-                raise ExprError(f"'{text}' overflows at the parameter values") from None
+                raise ExprError(f"{_q(text)} overflows at the parameter values") from None
         return check(_UNOPS[type(node.op)](ev(node.operand)))
 
     return ev(tree.body)

@@ -66,9 +66,11 @@ def _check_duplicate_keys(root: Node, src: str) -> None:
                     key = f"{path}.{k.value}" if path else str(k.value)
                     line = k.start_mark.line + 1
                     if (k.tag, k.value) in first:
-                        raise ConfigError(src, key, f"duplicate key at line {line} (first at line "
-                                          f"{first[(k.tag, k.value)]}); a key may appear only "
-                                          "once in a mapping")
+                        was = first[(k.tag, k.value)]
+                        where = f"twice on line {line}" if was == line else \
+                            f"at line {line} (first at line {was})"
+                        raise ConfigError(src, key, f"duplicate key {where}; a key may appear "
+                                          "only once in a mapping")
                     first[(k.tag, k.value)] = line
                 else:
                     key = path

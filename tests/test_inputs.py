@@ -55,7 +55,7 @@ BAD_ROVERS = [
     (_offset("l2 % 1"), OFFSET + r"'l2 % 1' uses '%'" + ALLOWED),
     (_offset("l2 if l1 else l3"), OFFSET + r"'.*' uses if/else" + ALLOWED),
     (_offset("l2 < l1"), OFFSET + r"'.*' uses a comparison" + ALLOWED),
-    (_offset("'l2'"), OFFSET + r"'.*' uses a quoted string \(write the name without quotes\)"),
+    (_offset("'l2'"), OFFSET + r"\"'l2'\" uses a quoted string \(write the name without quotes\)"),
     (_offset("abs(l2)"), OFFSET + r"'.*' uses a function call"),
     (_offset("l2^2"), OFFSET + r"'.*' uses '\^' \(write powers as \*\*\)"),
     (_offset("(-1)**0.5"), OFFSET + r"'.*' has no real value"),
@@ -186,7 +186,7 @@ def test_duplicate_keys_are_refused_with_key_and_line(tmp_path, capsys):
     # Nested and in a flow mapping, too.
     p = _text(tmp_path, "dup2.yaml", b"features:\n  - {type: bump, height: 0.1, width: 0.2, "
               b"width: 0.3}\n")
-    with pytest.raises(ConfigError, match=r"features\[0\]\.width: duplicate key at line 2"):
+    with pytest.raises(ConfigError, match=r"features\[0\]\.width: duplicate key twice on line 2"):
         load_terrain(p)
 
 
@@ -337,6 +337,7 @@ BAD_STUDIES = [
     (lambda d: d["quick"].update(nodes=20.5), r"quick\.nodes: must be an integer, got 20\.5"),
     (lambda d: d["quick"].update(max_iter=1e9), r"quick\.max_iter: must be an integer in "
      r"\[1, 100000\]"),
+    (lambda d: d.pop("objective"), r"study\.yaml: objective: missing"),
     (lambda d: d.update(design={}), r"design: needs at least one free parameter"),
     (_all_fixed, r"design: needs at least one free parameter"),
     (lambda d: d["design"].update(k={"lower": 0, "upper": 650}),
