@@ -204,25 +204,37 @@ class GeometricChecks:
                            f"{op} {_show(row, lim[i])}")
         return out
 
-    def extremes_kept(self, xs: np.ndarray, C: np.ndarray, theta: np.ndarray,
-                      ref_name: str = "x_ref") -> list[str]:
-        """The envelope length is measured between the reference pose's rearmost and
-        frontmost wheels; a message (at the first such state) if another wheel is further
-        out somewhere along the route, where that measure would understate the length."""
+    def envelope_extent(self, C: np.ndarray, theta: np.ndarray
+                        ) -> tuple[np.ndarray, list[str], list[str]]:
+        """The true length of the rover over the wheels at states ``C``: max_i x_i − min_j x_j
+        + 2r of the wheel centres (m), with the rearmost and frontmost wheel per state. The NLP's
+        row measures between the reference pose's extreme wheels; this says whether another
+        wheel ever gets further out."""
         R, kin = self.model.rover, self.model.kin
         P = np.asarray(kin.points_fun.map(len(C))(c=C.T, theta=theta)["P"])
         npt = len(kin.point_names)
         x = np.array([P[0, kin.point_names.index(w.centre)::npt] for w in R.wheels])
+        r = float(theta[R.parameter_names.index(R.wheel_radius)])
         names = R.wheel_names
-        for side, want, k in (("rearmost", self.pose.rear, np.argmin(x, axis=0)),
-                              ("frontmost", self.pose.front, np.argmax(x, axis=0))):
-            j = names.index(want)
-            bad = np.nonzero((k != j) & (np.abs(x[k, np.arange(len(C))] - x[j]) > 1e-9))[0]
-            if bad.size:
-                i = int(bad[0])
-                return [f"{ref_name}={xs[i]:.3f} m: wheel {names[k[i]]} is {side}, not "
-                        f"{want}: the envelope length check does not hold there"]
-        return []
+        return (x.max(axis=0) - x.min(axis=0) + 2 * r, [names[k] for k in x.argmin(axis=0)],
+                [names[k] for k in x.argmax(axis=0)])
+
+    def envelope_violations(self, xs: np.ndarray, C: np.ndarray, theta: np.ndarray,
+                            limits: Limits, ref_name: str = "x_ref") -> list[str]:
+        """A message where the rover's true length (:meth:`envelope_extent`) exceeds the
+        length limit between other wheels than the row's (which is checked by
+        :meth:`violations`)."""
+        if limits.max_length is None:
+            return []
+        length, rear, front = self.envelope_extent(C, theta)
+        bad = [i for i in range(len(C)) if length[i] > limits.max_length + VIOLATION_TOL
+               and (rear[i], front[i]) != (self.pose.rear, self.pose.front)]
+        if not bad:
+            return []
+        i = max(bad, key=lambda k: length[k])
+        return [f"{ref_name}={xs[i]:.3f} m: envelope length {front[i]}-{rear[i]} "
+                f"{length[i]:.4g} m > {limits.max_length:.4g} m (the wheels furthest out are "
+                f"not those of the reference pose)"]
 
     def series(self, measure: np.ndarray) -> dict[str, np.ndarray]:
         """Per-state columns for reports: clearance_<p> (m), transmission_<j>_deg (deg, negative

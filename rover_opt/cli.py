@@ -30,7 +30,6 @@ from .errors import (
 from .runs import RunFolderExists
 from .util import clear_interrupt, interrupted, sigint_flag
 
-DATA = Path(__file__).parent / "data"
 PROG = "rover-opt"
 
 EXIT_CODES = {
@@ -109,16 +108,8 @@ def _load(args: argparse.Namespace):
     """The model of ``args.rover`` on ``args.terrain`` (default: the reference bump), with its
     route checked."""
     from .dynamics import RoverModel
-    from .mechanism import load_rover
-    from .terrain import check_followable, load_terrain
 
-    rover = load_rover(args.rover)
-    tpath = args.terrain or str(DATA / "bump.yaml")
-    terrain = load_terrain(tpath)
-    model = RoverModel(rover, terrain)
-    r = model.param(rover.wheel_radius)
-    check_followable(terrain, r, model.kin.route(model.theta0), tpath)
-    return model
+    return RoverModel.from_files(args.rover, args.terrain)
 
 
 def _route_states(model, step: float, flag: str) -> None:
@@ -262,6 +253,7 @@ def cmd_draw(args: argparse.Namespace) -> int:
 
     from .drawing import parameter_figure
     from .mechanism import load_rover
+    from .runs import umask
 
     rover = load_rover(args.rover)
     out = Path(args.out) if args.out else Path(f"{rover.name}_parameters.png")
@@ -274,18 +266,13 @@ def cmd_draw(args: argparse.Namespace) -> int:
     os.close(fd)
     try:
         parameter_figure(rover, tmp)
-        os.chmod(tmp, 0o666 & ~_umask())
+        os.chmod(tmp, 0o666 & ~umask())
         os.replace(tmp, out)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
     print(f"wrote {out}")
     return 0
-
-
-def _umask() -> int:
-    from .runs import umask
-    return umask()
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -11,7 +11,7 @@ from pathlib import Path
 import pandas as pd
 
 from .errors import ConfigError
-from .runs import RunOwner, atomic_write, check_writable, staged_folder
+from .runs import RunOwner, atomic_write, staged_folder
 from .study import run_study
 from .validate import keys, mapping, read_yaml
 from .verify import METRIC_NAMES
@@ -63,7 +63,6 @@ def run_compare(spec: str | Path, out: str | Path | None = None, force: bool = F
     name = str(d.get("name", spec.stem))
     folder = Path(out) if out else Path("runs") / name
     owner = RunOwner("compare", name)
-    check_writable(folder, owner, force)
     rows, statuses = [], {}
     with staged_folder(folder, owner, force) as tmp:
         for k, p in enumerate(paths, 1):

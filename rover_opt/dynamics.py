@@ -16,6 +16,7 @@ unknowns tied by Φ_p·G = −Φ_s·g_s, etc. (so that its per-node functions st
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -27,6 +28,7 @@ from .mechanism import RoverDescription
 from .terrain import Terrain
 
 GRAVITY = 9.81
+DATA = Path(__file__).parent / "data"
 
 
 @dataclass(frozen=True)
@@ -220,6 +222,21 @@ class RoverModel:
         self._build_kane()
         self._build_terms()
         self._build_energy()
+
+    @classmethod
+    def from_files(cls, rover_path: str | Path, terrain_path: str | Path | None = None
+                   ) -> RoverModel:
+        """Load a rover and a terrain (default: the paper's reference bump, shipped with the
+        package) and build the model, with its default route checked for length and
+        followability (:func:`~rover_opt.terrain.check_route`)."""
+        from .mechanism import load_rover
+        from .terrain import check_route, load_terrain
+
+        tpath = Path(terrain_path) if terrain_path is not None else DATA / "bump.yaml"
+        model = cls(load_rover(rover_path), load_terrain(tpath))
+        check_route(model.terrain, model.kin.route(model.theta0),
+                    model.param(model.rover.wheel_radius), str(tpath))
+        return model
 
     # ---- parameters ------------------------------------------------------------------------
     def theta(self, **values: float) -> np.ndarray:

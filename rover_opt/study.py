@@ -26,7 +26,7 @@ from .errors import ConfigError, RoverOptError
 from .mechanism import RoverDescription, load_rover
 from .optimize import OBJECTIVES, DesignProblem, DesignResult, DesignVariable, Limits
 from .runs import RunOwner, check_writable, staged_folder
-from .terrain import Terrain, check_followable, load_terrain
+from .terrain import Terrain, load_terrain
 from .util import Progress
 from .validate import keys, mapping, number, read_yaml
 from .verify import METRIC_NAMES, Metrics, evaluate_design
@@ -313,9 +313,12 @@ class Prepared:
     problem: DesignProblem
 
 
-def prepare(study: Study, rover: RoverDescription, terrain: Terrain) -> Prepared:
-    """Build the model, the route (the default route widened by ``route_margin``) and the
-    NLP with back-off limits."""
+def study_route(study: Study, rover: RoverDescription, terrain: Terrain
+                ) -> tuple[RoverModel, np.ndarray, tuple[float, float]]:
+    """The model, the initial parameters and the study's route: the default route of the
+    initial design widened by ``route_margin`` (m), checked for length and followability."""
+    from .terrain import check_route
+
     model = RoverModel(rover, terrain)
     th0 = model.theta0.copy()
     names = rover.parameter_names
@@ -323,7 +326,13 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain) -> Prepared
         th0[names.index(v.name)] = v.initial
     lo, hi = model.kin.route(th0)
     span = (lo - study.route_margin, hi + study.route_margin)
-    check_followable(terrain, model.param(rover.wheel_radius, th0), span, str(study.terrain_path))
+    check_route(terrain, span, model.param(rover.wheel_radius, th0), str(study.terrain_path))
+    return model, th0, span
+
+
+def prepare(study: Study, rover: RoverDescription, terrain: Terrain) -> Prepared:
+    """Build the model, the route (:func:`study_route`) and the NLP with back-off limits."""
+    model, th0, span = study_route(study, rover, terrain)
     xs = np.linspace(span[0], span[1], study.nodes)
     weight = float(model.cg(c=model.kin.assemble(xs[0], th0), theta=th0)["mass"]) * GRAVITY
     nlp_limits = study.limits.tightened(study.backoff, weight / model.nw)
@@ -555,17 +564,9 @@ def check_study(path: str | Path, quick: bool = False) -> dict:
         the study changes initial values, else the rover file.
     """
     from .errors import AssemblyError
-    from .terrain import check_route
 
     study, rover, terrain = load_study(path, quick)
-    model = RoverModel(rover, terrain)
-    th0 = model.theta0.copy()
-    names = rover.parameter_names
-    for v in study.variables:
-        th0[names.index(v.name)] = v.initial
-    lo, hi = model.kin.route(th0)
-    span = (lo - study.route_margin, hi + study.route_margin)
-    check_route(terrain, span, model.param(rover.wheel_radius, th0), str(study.terrain_path))
+    model, th0, span = study_route(study, rover, terrain)
     try:
         model.kin.assemble(span[0], th0)
     except AssemblyError as e:
@@ -595,17 +596,11 @@ def check_rover(path: str | Path, terrain_path: str | Path | None = None) -> dic
     ConfigError, AssemblyError
         Naming the file at fault.
     """
-    from .terrain import check_route
-
-    rover = load_rover(path)
-    tpath = Path(terrain_path) if terrain_path is not None else DATA / "bump.yaml"
-    terrain = load_terrain(tpath)
-    model = RoverModel(rover, terrain)
-    route = model.kin.route(model.theta0)
-    check_route(terrain, route, model.param(rover.wheel_radius), str(tpath))
+    model = RoverModel.from_files(path, terrain_path)
+    rover, route = model.rover, model.kin.route(model.theta0)
     model.kin.assemble(route[0], model.theta0)
     return {"name": rover.name, "wheels": rover.n_wheels, "parameters": len(rover.parameters),
-            "terrain": terrain.name, "route": (float(route[0]), float(route[1]))}
+            "terrain": model.terrain.name, "route": (float(route[0]), float(route[1]))}
 
 
 def check_terrain(path: str | Path, rover_path: str | Path) -> dict:

@@ -248,16 +248,6 @@ def check_route(terrain: Terrain, route: tuple[float, float], radius: float,
                           f"ground for x in {_fmt_range(*bad[0])} m (concave radius < r)")
 
 
-def check_followable(terrain: Terrain, radius: float, x_range: tuple[float, float],
-                     source: str) -> None:
-    """Raise a ConfigError naming the x-range where a wheel of ``radius`` leaves the ground.
-
-    The same checks as :func:`check_route` (its route length limit included), under the name
-    existing callers use.
-    """
-    check_route(terrain, x_range, radius, source)
-
-
 def reference_bump(r: float = 0.10) -> Terrain:
     """The paper's bump, h = w = 2.25·r, centred at x = 0."""
     return Terrain(features=(Bump(2.25 * r, 2.25 * r, 0.0),), name="bump")

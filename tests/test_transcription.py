@@ -147,16 +147,28 @@ def test_envelope_length_does_not_depend_on_wheel_order(cedra, tmp_path):
     assert out[0] == pytest.approx(0.95, abs=2e-3)  # W1 (0, .1) to W4 (.75, .1), + 2r
 
 
-def test_verifier_reports_when_the_envelope_extremes_change(cedra):
-    """The length row is measured between the reference pose's extreme wheels; were another
-    wheel further out, the verifier says so instead of trusting the row."""
-    from rover_opt.checks import GeometricChecks, ReferencePose
+def test_verifier_measures_the_true_envelope_whatever_the_rows_pair(cedra):
+    """The NLP's length row is measured between the reference pose's extreme wheels; the
+    verifier measures the rover's true length and reports it when another pair is further
+    apart than the limit (here a pose that wrongly names w2 as the rearmost wheel)."""
+    from rover_opt.checks import GeometricChecks, ReferencePose, reference_pose
 
     m = RoverModel(cedra, load_terrain(BUMP))
-    c = m.kin.assemble(-1.0, m.theta0, m.kin.guess(-1.0))
-    right = GeometricChecks(m, ReferencePose({"B": -1.0}, "w1", "w4"))
-    wrong = GeometricChecks(m, ReferencePose({"B": -1.0}, "w2", "w4"))
-    assert right.extremes_kept(np.array([-1.0]), c[None, :], m.theta0) == []
-    msg = wrong.extremes_kept(np.array([-1.0]), c[None, :], m.theta0)
-    assert msg == ["x_ref=-1.000 m: wheel w1 is rearmost, not w2: the envelope length check "
-                   "does not hold there"]
+    c = m.kin.assemble(-1.0, m.theta0, m.kin.guess(-1.0))[None, :]
+    xs = np.array([-1.0])
+    branch = reference_pose(m, c[0], m.theta0).branch
+    right = GeometricChecks(m, ReferencePose(branch, "w1", "w4"))
+    wrong = GeometricChecks(m, ReferencePose(branch, "w2", "w4"))
+    length, rear, front = right.envelope_extent(c, m.theta0)
+    assert length[0] == pytest.approx(0.95, abs=2e-3) and (rear, front) == (["w1"], ["w4"])
+    lim = Limits.for_rover(cedra, max_length=0.9)
+    assert right.envelope_violations(xs, c, m.theta0, lim) == []  # its own row reports it
+    _, meas = right.evaluate(c, m.theta0, lim)
+    assert [v for v in right.violations(xs, meas, lim) if "envelope" in v] == [
+        "x_ref=-1.000 m: envelope length w4-w1 0.9497 m > 0.9 m"]
+    _, meas = wrong.evaluate(c, m.theta0, lim)
+    # w4-w2 is 0.75 m: the row passes…
+    assert [v for v in wrong.violations(xs, meas, lim) if "envelope" in v] == []
+    msg = wrong.envelope_violations(xs, c, m.theta0, lim)  # …the true length does not
+    assert msg == ["x_ref=-1.000 m: envelope length w4-w1 0.9497 m > 0.9 m (the wheels furthest "
+                   "out are not those of the reference pose)"]
