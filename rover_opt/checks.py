@@ -219,15 +219,15 @@ class GeometricChecks:
         return (x.max(axis=0) - x.min(axis=0) + 2 * r, [names[k] for k in x.argmin(axis=0)],
                 [names[k] for k in x.argmax(axis=0)])
 
-    def envelope_violations(self, xs: np.ndarray, C: np.ndarray, theta: np.ndarray,
-                            limits: Limits, ref_name: str = "x_ref") -> list[str]:
-        """A message where the rover's true length (:meth:`envelope_extent`) exceeds the
-        length limit between other wheels than the row's (which is checked by
+    def envelope_violations(self, xs: np.ndarray, extent: tuple, limits: Limits,
+                            ref_name: str = "x_ref") -> list[str]:
+        """A message where the rover's true length (``extent``, from :meth:`envelope_extent`)
+        exceeds the length limit between other wheels than the row's (which is checked by
         :meth:`violations`)."""
         if limits.max_length is None:
             return []
-        length, rear, front = self.envelope_extent(C, theta)
-        bad = [i for i in range(len(C)) if length[i] > limits.max_length + VIOLATION_TOL
+        length, rear, front = extent
+        bad = [i for i in range(len(length)) if length[i] > limits.max_length + VIOLATION_TOL
                and (rear[i], front[i]) != (self.pose.rear, self.pose.front)]
         if not bad:
             return []
@@ -238,10 +238,10 @@ class GeometricChecks:
 
     def series(self, measure: np.ndarray) -> dict[str, np.ndarray]:
         """Per-state columns for reports: clearance_<p> (m), transmission_<j>_deg (deg, negative
-        once the linkage left its branch), spring_<name>_length (m), envelope_length and
-        envelope_height (m, the largest over wheels and points)."""
+        once the linkage left its branch), spring_<name>_length (m) and envelope_height (m, the
+        largest over the link points; the length is :meth:`envelope_extent`)."""
         cols: dict[str, np.ndarray] = {}
-        length, height = [], []
+        height = []
         for i, row in enumerate(self.rows):
             m = measure[:, i]
             if row.kind == "clearance":
@@ -250,12 +250,8 @@ class GeometricChecks:
                 cols[f"transmission_{row.subject}_deg"] = _degrees(m)
             elif row.kind == "spring_min":
                 cols[f"spring_{row.subject}_length"] = m
-            elif row.kind == "max_length":
-                length.append(m)
             elif row.kind == "max_height":
                 height.append(m)
-        if length:
-            cols["envelope_length"] = np.max(length, axis=0)
         if height:
             cols["envelope_height"] = np.max(height, axis=0)
         return cols

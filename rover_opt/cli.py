@@ -19,7 +19,6 @@ from pathlib import Path
 
 from . import __version__
 from .errors import (
-    AssemblyError,
     ConfigError,
     FlagError,
     RoverOptError,
@@ -27,7 +26,6 @@ from .errors import (
     SweepIncomplete,
     UsageError,
 )
-from .runs import RunFolderExists
 from .util import clear_interrupt, interrupted, sigint_flag
 
 PROG = "rover-opt"
@@ -249,11 +247,11 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_draw(args: argparse.Namespace) -> int:
-    import tempfile
+    import io
 
     from .drawing import parameter_figure
     from .mechanism import load_rover
-    from .runs import umask
+    from .runs import atomic_write
 
     rover = load_rover(args.rover)
     out = Path(args.out) if args.out else Path(f"{rover.name}_parameters.png")
@@ -261,16 +259,9 @@ def cmd_draw(args: argparse.Namespace) -> int:
         raise FlagError("--out", f"must be a .png file, got {out}")
     if out.exists() and not args.force:
         raise FlagError("--out", f"{out} exists; pass --force to replace it, or another --out")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".png")
-    os.close(fd)
-    try:
-        parameter_figure(rover, tmp)
-        os.chmod(tmp, 0o666 & ~umask())
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    png = io.BytesIO()
+    parameter_figure(rover, png)
+    atomic_write(out, png.getvalue())
     print(f"wrote {out}")
     return 0
 
@@ -429,9 +420,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
-    except (ConfigError, AssemblyError, RunFolderExists, UsageError) as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        return 2
     except SweepIncomplete as e:
         print(f"{PROG}: {e}", file=sys.stderr)
         return 1
@@ -441,12 +429,16 @@ def main(argv: list[str] | None = None) -> int:
             return 130
         print(f"{PROG}: solver failure: {e}", file=sys.stderr)
         return 3
-    except RoverOptError as e:
+    except RoverOptError as e:  # ConfigError, AssemblyError, RunFolderExists, UsageError…
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - silence the flush at exit
         return 0
+    except OSError as e:  # an --out or --csv that cannot be written, a full disk
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"{PROG}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
     except Exception as e:
         if interrupted():
             print(f"{PROG}: interrupted", file=sys.stderr)

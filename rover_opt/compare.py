@@ -13,7 +13,7 @@ import pandas as pd
 from .errors import ConfigError
 from .runs import RunOwner, atomic_write, staged_folder
 from .study import run_study
-from .validate import keys, mapping, read_yaml
+from .validate import keys, label, mapping, read_yaml
 from .verify import METRIC_NAMES
 
 log = logging.getLogger("rover_opt")
@@ -60,7 +60,7 @@ def run_compare(spec: str | Path, out: str | Path | None = None, force: bool = F
     if len(set(stems)) != len(stems):
         raise ConfigError(src, "studies", "two studies share a file name; their run folders "
                           "would collide")
-    name = str(d.get("name", spec.stem))
+    name = label(src, "name", d.get("name", spec.stem))  # it names the run folder
     folder = Path(out) if out else Path("runs") / name
     owner = RunOwner("compare", name)
     rows, statuses = [], {}

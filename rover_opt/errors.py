@@ -24,6 +24,9 @@ class ConfigError(RoverOptError):
         self.source, self.key, self.message = source, key, message
         super().__init__(f"{source}: {key}: {message}")
 
+    def __reduce__(self):  # raised in a sweep's worker, it crosses back to the parent
+        return (type(self), (self.source, self.key, self.message))
+
 
 class AssemblyError(RoverOptError):
     """The closed-chain linkage cannot be assembled at a contact abscissa.
@@ -51,6 +54,9 @@ class AssemblyError(RoverOptError):
         msg += f" ({detail})" if detail else ""
         super().__init__(f"{source}: {msg}" if source else msg)
 
+    def __reduce__(self):
+        return (type(self), (self.loop, self.x_ref, self.detail, self.source, self.ref_name))
+
 
 class FlagError(ConfigError):
     """A command-line flag has a value that is not allowed."""
@@ -58,6 +64,9 @@ class FlagError(ConfigError):
     def __init__(self, flag: str, message: str):
         self.source, self.key, self.message = "<command line>", flag, message
         RoverOptError.__init__(self, f"{flag}: {message}")
+
+    def __reduce__(self):
+        return (type(self), (self.key, self.message))
 
 
 class UsageError(RoverOptError):

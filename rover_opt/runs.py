@@ -5,7 +5,10 @@ place only when complete, so an interrupted run (Ctrl-C, a crash, SIGKILL) leave
 that looks finished and never half-replaces old results; partial folders of processes that
 no longer exist are removed by the next run. Every run folder carries a small marker file
 naming the command and the study that made it: no command writes into a folder made by
-another command or another study without ``force``. Files and folders get the user's umask.
+another command or another study without ``force``, and ``force`` replaces only folders that
+rover-opt made (or empty ones): never a folder of the user's own. Files and folders get the
+user's umask. (A Pareto sweep's folder is the exception to staging: its store fills in place,
+one finished point at a time, so that a sweep can resume.)
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import secrets
 import shutil
 import tempfile
 import time
@@ -30,10 +34,17 @@ class RunFolderExists(RoverOptError):
 
     def __init__(self, folder: Path, owner: RunOwner | None, why: str = ""):
         self.folder = folder
+        self.owner, self.why = owner, why
         made = (f"made by `rover-opt {owner.command}` for {owner.study}" if owner
-                else "not made by rover-opt" if any(folder.iterdir()) else "empty")
+                else "not made by rover-opt" if folder.is_dir() and any(folder.iterdir())
+                else "not a folder" if folder.exists() and not folder.is_dir() else "empty")
         msg = f"{folder}: the run folder exists ({made}{'; ' + why if why else ''})"
-        super().__init__(msg + "; pass --force to replace it, or --out DIR to write elsewhere")
+        ways = "pass --force to replace it, or --out DIR to write elsewhere" if owner \
+            else "use --out DIR to write elsewhere"
+        super().__init__(f"{msg}; {ways}")
+
+    def __reduce__(self):
+        return (type(self), (self.folder, self.owner, self.why))
 
 
 @dataclass(frozen=True)
@@ -63,17 +74,21 @@ def check_writable(final: Path, owner: RunOwner, force: bool, resume: bool = Fal
     """Whether ``final`` may be written by ``owner``; raise :class:`RunFolderExists` if not.
 
     Returns True when the folder exists and is to be resumed (``resume`` and the same
-    command, study and fingerprint), False when it is new, empty or to be replaced (force).
+    command, study and fingerprint), False when it is new, empty or to be replaced (force,
+    and only if rover-opt made it).
     """
     final = Path(final)
     if not final.exists():
         return False
     if not final.is_dir():
         raise RunFolderExists(final, None, "it is a file")
-    if force:
-        return False
     found = read_owner(final)
     if found is None and not any(final.iterdir()):
+        return False
+    if found is None:
+        # Not ours: --force must not delete a folder of the user's own (think `--out .`).
+        raise RunFolderExists(final, None, "--force replaces only run folders rover-opt made")
+    if force:
         return False
     if resume and found is not None and found.command == owner.command \
             and found.study == owner.study:
@@ -129,21 +144,82 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _pid_of(p: Path, final: Path, kind: str) -> int | None:
+    try:
+        return int(p.name[len(final.name) + len(kind) + 3:].split("-")[0])
+    except ValueError:
+        return None
+
+
 def remove_stale_partials(final: Path) -> list[Path]:
-    """Remove ``.NAME.partial-PID-*`` siblings of ``final`` left by processes that are gone."""
+    """Clean up after processes that are gone: remove their ``.NAME.partial-PID-*`` siblings of
+    ``final``, and put back an old folder ``.NAME.old-PID-*`` that a run moved aside to replace
+    it but died before it could (or remove it if the replacement is in place)."""
     final = Path(final)
-    removed = []
+    removed: list[Path] = []
     if not final.parent.is_dir():
         return removed
+    for p in final.parent.glob(f".{final.name}.old-*"):
+        pid = _pid_of(p, final, "old")
+        if pid is not None and pid != os.getpid() and not _alive(pid):
+            if final.exists():
+                shutil.rmtree(p, ignore_errors=True)
+                removed.append(p)
+            else:
+                os.rename(p, final)
     for p in final.parent.glob(f".{final.name}.partial-*"):
-        try:
-            pid = int(p.name[len(final.name) + len(".partial-") + 1:].split("-")[0])
-        except ValueError:
-            continue
-        if pid != os.getpid() and not _alive(pid):
+        pid = _pid_of(p, final, "partial")
+        if pid is not None and pid != os.getpid() and not _alive(pid):
             shutil.rmtree(p, ignore_errors=True)
             removed.append(p)
     return removed
+
+
+@contextlib.contextmanager
+def _no_sigint() -> Iterator[None]:
+    """Hold Ctrl-C back for the instant of a folder swap (delivered right after it)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _commit(tmp: Path, final: Path, owner: RunOwner, force: bool) -> None:
+    """Rename the complete ``tmp`` to ``final``: atomically refused if another run put a
+    folder there meanwhile (without force); with force, the old folder is moved aside first
+    and put back if the swap fails."""
+    import errno
+
+    from .util import raise_if_interrupted
+
+    raise_if_interrupted()  # a Ctrl-C that a solver swallowed: do not commit
+    with _no_sigint():
+        if not force or not final.exists():
+            try:
+                os.rename(tmp, final)  # onto a non-empty folder: ENOTEMPTY, nothing lost
+            except OSError as e:
+                if e.errno in (errno.ENOTEMPTY, errno.EEXIST):
+                    raise RunFolderExists(final, read_owner(final), "written by another run "
+                                          "meanwhile") from None
+                raise
+            return
+        # Aside under a name the next run recognizes: were this process killed right here,
+        # remove_stale_partials puts it back.
+        old = final.with_name(f".{final.name}.old-{os.getpid()}-{secrets.token_hex(4)}")
+        os.rename(final, old)
+        try:
+            os.rename(tmp, final)
+        except BaseException:
+            os.rename(old, final)
+            raise
+    shutil.rmtree(old, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -155,22 +231,17 @@ def staged_folder(final: str | Path, owner: RunOwner, force: bool) -> Iterator[P
     ``final`` untouched.
     """
     final = Path(final)
-    check_writable(final, owner, force)
     final.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_partials(final)
+    check_writable(final, owner, force)
     tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.partial-{os.getpid()}-"))
     try:
         yield tmp
         write_owner(tmp, owner)
         _chmod_tree(tmp, umask())
-        if final.exists():
-            # Move the old folder aside first, so that a failure here loses nothing.
-            old = final.with_name(f".{final.name}.partial-{os.getpid()}-old")
-            os.rename(final, old)
-            os.rename(tmp, final)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(tmp, final)
+        if force:
+            check_writable(final, owner, force)  # still ours to replace?
+        _commit(tmp, final, owner, force)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -82,6 +82,7 @@ class Study:
         out.update({"name": self.name, "rover": str(self.rover_path),
                     "terrain": str(self.terrain_path), "objective": dict(self.weights),
                     "speed": self.speed, "nodes": self.nodes, "verify_factor": self.verify_factor,
+                    "route_margin": self.route_margin,
                     "solver": {"tol": self.tol, "max_iter": self.max_iter,
                                "backoff": self.backoff}})
         out["design"] = {v.name: {"initial": v.initial, "lower": v.lower, "upper": v.upper,
@@ -181,7 +182,10 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
                            expr_key=lambda k: "design")
 
     cons = mapping(src, "constraints", d.get("constraints", {}) or {})
-    lim: dict[str, Any] = {"N_min": rover.ground.N_min, "mu": rover.ground.mu}
+    # Defaults: μ and N_min from the rover's ground, the rest Limits' own; a constraint named
+    # without a value keeps its default, `off: true` (or null/false) disables it.
+    base = Limits.for_rover(rover)
+    lim: dict[str, Any] = {}
     for cname, spec in cons.items():
         key = f"constraints.{cname}"
         if cname not in CONSTRAINTS:
@@ -197,37 +201,39 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
                                   f"{brief(spec[flag])}")
         off = spec.get("off", False)
 
-        def val(k: str, positive: bool = False, _spec=spec, _key=key) -> float | None:
-            return number(src, f"{_key}.{k}", _spec[k], nonneg=True, positive=positive) \
-                if k in _spec else None
+        def val(k: str, field: str, positive: bool = False, _spec=spec, _key=key) -> Any:
+            """The value given for ``k``, else the default of Limits.``field``."""
+            if k not in _spec:
+                return getattr(base, field)
+            return number(src, f"{_key}.{k}", _spec[k], nonneg=True, positive=positive)
 
         if cname == "normal_force":
-            lim["N_min"] = val("min") if val("min") is not None else lim["N_min"]
+            lim["N_min"] = val("min", "N_min")
         elif cname == "friction":
-            lim["mu"] = val("mu", True) if "mu" in spec else lim["mu"]
+            lim["mu"] = val("mu", "mu", True)
         elif cname == "motor":
             lim["motor"] = spec.get("enabled", True) and not off
         elif cname == "clearance":
-            lim["clearance"] = None if off else val("min")
+            lim["clearance"] = None if off else val("min", "clearance")
         elif cname == "wheel_gap":
-            lim["wheel_gap"] = None if off else val("min")
+            lim["wheel_gap"] = None if off else val("min", "wheel_gap")
         elif cname == "transmission":
-            lim["transmission_deg"] = None if off else val("min_deg")
+            lim["transmission_deg"] = None if off else val("min_deg", "transmission_deg")
             if lim["transmission_deg"] is not None and lim["transmission_deg"] >= 90:
                 raise ConfigError(src, key + ".min_deg", "must be below 90")
         elif cname == "spring_stroke":
-            lim["spring_min"], lim["spring_max"] = (None, None) if off else (val("min"),
-                                                                            val("max"))
+            lim["spring_min"], lim["spring_max"] = (None, None) if off else (
+                val("min", "spring_min"), val("max", "spring_max"))
             if None not in (lim["spring_min"], lim["spring_max"]) and \
                     lim["spring_min"] > lim["spring_max"]:
                 raise ConfigError(src, key + ".min", f"must be <= {key}.max "
                                   f"({lim['spring_max']:g} m), got {lim['spring_min']:g}")
         elif cname == "rates":
-            lim["rate_factor"] = None if off else val("factor", True)
+            lim["rate_factor"] = None if off else val("factor", "rate_factor", True)
         elif cname == "envelope":
             lim["max_length"], lim["max_height"] = (None, None) if off else (
-                val("length", True), val("height", True))
-    limits = Limits(**lim)
+                val("length", "max_length", True), val("height", "max_height", True))
+    limits = dataclasses.replace(base, **lim)
 
     def grid(prefix: str, section: dict, nodes_default: int, vf_default: int) -> tuple[int, int]:
         n = integer(src, f"{prefix}nodes", section.get("nodes", nodes_default), MIN_NODES,
@@ -345,13 +351,15 @@ def study_fingerprint(study: Study, rover: RoverDescription, terrain: Terrain) -
     paths) of its rover and terrain. Two studies with the same fingerprint give the same
     results; a sweep's store and its workers' caches are keyed by it."""
     res = study.resolved()
-    res.pop("rover", None)
-    res.pop("terrain", None)
-    res.pop("name", None)
-    res.pop("description", None)
+    for k in ("rover", "terrain", "name", "description", "constraints"):
+        res.pop(k, None)
+    res["limits"] = dataclasses.asdict(study.limits)  # as resolved, however written
+    desc = rover.to_dict()
+    for k in ("name", "description"):
+        desc.pop(k, None)
     ter = {"features": [dataclasses.asdict(f) for f in terrain.features], "route": terrain.route}
-    blob = json.dumps({"study": res, "rover": rover.to_dict(), "terrain": ter,
-                       "version": __version__}, sort_keys=True, default=str)
+    blob = json.dumps({"study": res, "rover": desc, "terrain": ter, "version": __version__},
+                      sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -498,8 +506,8 @@ def sensitivity_table(study: Study, res: DesignResult) -> dict:
             continue
         g = res.design_gradient.get(v.name, 0.0)
         val = res.design[v.name]
-        at = "lower bound" if abs(val - v.lower) <= 1e-6 * max(1.0, abs(val)) else \
-            "upper bound" if abs(val - v.upper) <= 1e-6 * max(1.0, abs(val)) else "interior"
+        side = v.bound_at(val)
+        at = f"{side} bound" if side else "interior"
         out["parameters"][v.name] = {"d_objective": g, "relative": g * val / J if J else 0.0,
                                      "value": val, "at": at}
     return out

@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import os
 import shutil
 import signal
 import sqlite3
@@ -130,6 +131,11 @@ class Store:
                               "or --force")
         self.study_hash = study_hash
 
+    def meta(self) -> dict:
+        """The settings the store was created with."""
+        rows = self.db.execute("SELECT key, value FROM meta WHERE key != 'study_hash'")
+        return {k: json.loads(v) for k, v in rows.fetchall()}
+
     def finished(self) -> dict[int, dict]:
         cur = self.db.execute("SELECT idx, kind, eps, status, success, nlp_a, nlp_b, x FROM points")
         out = {}
@@ -141,6 +147,9 @@ class Store:
 
     def put(self, r: dict) -> None:
         import casadi
+
+        from .util import raise_if_interrupted
+        raise_if_interrupted()  # a result that finished as Ctrl-C came is not kept
         versions = {"rover_opt": __version__, "casadi": casadi.__version__,
                     "numpy": np.__version__}
         with self.db:  # one transaction per point: a crash loses only points in flight
@@ -169,9 +178,14 @@ class Store:
 
 
 def sweep_hash(fingerprint: str, a: str, b: str, points: int, quick: bool) -> str:
-    """What a store's points depend on: the study's content and the sweep's settings."""
+    """What a store's points depend on: the study's content, the sweep's settings and the
+    solver's version. (Not the worker count: it only picks which finished point warm-starts
+    which, and a resumed sweep with another count agrees to the solver's tolerance.)"""
+    import casadi
+
     blob = json.dumps({"study": fingerprint, "a": a, "b": b, "points": points,
-                       "quick": quick, "version": __version__}, sort_keys=True, default=str)
+                       "quick": quick, "version": __version__, "casadi": casadi.__version__},
+                      sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -362,6 +376,8 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
     fp = study_fingerprint(study, rover, terrain)
     folder = Path(out) if out else Path("runs") / f"pareto-{study.name}-{a}-{b}"
     h = sweep_hash(fp, a, b, points, quick)
+    if csv is not None:
+        _check_csv(Path(csv))
     owner = RunOwner("pareto", study.name, h)
     resume = check_writable(folder, owner, force, resume=True)
     if not resume and folder.exists() and any(folder.iterdir()):
@@ -370,11 +386,17 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
     write_owner(folder, owner)
     db = folder / "store.sqlite"
     store = Store(db, h, {"study": str(study_path), "objectives": [a, b], "points": points,
-                          "quick": quick})
+                          "quick": quick, "workers": workers})
     done = store.finished()
     if done:
         log.info("[%s] resuming: %d of %d points already in %s", study.name,
                  sum(1 for i in done if i < points), points, db)
+        before = store.meta().get("workers")
+        if before is not None and before != workers:
+            log.warning("[%s] the sweep was started with %s workers and resumes with %d: the "
+                        "remaining points are warm-started by the new count's rule, and the "
+                        "front agrees with an uninterrupted one to the solver's tolerance only",
+                        study.name, before, workers)
     path = str(Path(study_path).resolve())
     ex = make_executor(executor, workers, scheduler)
     bar = Progress(points, f"pareto {a}-{b}", enabled=progress, unit="pt")
@@ -441,9 +463,10 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
         todo = [PointTask(path, fp, quick, a, b, i, "eps", None, None) for i in order[2:]
                 if i not in done]
         run(todo, ready, make)
-    except BaseException as e:
-        # Ctrl-C: stop the workers at once; what they were solving is abandoned, not stored.
-        ex.close(kill=isinstance(e, KeyboardInterrupt))
+    except BaseException:
+        # Ctrl-C or a failure: stop the workers at once; what they were solving is abandoned,
+        # not stored.
+        ex.close(kill=True)
         store.close()
         raise
     finally:
@@ -456,6 +479,15 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
                       bool((front["status"] == "optimal").all()), everything)
     res.summary = write_sweep_outputs(res, study, rover, terrain, (a, b), points, csv)
     return res
+
+
+def _check_csv(path: Path) -> None:
+    """Refuse a --csv that cannot be written, before the sweep rather than after it."""
+    if path.is_dir():
+        raise FlagError("--csv", f"{path} is a folder; give a file name")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise FlagError("--csv", f"cannot write into {parent}")
 
 
 def write_sweep_outputs(res: SweepResult, study, rover, terrain, objectives: tuple[str, str],

@@ -32,6 +32,7 @@ def sigint_flag() -> Iterator[None]:
             or signal.getsignal(signal.SIGINT) in (signal.SIG_IGN, _on_sigint):
         yield
         return
+    _INTERRUPTED.clear()  # the outermost guard starts afresh (a notebook's earlier Ctrl-C)
     old = signal.signal(signal.SIGINT, _on_sigint)
     try:
         yield

@@ -107,8 +107,9 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     for col, values in checks.series(measure).items():
         df[col] = values
     viol += checks.violations(xs, measure, limits, ref)
-    viol += checks.envelope_violations(xs, C, theta, limits, ref)
-    df["envelope_length"] = checks.envelope_extent(C, theta)[0]
+    extent = checks.envelope_extent(C, theta)
+    df["envelope_length"] = extent[0]
+    viol += checks.envelope_violations(xs, extent, limits, ref)
     clear = [measure[:, i] for i, rw in enumerate(checks.rows) if rw.kind == "clearance"]
     Nmat = df[[f"N_{w}" for w in R.wheel_names]].to_numpy()
     use = df[[f"use_{w}" for w in R.wheel_names]].to_numpy()

@@ -48,9 +48,24 @@ def test_the_default_folder_message_names_the_folder_and_both_ways_on(tmp_path, 
     (tmp_path / "runs" / "cedra_energy" / "notes.txt").write_text("mine")
     assert main(["study", str(ENERGY), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "runs/cedra_energy: the run folder exists (not made by rover-opt)" in err
-    assert "pass --force to replace it, or --out DIR to write elsewhere" in err
+    assert err.strip() == ("rover-opt: error: runs/cedra_energy: the run folder exists (not made "
+                           "by rover-opt; --force replaces only run folders rover-opt made); use "
+                           "--out DIR to write elsewhere")
+    # --force does not delete a folder of the user's own either (think `--out .`).
+    assert main(["study", str(ENERGY), "--quiet", "--force"]) == 2
+    assert main(["pareto", str(ENERGY), "--quick", "--points", "2", "--force", "--quiet",
+                 "--out", str(tmp_path / "runs" / "cedra_energy")]) == 2
     assert (tmp_path / "runs" / "cedra_energy" / "notes.txt").read_text() == "mine"
+    capsys.readouterr()
+    # Its own folder, the message gives both ways on.
+    (tmp_path / "runs" / "cedra_energy" / "notes.txt").unlink()
+    with staged_folder(tmp_path / "runs" / "cedra_energy", RunOwner("study", "cedra_energy"),
+                       force=True):
+        pass
+    assert main(["study", str(ENERGY), "--quiet"]) == 2
+    assert ("runs/cedra_energy: the run folder exists (made by `rover-opt study` for "
+            "cedra_energy); pass --force to replace it, or --out DIR to write elsewhere"
+            in capsys.readouterr().err)
 
 
 def test_staged_folder_keeps_the_old_one_when_the_new_run_fails(tmp_path):
@@ -80,10 +95,90 @@ def test_stale_partial_folders_of_dead_processes_are_removed(tmp_path):
     stale.mkdir()
     mine = tmp_path / f".r.partial-{os.getpid()}-efgh"
     mine.mkdir()
-    other = tmp_path / ".s.partial-1-zz"  # another folder's: not ours to judge
+    other = tmp_path / f".s.partial-{dead}-zz"  # another folder's: not ours to judge
     other.mkdir()
     assert remove_stale_partials(tmp_path / "r") == [stale]
     assert not stale.exists() and mine.exists() and other.exists()
+
+
+def test_an_old_folder_moved_aside_by_a_killed_run_is_put_back(tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    aside = tmp_path / f".r.old-{dead}-abcd"  # killed between moving r aside and replacing it
+    aside.mkdir()
+    (aside / "summary.json").write_text("old")
+    remove_stale_partials(tmp_path / "r")
+    assert (tmp_path / "r" / "summary.json").read_text() == "old" and not aside.exists()
+
+
+def test_a_folder_written_meanwhile_by_another_run_is_not_replaced(tmp_path):
+    final, owner = tmp_path / "r", RunOwner("test", "s")
+    with pytest.raises(RunFolderExists, match="written by another run meanwhile"):
+        with staged_folder(final, owner, force=False) as tmp:
+            (tmp / "a.txt").write_text("mine")
+            final.mkdir()  # another run of the same command finished first
+            (final / "a.txt").write_text("theirs")
+    assert (final / "a.txt").read_text() == "theirs"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+def test_a_failed_swap_puts_the_old_folder_back(tmp_path, monkeypatch):
+    import rover_opt.runs as runs
+
+    final, owner = tmp_path / "r", RunOwner("test", "s")
+    with staged_folder(final, owner, force=False) as tmp:
+        (tmp / "a.txt").write_text("old")
+    real, calls = os.rename, []
+
+    def second_fails(a, b):
+        calls.append((a, b))
+        if len(calls) == 2:  # the old folder is aside, the new one fails to move in
+            raise OSError(28, "No space left on device")
+        return real(a, b)
+
+    monkeypatch.setattr(runs.os, "rename", second_fails)
+    with pytest.raises(OSError):
+        with staged_folder(final, owner, force=True) as tmp:
+            (tmp / "a.txt").write_text("new")
+    monkeypatch.setattr(runs.os, "rename", real)
+    assert (final / "a.txt").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+def test_unwritable_outputs_are_one_line_errors(tmp_path, capsys):
+    assert main(["simulate", str(CEDRA), "--out", "/proc/rover-opt-test", "--step", "0.05",
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "/proc" in err and "Traceback" not in err
+    assert main(["pareto", str(ENERGY), "--quick", "--points", "2", "--out",
+                 str(tmp_path / "p"), "--csv", str(tmp_path), "--quiet"]) == 2
+    assert f"--csv: {tmp_path} is a folder; give a file name" in capsys.readouterr().err
+    assert not (tmp_path / "p").exists()  # refused before the sweep started
+    assert main(["draw", str(CEDRA), "--out", "/proc/rover-opt.png"]) == 2
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_errors_cross_process_boundaries():
+    """A worker's ConfigError must reach the parent as itself (exit 2), not as a dead pool."""
+    import pickle
+
+    from rover_opt.errors import AssemblyError, ConfigError, FlagError
+
+    for e in (ConfigError("s.yaml", "nodes", "must be a number"),
+              AssemblyError("four_bar", -1.7, "residual 1e-3 m", "c.yaml", "x_w2"),
+              FlagError("--points", "must be from 2 to 201"),
+              RunFolderExists(ROOT, RunOwner("study", "s"), "why")):
+        back = pickle.loads(pickle.dumps(e))
+        assert type(back) is type(e) and str(back) == str(e)
+
+
+def test_a_compare_name_cannot_escape_the_runs_folder(tmp_path, capsys):
+    for name in ('""', "../elsewhere", ".hidden"):
+        spec = tmp_path / "cmp.yaml"
+        peak = ROOT / "studies" / "cedra_peak_torque.yaml"
+        spec.write_text(f"name: {name}\nstudies: [{ENERGY}, {peak}]\n")
+        assert main(["compare", str(spec), "--quick", "--quiet"]) == 2
+        assert "cmp.yaml: name: must be 1 to 100 printable characters" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("mask", [0o022, 0o027])

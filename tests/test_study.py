@@ -145,3 +145,31 @@ def test_rocker_bogie_study_runs_on_the_same_machinery(tmp_path):
     assert s["status"] == "optimal"
     assert s["optimized"]["energy_J"] < s["initial"]["energy_J"]
     assert len(load_rover(out / "design.yaml").wheels) == 3
+
+
+def test_fingerprint_follows_what_a_study_computes_not_how_it_is_written(tmp_path):
+    from rover_opt.study import load_study, study_fingerprint
+
+    def fp(change, rover_change=None):
+        d = yaml.safe_load(ENERGY.read_text())
+        r = yaml.safe_load((ROOT / "configs" / "cedra.yaml").read_text())
+        if rover_change:
+            rover_change(r)
+        (tmp_path / "r.yaml").write_text(yaml.safe_dump(r))
+        d["rover"] = str(tmp_path / "r.yaml")
+        d["terrain"] = str(ROOT / "configs" / "bump.yaml")
+        change(d)
+        (tmp_path / "s.yaml").write_text(yaml.safe_dump(d))
+        return study_fingerprint(*load_study(tmp_path / "s.yaml"))
+
+    ref = fp(lambda d: None)
+    # The same computation, written otherwise: the same fingerprint.
+    assert fp(lambda d: d.update(name="renamed", description="other words")) == ref
+    assert fp(lambda d: d["constraints"].update(rates={})) == ref          # default spelled out
+    assert fp(lambda d: d["constraints"].update(rates={"factor": 3.0})) == ref
+    assert fp(lambda d: d.update(route_margin=0.15)) == ref
+    assert fp(lambda d: None, lambda r: r.update(name="cedra2")) == ref
+    # A different computation: a different fingerprint.
+    assert fp(lambda d: d["constraints"].update(clearance={"min": 0.03})) != ref
+    assert fp(lambda d: d.update(route_margin=0.2)) != ref
+    assert fp(lambda d: None, lambda r: r["parameters"].update(m_body=21.0)) != ref

@@ -89,8 +89,18 @@ def test_run_pareto_from_python_writes_what_the_cli_writes(tmp_path, clean, caps
     s = json.loads(from_python["summary.json"])
     assert s == clean.summary and s["optimal"] == 3 and s["monotone"] is True
     # The CLI on the finished folder resumes, computes nothing and writes the same files.
-    assert main(["pareto", str(STUDY), "--objectives", "energy,peak_torque", "--points", "3",
-                 "--quick", "--out", str(out), "--quiet"]) == 0
+    import rover_opt.sweep as sweep_mod
+
+    def no_solving(task):
+        raise AssertionError(f"point {task.index} solved again")
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(sweep_mod, "solve_point", no_solving)
+    try:
+        assert main(["pareto", str(STUDY), "--objectives", "energy,peak_torque", "--points",
+                     "3", "--quick", "--out", str(out), "--quiet"]) == 0
+    finally:
+        mp.undo()
     assert {f: (out / f).read_bytes() for f in ("front.csv", "summary.json")} == from_python
 
 

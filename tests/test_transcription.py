@@ -17,7 +17,7 @@ SPEED = 0.2
 
 @pytest.fixture(scope="module")
 def small():
-    """CEDRA over the bump on 6 nodes, five parameters free, every check on."""
+    """CEDRA over the bump on 6 nodes, six parameters free, every check on."""
     m = RoverModel(load_rover(CEDRA), load_terrain(BUMP))
     lo, hi = m.kin.route(m.theta0)
     xs = np.linspace(lo, hi, 6)
@@ -141,8 +141,10 @@ def test_envelope_length_does_not_depend_on_wheel_order(cedra, tmp_path):
         ch = GeometricChecks(m, reference_pose(m, c, m.theta0))
         assert (ch.pose.rear, ch.pose.front) == ("w1", "w4")
         _, meas = ch.evaluate(c[None, :], m.theta0, lims)
-        out.append(ch.series(meas)["envelope_length"][0])
-        assert ch.violations(np.array([-1.0]), meas, lims)
+        row = next(i for i, rw in enumerate(ch.rows) if rw.kind == "max_length")
+        out.append(meas[0, row])
+        assert [v for v in ch.violations(np.array([-1.0]), meas, lims) if "envelope" in v] == [
+            "x_ref=-1.000 m: envelope length w4-w1 0.9497 m > 0.8 m"]
     assert out[0] == pytest.approx(out[1], rel=1e-12)
     assert out[0] == pytest.approx(0.95, abs=2e-3)  # W1 (0, .1) to W4 (.75, .1), + 2r
 
@@ -162,13 +164,37 @@ def test_verifier_measures_the_true_envelope_whatever_the_rows_pair(cedra):
     length, rear, front = right.envelope_extent(c, m.theta0)
     assert length[0] == pytest.approx(0.95, abs=2e-3) and (rear, front) == (["w1"], ["w4"])
     lim = Limits.for_rover(cedra, max_length=0.9)
-    assert right.envelope_violations(xs, c, m.theta0, lim) == []  # its own row reports it
+    assert right.envelope_violations(xs, right.envelope_extent(c, m.theta0), lim) == []
     _, meas = right.evaluate(c, m.theta0, lim)
     assert [v for v in right.violations(xs, meas, lim) if "envelope" in v] == [
         "x_ref=-1.000 m: envelope length w4-w1 0.9497 m > 0.9 m"]
     _, meas = wrong.evaluate(c, m.theta0, lim)
     # w4-w2 is 0.75 m: the row passes…
     assert [v for v in wrong.violations(xs, meas, lim) if "envelope" in v] == []
-    msg = wrong.envelope_violations(xs, c, m.theta0, lim)  # …the true length does not
+    msg = wrong.envelope_violations(xs, wrong.envelope_extent(c, m.theta0), lim)  # …not so
     assert msg == ["x_ref=-1.000 m: envelope length w4-w1 0.9497 m > 0.9 m (the wheels furthest "
                    "out are not those of the reference pose)"]
+
+
+def test_progress_monitors_survive_solvers_built_later(small):
+    """Each cached Ipopt solver keeps its own iteration callback: a solve with other options
+    must not disable the first solver's progress reports."""
+    seen = {"a": 0, "b": 0}
+
+    def count(k):
+        return lambda it, f, viol: seen.__setitem__(k, seen[k] + 1)
+
+    small.solve({"energy": 1.0}, tol=1e-4, max_iter=3, monitor=count("a"))
+    small.solve({"energy": 1.0}, tol=1e-5, max_iter=3, monitor=count("b"))
+    n_a = seen["a"]
+    small.solve({"energy": 1.0}, tol=1e-4, max_iter=3, monitor=count("a"))
+    assert n_a >= 3 and seen["b"] >= 3 and seen["a"] == 2 * n_a
+
+
+def test_an_old_ctrl_c_does_not_stop_a_later_library_solve(small):
+    """In a notebook, a Ctrl-C that interrupted one solve must not stop the next one."""
+    from rover_opt import util
+
+    util._INTERRUPTED.set()  # as left by an interrupted earlier call
+    res = small.solve({"energy": 1.0}, tol=1e-4, max_iter=2)
+    assert res.stats["iterations"] == 2 and not util.interrupted()

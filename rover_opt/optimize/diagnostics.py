@@ -21,13 +21,8 @@ def binding_constraints(prob: DesignProblem, x: np.ndarray, sol: DesignSolution,
     names = prob.nodes.ineq_names
     xs, ref = prob.xs, f"x_{prob.model.rover.reference_wheel}"
     out: list[str] = []
-    at_bound = []
-    for var in prob.free:
-        val = sol.design[var.name]
-        dist = min(abs(val - var.lower), abs(val - var.upper))
-        if dist < 1e-6 * max(1.0, abs(val)):
-            side = "lower" if abs(val - var.lower) < abs(val - var.upper) else "upper"
-            at_bound.append(f"{var.name} at its {side} bound")
+    at_bound = [f"{var.name} at its {side} bound" for var in prob.free
+                if (side := var.bound_at(sol.design[var.name])) is not None]
     if not feasible:
         viol = np.minimum(g, 0)
         for flat in np.argsort(viol, axis=None)[:top]:
@@ -69,9 +64,8 @@ def design_sensitivity(prob: DesignProblem, lam_x: np.ndarray, p: np.ndarray,
     objective is weighted, else of the normalized weighted objective.
     """
     L, n = prob.layout, len(prob.xs)
-    tot = np.zeros(prob.space.n_free)
-    for i in range(n):
-        tot += lam_x[i * L.size + L["d"].start: i * L.size + L["d"].stop]
+    # Each node's copy of the design has its own bound multipliers: their sum is the total.
+    tot = lam_x[: n * L.size].reshape(n, L.size)[:, L["d"]].sum(axis=0)
     one = np.count_nonzero(p) == 1
     # Undo the weight (objective normalization) and the variable scaling.
     w = float(np.sum(p[p > 0])) if one else 1.0

@@ -311,7 +311,9 @@ class DesignProblem:
 
     # ---- solving ---------------------------------------------------------------------------
     def _solver(self, tol: float, max_iter: int, print_level: int, monitor: bool
-                ) -> ca.Function:
+                ) -> tuple[ca.Function, _IterationCallback | None]:
+        """An Ipopt solver for these options, built once; with ``monitor``, its own iteration
+        callback (which must live as long as the solver)."""
         key = (tol, max_iter, print_level, monitor)
         if key not in self._solvers:
             f = self.functions
@@ -319,11 +321,11 @@ class DesignProblem:
                     "ipopt.print_level": print_level, "ipopt.sb": "yes", "ipopt.tol": tol,
                     "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive",
                     "ipopt.acceptable_iter": 0}
-            if monitor:
-                self._callback = _IterationCallback(self.n_variables, self.rows.size)
-                opts["iteration_callback"] = self._callback
+            cb = _IterationCallback(self.n_variables, self.rows.size) if monitor else None
+            if cb is not None:
+                opts["iteration_callback"] = cb
             with quiet_stdout():
-                self._solvers[key] = ca.nlpsol("design", "ipopt", self.nlp, opts)
+                self._solvers[key] = (ca.nlpsol("design", "ipopt", self.nlp, opts), cb)
         return self._solvers[key]
 
     def reference_values(self) -> dict[str, float]:
@@ -382,9 +384,9 @@ class DesignProblem:
             ubg[obj_rows.start + OBJECTIVES.index(k)] = eps**2 if k == "cg_straightness" else eps
         lbg = self.rows.lbg
         x0 = self.x0() if x0 is None else x0
-        S = self._solver(tol, max_iter, print_level, monitor is not None)
-        if monitor is not None:
-            self._callback.start(monitor, lbg, ubg)
+        S, callback = self._solver(tol, max_iter, print_level, monitor is not None)
+        if callback is not None:
+            callback.start(monitor, lbg, ubg)
         t0 = time.perf_counter()
         with sigint_flag(), quiet_stdout():
             sol = S(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=lbg, ubg=ubg)

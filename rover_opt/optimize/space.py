@@ -28,6 +28,16 @@ class DesignVariable:
     upper: float = math.inf
     free: bool = True
 
+    def bound_at(self, value: float, rtol: float = 1e-6) -> str | None:
+        """'lower' or 'upper' if ``value`` sits at that bound (to ``rtol`` of its size),
+        else None."""
+        tol = rtol * max(1.0, abs(value))
+        if abs(value - self.lower) <= tol:
+            return "lower"
+        if abs(value - self.upper) <= tol:
+            return "upper"
+        return None
+
 
 @dataclass(frozen=True)
 class Limits:
