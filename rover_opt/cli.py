@@ -64,7 +64,8 @@ class _Parser(argparse.ArgumentParser):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         # Let "--x-ref -1e3" be a value, as "--x-ref -1000" is (argparse knows no exponents).
-        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+        self._negative_number_matcher = re.compile(
+            r"^-((\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
 
     def error(self, message: str) -> None:  # one line, exit 2
         cmd = self.prog.removeprefix(PROG).strip()
@@ -78,16 +79,24 @@ def _number(lo: float | None = None, hi: float | None = None, lo_open: bool = Fa
         try:
             v = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a number{what}, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"must be a number{what}, got {text[:40]!r}") \
+                from None
         rng = (f"{'(' if lo_open else '['}{'-inf' if lo is None else f'{lo:g}'}, "
                f"{'inf' if hi is None else f'{hi:g}'}]")
         if not math.isfinite(v):
             raise argparse.ArgumentTypeError(f"must be a finite number{what} in {rng}, "
-                                             f"got {text!r}")
+                                             f"got {text[:40]!r}")
         if (lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and v > hi):
-            raise argparse.ArgumentTypeError(f"must be in {rng}{what}, got {text}")
-        return v
+            raise argparse.ArgumentTypeError(f"must be in {rng}{what}, got {text[:40]}")
+        return v + 0.0  # -0.0 reads as 0.0
     return parse
+
+
+def _path(text: str) -> str:
+    """An argparse type: a non-empty path."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must not be empty")
+    return text
 
 
 def _count(lo: int, hi: int) -> object:
@@ -95,7 +104,8 @@ def _count(lo: int, hi: int) -> object:
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"must be a whole number, got {text[:40]!r}") \
+                from None
         if not lo <= v <= hi:
             raise argparse.ArgumentTypeError(f"must be from {lo} to {hi}, got {v}")
         return v
@@ -186,6 +196,8 @@ def cmd_pareto(args: argparse.Namespace) -> int:
     objs = tuple(o.strip() for o in args.objectives.split(","))
     if len(objs) != 2:
         raise FlagError("--objectives", "give two objectives, e.g. energy,peak_torque")
+    if args.scheduler is not None and args.executor != "dask":
+        raise FlagError("--scheduler", "goes with --executor dask")
     res = run_pareto(args.study, objs, args.points, out=args.out, workers=args.workers,
                      executor=args.executor, scheduler=args.scheduler, force=args.force,
                      quick=args.quick, progress=not args.quiet, csv=args.csv)
@@ -256,12 +268,17 @@ def cmd_draw(args: argparse.Namespace) -> int:
     rover = load_rover(args.rover)
     out = Path(args.out) if args.out else Path(f"{rover.name}_parameters.png")
     if out.suffix.lower() != ".png":
-        raise FlagError("--out", f"must be a .png file, got {out}")
+        raise FlagError("--out", f"must be a .png file, got {str(out)[:80]}")
+    if out.is_dir():
+        raise FlagError("--out", f"{out} is a folder; give the image's file name")
     if out.exists() and not args.force:
         raise FlagError("--out", f"{out} exists; pass --force to replace it, or another --out")
     png = io.BytesIO()
     parameter_figure(rover, png)
-    atomic_write(out, png.getvalue())
+    try:
+        atomic_write(out, png.getvalue())
+    except OSError as e:
+        raise FlagError("--out", f"cannot write {out} ({e.strerror})") from None
     print(f"wrote {out}")
     return 0
 
@@ -288,7 +305,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--terrain", help="terrain YAML (default: the paper's reference bump)")
 
     def out_args(sp: argparse.ArgumentParser, default: str) -> None:
-        sp.add_argument("--out", metavar="DIR", help=f"run folder (default: {default})")
+        sp.add_argument("--out", metavar="DIR", type=_path,
+                        help=f"run folder (default: {default})")
         sp.add_argument("--force", action="store_true",
                         help="replace an existing run folder (refused otherwise)")
 
@@ -314,9 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
     out_args(sp, "runs/simulate-<rover>-<mode>")
     sp.add_argument("--speed", type=_number(0, MAX_SPEED, lo_open=True, what=" (m/s)"),
                     help="speed, m/s (default: the rover's drive speed)")
-    sp.add_argument("--step", type=_number(0, 1.0, lo_open=True, what=" (m)"), default=1e-3,
+    sp.add_argument("--step", type=_number(1e-6, 1.0, what=" (m)"), default=1e-3,
                     help="inverse: spacing of the reference abscissa, m")
-    sp.add_argument("--dt", type=_number(0, MAX_DT, lo_open=True, what=" (s)"), default=2e-3,
+    sp.add_argument("--dt", type=_number(1e-6, MAX_DT, what=" (s)"), default=2e-3,
                     help="forward: time step, s")
     sp.add_argument("--stop-at-first", action="store_true",
                     help="forward: stop at the first slip or lift-off")
@@ -325,7 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp = command("speed-limit", "the highest speed over the route with equal and with QP "
                  "torques", cmd_speed_limit)
     rover_args(sp)
-    sp.add_argument("--step", type=_number(0, 1.0, lo_open=True, what=" (m)"), default=5e-3,
+    sp.add_argument("--step", type=_number(1e-6, 1.0, what=" (m)"), default=5e-3,
                     help="spacing of the reference abscissa, m")
     quiet(sp)
 
@@ -344,7 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="two of energy, peak_torque, cg_straightness")
     sp.add_argument("--points", type=_count(2, 201), default=11,
                     help="points on the front, ends included")
-    sp.add_argument("--out", metavar="DIR",
+    sp.add_argument("--out", metavar="DIR", type=_path,
                     help="run folder, resumed if it holds this sweep (default: "
                     "runs/pareto-<study>-<a>-<b>)")
     sp.add_argument("--force", action="store_true",
@@ -354,7 +372,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="pool: local processes; dask: a dask.distributed cluster")
     sp.add_argument("--scheduler", metavar="ADDRESS",
                     help="dask scheduler address (default: a local cluster)")
-    sp.add_argument("--csv", metavar="FILE", help="also export every stored point to CSV")
+    sp.add_argument("--csv", metavar="FILE", type=_path,
+                    help="also export every stored point to CSV")
     sp.add_argument("--quick", action="store_true", help="the study's quick settings")
     quiet(sp)
 
@@ -376,7 +395,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp = command("draw", "the rover at rest with every geometric parameter labelled (PNG)",
                  cmd_draw)
     sp.add_argument("rover", help="rover description YAML")
-    sp.add_argument("--out", metavar="PNG", help="image file (default: <rover>_parameters.png)")
+    sp.add_argument("--out", metavar="PNG", type=_path,
+                    help="image file (default: <rover>_parameters.png)")
     sp.add_argument("--force", action="store_true", help="replace an existing image")
     return p
 

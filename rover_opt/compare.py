@@ -12,7 +12,7 @@ import pandas as pd
 
 from .errors import ConfigError
 from .runs import RunOwner, atomic_write, staged_folder
-from .study import run_study
+from .study import load_study, run_study
 from .validate import keys, label, mapping, read_yaml
 from .verify import METRIC_NAMES
 
@@ -52,9 +52,14 @@ def run_compare(spec: str | Path, out: str | Path | None = None, force: bool = F
     for i, p in enumerate(studies):
         if not isinstance(p, str) or not p.strip():
             raise ConfigError(src, f"studies[{i}]", f"must be the path of a study file, got {p!r}")
-        path = (spec.parent / p).resolve()
+        try:
+            path = (spec.parent / p).resolve()
+        except (OSError, RuntimeError) as e:  # RuntimeError: a symlink loop (Python < 3.13)
+            raise ConfigError(src, f"studies[{i}]", f"cannot be resolved ({e})") from None
         if not path.is_file():
             raise ConfigError(src, f"studies[{i}]", f"no such file: {path}")
+        if path == spec.resolve():
+            raise ConfigError(src, f"studies[{i}]", "is this compare file itself")
         paths.append(path)
     stems = [p.stem for p in paths]
     if len(set(stems)) != len(stems):
@@ -63,6 +68,8 @@ def run_compare(spec: str | Path, out: str | Path | None = None, force: bool = F
     name = label(src, "name", d.get("name", spec.stem))  # it names the run folder
     folder = Path(out) if out else Path("runs") / name
     owner = RunOwner("compare", name)
+    for path in paths:  # every study is checked before the first one is solved
+        load_study(path, quick)
     rows, statuses = [], {}
     with staged_folder(folder, owner, force) as tmp:
         for k, p in enumerate(paths, 1):

@@ -32,6 +32,7 @@ MIN_WHEEL_RADIUS = 1e-3   # m (a smaller one overflows the wheel rates E ~ 1/r)
 MAX_WHEEL_RADIUS = 10.0   # m
 MAX_X_GUESS = 20.0        # m, |x_guess| of any wheel
 MAX_SPEED = 100.0         # m/s: drive speed and top speed (and a study's speed)
+MIN_SPEED = 1e-3          # m/s: slower, times (∝ 1/u) and energies explode
 MAX_WHEELS = 20           # planar wheels
 MAX_WHEEL_COUNT = 10      # physical wheels a planar wheel stands for
 MAX_ENTRIES = 200         # entries of parameters, angles, points, loops, bodies, springs, links
@@ -488,7 +489,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
                            hi=MAX_MAGNITUDE, unit="N"))
     dr = mapping(src, "drive", d["drive"])
     keys(src, "drive", dr, {"speed", "top_speed", "kp", "ki"}, ("speed", "top_speed"))
-    speed, top = (number(src, f"drive.{k}", dr[k], positive=True, hi=MAX_SPEED, unit="m/s")
+    speed, top = (number(src, f"drive.{k}", dr[k], lo=MIN_SPEED, hi=MAX_SPEED, unit="m/s")
                   for k in ("speed", "top_speed"))
     if top < speed:
         raise ConfigError(src, "drive.top_speed", f"must be >= drive.speed ({speed:g} m/s), got "

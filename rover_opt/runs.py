@@ -119,18 +119,33 @@ def _chmod_tree(path: Path, mask: int) -> None:
 
 
 def atomic_write(path: str | Path, data: str | bytes) -> None:
-    """Write a file so that readers see either the old or the complete new content."""
+    """Write a file so that readers see either the old or the complete new content.
+
+    Raises
+    ------
+    OSError
+        Naming ``path`` (not the temporary file next to it) when it cannot be written.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    tmp = None
     try:
+        if path.is_dir():
+            raise IsADirectoryError(21, "Is a directory", str(path))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
         with os.fdopen(fd, "wb") as f:
             f.write(data.encode() if isinstance(data, str) else data)
         os.chmod(tmp, 0o666 & ~umask())
         os.replace(tmp, path)
+    except OSError as e:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        raise OSError(e.errno, e.strerror or str(e), str(path)) from None
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
         raise
 
 
@@ -231,10 +246,16 @@ def staged_folder(final: str | Path, owner: RunOwner, force: bool) -> Iterator[P
     ``final`` untouched.
     """
     final = Path(final)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_partials(final)
-    check_writable(final, owner, force)
-    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.partial-{os.getpid()}-"))
+    try:
+        if final.parent.is_dir():
+            remove_stale_partials(final)  # first: it may put back a folder a killed run moved
+        check_writable(final, owner, force)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=final.parent,
+                                    prefix=f".{final.name}.partial-{os.getpid()}-"))
+    except OSError as e:
+        raise OSError(e.errno, f"cannot make the run folder here ({e.strerror or e})",
+                      str(final)) from None
     try:
         yield tmp
         write_owner(tmp, owner)

@@ -25,7 +25,7 @@ from .dynamics import GRAVITY, RoverModel
 from .errors import ConfigError, RoverOptError
 from .mechanism import RoverDescription, load_rover
 from .optimize import OBJECTIVES, DesignProblem, DesignResult, DesignVariable, Limits
-from .runs import RunOwner, check_writable, staged_folder
+from .runs import RunOwner, staged_folder
 from .terrain import Terrain, load_terrain
 from .util import Progress
 from .validate import keys, mapping, number, read_yaml
@@ -55,6 +55,15 @@ MAX_VERIFY_FACTOR = 100
 MAX_VERIFY_STATES = 100_000    # nodes x verify_factor
 MAX_SOLVER_ITER = 100_000
 MAX_ROUTE_MARGIN = 10.0        # m
+MAX_WEIGHT = 1e6               # objective weights (they are normalized anyway)
+TOL_RANGE = (1e-12, 1e-1)      # Ipopt's tolerance
+# Constraint values: (lower, upper, unit); beyond them a value is a typo, not a design.
+CONSTRAINT_RANGES = {"normal_force.min": (0.0, 1e5, "N"), "friction.mu": (0.0, 10.0, ""),
+                     "clearance.min": (0.0, 10.0, "m"), "wheel_gap.min": (0.0, 10.0, "m"),
+                     "transmission.min_deg": (0.0, 89.9, "deg"),
+                     "spring_stroke.min": (0.0, 100.0, "m"), "spring_stroke.max": (0.0, 100.0, "m"),
+                     "envelope.length": (0.0, 1e3, "m"), "envelope.height": (0.0, 1e3, "m"),
+                     "rates.factor": (0.0, 1e3, "")}
 
 
 @dataclass(frozen=True)
@@ -107,7 +116,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         Naming the study file (or the rover or terrain file at fault) and the dotted key.
     """
     from .kinematics import Kinematics
-    from .mechanism import MAX_SPEED, check_parameter_values
+    from .mechanism import MAX_MAGNITUDE, MAX_SPEED, MIN_SPEED, check_parameter_values
     from .terrain import check_route
     from .validate import brief, integer, label
 
@@ -124,7 +133,10 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         v = d[k]
         if not isinstance(v, str) or not v.strip() or "\0" in v:
             raise ConfigError(src, k, f"must be the path of a {k} file, got {brief(v)}")
-        p = (base / v).resolve()
+        try:
+            p = (base / v).resolve()
+        except (OSError, RuntimeError) as e:  # RuntimeError: a symlink loop (Python < 3.13)
+            raise ConfigError(src, k, f"cannot be resolved ({e})") from None
         if not p.is_file():
             raise ConfigError(src, k, f"{'no such file' if not p.exists() else 'not a file'}: {p}")
         return p
@@ -143,7 +155,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         if k not in OBJECTIVES:
             raise ConfigError(src, f"objective.{k}",
                               f"unknown objective; allowed: {', '.join(OBJECTIVES)}")
-        weights[k] = number(src, f"objective.{k}", w, nonneg=True)
+        weights[k] = number(src, f"objective.{k}", w, nonneg=True, hi=MAX_WEIGHT)
     if not any(w > 0 for w in weights.values()):
         raise ConfigError(src, "objective", "needs at least one positive weight")
 
@@ -158,8 +170,10 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         spec = mapping(src, key, spec if spec is not None else {})
         keys(src, key, spec, {"lower", "upper", "initial", "free"})
         init = number(src, key + ".initial", spec.get("initial", rover.parameters[vname]))
-        lo = number(src, key + ".lower", spec["lower"]) if "lower" in spec else -math.inf
-        hi = number(src, key + ".upper", spec["upper"]) if "upper" in spec else math.inf
+        lo = number(src, key + ".lower", spec["lower"], lo=-MAX_MAGNITUDE, hi=MAX_MAGNITUDE) \
+            if "lower" in spec else -math.inf
+        hi = number(src, key + ".upper", spec["upper"], lo=-MAX_MAGNITUDE, hi=MAX_MAGNITUDE) \
+            if "upper" in spec else math.inf
         free = spec.get("free", True)
         if not isinstance(free, bool):
             raise ConfigError(src, key + ".free", "must be true or false")
@@ -201,11 +215,14 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
                                   f"{brief(spec[flag])}")
         off = spec.get("off", False)
 
-        def val(k: str, field: str, positive: bool = False, _spec=spec, _key=key) -> Any:
+        def val(k: str, field: str, positive: bool = False, _spec=spec, _key=key,
+                _c=cname) -> Any:
             """The value given for ``k``, else the default of Limits.``field``."""
             if k not in _spec:
                 return getattr(base, field)
-            return number(src, f"{_key}.{k}", _spec[k], nonneg=True, positive=positive)
+            low, high, unit = CONSTRAINT_RANGES[f"{_c}.{k}"]
+            return number(src, f"{_key}.{k}", _spec[k], positive=positive, nonneg=not positive,
+                          lo=None if positive else low, hi=high, unit=unit)
 
         if cname == "normal_force":
             lim["N_min"] = val("min", "N_min")
@@ -250,7 +267,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     backoff = number(src, "solver.backoff", solver.get("backoff", 0.02), nonneg=True)
     if backoff >= 0.5:
         raise ConfigError(src, "solver.backoff", "must be below 0.5 (a fraction of each limit)")
-    tol = number(src, "solver.tol", solver.get("tol", 1e-6), positive=True)
+    tol = number(src, "solver.tol", solver.get("tol", 1e-6), lo=TOL_RANGE[0], hi=TOL_RANGE[1])
     max_iter = integer(src, "solver.max_iter", solver.get("max_iter", 500), 1, MAX_SOLVER_ITER)
     nodes, vf = grid("", d, 100, 10)
     q = mapping(src, "quick", d.get("quick", {}) or {})
@@ -259,11 +276,11 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     if q_backoff >= 0.5:
         raise ConfigError(src, "quick.backoff", "must be below 0.5 (a fraction of each limit)")
     q_nodes, q_vf = grid("quick.", q, 30, vf)
-    q_tol = number(src, "quick.tol", q.get("tol", 1e-5), positive=True)
+    q_tol = number(src, "quick.tol", q.get("tol", 1e-5), lo=TOL_RANGE[0], hi=TOL_RANGE[1])
     q_max_iter = integer(src, "quick.max_iter", q.get("max_iter", max_iter), 1, MAX_SOLVER_ITER)
     if quick:
         backoff, nodes, tol, vf, max_iter = q_backoff, q_nodes, q_tol, q_vf, q_max_iter
-    speed = number(src, "speed", d.get("speed", rover.drive.speed), positive=True, hi=MAX_SPEED,
+    speed = number(src, "speed", d.get("speed", rover.drive.speed), lo=MIN_SPEED, hi=MAX_SPEED,
                    unit="m/s")
     margin = number(src, "route_margin", d.get("route_margin", 0.15), nonneg=True,
                     hi=MAX_ROUTE_MARGIN, unit="m")
@@ -280,8 +297,22 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
 
 
 @dataclass
+class StudyRuns:
+    """The simulator's re-runs behind a study's metrics: the model, the initial parameters,
+    and (route, per-state table) of the initial and the optimized design (None, None if the
+    optimized design could not be assembled)."""
+
+    model: RoverModel
+    theta0: np.ndarray
+    initial: tuple
+    optimized: tuple
+
+
+@dataclass
 class StudyResult:
-    """What :func:`run_study` produced."""
+    """What :func:`run_study` produced: the status ('optimal' only when verified), the NLP's
+    result, the re-run metrics of both designs, the summary (summary.json), the run folder and
+    the re-runs themselves."""
 
     status: str
     success: bool
@@ -290,6 +321,7 @@ class StudyResult:
     optimized: Metrics
     summary: dict
     folder: Path | None = None
+    runs: StudyRuns | None = field(default=None, repr=False)
 
 
 def design_description(rover: RoverDescription, model: RoverModel, theta: np.ndarray,
@@ -445,7 +477,19 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
     study, rover, terrain = load_study(path, quick)
     final = Path(out) if out is not None else Path("runs") / study.name
     owner = RunOwner("study", study.name, study_fingerprint(study, rover, terrain))
-    check_writable(final, owner, force)  # before the work, not only when writing
+    # Staged from the start: a folder that may not (or cannot) be written is refused before
+    # the work, and an interrupted run leaves nothing behind.
+    with staged_folder(final, owner, force) as tmp:
+        result = _solve_and_verify(study, rover, terrain, progress)
+        write_study_folder(tmp, study, rover, result)
+    result.folder = final
+    log.info("[%s] %s; wrote %s/", study.name, result.status, final)
+    return result
+
+
+def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
+                      progress: bool) -> StudyResult:
+    """Build and solve the NLP, re-run both designs through the simulator, and summarize."""
     tag = f"[{study.name}]"
     t0 = time.perf_counter()
     log.info("%s building the NLP: %d design variables, %d nodes", tag,
@@ -484,11 +528,8 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
         "verification_violations": m_opt.violations[:50],
         "initial_violations": m_init.violations[:20],
     }
-    with staged_folder(final, owner, force) as tmp:
-        write_study_folder(tmp, study, rover, model, res, summary, (th0, rt_init, df_init),
-                           (rt_opt, df_opt))
-    log.info("%s %s; wrote %s/", tag, status, final)
-    return StudyResult(status, status == "optimal", res, m_init, m_opt, summary, final)
+    return StudyResult(status, status == "optimal", res, m_init, m_opt, summary,
+                       runs=StudyRuns(model, th0, (rt_init, df_init), (rt_opt, df_opt)))
 
 
 def sensitivity_table(study: Study, res: DesignResult) -> dict:
@@ -513,15 +554,15 @@ def sensitivity_table(study: Study, res: DesignResult) -> dict:
     return out
 
 
-def write_study_folder(folder: Path, study: Study, rover: RoverDescription, model: RoverModel,
-                       res: DesignResult, summary: dict, initial: tuple, optimized: tuple
-                       ) -> None:
+def write_study_folder(folder: Path, study: Study, rover: RoverDescription,
+                       result: StudyResult) -> None:
     """Everything a study writes: study.yaml, design.yaml, metrics.csv, series_*.csv, the
     figures and summary.json (last: its presence means the folder is complete)."""
     from .report import sensitivity_figure, study_figures
 
-    th0, rt_init, df_init = initial
-    rt_opt, df_opt = optimized
+    res, summary, runs = result.design, result.summary, result.runs
+    model, th0 = runs.model, runs.theta0
+    (rt_init, df_init), (rt_opt, df_opt) = runs.initial, runs.optimized
     (folder / "study.yaml").write_text(yaml.safe_dump(study.resolved(), sort_keys=False))
     if df_opt is not None:
         desc = design_description(rover, model, res.theta, rt_opt.C[0])

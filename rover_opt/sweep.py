@@ -15,7 +15,6 @@ import hashlib
 import json
 import logging
 import os
-import shutil
 import signal
 import sqlite3
 import time
@@ -30,7 +29,7 @@ import pandas as pd
 from . import __version__
 from .errors import ConfigError, FlagError, SweepIncomplete, WorkerFailed
 from .optimize import OBJECTIVES
-from .runs import RunOwner, atomic_write, check_writable, write_owner
+from .runs import RunOwner, atomic_write, check_writable, staged_folder, umask, write_owner
 from .study import classify, load_study, prepare, study_fingerprint, verify
 from .util import Progress
 from .verify import METRIC_NAMES
@@ -116,6 +115,8 @@ class Store:
                 "eps REAL, status TEXT, solver_status TEXT, success INTEGER, nlp_a REAL, "
                 "nlp_b REAL, metrics TEXT, violations TEXT, design TEXT, stats TEXT, "
                 "study_hash TEXT, versions TEXT, x BLOB, finished REAL)")
+        if new:  # sqlite creates its file 0644 whatever the umask
+            os.chmod(path, 0o666 & ~umask())
         row = self.db.execute("SELECT value FROM meta WHERE key='study_hash'").fetchone()
         if row is None:
             if not new and self.db.execute("SELECT COUNT(*) FROM points").fetchone()[0]:
@@ -251,7 +252,11 @@ class _Dask:
             raise FlagError("--executor", "dask needs dask.distributed: "
                               "pip install 'rover_opt[dask]'") from None
         if scheduler:
-            self.client = Client(scheduler)
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, ValueError, TypeError) as e:  # TimeoutError is an OSError
+                raise FlagError("--scheduler", f"cannot connect to {scheduler[:80]!r} "
+                                f"({str(e)[:120]})") from None
             self.cluster = None
         else:
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -361,17 +366,7 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
     KeyboardInterrupt
         Ctrl-C: workers are stopped at once and nothing of the interrupted points is stored.
     """
-    a, b = objectives
-    for o in objectives:
-        if o not in OBJECTIVES:
-            raise FlagError("--objectives",
-                            f"unknown objective {o!r}; allowed: {', '.join(OBJECTIVES)}")
-    if a == b:
-        raise FlagError("--objectives", "needs two different objectives")
-    if not 2 <= points <= MAX_POINTS:
-        raise FlagError("--points", f"must be from 2 to {MAX_POINTS}, got {points}")
-    if not 1 <= workers <= MAX_WORKERS:
-        raise FlagError("--workers", f"must be from 1 to {MAX_WORKERS}, got {workers}")
+    a, b = _check_arguments(objectives, points, workers, executor)
     study, rover, terrain = load_study(study_path, quick)
     fp = study_fingerprint(study, rover, terrain)
     folder = Path(out) if out else Path("runs") / f"pareto-{study.name}-{a}-{b}"
@@ -380,105 +375,164 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
         _check_csv(Path(csv))
     owner = RunOwner("pareto", study.name, h)
     resume = check_writable(folder, owner, force, resume=True)
-    if not resume and folder.exists() and any(folder.iterdir()):
-        shutil.rmtree(folder)  # force: what was there is discarded
-    folder.mkdir(parents=True, exist_ok=True)
-    write_owner(folder, owner)
-    db = folder / "store.sqlite"
-    store = Store(db, h, {"study": str(study_path), "objectives": [a, b], "points": points,
-                          "quick": quick, "workers": workers})
-    done = store.finished()
-    if done:
-        log.info("[%s] resuming: %d of %d points already in %s", study.name,
-                 sum(1 for i in done if i < points), points, db)
-        before = store.meta().get("workers")
-        if before is not None and before != workers:
-            log.warning("[%s] the sweep was started with %s workers and resumes with %d: the "
-                        "remaining points are warm-started by the new count's rule, and the "
-                        "front agrees with an uninterrupted one to the solver's tolerance only",
-                        study.name, before, workers)
-    path = str(Path(study_path).resolve())
-    ex = make_executor(executor, workers, scheduler)
-    bar = Progress(points, f"pareto {a}-{b}", enabled=progress, unit="pt")
-    _report(bar, done, points)
+    sweep = _Sweep(study, str(Path(study_path).resolve()), fp, h, (a, b), points, workers,
+                   quick, progress)
+    ex = make_executor(executor, workers, scheduler)  # before any folder is touched
     try:
-        def run(tasks: list[PointTask], ready: Callable[[PointTask], bool] | None = None,
-                make: Callable[[int], PointTask] | None = None) -> None:
-            running: dict = {}
-            queue = list(tasks)
-            while queue or running:
-                while queue and len(running) < ex.workers:
-                    # The first queued point whose warm-start source has finished.
-                    k = next((i for i, t in enumerate(queue) if ready is None or ready(t)), None)
-                    if k is None:
-                        break
-                    t = queue.pop(k)
-                    if make is not None:
-                        t = make(t.index)
-                    running[ex.submit(solve_point, t)] = t
-                if not running:
-                    raise RuntimeError("sweep scheduler stalled")  # a bug, never a result
-                for f in ex.wait(set(running)):
-                    t = running.pop(f)
-                    try:
-                        r = f.result()
-                    except (KeyboardInterrupt, ConfigError):
-                        raise
-                    except Exception as e:  # a killed worker or a crash inside one
-                        raise WorkerFailed(
-                            f"point {t.index} failed in its worker ({type(e).__name__}: {e}); "
-                            f"{len(done)} finished points are in {db}; rerun the same command "
-                            "to resume") from None
-                    store.put(r)
-                    done[r["index"]] = r
-                    _report(bar, done, points)
-
-        raw = points  # store index of the helper point that minimizes b alone
-        ends = [PointTask(path, fp, quick, a, b, i, k, None, None)
-                for i, k in ((0, "min_a"), (raw, "min_b_raw")) if i not in done]
-        run(ends)
-        if not (done[0]["success"] and done[raw]["success"]):
-            bad = [done[i]["status"] for i in (0, raw)]
-            raise SweepIncomplete(f"the front's end points did not solve (min {a}: {bad[0]}, "
-                                  f"min {b}: {bad[1]}); nothing to sweep between")
-        n_eps = points - 2
-        b_hi, b_lo = done[0]["nlp_b"], done[raw]["nlp_b"]
-        eps = {1: b_lo * (1 + 1e-3)}
-        eps.update({1 + k: b_hi - k * (b_hi - b_lo) / (n_eps + 1) for k in range(1, n_eps + 1)})
-        order = [0, raw, 1] + [1 + k for k in dispatch_order(n_eps)]   # store indices
-        pos_b = {0: b_hi, raw: b_lo, **eps}
-
-        def source(idx: int) -> int:
-            j = order.index(idx)
-            allowed = order[: max(2, j - ex.workers + 1)]
-            return min(allowed, key=lambda i: (abs(pos_b[i] - pos_b[idx]), i))
-
-        def ready(t: PointTask) -> bool:
-            return source(t.index) in done
-
-        def make(idx: int) -> PointTask:
-            return PointTask(path, fp, quick, a, b, idx, "min_b" if idx == 1 else "eps",
-                             eps[idx], done[source(idx)]["x"])
-
-        todo = [PointTask(path, fp, quick, a, b, i, "eps", None, None) for i in order[2:]
-                if i not in done]
-        run(todo, ready, make)
+        if folder.exists() and any(folder.iterdir()) and not resume:
+            # --force on a folder rover-opt made: sweep in a staged folder, and replace the
+            # old one only when the front is complete (a Ctrl-C leaves it as it was).
+            sweep.resumable = False
+            with staged_folder(folder, owner, force=True) as tmp:
+                res = sweep.run(tmp, ex)
+                write_sweep_outputs(res, study, rover, terrain, (a, b), points)
+            res.folder = folder
+        else:
+            folder.mkdir(parents=True, exist_ok=True)
+            write_owner(folder, owner)
+            res = sweep.run(folder, ex)
+            write_sweep_outputs(res, study, rover, terrain, (a, b), points)
     except BaseException:
         # Ctrl-C or a failure: stop the workers at once; what they were solving is abandoned,
         # not stored.
         ex.close(kill=True)
-        store.close()
         raise
-    finally:
-        bar.close()
     ex.close()
-    everything = store.dataframe()
-    store.close()
-    front = everything[everything["kind"] != "min_b_raw"].reset_index(drop=True)
-    res = SweepResult(front, folder, int((front["status"] != "optimal").sum()),
-                      bool((front["status"] == "optimal").all()), everything)
-    res.summary = write_sweep_outputs(res, study, rover, terrain, (a, b), points, csv)
+    if csv:
+        atomic_write(csv, res.store.to_csv(index=False))  # last: the run folder is complete
     return res
+
+
+def _check_arguments(objectives: Any, points: Any, workers: Any, executor: Any
+                     ) -> tuple[str, str]:
+    """Refuse bad sweep arguments (from the CLI or from Python) before anything is written."""
+    if isinstance(objectives, str) or not isinstance(objectives, (tuple, list)) \
+            or len(objectives) != 2 or not all(isinstance(o, str) for o in objectives):
+        raise FlagError("--objectives", f"give two objectives, e.g. ('energy', 'peak_torque'), "
+                        f"got {str(objectives)[:60]!r}")
+    a, b = objectives
+    for o in objectives:
+        if o not in OBJECTIVES:
+            raise FlagError("--objectives",
+                            f"unknown objective {o[:40]!r}; allowed: {', '.join(OBJECTIVES)}")
+    if a == b:
+        raise FlagError("--objectives", "needs two different objectives")
+    for flag, v, lo, hi in (("--points", points, 2, MAX_POINTS),
+                            ("--workers", workers, 1, MAX_WORKERS)):
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise FlagError(flag, f"must be a whole number, got {str(v)[:40]!r}")
+        if not lo <= v <= hi:
+            raise FlagError(flag, f"must be from {lo} to {hi}, got {v}")
+    if executor not in ("pool", "dask"):
+        raise FlagError("--executor", f"must be pool or dask, got {str(executor)[:40]!r}")
+    return a, b
+
+
+@dataclass
+class _Sweep:
+    """One ε-constraint sweep's settings; :meth:`run` fills a store in a folder."""
+
+    study: Any
+    path: str
+    fp: str
+    hash: str
+    objectives: tuple[str, str]
+    points: int
+    workers: int
+    quick: bool
+    progress: bool
+    resumable: bool = True
+
+    def run(self, folder: Path, ex: Any) -> SweepResult:
+        study, (a, b), points, quick = self.study, self.objectives, self.points, self.quick
+        path, fp = self.path, self.fp
+        db = folder / "store.sqlite"
+        store = Store(db, self.hash, {"study": path, "objectives": [a, b], "points": points,
+                                      "quick": quick, "workers": self.workers})
+        done = store.finished()
+        if done:
+            log.info("[%s] resuming: %d of %d points already in %s", study.name,
+                     sum(1 for i in done if i < points), points, db)
+            before = store.meta().get("workers")
+            if before is not None and before != self.workers:
+                log.warning("[%s] the sweep was started with %s workers and resumes with %d: "
+                            "the remaining points are warm-started by the new count's rule, and "
+                            "the front agrees with an uninterrupted one to the solver's tolerance "
+                            "only", study.name, before, self.workers)
+        again = "rerun the same command to resume" if self.resumable else \
+            "rerun with --force to start again (a forced sweep is staged, not resumed)"
+        bar = Progress(points, f"pareto {a}-{b}", enabled=self.progress, unit="pt")
+        _report(bar, done, points)
+        try:
+            def run(tasks: list[PointTask], ready: Callable[[PointTask], bool] | None = None,
+                    make: Callable[[int], PointTask] | None = None) -> None:
+                running: dict = {}
+                queue = list(tasks)
+                while queue or running:
+                    while queue and len(running) < ex.workers:
+                        # The first queued point whose warm-start source has finished.
+                        k = next((i for i, t in enumerate(queue) if ready is None or ready(t)),
+                                 None)
+                        if k is None:
+                            break
+                        t = queue.pop(k)
+                        if make is not None:
+                            t = make(t.index)
+                        running[ex.submit(solve_point, t)] = t
+                    if not running:
+                        raise RuntimeError("sweep scheduler stalled")  # a bug, never a result
+                    for f in ex.wait(set(running)):
+                        t = running.pop(f)
+                        try:
+                            r = f.result()
+                        except (KeyboardInterrupt, ConfigError):
+                            raise
+                        except Exception as e:  # a killed worker or a crash inside one
+                            raise WorkerFailed(
+                                f"point {t.index} failed in its worker ({type(e).__name__}: "
+                                f"{e}); {len(done)} points had finished; {again}") from None
+                        store.put(r)
+                        done[r["index"]] = r
+                        _report(bar, done, points)
+
+            raw = points  # store index of the helper point that minimizes b alone
+            ends = [PointTask(path, fp, quick, a, b, i, k, None, None)
+                    for i, k in ((0, "min_a"), (raw, "min_b_raw")) if i not in done]
+            run(ends)
+            if not (done[0]["success"] and done[raw]["success"]):
+                bad = [done[i]["status"] for i in (0, raw)]
+                raise SweepIncomplete(f"the front's end points did not solve (min {a}: "
+                                      f"{bad[0]}, min {b}: {bad[1]}); nothing to sweep between")
+            n_eps = points - 2
+            b_hi, b_lo = done[0]["nlp_b"], done[raw]["nlp_b"]
+            eps = {1: b_lo * (1 + 1e-3)}
+            eps.update({1 + k: b_hi - k * (b_hi - b_lo) / (n_eps + 1)
+                        for k in range(1, n_eps + 1)})
+            order = [0, raw, 1] + [1 + k for k in dispatch_order(n_eps)]   # store indices
+            pos_b = {0: b_hi, raw: b_lo, **eps}
+
+            def source(idx: int) -> int:
+                j = order.index(idx)
+                allowed = order[: max(2, j - ex.workers + 1)]
+                return min(allowed, key=lambda i: (abs(pos_b[i] - pos_b[idx]), i))
+
+            def ready(t: PointTask) -> bool:
+                return source(t.index) in done
+
+            def make(idx: int) -> PointTask:
+                return PointTask(path, fp, quick, a, b, idx, "min_b" if idx == 1 else "eps",
+                                 eps[idx], done[source(idx)]["x"])
+
+            todo = [PointTask(path, fp, quick, a, b, i, "eps", None, None) for i in order[2:]
+                    if i not in done]
+            run(todo, ready, make)
+            everything = store.dataframe()
+        finally:
+            bar.close()
+            store.close()
+        front = everything[everything["kind"] != "min_b_raw"].reset_index(drop=True)
+        return SweepResult(front, folder, int((front["status"] != "optimal").sum()),
+                           bool((front["status"] == "optimal").all()), everything)
 
 
 def _check_csv(path: Path) -> None:
@@ -491,16 +545,15 @@ def _check_csv(path: Path) -> None:
 
 
 def write_sweep_outputs(res: SweepResult, study, rover, terrain, objectives: tuple[str, str],
-                        points: int, csv: str | Path | None = None) -> dict:
-    """front.csv, front.png and summary.json in the run folder (and the store as CSV)."""
+                        points: int) -> dict:
+    """front.csv, front.png and summary.json (last: it says the folder is complete) in the
+    run folder; also sets ``res.summary``."""
     from .dynamics import RoverModel
     from .report import pareto_figure
 
     a, b = objectives
     table = front_table(res.front, a, b)
     atomic_write(res.folder / "front.csv", table.to_csv(index=False))
-    if csv:
-        atomic_write(csv, res.store.to_csv(index=False))
     pareto_figure(res.front, RoverModel(rover, terrain), METRIC_OF[a], METRIC_OF[b],
                   res.folder / "front.png", f"{study.name}: {a} vs {b} (ε-constraint)")
     summary = {"study": study.name, "objectives": [a, b], "points": points,
@@ -509,6 +562,7 @@ def write_sweep_outputs(res: SweepResult, study, rover, terrain, objectives: tup
                "statuses": {str(int(i)): s for i, s in zip(res.front["idx"], res.front["status"],
                                                       strict=True)}}
     atomic_write(res.folder / "summary.json", json.dumps(summary, indent=2))
+    res.summary = summary
     return summary
 
 

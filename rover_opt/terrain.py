@@ -281,7 +281,7 @@ def terrain_from_dict(data: Any, source: str = "<dict>") -> Terrain:
         typ = f.get("type")
         if not isinstance(typ, str) or typ not in FEATURE_TYPES:
             raise ConfigError(source, key + ".type",
-                              f"unknown {brief(typ)}; allowed: {FEATURE_TYPES}")
+                              f"unknown {brief(typ)}; allowed: {', '.join(FEATURE_TYPES)}")
         keys(source, key, f, {"type", "height", "width", "centre"}, ("height", "width"))
         w = f["width"]
         if isinstance(w, (int, float)) and not isinstance(w, bool) and w <= 0:

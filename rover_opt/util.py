@@ -59,15 +59,23 @@ def clear_interrupt() -> None:
 @contextlib.contextmanager
 def quiet_stdout() -> Iterator[None]:
     """Silence solver banners: CasADi routes C++ output through ``sys.stdout``, plugins may
-    write to file descriptor 1 directly, so both are redirected."""
-    sys.stdout.flush()
-    saved = os.dup(1)
+    write to file descriptor 1 directly, so both are redirected (and a closed stdout is left
+    closed)."""
+    if sys.stdout is not None:
+        sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # descriptor 1 is closed: nothing to silence
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+        return
     try:
         with open(os.devnull, "w") as devnull, contextlib.redirect_stdout(io.StringIO()):
             os.dup2(devnull.fileno(), 1)
             yield
     finally:
-        sys.stdout.flush()
+        if sys.stdout is not None:
+            sys.stdout.flush()
         os.dup2(saved, 1)
         os.close(saved)
 

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 import re
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +32,11 @@ class _TooDeep(Exception):
         self.line = line
 
 
+class _TooBig(Exception):
+    def __init__(self, line: int, recursive: bool):
+        self.line, self.recursive = line, recursive
+
+
 class _Loader(yaml.SafeLoader):
     """SafeLoader with a nesting limit and exponent floats (duplicate keys: see read_yaml)."""
 
@@ -48,6 +55,38 @@ class _Loader(yaml.SafeLoader):
 
 
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _EXP_FLOAT, list("-+0123456789."))
+
+
+# Aliases (*name) are allowed (PyYAML's own dumper writes them for shared objects), but what
+# they expand to is bounded: nested aliases can make a "billion laughs" of a 2 kB file.
+MAX_EXPANDED_VALUES = 100_000
+
+
+def _check_expansion(root: Node) -> None:
+    """Refuse a document whose aliases expand to more than MAX_EXPANDED_VALUES values, or
+    refer to themselves."""
+    size: dict[int, int] = {}
+    on_path: set[int] = set()
+
+    def count(node: Node) -> int:
+        k = id(node)
+        if k in size:
+            return size[k]
+        if k in on_path:
+            raise _TooBig(node.start_mark.line + 1, True)
+        on_path.add(k)
+        n = 1
+        if isinstance(node, MappingNode):
+            n += sum(count(a) + count(b) for a, b in node.value)
+        elif isinstance(node, SequenceNode):
+            n += sum(count(v) for v in node.value)
+        on_path.discard(k)
+        if n > MAX_EXPANDED_VALUES:
+            raise _TooBig(node.start_mark.line + 1, False)
+        size[k] = n
+        return n
+
+    count(root)
 
 
 def _check_duplicate_keys(root: Node, src: str) -> None:
@@ -89,6 +128,11 @@ def read_yaml(path: str | Path) -> Any:
     """
     src = str(path)
     try:
+        mode = os.stat(path).st_mode
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError
+        if not stat.S_ISREG(mode):  # a FIFO or a device would block or stream forever
+            raise ConfigError(src, "<file>", "not a regular file (a pipe or a device?)")
         with open(path, "rb") as f:
             data = f.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
@@ -97,6 +141,8 @@ def read_yaml(path: str | Path) -> Any:
         raise ConfigError(src, "<file>", "is a directory, not a file") from None
     except PermissionError:
         raise ConfigError(src, "<file>", "cannot be read (permission denied)") from None
+    except RuntimeError as e:  # a symlink loop (Python < 3.13)
+        raise ConfigError(src, "<file>", f"cannot be read ({e})") from None
     except (OSError, ValueError) as e:  # ValueError: e.g. a NUL byte in the path
         raise ConfigError(src, "<file>", f"cannot be read ({getattr(e, 'strerror', None) or e})") \
             from None
@@ -108,25 +154,34 @@ def read_yaml(path: str | Path) -> Any:
     except UnicodeDecodeError as e:
         raise ConfigError(src, "<file>", f"not UTF-8 text (byte 0x{data[e.start]:02x} at offset "
                           f"{e.start})") from None
-    loader = _Loader(text)
+    loader = None
     try:
+        loader = _Loader(text)  # its reader refuses control characters here
         node = loader.get_single_node()
         if node is None:
             return None
+        _check_expansion(node)
         _check_duplicate_keys(node, src)
         return loader.construct_document(node)
     except _TooDeep as e:
         raise ConfigError(src, "<file>", f"nested deeper than {MAX_NESTING} levels (line "
                           f"{e.line})") from None
+    except _TooBig as e:
+        what = "an alias refers to the value that contains it" if e.recursive else \
+            f"its aliases (*name) expand to more than {MAX_EXPANDED_VALUES} values"
+        raise ConfigError(src, "<file>", f"{what} (line {e.line})") from None
     except yaml.MarkedYAMLError as e:
         where = f" at line {e.problem_mark.line + 1}" if e.problem_mark is not None else ""
         raise ConfigError(src, "<file>", f"not valid YAML ({e.problem or e.context}{where})") \
             from None
     except yaml.YAMLError as e:
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise ConfigError(src, "<file>", f"not valid YAML ({first})") from None
+        raise ConfigError(src, "<file>", f"not valid YAML ({first[:120]})") from None
+    except (ValueError, OverflowError) as e:  # e.g. an integer of more than 4300 digits
+        raise ConfigError(src, "<file>", f"a value cannot be read ({str(e)[:120]})") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def brief(v: Any, n: int = 60) -> str:
@@ -216,14 +271,16 @@ def sequence(src: str, key: str, v: Any, max_len: int | None = None) -> list:
 
 def label(src: str, key: str, v: Any) -> str:
     """A name that may become a folder name: text (or an integer) of 1 to ``MAX_NAME_CHARS``
-    printable characters without ``/`` or ``\\`` and not starting with a dot."""
+    letters, digits, spaces and ``. _ + -``, starting with a letter or digit and not ending
+    with a space (so not ``-rf``, ``~``, ``..`` or a path)."""
     if isinstance(v, bool) or not isinstance(v, (str, int)):
         raise ConfigError(src, key, f"must be a text, got {type(v).__name__}")
     s = str(v)
-    if not 1 <= len(s) <= MAX_NAME_CHARS or not s.isprintable() or "/" in s or "\\" in s \
-            or s.startswith("."):
-        raise ConfigError(src, key, f"must be 1 to {MAX_NAME_CHARS} printable characters without "
-                          f"'/' or '\\' and not starting with '.', got {s[:40]!r}")
+    if not 1 <= len(s) <= MAX_NAME_CHARS or not s[0].isalnum() or s.endswith(" ") \
+            or not all(ch.isalnum() or ch in " ._+-" for ch in s):
+        raise ConfigError(src, key, f"must be 1 to {MAX_NAME_CHARS} printable characters "
+                          "(letters, digits, spaces and . _ + -) starting with a letter or "
+                          f"digit, got {s[:40]!r}")
     return s
 
 

@@ -5,7 +5,7 @@ import yaml
 
 from rover_opt.cli import main
 
-from .conftest import BUMP, CEDRA
+from .conftest import BUMP, CEDRA, ROOT
 
 
 def test_inspect_json_has_the_documented_keys(capsys):
@@ -194,13 +194,21 @@ BAD_FLAGS = [
     (["inspect", str(CEDRA), "--x2", "0", "--u", "nan"], r"argument --u: must be a finite"),
     (["inspect", str(CEDRA), "--x2", "0", "--u", "1e300"],
      r"argument --u: must be in \[-100, 100\] \(m/s\), got 1e300"),
-    (["simulate", str(CEDRA), "--step", "0"], r"argument --step: must be in \(0, 1\]"),
-    (["simulate", str(CEDRA), "--step", "-1"], r"argument --step: must be in \(0, 1\]"),
-    (["simulate", str(CEDRA), "--step", "1e-9"],
-     r"--step: 1e-09 m gives 3\.12e\+09 states over the 3\.120 m route; at most 200000"),
-    (["simulate", str(CEDRA), "--mode", "forward", "--dt", "1e-7"], r"--dt: 1e-07 s gives more"),
+    (["simulate", str(CEDRA), "--step", "0"], r"argument --step: must be in \[1e-06, 1\]"),
+    (["simulate", str(CEDRA), "--step", "-1"], r"argument --step: must be in \[1e-06, 1\]"),
+    (["simulate", str(CEDRA), "--step", "1e-308"], r"argument --step: must be in \[1e-06, 1\]"),
+    (["simulate", str(CEDRA), "--step", "1e-5"],
+     r"--step: 1e-05 m gives 3\.12e\+05 states over the 3\.120 m route; at most 200000"),
+    (["simulate", str(CEDRA), "--mode", "forward", "--dt", "1e-5"], r"--dt: 1e-05 s gives more"),
+    (["inspect", str(CEDRA), "--x2", "-inf"], r"argument --x-ref/--x2: must be a finite"),
+    (["simulate", str(CEDRA), "--out", ""], r"argument --out: must not be empty"),
+    (["draw", str(CEDRA), "--out", ""], r"argument --out: must not be empty"),
+    (["draw", str(CEDRA), "--out", "x.txt"], r"--out: must be a \.png file, got x\.txt"),
+    (["pareto", str(ROOT / "studies" / "cedra_energy.yaml"), "--scheduler", "tcp://x:1"],
+     r"--scheduler: goes with --executor dask"),
+    (["inspect", str(CEDRA), "--x2", "x" * 100_000], r"must be a number \(m\), got 'xxxxx"),
     (["simulate", str(CEDRA), "--speed", "0"], r"argument --speed: must be in \(0, 100\]"),
-    (["speed-limit", str(CEDRA), "--step", "0"], r"argument --step: must be in \(0, 1\]"),
+    (["speed-limit", str(CEDRA), "--step", "0"], r"argument --step: must be in \[1e-06, 1\]"),
     (["inspect", str(CEDRA)], r"inspect: the following arguments are required: --x-ref/--x2"),
     (["frobnicate"], r"argument COMMAND: invalid choice: 'frobnicate'"),
 ]

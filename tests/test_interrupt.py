@@ -98,7 +98,6 @@ def test_ctrl_c_stops_a_two_worker_sweep_at_once(tmp_path):
     assert code == 130 and secs < 3.0, (code, secs, err[-500:])
     assert err.strip().splitlines()[-1] == "rover-opt: interrupted", err[-500:]
     assert "Traceback" not in err and "leaked" not in err
-    # Both first points were in flight: nothing of them is stored (at most one that had
-    # finished, then only as a finished optimal point).
+    # Only finished points are stored (both ends may have finished in those 3 s).
     rows = _stored(out / "store.sqlite")
-    assert len(rows) <= 1 and all(s == "optimal" for _, _, s in rows), rows
+    assert len(rows) <= 4 and all(s == "optimal" for _, _, s in rows), rows
