@@ -11,6 +11,7 @@ import os
 import re
 import time
 
+import numpy as np
 import pytest
 import yaml
 
@@ -273,7 +274,7 @@ def test_needle_is_refused_wherever_it_stands(centre):
     rel = [(a - centre, b - centre) for a, b in bad]
     at_03 = Terrain((Bump(0.225, 2e-5, 0.3),))
     ref = [(a - 0.3, b - 0.3) for a, b in at_03.unfollowable_ranges(0.1)]
-    assert len(rel) == 2 and rel == pytest.approx(ref, abs=1e-12)
+    assert len(rel) == 2 and np.allclose(rel, ref, rtol=0, atol=1e-12)
     assert T.min_concave_radius() == pytest.approx(at_03.min_concave_radius(), rel=1e-9)
     with pytest.raises(ConfigError) as e:
         check_route(T, (-1.0, 1.0), 0.1, "t.yaml")
