@@ -132,14 +132,13 @@ def _route_states(model, step: float, flag: str) -> None:
 def cmd_inspect(args: argparse.Namespace) -> int:
     import yaml
 
-    from .state import inspect_state
+    from .state import OutsideRoute, inspect_state
 
     model = _load(args)
-    lo, hi = model.kin.route(model.theta0)
-    if not lo <= args.x_ref <= hi:
-        raise FlagError("--x-ref", f"{args.x_ref:g} m is outside the route [{lo:.3f}, {hi:.3f}] m "
-                        f"of the reference wheel {model.rover.reference_wheel}")
-    out = inspect_state(model, args.x_ref, args.u, progress=not args.json)
+    try:
+        out = inspect_state(model, args.x_ref, args.u, progress=not args.json)
+    except OutsideRoute as e:
+        raise FlagError("--x-ref", str(e)) from None
     print(json.dumps(out, indent=2) if args.json else yaml.safe_dump(out, sort_keys=False))
     return 0
 

@@ -28,7 +28,6 @@ from .mechanism import RoverDescription
 from .terrain import Terrain
 
 GRAVITY = 9.81
-DATA = Path(__file__).parent / "data"
 
 
 @dataclass(frozen=True)
@@ -230,9 +229,9 @@ class RoverModel:
         package) and build the model, with its default route checked for length and
         followability (:func:`~rover_opt.terrain.check_route`)."""
         from .mechanism import load_rover
-        from .terrain import check_route, load_terrain
+        from .terrain import REFERENCE_TERRAIN, check_route, load_terrain
 
-        tpath = Path(terrain_path) if terrain_path is not None else DATA / "bump.yaml"
+        tpath = Path(terrain_path) if terrain_path is not None else REFERENCE_TERRAIN
         model = cls(load_rover(rover_path), load_terrain(tpath))
         check_route(model.terrain, model.kin.route(model.theta0),
                     model.param(model.rover.wheel_radius), str(tpath))

@@ -13,6 +13,7 @@ import pandas as pd  # noqa: E402
 
 from .dynamics import RoverModel  # noqa: E402
 from .kinematics import Kinematics  # noqa: E402
+from .mechanism import RoverDescription  # noqa: E402
 
 
 def fig8(data: pd.DataFrame, model: RoverModel, path: Path, title: str,
@@ -165,12 +166,12 @@ def study_figures(model: RoverModel, initial: tuple, optimized: tuple, folder: P
     plt.close(fig)
 
 
-def _silhouette(ax, model: RoverModel, theta: np.ndarray) -> bool:
+def _silhouette(ax, rover: RoverDescription, theta: np.ndarray) -> bool:
     """The rover at rest on flat ground, drawn small; False if it cannot be assembled."""
     from .errors import RoverOptError
     from .terrain import FLAT
 
-    kin = Kinematics(model.rover, FLAT)
+    kin = Kinematics(rover, FLAT)
     try:
         c = kin.assemble(0.0, theta)
     except RoverOptError:
@@ -181,7 +182,7 @@ def _silhouette(ax, model: RoverModel, theta: np.ndarray) -> bool:
     return True
 
 
-def pareto_figure(front, model: RoverModel, a_metric: str, b_metric: str, path: Path,
+def pareto_figure(front, rover: RoverDescription, a_metric: str, b_metric: str, path: Path,
                   title: str) -> None:
     """The front (verified metrics), failed points marked, and three designs drawn below."""
     fig = plt.figure(figsize=(10, 8))
@@ -205,16 +206,16 @@ def pareto_figure(front, model: RoverModel, a_metric: str, b_metric: str, path: 
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right")
     ax.set_title(title)
-    names = model.rover.parameter_names
+    names = rover.parameter_names
     picks = sorted({0, len(ok) // 2, len(ok) - 1}) if len(ok) else []
     for k, i in enumerate(picks):
         r = ok.iloc[i]
-        th = model.theta0.copy()
+        th = np.array(list(rover.parameters.values()), dtype=float)
         for n in names:
             if f"design_{n}" in r:
                 th[names.index(n)] = r[f"design_{n}"]
         ins = fig.add_subplot(gs[1, k])
-        drawn = _silhouette(ins, model, th)
+        drawn = _silhouette(ins, rover, th)
         ins.set_title(f"#{int(r['idx'])}" + ("" if drawn else " (cannot assemble)"),
                       fontsize=9)
     fig.tight_layout()

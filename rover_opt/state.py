@@ -15,6 +15,10 @@ from .util import Progress
 MARCH_STEP = 2e-3  # m: the assembly walks from the route start to stay on the reference branch
 
 
+class OutsideRoute(ValueError):
+    """The asked reference abscissa is not within the route."""
+
+
 def assemble_on_route(model: RoverModel, x_ref: float, theta: np.ndarray | None = None,
                       progress: bool = False) -> np.ndarray:
     """The coordinates at reference abscissa ``x_ref`` (m) on the reference branch, reached by
@@ -22,7 +26,7 @@ def assemble_on_route(model: RoverModel, x_ref: float, theta: np.ndarray | None 
 
     Raises
     ------
-    ValueError
+    OutsideRoute
         ``x_ref`` is not within the route.
     AssemblyError
         The linkage cannot be assembled on the way; the message gives where and names the
@@ -31,7 +35,8 @@ def assemble_on_route(model: RoverModel, x_ref: float, theta: np.ndarray | None 
     th = model.theta0 if theta is None else theta
     lo, hi = model.kin.route(th)
     if not lo <= x_ref <= hi:
-        raise ValueError(f"{x_ref:g} m is outside the route [{lo:.3f}, {hi:.3f}] m")
+        raise OutsideRoute(f"{x_ref:g} m is outside the route [{lo:.3f}, {hi:.3f}] m of the "
+                           f"reference wheel {model.rover.reference_wheel}")
     n = max(2, int(np.ceil(abs(x_ref - lo) / MARCH_STEP)) + 1)
     xs = np.linspace(lo, x_ref, n)
     bar = Progress(n, "assembling", enabled=progress and n > 5000)

@@ -26,12 +26,11 @@ from .errors import ConfigError, RoverOptError
 from .mechanism import RoverDescription, load_rover
 from .optimize import OBJECTIVES, DesignProblem, DesignResult, DesignVariable, Limits
 from .runs import RunOwner, staged_folder
-from .terrain import Terrain, load_terrain
+from .terrain import REFERENCE_TERRAIN, Terrain, load_terrain
 from .util import Progress
 from .validate import keys, mapping, number, read_yaml
 from .verify import METRIC_NAMES, Metrics, evaluate_design
 
-DATA = Path(__file__).parent / "data"
 log = logging.getLogger("rover_opt")
 CONSTRAINTS = {
     "normal_force": {"min"},
@@ -143,7 +142,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
 
     rover_path = file_key("rover")
     rover = load_rover(rover_path)
-    terrain_path = file_key("terrain") if d.get("terrain") is not None else DATA / "bump.yaml"
+    terrain_path = file_key("terrain") if d.get("terrain") is not None else REFERENCE_TERRAIN
     terrain = load_terrain(terrain_path)
 
     obj = d["objective"]

@@ -385,13 +385,13 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
             sweep.resumable = False
             with staged_folder(folder, owner, force=True) as tmp:
                 res = sweep.run(tmp, ex)
-                write_sweep_outputs(res, study, rover, terrain, (a, b), points)
+                write_sweep_outputs(res, study, rover, (a, b), points)
             res.folder = folder
         else:
             folder.mkdir(parents=True, exist_ok=True)
             write_owner(folder, owner)
             res = sweep.run(folder, ex)
-            write_sweep_outputs(res, study, rover, terrain, (a, b), points)
+            write_sweep_outputs(res, study, rover, (a, b), points)
     except BaseException:
         # Ctrl-C or a failure: stop the workers at once; what they were solving is abandoned,
         # not stored.
@@ -544,17 +544,16 @@ def _check_csv(path: Path) -> None:
         raise FlagError("--csv", f"cannot write into {parent}")
 
 
-def write_sweep_outputs(res: SweepResult, study, rover, terrain, objectives: tuple[str, str],
+def write_sweep_outputs(res: SweepResult, study, rover, objectives: tuple[str, str],
                         points: int) -> dict:
     """front.csv, front.png and summary.json (last: it says the folder is complete) in the
     run folder; also sets ``res.summary``."""
-    from .dynamics import RoverModel
     from .report import pareto_figure
 
     a, b = objectives
     table = front_table(res.front, a, b)
     atomic_write(res.folder / "front.csv", table.to_csv(index=False))
-    pareto_figure(res.front, RoverModel(rover, terrain), METRIC_OF[a], METRIC_OF[b],
+    pareto_figure(res.front, rover, METRIC_OF[a], METRIC_OF[b],
                   res.folder / "front.png", f"{study.name}: {a} vs {b} (ε-constraint)")
     summary = {"study": study.name, "objectives": [a, b], "points": points,
                "optimal": int((res.front["status"] == "optimal").sum()),

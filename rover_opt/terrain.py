@@ -196,6 +196,8 @@ class Terrain:
 
 
 FLAT = Terrain()
+#: The paper's bump shipped with the package: the terrain when none is named.
+REFERENCE_TERRAIN = Path(__file__).parent / "data" / "bump.yaml"
 
 
 def _fmt_range(a: float, b: float) -> str:

@@ -104,16 +104,6 @@ class Progress:
         if self._bar is not None:
             self._bar.set_postfix_str(text, refresh=False)
 
-    def set_label(self, label: str) -> None:
-        if self._bar is not None:
-            self._bar.set_description_str(label, refresh=False)
-
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
-
-    def __enter__(self) -> Progress:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
