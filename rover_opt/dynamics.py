@@ -210,9 +210,10 @@ class RoverModel:
         ``(c, theta) -> cg, mass``: the whole rover's centre of mass (m) and mass (kg).
     """
 
-    def __init__(self, rover: RoverDescription, terrain: Terrain):
+    def __init__(self, rover: RoverDescription, terrain: Terrain, exact: bool = False):
         self.rover, self.terrain = rover, terrain
-        self.kin = Kinematics(rover, terrain)
+        self.exact = exact
+        self.kin = Kinematics(rover, terrain, exact)
         self.theta0 = np.array(list(rover.parameters.values()), dtype=float)
         self.nw, self.nc = self.kin.nw, self.kin.nc
         self.counts = np.array(rover.counts, dtype=float)

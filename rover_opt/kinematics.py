@@ -55,8 +55,12 @@ class Kinematics:
     terrain : Terrain
     """
 
-    def __init__(self, rover: RoverDescription, terrain: Terrain):
+    def __init__(self, rover: RoverDescription, terrain: Terrain, exact: bool = False):
         self.rover, self.terrain = rover, terrain
+        self.radius0 = float(rover.parameters[rover.wheel_radius])
+        #: The wheel-centre path (rover_opt.path): the offset path on bumps a wheel follows,
+        #: else the envelope of the wheel circle (smoothed, or with exact kinks).
+        self.path = terrain.wheel_path(self.radius0, self.path_range(), exact)
         nw, na = rover.n_wheels, len(rover.angles)
         self.nw, self.na, self.nc = nw, na, nw + na
         self.ref = rover.ref_index
@@ -111,8 +115,7 @@ class Kinematics:
         contact, rho, paths = [], [], []
         for j in range(self.nw):
             xj = c[j]
-            O, et, n = self.terrain.offset_path(xj, r)
-            g, _, _ = self.terrain.frame(xj)
+            O, g, et, n = self.path.at(xj, r)
             contact.append((g, et, n))
             rho.append(ca.dot(ca.jacobian(O, xj), et))
             paths.append((O, n))
@@ -238,14 +241,31 @@ class Kinematics:
         P = np.asarray(self.points_fun(c=c, theta=theta)["P"])
         return {n: P[:, i] for i, n in enumerate(self.point_names)}
 
-    def route(self, theta: np.ndarray, margin: float = 0.05) -> tuple[float, float]:
-        """Default route of the reference wheel: the whole rover on flat ground before the
-        terrain features, to the whole rover on flat ground after them."""
+    def _default_route(self, r: float, margin: float) -> tuple[float, float]:
+        """Contact abscissas of the reference wheel: the whole rover on flat ground before
+        the terrain features, to the whole rover on flat ground after them."""
         if self.terrain.route is not None:
             return self.terrain.route
-        g = self.guess(0.0)[: self.nw]
+        R = self.rover
+        g = np.array([w.x_guess for w in R.wheels]) - R.wheels[R.ref_index].x_guess
         lo, hi = self.terrain.span
         if hi <= lo:
             return (-0.5, 0.5)
-        r = float(theta[self.rover.parameter_names.index(self.rover.wheel_radius)])
         return (lo - g.max() - r - margin, hi - g.min() + r + margin)
+
+    def path_range(self) -> tuple[float, float]:
+        """Ground abscissas the wheel-centre path covers: the default route with room for
+        every wheel and for a study's margins and changed wheelbases, m."""
+        g = np.array([w.x_guess for w in self.rover.wheels])
+        spread = float(g.max() - g.min())
+        lo, hi = self._default_route(self.radius0, 0.05)
+        room = spread + 4 * self.radius0 + max(1.0, spread)
+        return (float(lo) - room, float(hi) + room)
+
+    def route(self, theta: np.ndarray, margin: float = 0.05) -> tuple[float, float]:
+        """Default route of the reference wheel (its path parameter): the whole rover on flat
+        ground before the terrain features, to the whole rover on flat ground after them
+        (or the terrain's ``route``, contact abscissas on flat ground)."""
+        r = float(theta[self.rover.parameter_names.index(self.rover.wheel_radius)])
+        lo, hi = self._default_route(r, margin)
+        return (self.path.from_abscissa(lo), self.path.from_abscissa(hi))

@@ -118,14 +118,10 @@ def _check_duplicate_keys(root: Node, src: str) -> None:
             stack.extend((v, f"{path}[{i}]") for i, v in enumerate(node.value))
 
 
-def read_yaml(path: str | Path) -> Any:
-    """Parse a YAML file; every way it can fail is a ConfigError with key ``<file>`` (or the
-    dotted key of a duplicate).
-
-    Refused: a missing or unreadable file (directory, permission), more than
-    ``MAX_FILE_BYTES`` bytes, text that is not UTF-8, bad YAML syntax, nesting deeper than
-    ``MAX_NESTING`` levels, and a key repeated within one mapping.
-    """
+def read_text(path: str | Path, max_bytes: int = MAX_FILE_BYTES, what: str = "a description "
+              "file is a few kB") -> str:
+    """The UTF-8 text of a regular file of at most ``max_bytes``; every way it can fail is a
+    ConfigError with key ``<file>``."""
     src = str(path)
     try:
         mode = os.stat(path).st_mode
@@ -134,7 +130,7 @@ def read_yaml(path: str | Path) -> Any:
         if not stat.S_ISREG(mode):  # a FIFO or a device would block or stream forever
             raise ConfigError(src, "<file>", "not a regular file (a pipe or a device?)")
         with open(path, "rb") as f:
-            data = f.read(MAX_FILE_BYTES + 1)
+            data = f.read(max_bytes + 1)
     except FileNotFoundError:
         raise ConfigError(src, "<file>", "file not found") from None
     except IsADirectoryError:
@@ -146,14 +142,25 @@ def read_yaml(path: str | Path) -> Any:
     except (OSError, ValueError) as e:  # ValueError: e.g. a NUL byte in the path
         raise ConfigError(src, "<file>", f"cannot be read ({getattr(e, 'strerror', None) or e})") \
             from None
-    if len(data) > MAX_FILE_BYTES:
-        raise ConfigError(src, "<file>", f"larger than {MAX_FILE_BYTES} bytes; a description "
-                          "file is a few kB")
+    if len(data) > max_bytes:
+        raise ConfigError(src, "<file>", f"larger than {max_bytes} bytes; {what}")
     try:
-        text = data.decode("utf-8-sig")
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise ConfigError(src, "<file>", f"not UTF-8 text (byte 0x{data[e.start]:02x} at offset "
                           f"{e.start})") from None
+
+
+def read_yaml(path: str | Path) -> Any:
+    """Parse a YAML file; every way it can fail is a ConfigError with key ``<file>`` (or the
+    dotted key of a duplicate).
+
+    Refused: a missing or unreadable file (directory, permission), more than
+    ``MAX_FILE_BYTES`` bytes, text that is not UTF-8, bad YAML syntax, nesting deeper than
+    ``MAX_NESTING`` levels, and a key repeated within one mapping.
+    """
+    src = str(path)
+    text = read_text(path)
     loader = None
     try:
         loader = _Loader(text)  # its reader refuses control characters here

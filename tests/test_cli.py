@@ -94,11 +94,13 @@ def test_bad_rover_is_a_one_line_error(tmp_path, capsys, change, msg):
 
 
 BAD_TERRAINS = [
-    ({"features": [{"type": "step", "height": 0.1, "width": 0.1}]}, r"features\[0\]\.type"),
+    ({"features": [{"type": "cliff", "height": 0.1, "width": 0.1}]}, r"features\[0\]\.type"),
     ({"features": [{"type": "bump", "height": 0.1}]}, r"features\[0\]\.width: missing"),
     ({"features": [{"type": "bump", "height": 0.1, "width": -1}]}, r"width: must be > 0"),
-    ({"features": [{"type": "bump", "height": -0.1, "width": 0.1, "centre": 0}]},
-     r"features: a wheel of radius 0\.1 m cannot follow the ground for x in \[-0\.0\d+, 0\.0\d+\]"),
+    ({"features": [{"type": "step", "height": 0.05, "at": 0, "corner_radius": 0.06}]},
+     r"features\[0\]\.corner_radius: must be <= \|height\|"),
+    ({"features": [{"type": "rough", "from": 0, "to": 1, "seed": 1, "class": "Z"}]},
+     r"features\[0\]\.class: unknown ISO 8608 class 'Z'; allowed: A, B, C, D, E, F, G, H"),
     ({"feature": []}, r"feature: unknown key"),
 ]
 

@@ -8,8 +8,8 @@ Each mutation is labelled by how it was made, not by running the code under test
   zero or negative masses, inertias, stiffness, lengths listed as positive; values beyond the
   limits; fractional integers; unknown and missing keys; broken references; bad expressions;
   negative physical expressions; duplicate keys (as raw text); non-UTF-8 bytes; deep
-  nesting; top speed below the drive speed; routes too long; needles and sharp dips the wheel
-  cannot follow; empty or fixed designs; bad study paths; a study naming a refused rover or
+  nesting; top speed below the drive speed; routes too long; corners rounder
+  than their step; empty or fixed designs; bad study paths; a study naming a refused rover or
   terrain.
 - *valid*: ±1 % scaling of a length, mass or bound, a small shift, reordered mappings, added
   comments, equivalent expressions (``(l2)*1``), exponent floats (``3.5e-01``), an integral
@@ -320,7 +320,7 @@ def mutate_terrain(rng: random.Random, base: str, valid: bool) -> tuple[str, byt
         return text_valid(rng, text)
 
     kind = rng.choice(["bad_value", "bad_value", "width", "absurd", "absurd", "route", "route",
-                       "wide", "needle", "dip", "unknown_key", "missing_key", "type",
+                       "wide", "unknown_key", "missing_key", "type",
                        "features_type", "too_many", "text", "text"])
     path: tuple = ("features", i)
     if kind == "bad_value":
@@ -349,16 +349,6 @@ def mutate_terrain(rng: random.Random, base: str, valid: bool) -> tuple[str, byt
         path = ("features",)
         far = dict(f, centre=rng.choice([-1, 1]) * rng.uniform(110.0, 999.0))
         d["features"].append(far)
-    elif kind == "needle":
-        # Width <= 1 mm, height >= 5 cm: the concave radius near the foot is far below r.
-        path += ("width",)
-        f["width"] = rng.choice([1e-3, 1e-4, 2e-5, 1e-6])
-        f["centre"] = round(rng.uniform(-0.5, 0.5), rng.choice([3, 5, 9]))
-    elif kind == "dip":
-        # A dip's concave radius at its bottom is w²/(2|h|): here <= 0.05 m < r = 0.1 m.
-        path += ("height",)
-        f["height"] = -rng.choice([0.1, 0.2, 0.5])
-        f["width"] = rng.choice([0.1, 0.05, 0.01])
     elif kind == "unknown_key":
         path = rng.choice([(), ("features", i)])
         get(d, path)[rng.choice(["colour", "Height", "step"])] = 1.0
@@ -368,7 +358,7 @@ def mutate_terrain(rng: random.Random, base: str, valid: bool) -> tuple[str, byt
         del f[k]
     elif kind == "type":
         path += ("type",)
-        f["type"] = rng.choice(["step", "Bump", 5, None, ["bump"]])
+        f["type"] = rng.choice(["cliff", "Bump", 5, None, ["bump"]])
     elif kind == "features_type":
         path = ("features",)
         d["features"] = rng.choice(["bump", 5, {"type": "bump"}])
@@ -612,8 +602,9 @@ SUBPROCESS = [
     ("deep", ["check", "{bad}"], b"name: " + b"[" * 5000 + b"]" * 5000 + b"\n"),
     ("expression", ["inspect", "{bad}", "--x2", "-1.5"],
      (ROOT / "configs" / "cedra.yaml").read_bytes().replace(b"[l2, 0]", b"[10**10**10, 0]")),
-    ("needle", ["inspect", str(ROOT / "configs" / "cedra.yaml"), "--terrain", "{bad}", "--x2",
-                "0"], b"features:\n  - {type: bump, height: 0.225, width: 2.0e-5, centre: 0.3}\n"),
+    ("round_step", ["inspect", str(ROOT / "configs" / "cedra.yaml"), "--terrain", "{bad}",
+                    "--x2", "0"],
+     b"features:\n  - {type: step, height: 0.05, at: 0.3, corner_radius: 0.08}\n"),
 ]
 
 

@@ -267,7 +267,7 @@ def test_bad_terrain_is_refused_with_its_limit(tmp_path, capsys, terrain, msg):
 
 
 @pytest.mark.parametrize("centre", [0.300, 0.30005, 0.3000512345])
-def test_needle_is_refused_wherever_it_stands(centre):
+def test_needle_gets_the_envelope_path_wherever_it_stands(centre):
     T = Terrain((Bump(0.225, 2e-5, centre),))
     bad = T.unfollowable_ranges(0.1)
     # The same ranges relative to the centre, wherever the needle is (grid tied to the feature).
@@ -276,22 +276,13 @@ def test_needle_is_refused_wherever_it_stands(centre):
     ref = [(a - 0.3, b - 0.3) for a, b in at_03.unfollowable_ranges(0.1)]
     assert len(rel) == 2 and np.allclose(rel, ref, rtol=0, atol=1e-12)
     assert T.min_concave_radius() == pytest.approx(at_03.min_concave_radius(), rel=1e-9)
-    with pytest.raises(ConfigError) as e:
-        check_route(T, (-1.0, 1.0), 0.1, "t.yaml")
-    m = re.search(r"^t\.yaml: features: a wheel of radius 0\.1 m cannot follow the ground for x "
-                  r"in \[(\S+), (\S+)\] m \(concave radius < r\)$", str(e.value))
-    assert m, str(e.value)
-    a, b = m.groups()
-    assert a != b and float(a) < float(b) and float(a) > 0.29
-
-
-def test_unfollowable_range_shows_its_sign_and_enough_digits():
-    T = Terrain((Bump(-0.001, 2e-5, 0.0),))  # a dip 30 µm wide at 0: "[-0.000, 0.000]" before
-    with pytest.raises(ConfigError) as e:
-        check_route(T, (-1.0, 1.0), 0.1, "t.yaml")
-    a, b = re.search(r"x in \[(\S+), (\S+)\] m", str(e.value)).groups()
-    assert re.fullmatch(r"-0\.0000\d", a) and re.fullmatch(r"0\.0000\d", b), (a, b)
-    assert float(a) < 0 < float(b)
+    # Ground a wheel cannot follow is no longer refused: the path is the envelope, which over
+    # a needle is the circle of radius r about its tip.
+    check_route(T, (-1.0, 1.0), 0.1, "t.yaml")
+    path = T.wheel_path(0.1, (-1.0, 1.0))
+    assert type(path).__name__ == "EnvelopePath"
+    top = path.O[1].max()
+    assert top == pytest.approx(0.225 + 0.1, abs=1e-9)
 
 
 def test_followability_cost_does_not_grow_with_the_span():

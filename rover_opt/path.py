@@ -1,0 +1,184 @@
+"""Wheel-centre paths as CasADi expressions of a path parameter (docs/model.md §2 and §10).
+
+Two kinds, one interface ``at(s, r) -> (O, ground point, ê_t, n̂)``:
+
+- :class:`OffsetPath`: O(x) = (x, y_g(x)) + r·n̂(x) on ground the wheel can follow, the parameter
+  being the contact abscissa x (exact; r may be a design variable).
+- :class:`EnvelopePath`: the exact envelope of the wheel circle (:mod:`rover_opt.envelope`),
+  parameterized by arc length, for one wheel radius. Its kinks (two contacts) are written as
+  exact hinge terms, so that the *exact* path keeps its one-sided tangents; the rest is a cubic
+  spline through the exact samples. The *smoothed* path replaces each hinge by its Gaussian
+  blur, of a width that keeps the path within ``smoothing`` of the exact one (twice
+  differentiable, for the Kane terms, the NLP and forward runs).
+
+The parameter of an envelope path is σ = X_start + arc length, X_start the centre abscissa at
+the path's start: on flat ground before any feature σ equals the contact abscissa.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .envelope import Envelope
+
+SPLINE_STEP = 5e-4      # m of arc length between spline samples
+HINGE_ANGLE = 0.01      # rad: kinks turning more than this are exact hinges
+_SQRT2 = math.sqrt(2.0)
+_INV_SQRT2PI = 1.0 / math.sqrt(2.0 * math.pi)
+
+
+class OffsetPath:
+    """O(x) = (x, y_g(x)) + r·n̂(x) of a smooth terrain (``terrain.y`` analytic)."""
+
+    exact = True
+    kinks: tuple = ()
+
+    def __init__(self, terrain: Any):
+        self.terrain = terrain
+
+    def at(self, s: Any, r: Any) -> tuple[Any, Any, Any, Any]:
+        O, et, n = self.terrain.offset_path(s, r)
+        g, _, _ = self.terrain.frame(s)
+        return O, g, et, n
+
+    def from_abscissa(self, x: float) -> float:
+        """The parameter of the point whose centre abscissa is ``x`` on flat ground (here: x)."""
+        return float(x)
+
+
+@dataclass(frozen=True)
+class Departure:
+    """Largest distance of the smoothed path from the exact one: ``distance`` (m) at centre
+    abscissa ``x`` (m) and parameter ``s``."""
+
+    distance: float
+    x: float
+    s: float
+
+
+class EnvelopePath:
+    """The envelope path of one wheel radius, exact or smoothed.
+
+    Parameters
+    ----------
+    envelope : Envelope
+    smoothing : float
+        Largest allowed distance of the smoothed path from the exact one, m.
+    exact : bool
+        Exact hinges (one-sided tangents at kinks: quasi-static use only) or smoothed ones.
+    """
+
+    def __init__(self, envelope: Envelope, smoothing: float = 1e-3, exact: bool = False):
+        self.envelope, self.exact, self.smoothing = envelope, exact, float(smoothing)
+        self.r = envelope.r
+        S = envelope.sample(SPLINE_STEP)
+        x_start = float(S["O"][0, 0])
+        self.offset = x_start
+        self.samples = S
+        sig = S["sigma"] + x_start
+        hinges = [k for k in envelope.kinks if abs(k.angle) > HINGE_ANGLE]
+        self.kinks = tuple(hinges)
+        self.s_kink = np.array([k.sigma + x_start for k in hinges])
+        self.d1 = np.array([np.subtract(k.t_out, k.t_in) for k in hinges]).reshape(-1, 2).T
+        self.d2 = np.array([np.subtract(k.k_out, k.k_in) for k in hinges]).reshape(-1, 2).T
+        # Width of each blurred hinge: its departure at the kink is 0.399·|Δt|·w; the largest
+        # departure over the whole path is then measured, and the widths narrowed if the
+        # blurs of neighbouring kinks add up beyond the smoothing.
+        a = _INV_SQRT2PI * np.linalg.norm(self.d1, axis=0)
+        self.width = self.smoothing / np.maximum(a, 1e-300)
+        keep = np.ones(len(sig), dtype=bool)
+        keep[1:] = np.diff(sig) > SPLINE_STEP / 20   # near-duplicate samples (tiny pieces)
+        keep[-1] = True
+        keep[-2] = keep[-2] and sig[-1] - sig[-2] > SPLINE_STEP / 20 if len(sig) > 2 else True
+        sig, O = sig[keep], S["O"][:, keep]
+        self.sigma, self.O = sig, O
+        rem = O - self._hinges_numeric(sig, exact=True)
+        self.spline = ca.interpolant("envelope_path", "bspline", [sig.tolist()],
+                                     rem.T.ravel().tolist())
+        self.departure = Departure(0.0, x_start, x_start)
+        if not exact and len(self.s_kink):
+            for _ in range(8):
+                self.departure = self._departure()
+                if self.departure.distance <= self.smoothing:
+                    break
+                self.width = self.width * (0.98 * self.smoothing / self.departure.distance)
+
+    # ---- hinge terms -----------------------------------------------------------------------
+    def _hinges_numeric(self, s: np.ndarray, exact: bool) -> np.ndarray:
+        if len(self.s_kink) == 0:
+            return np.zeros((2, len(s)))
+        out = np.zeros((2, len(s)))
+        for k in range(len(self.s_kink)):
+            t = s - self.s_kink[k]
+            h1, h2 = _hinge(t, self.width[k], exact, np)
+            out += self.d1[:, k:k + 1] * h1 + self.d2[:, k:k + 1] * h2
+        return out
+
+    def _hinges_symbolic(self, s: Any) -> Any:
+        if len(self.s_kink) == 0:
+            return ca.DM.zeros(2, 1)
+        t = s - ca.DM(self.s_kink)
+        h1, h2 = _hinge(t, ca.DM(self.width), self.exact, ca)
+        return ca.mtimes(ca.DM(self.d1), h1) + ca.mtimes(ca.DM(self.d2), h2)
+
+    def _departure(self) -> Departure:
+        s = self.sigma
+        diff = self._hinges_numeric(s, exact=False) - self._hinges_numeric(s, exact=True)
+        d = np.hypot(diff[0], diff[1])
+        i = int(np.argmax(d)) if len(d) else 0
+        return Departure(float(d[i]) if len(d) else 0.0, float(self.O[0, i]), float(s[i]))
+
+    # ---- interface -------------------------------------------------------------------------
+    def at(self, s: Any, r: Any = None) -> tuple[Any, Any, Any, Any]:
+        """Centre O, contact point, unit tangent ê_t and normal n̂ at parameter ``s``
+        (``r`` is ignored: the path belongs to one radius)."""
+        O = self.spline(s) + self._hinges_symbolic(s)
+        dO = ca.jacobian(O, s)
+        et = dO / ca.norm_2(dO)
+        n = ca.vertcat(-et[1], et[0])
+        return O, O - self.r * n, et, n
+
+    def from_abscissa(self, x: float) -> float:
+        """The first parameter at which the centre reaches abscissa ``x``, m."""
+        X = self.O[0]
+        i = int(np.searchsorted(np.maximum.accumulate(X), x))
+        i = min(max(i, 1), len(X) - 1)
+        x0, x1 = X[i - 1], X[i]
+        t = 0.0 if x1 <= x0 else (x - x0) / (x1 - x0)
+        return float(self.sigma[i - 1] + t * (self.sigma[i] - self.sigma[i - 1]))
+
+    def abscissa(self, s: np.ndarray) -> np.ndarray:
+        """Centre abscissa at parameters ``s`` (interpolated from the exact samples), m."""
+        return np.interp(s, self.sigma, self.O[0])
+
+    @property
+    def domain(self) -> tuple[float, float]:
+        return float(self.sigma[0]), float(self.sigma[-1])
+
+
+def _hinge(t: Any, w: Any, exact: bool, lib: Any) -> tuple[Any, Any]:
+    """t₊ and ½t₊², or smooth stand-ins of width w: the Gaussian blur t·Φ(t/w) + w·φ(t/w) of
+    t₊, and ½t²·Φ + ½t·w·φ for ½t₊²; both tend to the exact hinge on either side."""
+    if exact:
+        tp = lib.fmax(t, 0) if lib is ca else np.maximum(t, 0)
+        return tp, 0.5 * tp * tp
+    z = t / w
+    erf = ca.erf if lib is ca else _erf
+    Phi = 0.5 * (1 + erf(z / _SQRT2))
+    phi = _INV_SQRT2PI * lib.exp(-0.5 * z * z)
+    h1 = t * Phi + w * phi
+    h2 = 0.5 * t * t * Phi + 0.5 * t * w * phi
+    return h1, h2
+
+
+def _erf(x: np.ndarray) -> np.ndarray:
+    from scipy.special import erf
+    return erf(x)
+
+
+__all__ = ["Departure", "EnvelopePath", "OffsetPath"]
