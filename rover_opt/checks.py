@@ -19,8 +19,6 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
-from .kinematics import CSE
-
 if TYPE_CHECKING:
     from .dynamics import RoverModel
     from .optimize import Limits
@@ -157,7 +155,7 @@ class GeometricChecks:
                          for i, (rw, m, gf) in enumerate(zip(rows, meas, rowg, strict=True))]) \
             if rows else ca.SX(0, 1)
         self.function = ca.Function("checks", [c, theta, lim], [g, measure],
-                                    ["c", "theta", "limit"], ["g", "measure"], CSE)
+                                    ["c", "theta", "limit"], ["g", "measure"], model.kin.cse)
 
     # ---- limits --------------------------------------------------------------------------------
     def limit_vector(self, limits: Limits) -> np.ndarray:

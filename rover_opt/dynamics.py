@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from .expr import evaluate
-from .kinematics import CSE, Kinematics
+from .kinematics import Kinematics
 from .mechanism import RoverDescription
 from .terrain import Terrain
 
@@ -342,7 +342,7 @@ class RoverModel:
         self.kane_rows = ca.Function(
             "kane_rows", [c, G, H, Gn, theta],
             [rest(Mr), rest(Nr), rest(Wr), rest(kKr), rest(Er)],
-            ["c", "G", "H", "Gn", "theta"], ["Mr", "Nr", "Wr", "kKr", "Er"], CSE)
+            ["c", "G", "H", "Gn", "theta"], ["Mr", "Nr", "Wr", "kKr", "Er"], self.kin.cse)
 
     def _build_terms(self) -> None:
         nc, kin = self.nc, self.kin

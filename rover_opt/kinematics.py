@@ -61,6 +61,10 @@ class Kinematics:
         #: The wheel-centre path (rover_opt.path): the offset path on bumps a wheel follows,
         #: else the envelope of the wheel circle (smoothed, or with exact kinks).
         self.path = terrain.wheel_path(self.radius0, self.path_range(), exact)
+        from .path import OffsetPath
+        # Common-subexpression elimination pays on analytic paths; with spline call nodes it
+        # costs more to build (1.6 s for CEDRA) than it saves in a run.
+        self.cse = CSE if isinstance(self.path, OffsetPath) else {}
         nw, na = rover.n_wheels, len(rover.angles)
         self.nw, self.na, self.nc = nw, na, nw + na
         self.ref = rover.ref_index
@@ -79,12 +83,12 @@ class Kinematics:
             "closure", [S.c, S.theta],
             [phi0, self._at_rest(jac[:, p_idx]), self._at_rest(jac[:, self.ref]),
              self._at_rest(jz), g_s, dg_s],
-            ["c", "theta"], ["phi", "phi_p", "phi_s", "phi_zeta", "g_s", "dg_s"], CSE)
+            ["c", "theta"], ["phi", "phi_p", "phi_s", "phi_zeta", "g_s", "dg_s"], self.cse)
         G = ca.SX.sym("G", self.nc)
         self.closure_rate = ca.Function(
             "closure_rate", [S.c, G, S.theta],
             [self._at_rest(ca.jtimes(ca.mtimes(jac, G), S.c, G))],
-            ["c", "G", "theta"], ["dphi_G"], CSE)
+            ["c", "G", "theta"], ["dphi_G"], self.cse)
         rho = ca.vertcat(*S.rho)
         drho = ca.vertcat(*[ca.jacobian(S.rho[j], S.c[j]) for j in range(nw)])
         self.rho_fun = ca.Function("rho", [S.c, S.theta], [rho, drho], ["c", "theta"],
@@ -248,9 +252,9 @@ class Kinematics:
             return self.terrain.route
         R = self.rover
         g = np.array([w.x_guess for w in R.wheels]) - R.wheels[R.ref_index].x_guess
-        lo, hi = self.terrain.span
-        if hi <= lo:
+        if not self.terrain.features and self.terrain.profile is None:
             return (-0.5, 0.5)
+        lo, hi = self.terrain.span
         return (lo - g.max() - r - margin, hi - g.min() + r + margin)
 
     def path_range(self) -> tuple[float, float]:

@@ -20,7 +20,6 @@ import numpy as np
 
 from ..checks import GeometricChecks
 from ..dynamics import GRAVITY
-from ..kinematics import CSE
 
 if TYPE_CHECKING:
     from ..dynamics import RoverModel
@@ -126,7 +125,7 @@ def build_node(model: RoverModel, limits: Limits, speed: float, checks: Geometri
     node = ca.Function("node", [cp, Gp, Hp, Gnp, tau, s, th],
                        [eqv, ca.vertcat(*ineq), power, cg, rho, tau / n],
                        ["cp", "Gp", "Hp", "Gnp", "tau", "s", "theta"],
-                       ["eq", "ineq", "power", "cg", "rho", "tau_phys"], CSE)
+                       ["eq", "ineq", "power", "cg", "rho", "tau_phys"], kin.cse)
     phi = kin.sym.phi_names
     eq_names = ([f"closure {nm}" for nm in phi] + [f"rate G ({nm})" for nm in phi]
                 + [f"rate H ({nm})" for nm in phi]
@@ -189,12 +188,12 @@ class NodeTranscription:
                + ca.dot(wh, h))
         self.val = ca.Function("node_val", [xi, s, w], [gn, E, C, e, out["tau_phys"], cg, q, h],
                                ["x", "s", "w"], ["gn", "E", "C", "e", "tau_phys", "cg", "q", "h"],
-                               CSE)
+                               model.kin.cse)
         self.jac = ca.Function("node_jac", [xi, s, w],
                                [ca.jacobian(gn, xi), ca.jacobian(e, xi), ca.gradient(E, xi).T,
                                 ca.gradient(C, xi).T, ca.jacobian(q, xi), ca.jacobian(h, xi)],
-                               ["x", "s", "w"], ["gn", "e", "E", "C", "q", "h"], CSE)
+                               ["x", "s", "w"], ["gn", "e", "E", "C", "q", "h"], model.kin.cse)
         self.hess = ca.Function("node_hess", [xi, s, w, lam_g, lam_e, wE, wC, wq, wh],
                                 [ca.triu(ca.hessian(lag, xi)[0])],
                                 ["x", "s", "w", "lam_g", "lam_e", "wE", "wC", "wq", "wh"],
-                                ["hess"], CSE)
+                                ["hess"], model.kin.cse)

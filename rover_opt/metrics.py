@@ -1,0 +1,479 @@
+"""The field's metrics (docs/model.md §10): the friction a rover needs and the highest step
+it climbs.
+
+μ_req at a state (Thüer et al., J. Field Robotics 2007) is the least friction coefficient at
+which wheel torques exist that satisfy the equation of motion (eq. 54) with N_j ≥ N_min and the
+motor limits (eq. 68):
+
+- ``optimal``: any torques, what a traction controller can reach. min over τ of
+  max_j |f_j(τ)|/N_j(τ) on the polytope {E·τ = b, N(τ) ≥ N_min, |τ_j| ≤ τ_max,j}: a generalized
+  linear-fractional program, solved by the Dinkelbach-type method of Crouzeix, Ferland and
+  Schaible (1985): each step an LP, λ decreasing to μ_req (superlinearly).
+- ``equal``: τ_j = n_j·s (no controller); s follows from eq. 54, so μ_req is explicit.
+
+Where no torques meet the floor and the motor limits, μ_req is infinite (no friction helps).
+
+Quasi-static (u = 0, u̇ = 0) unless a speed is given. On the envelope path the metrics use the
+exact path, and at every kink the one-contact limit on each side is evaluated as its own state,
+so the route maximum is exact rather than sampled.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .dynamics import RoverModel, Terms
+from .errors import AssemblyError, SolverError
+from .util import quiet_stdout
+
+MODES = ("optimal", "equal")
+KINK_EPS = 1e-9      # m: a one-sided state sits this far from its kink along the wheel's path
+_LP_TOL = 1e-10
+
+
+@dataclass(frozen=True)
+class FrictionNeed:
+    """μ_req at one state for both torque modes (inf: no torques meet the normal-force floor
+    and the motor limits) and the torques that reach it, N·m."""
+
+    optimal: float
+    equal: float
+    tau_optimal: np.ndarray
+    tau_equal: np.ndarray
+
+
+class FrictionSolver:
+    """μ_req at states of one model; the LPs are built once.
+
+    Parameters
+    ----------
+    model : RoverModel
+    N_min : float, optional
+        Least normal force, N (default: the description's).
+    """
+
+    def __init__(self, model: RoverModel, N_min: float | None = None):
+        R = model.rover
+        self.model = model
+        self.N_min = R.ground.N_min if N_min is None else float(N_min)
+        self.n = model.counts
+        self.stall, self.w0 = R.motors.stall_torque, R.motors.no_load_speed
+        nw = model.nw
+        self.nw = nw
+        with quiet_stdout():
+            # Phase 1: least violation of eq. 54 and of the normal-force floor.
+            self.lp1 = ca.conic("mu_phase1", "qpoases",
+                                {"a": ca.Sparsity.dense(1 + nw, 2 * nw + 2)},
+                                {"printLevel": "none", "error_on_fail": False})
+            # Dinkelbach step: min z s.t. (±f_j − λ·N_j) ≤ z·d_j, floor, eq. 54.
+            self.lp2 = ca.conic("mu_step", "qpoases", {"a": ca.Sparsity.dense(1 + 3 * nw, nw + 1)},
+                                {"printLevel": "none", "error_on_fail": False})
+
+    def _fallback(self, **args: Any) -> dict:
+        if not hasattr(self, "_highs"):
+            with quiet_stdout():
+                self._highs = ca.conic("mu_step_highs", "highs",
+                                       {"a": ca.Sparsity.dense(1 + 3 * self.nw, self.nw + 1)},
+                                       {"highs": {"output_flag": False},
+                                        "error_on_fail": False})
+        with quiet_stdout():
+            sol = self._highs(**args)
+        if not self._highs.stats()["success"]:
+            raise SolverError(f"μ_req LP failed: {self._highs.stats()['return_status']}")
+        return sol
+
+    def torque_limits(self, t: Terms, u: float) -> np.ndarray:
+        """n_j·τ_stall·max(0, 1 − |E_j·u|/ω0), N·m."""
+        return self.n * self.stall * np.maximum(0.0, 1 - np.abs(t.E * u) / self.w0)
+
+    def at(self, t: Terms, u: float = 0.0, udot: float = 0.0) -> FrictionNeed:
+        """μ_req at a state with terms ``t`` moving at ``u`` (m/s) with acceleration ``udot``."""
+        lim = self.torque_limits(t, u)
+        b = t.required_drive(u, udot)
+        N0 = t.Nx0 + t.Nx2 * u**2
+        f0 = t.fx0 + t.fx2 * u**2
+        Nt, ft = np.atleast_2d(t.Ntau), np.atleast_2d(t.ftau)
+        mu_eq, tau_eq = self._equal(t, b, lim, N0, f0, Nt, ft)
+        mu_opt, tau_opt = self._optimal(t, b, lim, N0, f0, Nt, ft)
+        if mu_eq < mu_opt:  # equal torques are among all torques: the LP missed a digit
+            mu_opt, tau_opt = mu_eq, tau_eq
+        return FrictionNeed(mu_opt, mu_eq, tau_opt, tau_eq)
+
+    def _ratio(self, tau: np.ndarray, N0: np.ndarray, f0: np.ndarray, Nt: np.ndarray,
+               ft: np.ndarray) -> tuple[float, np.ndarray]:
+        N = N0 + Nt @ tau
+        f = f0 + ft @ tau
+        if np.any(N < self.N_min - 1e-9 * max(1.0, np.abs(N).max())) or np.any(N <= 0) \
+                and np.any(np.abs(f[N <= 0]) > 0):
+            return math.inf, N
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(N > 0, np.abs(f) / np.where(N > 0, N, 1.0), 0.0)
+        return float(r.max()), N
+
+    def _equal(self, t: Terms, b: float, lim: np.ndarray, N0: np.ndarray, f0: np.ndarray,
+               Nt: np.ndarray, ft: np.ndarray) -> tuple[float, np.ndarray]:
+        den = float(np.dot(self.n, t.E))
+        tau = self.n * (b / den) if den != 0 else np.full(self.nw, np.nan)
+        if not np.all(np.isfinite(tau)) or np.any(np.abs(tau) > lim * (1 + 1e-12)):
+            return math.inf, tau
+        return self._ratio(tau, N0, f0, Nt, ft)[0], tau
+
+    def _optimal(self, t: Terms, b: float, lim: np.ndarray, N0: np.ndarray, f0: np.ndarray,
+                 Nt: np.ndarray, ft: np.ndarray) -> tuple[float, np.ndarray]:
+        nw = self.nw
+        scale = max(1.0, float(np.abs(N0).max()))
+        # Phase 1: x = [τ, e+, e−, s_N]; min e+ + e− + Σ s_N (N): zero when feasible.
+        A = np.zeros((1 + nw, 2 * nw + 2))
+        A[0, :nw] = t.E
+        A[0, nw:nw + 2] = [1.0, -1.0]
+        A[1:, :nw] = Nt
+        A[1:, nw + 2:] = np.eye(nw)
+        lba = np.concatenate([[b], self.N_min - N0])
+        uba = np.concatenate([[b], np.full(nw, np.inf)])
+        g = np.concatenate([np.zeros(nw), np.ones(nw + 2)])
+        lbx = np.concatenate([-lim, np.zeros(nw + 2)])
+        ubx = np.concatenate([lim, np.full(nw + 2, np.inf)])
+        sol = self.lp1(g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        if not self.lp1.stats()["success"]:
+            raise SolverError(f"μ_req phase-1 LP failed: {self.lp1.stats()['return_status']}")
+        x = np.asarray(sol["x"]).ravel()
+        viol = abs(x[nw] - x[nw + 1]) + float(np.sum(x[nw + 2:]))
+        if viol > 1e-7 * scale:
+            return math.inf, x[:nw]
+        tau = x[:nw]
+        slack = viol + 1e-9 * scale
+        lam, N = self._ratio(tau, N0, f0, Nt, ft)
+        if not math.isfinite(lam):
+            lam = 1e6
+        for _ in range(60):
+            d = np.maximum(N, 1e-9 * scale)
+            A2 = np.zeros((1 + 3 * nw, nw + 1))
+            A2[0, :nw] = t.E
+            A2[1:1 + nw, :nw] = Nt
+            A2[1 + nw:1 + 2 * nw, :nw] = ft - lam * Nt
+            A2[1 + nw:1 + 2 * nw, nw] = -d
+            A2[1 + 2 * nw:, :nw] = -ft - lam * Nt
+            A2[1 + 2 * nw:, nw] = -d
+            # Phase 1 met eq. 54 and the floor to ``slack``: so may this LP (else it can be
+            # infeasible by a rounding).
+            lba2 = np.concatenate([[b - slack], self.N_min - N0 - slack, np.full(2 * nw, -np.inf)])
+            uba2 = np.concatenate([[b + slack], np.full(nw, np.inf), -(f0 - lam * N0),
+                                   f0 + lam * N0])
+            g2 = np.zeros(nw + 1)
+            g2[nw] = 1.0
+            args = dict(g=g2, a=A2, lba=lba2, uba=uba2, lbx=np.concatenate([-lim, [-1e6]]),
+                        ubx=np.concatenate([lim, [1e6]]))
+            sol = self.lp2(**args)
+            if not self.lp2.stats()["success"]:
+                # qpOASES's homotopy can stall on a degenerate LP: HiGHS's simplex does not.
+                sol = self._fallback(**args)
+            x = np.asarray(sol["x"]).ravel()
+            z = x[nw]
+            new, Nn = self._ratio(x[:nw], N0, f0, Nt, ft)
+            if new < lam:
+                tau, N = x[:nw], Nn
+            if z >= -_LP_TOL or new >= lam * (1 - 1e-13):
+                return min(lam, new), tau
+            lam = new
+        raise SolverError("μ_req did not converge in 60 LP steps")
+
+
+# ---- along a route ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FrictionProfile:
+    """μ_req along a route.
+
+    Attributes
+    ----------
+    s : ndarray
+        Reference positions of the states (the reference wheel's path parameter), m, in
+        route order; one-sided kink states included.
+    optimal, equal : ndarray
+        μ_req at each state (inf: no torques meet the floor and the motor limits).
+    states : ndarray (n, nc)
+        The coordinates of each state.
+    kind : tuple of str
+        'sample', or '<wheel> before kink k' / '<wheel> after kink k'.
+    speed : float
+        m/s (0: quasi-static).
+    """
+
+    s: np.ndarray
+    optimal: np.ndarray
+    equal: np.ndarray
+    states: np.ndarray
+    kind: tuple[str, ...]
+    speed: float
+    tau_optimal: np.ndarray = field(repr=False, default=None)
+    tau_equal: np.ndarray = field(repr=False, default=None)
+
+    def worst(self, mode: str) -> tuple[float, float, int]:
+        """(route maximum, reference position of the worst state, its index)."""
+        v = getattr(self, mode)
+        i = int(np.argmax(np.where(np.isnan(v), -np.inf, v)))
+        return float(v[i]), float(self.s[i]), i
+
+    def summary(self) -> dict[str, dict[str, float | str]]:
+        """``{mode: {"max": .., "at": .., "state": kind}}`` (inf becomes the string "inf")."""
+        out = {}
+        for m in MODES:
+            mx, at, i = self.worst(m)
+            out[m] = {"max": mx if math.isfinite(mx) else "inf", "at": at,
+                      "state": self.kind[i]}
+        return out
+
+
+def exact_model(model: RoverModel) -> RoverModel:
+    """The model on the exact path (kinks with one-sided tangents), for quasi-static metrics:
+    ``model`` itself when its path has no kinks (bumps), else built once and kept on it."""
+    from .path import EnvelopePath
+
+    path = model.kin.path
+    if model.exact or not isinstance(path, EnvelopePath) or not path.kinks:
+        return model
+    cache = model.__dict__.setdefault("_exact", {})
+    if "model" not in cache:
+        cache["model"] = RoverModel(model.rover, model.terrain, exact=True)
+    return cache["model"]
+
+
+def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: float = 0.0,
+                     step: float = 1e-3, route: tuple[float, float] | None = None,
+                     N_min: float | None = None, progress: Any = None) -> FrictionProfile:
+    """μ_req at every state of a route, both torque modes, exact at kinks of the path.
+
+    Parameters
+    ----------
+    model : RoverModel
+        The rover on its terrain (the exact path is used: :func:`exact_model`).
+    theta : ndarray, optional
+        Parameter values (default: the description's).
+    speed : float
+        Constant speed u, m/s (u̇ = 0); 0 for quasi-static.
+    step : float
+        Spacing of the reference position, m.
+    route : (float, float), optional
+        Default: the model's route.
+    N_min : float, optional
+        Least normal force, N (default: the description's).
+
+    Returns
+    -------
+    FrictionProfile
+
+    Raises
+    ------
+    AssemblyError
+        Where the linkage cannot be assembled.
+    """
+    m = exact_model(model)
+    th = m.theta0 if theta is None else np.asarray(theta, dtype=float)
+    kin = m.kin
+    lo, hi = route if route is not None else kin.route(th)
+    n = max(int(math.ceil((hi - lo) / step)), 1) + 1
+    xs = np.linspace(lo, hi, n)
+    C = kin.march(xs, th, progress=progress)
+    extra_s, extra_c, extra_k = _kink_states(m, th, xs, C)
+    if extra_s:
+        S = np.concatenate([xs, extra_s])
+        CC = np.vstack([C, np.array(extra_c)])
+        kinds = ["sample"] * len(xs) + extra_k
+        order = np.argsort(S, kind="stable")
+        S, CC, kinds = S[order], CC[order], [kinds[i] for i in order]
+    else:
+        S, CC, kinds = xs, C, ["sample"] * len(xs)
+    T = m.evaluate_route(CC, th)
+    solver = FrictionSolver(m, N_min)
+    opt, eq = np.empty(len(S)), np.empty(len(S))
+    to, te = np.empty((len(S), m.nw)), np.empty((len(S), m.nw))
+    for i in range(len(S)):
+        need = solver.at(T.at(i), speed)
+        opt[i], eq[i], to[i], te[i] = need.optimal, need.equal, need.tau_optimal, need.tau_equal
+    return FrictionProfile(S, opt, eq, CC, tuple(kinds), float(speed), to, te)
+
+
+def _kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray
+                 ) -> tuple[list[float], list[np.ndarray], list[str]]:
+    """States with a wheel just before and just after each kink of the path it crosses."""
+    path = m.kin.path
+    kinks = getattr(path, "s_kink", np.empty(0))
+    kin = m.kin
+    out_s: list[float] = []
+    out_c: list[np.ndarray] = []
+    out_k: list[str] = []
+    names = m.rover.wheel_names
+    for j in range(m.nw):
+        cj = C[:, j]
+        for k, sk in enumerate(kinks):
+            hits = np.flatnonzero((cj[:-1] - sk) * (cj[1:] - sk) <= 0)
+            for i in hits[:1]:
+                for side, tgt in (("before", sk - KINK_EPS), ("after", sk + KINK_EPS)):
+                    try:
+                        s, c = _place(kin, th, xs[i], C[i], j, tgt)
+                    except AssemblyError:
+                        continue
+                    if xs[0] <= s <= xs[-1]:
+                        out_s.append(s)
+                        out_c.append(c)
+                        out_k.append(f"{names[j]} {side} kink {k + 1}")
+    return out_s, out_c, out_k
+
+
+def _place(kin: Any, th: np.ndarray, s0: float, c0: np.ndarray, j: int, target: float
+           ) -> tuple[float, np.ndarray]:
+    """The state with wheel j's path parameter at ``target``, by Newton on the reference
+    position (dc_j/ds from the rates)."""
+    s, c = s0, c0.copy()
+    ref = kin.ref
+    for _ in range(30):
+        c = kin.assemble(s, th, c)
+        err = c[j] - target
+        if abs(err) < 1e-13 * max(1.0, abs(target)):
+            return s, c
+        G = kin.rates(c, th)
+        ratio = G[j] / G[ref]
+        if not np.isfinite(ratio) or abs(ratio) < 1e-12:
+            break
+        ds = -err / ratio
+        s += ds
+        c = c + G / G[ref] * ds
+    if abs(c[j] - target) < 1e-10:
+        return s, c
+    raise AssemblyError(f"wheel {j} at its kink", s, "Newton on the reference position")
+
+
+# ---- climbing ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ClimbResult:
+    """The highest sharp step up crossed with μ_req ≤ μ, per torque mode.
+
+    Attributes
+    ----------
+    height_m : dict
+        mode → height, m (``upper_bound_m`` when even the tallest tried step is crossed).
+    height_over_r : dict
+        mode → height / wheel radius.
+    mu : float
+    speed : float
+    evaluations : list of (height, μ_req optimal, μ_req equal)
+    at_limit : dict
+        mode → True when the highest step tried (``upper_bound_m``) was crossed.
+    """
+
+    height_m: dict[str, float]
+    height_over_r: dict[str, float]
+    mu: float
+    speed: float
+    radius: float
+    upper_bound_m: float
+    evaluations: list[tuple[float, float, float]]
+    at_limit: dict[str, bool]
+
+    def as_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {m: {"height_m": self.height_m[m],
+                                   "height_over_r": self.height_over_r[m],
+                                   "at_upper_bound": self.at_limit[m]} for m in MODES}
+        out.update({"mu": self.mu, "speed_m_s": self.speed, "wheel_radius_m": self.radius,
+                    "upper_bound_m": self.upper_bound_m,
+                    "evaluations": [{"height_m": h, "mu_required_optimal": _num(a),
+                                     "mu_required_equal": _num(b)}
+                                    for h, a, b in self.evaluations]})
+        return out
+
+
+def _num(v: float) -> float | str:
+    return v if math.isfinite(v) else "inf"
+
+
+def step_need(rover: Any, height: float, speed: float = 0.0, step: float = 2e-3,
+              theta: np.ndarray | None = None, smoothing: float = 1e-3) -> tuple[float, float]:
+    """Route maxima of μ_req (optimal, equal) over a sharp step up of ``height`` (m) at x = 0
+    (inf where the linkage cannot be assembled on it)."""
+    from .features import Step
+    from .terrain import Terrain
+
+    T = Terrain((Step(float(height), 0.0),), name=f"step {height:g} m", smoothing=smoothing)
+    m = RoverModel(rover, T, exact=True)
+    try:
+        prof = friction_profile(m, theta, speed, step)
+    except AssemblyError:
+        return math.inf, math.inf
+    return prof.worst("optimal")[0], prof.worst("equal")[0]
+
+
+def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: float = 1e-3,
+                 upper: float | None = None, theta: np.ndarray | None = None,
+                 step: float = 2e-3, progress: Any = None) -> ClimbResult:
+    """The highest sharp step up the rover crosses with μ_req ≤ ``mu``, by bisection, for both
+    torque modes.
+
+    Parameters
+    ----------
+    rover : RoverDescription
+    mu : float, optional
+        Friction coefficient (default: the description's).
+    speed : float
+        m/s (0: quasi-static).
+    tol : float
+        Bisection tolerance on the height, m.
+    upper : float, optional
+        The tallest step tried, m (default 4 wheel radii).
+    theta : ndarray, optional
+        Parameter values (default: the description's).
+    step : float
+        Spacing of the reference position along each crossing, m.
+
+    Returns
+    -------
+    ClimbResult
+        The heights assume μ_req grows with the step height (it does for the rovers shipped:
+        each evaluation is listed in ``evaluations`` to check).
+    """
+    names = list(rover.parameters)
+    th = np.array(list(rover.parameters.values()), float) if theta is None else \
+        np.asarray(theta, float)
+    r = float(th[names.index(rover.wheel_radius)])
+    mu = rover.ground.mu if mu is None else float(mu)
+    hi_lim = 4 * r if upper is None else float(upper)
+    cache: dict[float, tuple[float, float]] = {}
+
+    def need(h: float) -> tuple[float, float]:
+        if h not in cache:
+            cache[h] = step_need(rover, h, speed, step, th)
+            if progress is not None:
+                progress(h, cache[h])
+        return cache[h]
+
+    heights: dict[str, float] = {}
+    at_limit: dict[str, bool] = {}
+    lo_known = 0.0
+    for k, mode in enumerate(MODES):
+        lo, hi = 0.0, hi_lim
+        if mode == "equal":
+            hi = min(hi, heights["optimal"] + 2 * tol) if heights else hi
+        if need(hi)[k] <= mu:
+            heights[mode], at_limit[mode] = hi, True
+            continue
+        at_limit[mode] = False
+        lo = max(lo, lo_known if mode == "optimal" else 0.0)
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            if need(mid)[k] <= mu:
+                lo = mid
+            else:
+                hi = mid
+        heights[mode] = lo
+    evals = sorted((h, a, b) for h, (a, b) in cache.items())
+    return ClimbResult(heights, {m: heights[m] / r for m in MODES}, mu, float(speed), r,
+                       hi_lim, evals, at_limit)
+
+
+__all__ = ["ClimbResult", "FrictionNeed", "FrictionProfile", "FrictionSolver", "MODES",
+           "climb_height", "exact_model", "friction_profile", "step_need"]
