@@ -170,6 +170,46 @@ def cmd_speed_limit(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_traverse(args: argparse.Namespace) -> int:
+    from .course import run_traverse
+
+    model = _load(args)
+    _route_states(model, args.step, "--step")
+    run = run_traverse(model, speed=args.speed, step=args.step, out=args.out, force=args.force,
+                       progress=not (args.quiet or args.json))
+    s = run.summary
+    if args.json:
+        print(json.dumps(s, indent=2))
+    else:
+        for mode, v in s["mu_required"].items():
+            mx = v["max"] if isinstance(v["max"], str) else f"{v['max']:.4f}"
+            print(f"mu_required {mode:<8} {mx:>8}  at s_{s['reference_wheel']} = "
+                  f"{v['at']:.4f} m ({v['state']})")
+    if run.folder is not None:
+        print(f"wrote {run.folder}/ (mu_required.csv, mu_required.png, summary.json)",
+              file=sys.stderr)
+    return 0
+
+
+def cmd_climb(args: argparse.Namespace) -> int:
+    from .course import run_climb
+    from .mechanism import load_rover
+
+    rover = load_rover(args.rover)
+    res = run_climb(rover, mu=args.mu, speed=args.speed, tol=args.tol, upper=args.upper,
+                    progress=not (args.quiet or args.json))
+    d = res.as_dict()
+    if args.json:
+        print(json.dumps(d, indent=2))
+    else:
+        for mode in ("optimal", "equal"):
+            v = d[mode]
+            more = " (the tallest step tried: at least this)" if v["at_upper_bound"] else ""
+            print(f"climb {mode:<8} {v['height_m']:.4f} m = {v['height_over_r']:.3f} r{more}")
+        print(f"with mu = {res.mu:g} at {res.speed:g} m/s, {len(res.evaluations)} steps tried")
+    return 0
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     from .study import reasons, run_study
 
@@ -344,6 +384,33 @@ def build_parser() -> argparse.ArgumentParser:
     rover_args(sp)
     sp.add_argument("--step", type=_number(1e-6, 1.0, what=" (m)"), default=5e-3,
                     help="spacing of the reference abscissa, m")
+    quiet(sp)
+
+    sp = command("traverse", "the friction the rover needs along a route (μ_req with optimal "
+                 "and with equal torques)", cmd_traverse)
+    rover_args(sp)
+    sp.add_argument("--speed", type=_number(0, MAX_SPEED, what=" (m/s)"), default=0.0,
+                    help="constant speed, m/s (0: quasi-static)")
+    sp.add_argument("--step", type=_number(1e-5, 1.0, what=" (m)"), default=1e-3,
+                    help="spacing of the reference position, m")
+    sp.add_argument("--json", action="store_true", help="print the summary as JSON")
+    sp.add_argument("--out", metavar="DIR", type=_path,
+                    help="also write a run folder: the μ_req profile (CSV), a figure, summary")
+    sp.add_argument("--force", action="store_true", help="replace an existing run folder")
+    quiet(sp)
+
+    sp = command("climb", "the highest sharp step up the rover crosses with μ_req <= μ "
+                 "(bisection; optimal and equal torques)", cmd_climb)
+    sp.add_argument("rover", help="rover description YAML")
+    sp.add_argument("--mu", type=_number(0, 10, lo_open=True), help="friction coefficient "
+                    "(default: the rover's)")
+    sp.add_argument("--speed", type=_number(0, MAX_SPEED, what=" (m/s)"), default=0.0,
+                    help="constant speed, m/s (0: quasi-static)")
+    sp.add_argument("--tol", type=_number(1e-5, 0.1, what=" (m)"), default=1e-3,
+                    help="bisection tolerance on the height, m")
+    sp.add_argument("--upper", type=_number(0, 10, lo_open=True, what=" (m)"),
+                    help="the tallest step tried, m (default: 4 wheel radii)")
+    sp.add_argument("--json", action="store_true", help="print the result as JSON")
     quiet(sp)
 
     sp = command("study", "optimize a design (a YAML study) and verify it with the simulator",

@@ -210,7 +210,7 @@ class Kinematics:
         phi = np.asarray(self.closure(c=c, theta=theta)["phi"]).ravel()
         worst = self.sym.phi_names[int(np.nanargmax(np.abs(np.nan_to_num(phi, nan=np.inf))))]
         raise AssemblyError(worst, x_ref, f"residual {np.fmax.reduce(np.abs(phi)):.2e} m",
-                            source=self.rover.source, ref_name=f"x_{self.rover.reference_wheel}")
+                            source=self.rover.source, ref_name=self.position_name)
 
     def rates(self, c: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """G = dc/dσ at an assembled state (σ: arc length of the reference wheel centre)."""
@@ -232,18 +232,40 @@ class Kinematics:
         c = self.assemble(float(xs[0]), theta, c0)
         out[0] = c
         for i in range(1, len(xs)):
-            G = self.rates(c, theta)
-            pred = c + G / G[self.ref] * (xs[i] - xs[i - 1])
-            c = self.assemble(float(xs[i]), theta, pred)
+            c = self._advance(c, float(xs[i - 1]), float(xs[i]), theta)
             out[i] = c
             if progress is not None:
                 progress(i)
         return out
 
+    def _advance(self, c: np.ndarray, a: float, b: float, theta: np.ndarray,
+                 depth: int = 0) -> np.ndarray:
+        """The state at ``b`` from the state ``c`` at ``a``; a step Newton cannot take (a wheel
+        turning a sharp corner of its path, where the rates jump) is halved, up to 2^-12."""
+        G = self.rates(c, theta)
+        pred = c + G / G[self.ref] * (b - a)
+        try:
+            return self.assemble(b, theta, pred)
+        except AssemblyError:
+            if depth >= 12:
+                raise
+        mid = 0.5 * (a + b)
+        c = self._advance(c, a, mid, theta, depth + 1)
+        return self._advance(c, mid, b, theta, depth + 1)
+
     def positions(self, c: np.ndarray, theta: np.ndarray) -> dict[str, np.ndarray]:
         """World positions of every named point, m."""
         P = np.asarray(self.points_fun(c=c, theta=theta)["P"])
         return {n: P[:, i] for i, n in enumerate(self.point_names)}
+
+    @property
+    def position_name(self) -> str:
+        """``x_<wheel>`` (contact abscissa) on an offset path, ``s_<wheel>`` (position along
+        the envelope path) otherwise: the reference coordinate in messages."""
+        from .path import OffsetPath
+
+        kind = "x" if isinstance(self.path, OffsetPath) else "s"
+        return f"{kind}_{self.rover.reference_wheel}"
 
     def _default_route(self, r: float, margin: float) -> tuple[float, float]:
         """Contact abscissas of the reference wheel: the whole rover on flat ground before

@@ -105,11 +105,12 @@ class FrictionSolver:
         return FrictionNeed(mu_opt, mu_eq, tau_opt, tau_eq)
 
     def _ratio(self, tau: np.ndarray, N0: np.ndarray, f0: np.ndarray, Nt: np.ndarray,
-               ft: np.ndarray) -> tuple[float, np.ndarray]:
+               ft: np.ndarray, tol: float = 0.0) -> tuple[float, np.ndarray]:
+        """max_j |f_j|/N_j at ``tau`` (inf below the floor by more than ``tol``, N, or where a
+        wheel without load would need friction)."""
         N = N0 + Nt @ tau
         f = f0 + ft @ tau
-        if np.any(N < self.N_min - 1e-9 * max(1.0, np.abs(N).max())) or np.any(N <= 0) \
-                and np.any(np.abs(f[N <= 0]) > 0):
+        if np.any(N < self.N_min - tol) or np.any((N <= 0) & (np.abs(f) > tol)):
             return math.inf, N
         with np.errstate(divide="ignore", invalid="ignore"):
             r = np.where(N > 0, np.abs(f) / np.where(N > 0, N, 1.0), 0.0)
@@ -138,7 +139,9 @@ class FrictionSolver:
         g = np.concatenate([np.zeros(nw), np.ones(nw + 2)])
         lbx = np.concatenate([-lim, np.zeros(nw + 2)])
         ubx = np.concatenate([lim, np.full(nw + 2, np.inf)])
-        sol = self.lp1(g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        args1 = dict(g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        _scale_rows(args1, keep=0)
+        sol = self.lp1(**args1)
         if not self.lp1.stats()["success"]:
             raise SolverError(f"μ_req phase-1 LP failed: {self.lp1.stats()['return_status']}")
         x = np.asarray(sol["x"]).ravel()
@@ -147,9 +150,9 @@ class FrictionSolver:
             return math.inf, x[:nw]
         tau = x[:nw]
         slack = viol + 1e-9 * scale
-        lam, N = self._ratio(tau, N0, f0, Nt, ft)
-        if not math.isfinite(lam):
-            lam = 1e6
+        lam, N = self._ratio(tau, N0, f0, Nt, ft, tol=2 * slack)
+        if not math.isfinite(lam):  # a wheel at zero load with friction: start high
+            lam = 10.0
         for _ in range(60):
             d = np.maximum(N, 1e-9 * scale)
             A2 = np.zeros((1 + 3 * nw, nw + 1))
@@ -168,19 +171,34 @@ class FrictionSolver:
             g2[nw] = 1.0
             args = dict(g=g2, a=A2, lba=lba2, uba=uba2, lbx=np.concatenate([-lim, [-1e6]]),
                         ubx=np.concatenate([lim, [1e6]]))
+            _scale_rows(args)
             sol = self.lp2(**args)
             if not self.lp2.stats()["success"]:
                 # qpOASES's homotopy can stall on a degenerate LP: HiGHS's simplex does not.
                 sol = self._fallback(**args)
             x = np.asarray(sol["x"]).ravel()
             z = x[nw]
-            new, Nn = self._ratio(x[:nw], N0, f0, Nt, ft)
+            new, Nn = self._ratio(x[:nw], N0, f0, Nt, ft, tol=2 * slack)
             if new < lam:
                 tau, N = x[:nw], Nn
             if z >= -_LP_TOL or new >= lam * (1 - 1e-13):
                 return min(lam, new), tau
             lam = new
         raise SolverError("μ_req did not converge in 60 LP steps")
+
+
+def _scale_rows(args: dict, keep: int | None = None) -> None:
+    """Divide each row of ``a`` and its bounds by the row's largest entry (rows of eq. 54 and
+    of the forces differ by orders of magnitude near a wall); row ``keep`` stays as it is
+    (its slack columns are priced in its own units)."""
+    A = args["a"]
+    s = np.abs(A).max(axis=1)
+    s[s == 0] = 1.0
+    if keep is not None:
+        s[keep] = 1.0
+    args["a"] = A / s[:, None]
+    args["lba"] = args["lba"] / s
+    args["uba"] = args["uba"] / s
 
 
 # ---- along a route ---------------------------------------------------------------------------

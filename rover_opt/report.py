@@ -92,16 +92,32 @@ def draw_rover(ax, kin: Kinematics, c: np.ndarray, theta: np.ndarray, color: str
         ax.plot(xy[:, 0], xy[:, 1], "-", color="C3", lw=1, alpha=alpha)
 
 
+def draw_ground(ax, terrain, lo: float, hi: float) -> None:
+    """The ground between ``lo`` and ``hi`` (m), shaded below: its polyline (walls vertical)
+    where it is not analytic."""
+    if terrain.smooth:
+        xs = np.linspace(lo, hi, 800)
+        yg = np.asarray(terrain.profile_function()(xs)[0]).ravel()
+    else:
+        xs, yg = terrain.polyline(lo, hi)
+    ax.fill_between(xs, yg, yg.min() - 0.05, color="0.85")
+    ax.plot(xs, yg, "k-", lw=1)
+
+
+def _x_span(model: RoverModel, C: np.ndarray, theta: np.ndarray) -> tuple[float, float]:
+    """Abscissas of the wheel centres over states ``C`` (every 20th), m."""
+    xs = [model.kin.positions(c, theta)[w.centre][0] for c in C[:: max(len(C) // 20, 1)]
+          for w in model.rover.wheels]
+    xs += [model.kin.positions(C[-1], theta)[w.centre][0] for w in model.rover.wheels]
+    return min(xs), max(xs)
+
+
 def rover_snapshots(model: RoverModel, C: np.ndarray, theta: np.ndarray, path: Path, title: str,
                     n: int = 5, cg: np.ndarray | None = None) -> None:
     """The rover drawn on the terrain at ``n`` instants, with the CG path."""
     fig, ax = plt.subplots(figsize=(12, 4.5))
-    lo = C[:, : model.nw].min() - 0.3
-    hi = C[:, : model.nw].max() + 0.3
-    xs = np.linspace(lo, hi, 800)
-    yg = np.asarray(model.terrain.profile_function()(xs)[0]).ravel()
-    ax.fill_between(xs, yg, yg.min() - 0.05, color="0.85")
-    ax.plot(xs, yg, "k-", lw=1)
+    lo, hi = _x_span(model, C, theta)
+    draw_ground(ax, model.terrain, lo - 0.3, hi + 0.3)
     idx = np.linspace(0, len(C) - 1, n).round().astype(int)
     for k, i in enumerate(idx):
         draw_rover(ax, model.kin, C[i], theta, color=f"C{k % 10}", alpha=0.9)
@@ -125,10 +141,8 @@ def study_figures(model: RoverModel, initial: tuple, optimized: tuple, folder: P
     fig, axes = plt.subplots(2, 1, figsize=(12, 5.2), sharex=True)
     for ax, (th, C, lab) in zip(axes, ((th0, C0, "initial"), (th1, C1, "optimized")),
                                 strict=True):
-        lo, hi = C[:, : model.nw].min() - 0.3, C[:, : model.nw].max() + 0.3
-        xs = np.linspace(lo, hi, 600)
-        yg = np.asarray(model.terrain.profile_function()(xs)[0]).ravel()
-        ax.fill_between(xs, yg, yg.min() - 0.05, color="0.85")
+        lo, hi = _x_span(model, C, th)
+        draw_ground(ax, model.terrain, lo - 0.3, hi + 0.3)
         for k, i in enumerate(np.linspace(0, len(C) - 1, 5).round().astype(int)):
             draw_rover(ax, model.kin, C[i], th, color=f"C{k}")
         ax.set_aspect("equal")
