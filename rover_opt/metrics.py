@@ -263,7 +263,9 @@ def exact_model(model: RoverModel) -> RoverModel:
 
 def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: float = 0.0,
                      step: float = 1e-3, route: tuple[float, float] | None = None,
-                     N_min: float | None = None, progress: Any = None) -> FrictionProfile:
+                     N_min: float | None = None, progress: Any = None,
+                     n_points: int | None = None, c0: np.ndarray | None = None
+                     ) -> FrictionProfile:
     """μ_req at every state of a route, both torque modes, exact at kinks of the path.
 
     Parameters
@@ -280,6 +282,10 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
         Default: the model's route.
     N_min : float, optional
         Least normal force, N (default: the description's).
+    n_points : int, optional
+        States on the route (instead of ``step``).
+    c0 : ndarray, optional
+        Warm start of the first assembly (selects the branch).
 
     Returns
     -------
@@ -294,9 +300,9 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
     th = m.theta0 if theta is None else np.asarray(theta, dtype=float)
     kin = m.kin
     lo, hi = route if route is not None else kin.route(th)
-    n = max(int(math.ceil((hi - lo) / step)), 1) + 1
+    n = n_points if n_points is not None else max(int(math.ceil((hi - lo) / step)), 1) + 1
     xs = np.linspace(lo, hi, n)
-    C = kin.march(xs, th, progress=progress)
+    C = kin.march(xs, th, c0, progress=progress)
     extra_s, extra_c, extra_k = _kink_states(m, th, xs, C)
     if extra_s:
         S = np.concatenate([xs, extra_s])

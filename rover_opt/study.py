@@ -406,7 +406,7 @@ def verify(prep: Prepared, res: DesignResult, progress: bool = False):
                                st.limits, checks=prep.problem.checks, c0=res.solution.C[0],
                                progress=progress)
     except RoverOptError as e:
-        return Metrics(*([math.nan] * 6), feasible=False, violations=[f"re-run failed: {e}"]), \
+        return Metrics(*([math.nan] * 8), feasible=False, violations=[f"re-run failed: {e}"]), \
             None, None
 
 

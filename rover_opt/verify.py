@@ -23,7 +23,8 @@ from .traction import TractionController, describe
 from .util import Progress
 
 METRIC_NAMES = ("energy_J", "peak_torque_Nm", "cg_straightness_m", "min_normal_margin_N",
-                "max_friction_use", "min_clearance_m")
+                "max_friction_use", "min_clearance_m", "mu_required_optimal",
+                "mu_required_equal")
 
 
 @dataclass
@@ -34,7 +35,10 @@ class Metrics:
     per-physical-wheel torque when each state uses its least-peak torques; cg_straightness_m:
     RMS distance of the CG path from the chord through its ends; min_normal_margin_N:
     min_j,t (N_j − N_min); max_friction_use: max |f|/(μN); min_clearance_m: lowest clearance
-    point above the ground. ``violations`` lists every limit broken between or at nodes.
+    point above the ground; mu_required_optimal, mu_required_equal: the route maxima of
+    μ_req at the speed, with any torques and with equal torques (:mod:`rover_opt.metrics`;
+    inf where no torques meet the normal-force floor and the motor limits). ``violations``
+    lists every limit broken between or at nodes.
     """
 
     energy_J: float
@@ -43,6 +47,8 @@ class Metrics:
     min_normal_margin_N: float
     max_friction_use: float
     min_clearance_m: float
+    mu_required_optimal: float
+    mu_required_equal: float
     feasible: bool
     violations: list[str] = field(default_factory=list)
 
@@ -113,6 +119,7 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     clear = [measure[:, i] for i, rw in enumerate(checks.rows) if rw.kind == "clearance"]
     Nmat = df[[f"N_{w}" for w in R.wheel_names]].to_numpy()
     use = df[[f"use_{w}" for w in R.wheel_names]].to_numpy()
+    mu_opt, mu_eq = route_mu_required(model, theta, speed, span, n_points, C, limits.N_min)
     m = Metrics(
         energy_J=float(np.trapezoid(df["power"], df["t"])),
         peak_torque_Nm=float(df["peak_phys"].max()),
@@ -120,8 +127,26 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
         min_normal_margin_N=float((Nmat - limits.N_min).min()),
         max_friction_use=float(np.nanmax(np.abs(use))),
         min_clearance_m=float(min(c.min() for c in clear)) if clear else math.nan,
+        mu_required_optimal=mu_opt, mu_required_equal=mu_eq,
         feasible=not viol, violations=viol)
     return m, df, route
 
 
-__all__ = ["METRIC_NAMES", "Metrics", "cg_straightness", "evaluate_design"]
+def route_mu_required(model: RoverModel, theta: np.ndarray, speed: float,
+                      span: tuple[float, float], n_points: int, C: np.ndarray,
+                      N_min: float) -> tuple[float, float]:
+    """Route maxima of μ_req (optimal, equal torques) at ``speed``: on the re-run's states
+    ``C`` when the path has no kinks, else on the exact path with its one-sided kink states."""
+    from .metrics import FrictionSolver, exact_model, friction_profile
+
+    if exact_model(model) is model:
+        T = model.evaluate_route(C, theta)
+        solver = FrictionSolver(model, N_min)
+        needs = [solver.at(T.at(i), speed) for i in range(len(C))]
+        return (float(max(n.optimal for n in needs)), float(max(n.equal for n in needs)))
+    prof = friction_profile(model, theta, speed, route=span, n_points=n_points, c0=C[0],
+                            N_min=N_min)
+    return prof.worst("optimal")[0], prof.worst("equal")[0]
+
+
+__all__ = ["METRIC_NAMES", "Metrics", "cg_straightness", "evaluate_design", "route_mu_required"]

@@ -27,9 +27,15 @@ def test_quick_energy_study_is_optimal_and_verified(quick_run):
     for k in ("objective", "solve_seconds"):
         assert isinstance(s[k], float)
     metrics = ("energy_J", "peak_torque_Nm", "cg_straightness_m", "min_normal_margin_N",
-               "max_friction_use", "min_clearance_m")
+               "max_friction_use", "min_clearance_m", "mu_required_optimal",
+               "mu_required_equal")
     for side in ("initial", "optimized"):
         assert set(metrics) <= set(s[side])
+        m = s[side]
+        # The QP's torques are some torques: the least friction any torques need is no more
+        # than what they use; equal torques are among all torques.
+        assert m["mu_required_optimal"] <= 0.6 * m["max_friction_use"] + 1e-9
+        assert m["mu_required_optimal"] <= m["mu_required_equal"] + 1e-12
     assert s["verification_states"] >= 10 * s["nodes"]
     # The re-run (not the NLP) says the design is better and within every limit.
     assert s["optimized"]["energy_J"] < 0.8 * s["initial"]["energy_J"]
