@@ -28,7 +28,7 @@ from .optimize import OBJECTIVES, DesignProblem, DesignResult, DesignVariable, L
 from .runs import RunOwner, staged_folder
 from .terrain import REFERENCE_TERRAIN, Terrain, load_terrain
 from .util import Progress
-from .validate import keys, mapping, number, read_yaml
+from .validate import choice, keys, mapping, number, read_yaml
 from .verify import METRIC_NAMES, Metrics, evaluate_design
 
 log = logging.getLogger("rover_opt")
@@ -44,7 +44,9 @@ CONSTRAINTS = {
     "rates": {"factor"},
 }
 STUDY_KEYS = {"name", "description", "rover", "terrain", "objective", "speed", "nodes",
-              "verify_factor", "design", "constraints", "solver", "quick", "route_margin"}
+              "verify_factor", "design", "constraints", "solver", "quick", "route_margin",
+              "torques"}
+TORQUE_MODES = ("optimal", "equal")
 # Limits of a study (generous; beyond them a value was mistyped, and the NLP or the
 # verification would take hours). The study's speed shares the rover's MAX_SPEED.
 MIN_NODES = 5
@@ -249,6 +251,9 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         elif cname == "envelope":
             lim["max_length"], lim["max_height"] = (None, None) if off else (
                 val("length", "max_length", True), val("height", "max_height", True))
+    lim["torques"] = choice(src, "torques", d.get("torques", "optimal"), TORQUE_MODES,
+                            "the torque modes (optimal: a traction controller; equal: the same "
+                            "torque on every physical wheel)")
     limits = dataclasses.replace(base, **lim)
 
     def grid(prefix: str, section: dict, nodes_default: int, vf_default: int) -> tuple[int, int]:
@@ -286,7 +291,15 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
 
     # The route as prepare() derives it, checked while the error can still name the input.
     th0 = np.array([initial[n] for n in rover.parameter_names], dtype=float)
-    lo, hi = Kinematics(rover, terrain).route(th0)
+    kin = Kinematics(rover, terrain)
+    free_r = [v for v in variables if v.free and v.name == rover.wheel_radius]
+    if free_r and type(kin.path).__name__ != "OffsetPath":
+        raise ConfigError(src, f"design.{rover.wheel_radius}", "the wheel radius cannot be free "
+                          f"on {terrain.name}: a wheel cannot follow that ground everywhere, and "
+                          "the wheel-centre path (the envelope of the wheel circle) is computed "
+                          "for one radius; fix it (free: false) or use a terrain of bumps a "
+                          "wheel follows")
+    lo, hi = kin.route(th0)
     check_route(terrain, (lo - margin, hi + margin), initial[rover.wheel_radius],
                 str(terrain_path))
 

@@ -31,8 +31,9 @@ METRIC_NAMES = ("energy_J", "peak_torque_Nm", "cg_straightness_m", "min_normal_m
 class Metrics:
     """A design's performance over the route, from the simulator.
 
-    energy_J: copper loss ∫ c·Σ τ²/n dt with traction-QP torques; peak_torque_Nm: the largest
-    per-physical-wheel torque when each state uses its least-peak torques; cg_straightness_m:
+    energy_J: copper loss ∫ c·Σ τ²/n dt with traction-QP torques (equal torques when the
+    limits say ``torques: equal``); peak_torque_Nm: the largest per-physical-wheel torque when
+    each state uses its least-peak torques (or the equal ones); cg_straightness_m:
     RMS distance of the CG path from the chord through its ends; min_normal_margin_N:
     min_j,t (N_j − N_min); max_friction_use: max |f|/(μN); min_clearance_m: lowest clearance
     point above the ground; mu_required_optimal, mu_required_equal: the route maxima of
@@ -92,10 +93,11 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     ref = f"x_{R.reference_wheel}"
     rows, viol = [], []
     bar = Progress(n_points, "re-run (traction QPs)", enabled=progress)
+    equal = limits.torques == "equal"  # no traction controller: equal torques everywhere
     for i in range(n_points):
         t = route.state(i)
-        a = loss.solve(t, speed)
-        b = peak.solve(t, speed)
+        a = loss.equal(t, speed) if equal else loss.solve(t, speed)
+        b = a if equal else peak.solve(t, speed)
         if not a.feasible:
             viol.append(f"{ref}={xs[i]:.3f} m: {describe(a.violations)}")
         row = {"x_ref": xs[i], "t": sigma[i] / speed, "power": a.power,

@@ -37,7 +37,7 @@ def _points(prob, n=3, seed=0):
 
 def test_hand_built_jacobian_equals_automatic_differentiation(small):
     X, g = small.nlp["x"], small.nlp["g"]
-    p = ca.MX.sym("p", 3)
+    p = ca.MX.sym("p", 4)
     ad = ca.Function("ad", [X, p], [ca.jacobian(g, X)])
     hand = small.functions["jac_g"]
     w = small.weights_vector({"energy": 1.0})
@@ -61,7 +61,8 @@ def test_hand_built_hessian_equals_automatic_differentiation(small):
     hand = small.functions["hess_lag"]
     rng = np.random.default_rng(1)
     for k, x in enumerate(_points(small, 2)):
-        w = small.weights_vector({"energy": 1.0, "peak_torque": 0.5, "cg_straightness": 2.0})
+        w = small.weights_vector({"energy": 1.0, "peak_torque": 0.5, "cg_straightness": 2.0,
+                                  "friction_required": 0.3})
         lg = rng.standard_normal(g.shape[0])
         H_hand = np.asarray(ca.DM(hand(x=x, p=w, lam_f=0.7 + k, lam_g=lg)["hess_gamma_x_x"]))
         H_ad = np.asarray(ca.DM(ad(x, w, 0.7 + k, lg)))
@@ -78,7 +79,7 @@ def test_registry_names_and_bounds_every_row(small):
     labels = [rows.label(i) for i in range(rows.size)]
     assert labels[0].startswith("closure wheel w2 on ground at x_w2=")
     assert "envelope length w4-w1 at x_w2=" in " ".join(labels)
-    assert labels[-3:] == ["energy", "peak_torque", "cg_straightness"]
+    assert labels[-4:] == ["energy", "peak_torque", "cg_straightness", "friction_required"]
 
 
 def test_nlp_node_rows_equal_the_simulator_and_the_verifier(small):

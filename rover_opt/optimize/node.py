@@ -5,7 +5,9 @@ Node block x_i, in this order (:class:`NodeLayout`): ``cp`` (nc−1 coordinates 
 the reference abscissa, which is fixed at the node), ``Gp``, ``Hp`` (rates dc/dσ and d²c/dσ²
 of those coordinates), ``Gnp`` ((nc−1)·nw, column-major: rates for the virtual normal
 speeds), ``tau`` (nw wheel torques, N·m), ``d`` (the free design, scaled; a copy per node),
-``a``, ``b`` (the CG line's end points, m; a copy per node). G, H and Gn are unknowns tied by
+``a``, ``b`` (the CG line's end points, m; a copy per node), ``mu`` (the friction coefficient
+the friction rows use: fixed at the rover's μ, or free when the friction needed is an
+objective; a copy per node). G, H and Gn are unknowns tied by
 Φ_p·G = −Φ_s·g_s, Φ_p·H = −(Φ_s·g_s' + ∂(Φ_c·G)/∂c·G), Φ_p·Gn = −Φ_ζ rather than a symbolic
 solve.
 """
@@ -36,7 +38,7 @@ class NodeLayout:
     @classmethod
     def build(cls, nc: int, nw: int, n_free: int) -> NodeLayout:
         sizes = [("cp", nc - 1), ("Gp", nc - 1), ("Hp", nc - 1), ("Gnp", (nc - 1) * nw),
-                 ("tau", nw), ("d", n_free), ("a", 2), ("b", 2)]
+                 ("tau", nw), ("d", n_free), ("a", 2), ("b", 2), ("mu", 1)]
         out, k = {}, 0
         for nm, sz in sizes:
             out[nm] = slice(k, k + sz)
@@ -59,9 +61,10 @@ class NodeModel:
 
 def build_node(model: RoverModel, limits: Limits, speed: float, checks: GeometricChecks
                ) -> NodeModel:
-    """The per-node function ``(cp, Gp, Hp, Gnp, tau, s, theta) -> eq, ineq, power, cg, rho,
-    tau_phys``: closure and rate equations, eq. 54 at u̇ = 0, and the inequalities ≥ 0
-    (contact, motors, then the enabled geometric checks at ``limits``)."""
+    """The per-node function ``(cp, Gp, Hp, Gnp, tau, mu, s, theta) -> eq, ineq, power, cg,
+    rho, tau_phys``: closure and rate equations, eq. 54 at u̇ = 0 (and equal torques with
+    ``limits.torques == 'equal'``), and the inequalities ≥ 0 (contact with friction
+    coefficient ``mu``, motors, then the enabled geometric checks at ``limits``)."""
     kin, R = model.kin, model.rover
     nc, nw, ref = model.nc, model.nw, kin.ref
     unk = kin.unknown
@@ -70,6 +73,7 @@ def build_node(model: RoverModel, limits: Limits, speed: float, checks: Geometri
     cp, Gp, Hp = (ca.SX.sym(n, nc - 1) for n in ("cp", "Gp", "Hp"))
     Gnp = ca.SX.sym("Gnp", nc - 1, nw)
     tau = ca.SX.sym("tau", nw)
+    mu = ca.SX.sym("mu")
 
     def full(xp: Any, xr: Any) -> Any:
         parts = [None] * nc
@@ -96,17 +100,21 @@ def build_node(model: RoverModel, limits: Limits, speed: float, checks: Geometri
     Nf, ff = Q[1:1 + nw], Q[1 + nw:]
     E = kr["Er"][0, :].T
     n = ca.DM(model.counts)
+    wn = R.wheel_names
+    equal_names = []
+    if limits.torques == "equal":  # the same torque on every physical wheel
+        eq.append(tau[1:] / n[1:] - tau[0] / n[0])
+        equal_names = [f"equal torques {w}" for w in wn[1:]]
     ineq, names = [], []
 
     def add(expr: Any, name: str) -> None:
         ineq.append(expr)
         names.append(name)
 
-    wn = R.wheel_names
     for j in range(nw):
         add(Nf[j] - limits.N_min, f"normal force {wn[j]}")
-        add(limits.mu * Nf[j] - ff[j], f"friction {wn[j]} (forward)")
-        add(limits.mu * Nf[j] + ff[j], f"friction {wn[j]} (backward)")
+        add(mu * Nf[j] - ff[j], f"friction {wn[j]} (forward)")
+        add(mu * Nf[j] + ff[j], f"friction {wn[j]} (backward)")
     if limits.motor:
         mo = R.motors
         for j in range(nw):
@@ -122,15 +130,15 @@ def build_node(model: RoverModel, limits: Limits, speed: float, checks: Geometri
     power = R.motors.loss_coefficient * ca.sum1(tau**2 / n)
     rho = 1 / g_s
     eqv = ca.vertcat(*eq)
-    node = ca.Function("node", [cp, Gp, Hp, Gnp, tau, s, th],
+    node = ca.Function("node", [cp, Gp, Hp, Gnp, tau, mu, s, th],
                        [eqv, ca.vertcat(*ineq), power, cg, rho, tau / n],
-                       ["cp", "Gp", "Hp", "Gnp", "tau", "s", "theta"],
+                       ["cp", "Gp", "Hp", "Gnp", "tau", "mu", "s", "theta"],
                        ["eq", "ineq", "power", "cg", "rho", "tau_phys"], kin.cse)
     phi = kin.sym.phi_names
     eq_names = ([f"closure {nm}" for nm in phi] + [f"rate G ({nm})" for nm in phi]
                 + [f"rate H ({nm})" for nm in phi]
                 + [f"rate Gn_{w} ({nm})" for w in wn for nm in phi]
-                + ["equation of motion (eq. 54)"])
+                + ["equation of motion (eq. 54)"] + equal_names)
     assert len(eq_names) == eqv.shape[0]
     return NodeModel(node, eq_names, names)
 
@@ -160,8 +168,8 @@ class NodeTranscription:
         s, w = ca.SX.sym("s"), ca.SX.sym("w")
         theta = space.theta_of(xi[L["d"]])
         out = nodes.node(cp=xi[L["cp"]], Gp=xi[L["Gp"]], Hp=xi[L["Hp"]],
-                         Gnp=ca.reshape(xi[L["Gnp"]], nc - 1, nw), tau=xi[L["tau"]], s=s,
-                         theta=theta)
+                         Gnp=ca.reshape(xi[L["Gnp"]], nc - 1, nw), tau=xi[L["tau"]],
+                         mu=xi[L["mu"]], s=s, theta=theta)
         gn = ca.vertcat(out["eq"], out["ineq"])
         self.n_eq, self.n_in = out["eq"].shape[0], out["ineq"].shape[0]
         self.ng = gn.shape[0]

@@ -12,8 +12,10 @@ graph).
 Constraint rows, in the order of the registry (:mod:`.rows`): ``nodes`` (each node's
 equalities and inequalities), ``consensus``, ``cg_line``, ``peak_torque``, ``continuity``
 (Hermite steps between consecutive nodes: no branch jump, no dead point crossed between two
-nodes) and ``objectives`` (energy, T_peak, CG-straightness sum: bounded only in ε-constraint
-sweeps).
+nodes) and ``objectives`` (energy, T_peak, CG-straightness sum, the friction coefficient μ of
+the friction rows: bounded only in ε-constraint sweeps). μ is fixed at the rover's value unless
+``friction_required`` is weighted or ε-bounded: then it is free in [0, μ_rover] and minimizing
+it minimizes the route-maximum friction the design needs (at the nodes).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from .solution import DesignSolution, parse_solution
 from .space import DesignSpace, DesignVariable, Limits
 from .warmstart import WarmStart
 
-OBJECTIVES = ("energy", "peak_torque", "cg_straightness")
+OBJECTIVES = ("energy", "peak_torque", "cg_straightness", "friction_required")
 
 #: ``monitor(iteration, objective, constraint_violation) -> None``, called every Ipopt iteration.
 Monitor = Callable[[int, float, float], None]
@@ -172,8 +174,8 @@ class DesignProblem:
                  np.tile(np.zeros(ng), n),
                  np.tile(np.r_[np.zeros(n_eq), np.full(ng - n_eq, np.inf)], n),
                  lambda r: f"{names[r % ng]} at {ref}={xs[r // ng]:.3f} m")
-        # Consensus: every node's copy of d, a, b equals the next one's.
-        zr = list(range(L["d"].start, L["b"].stop))
+        # Consensus: every node's copy of d, a, b, μ equals the next one's.
+        zr = list(range(L["d"].start, L["mu"].stop))
         rows.add("consensus", ca.vec(Xn[zr, 1:] - Xn[zr, :-1]),
                  self._consensus_jacobian(n, nxn, zr), 0.0, 0.0,
                  lambda r: f"design copy {r % len(zr)} between nodes {r // len(zr)} and "
@@ -218,21 +220,24 @@ class DesignProblem:
         # The objectives as rows: bounded only by ε-constraints.
         Etot, Ctot = ca.sum2(v["E"]), ca.sum2(v["C"])
         J_T = ca.DM.triplet([0], [N - 1], ca.DM([1.0]), 1, N)
-        rows.add("objectives", ca.vertcat(Etot, T, Ctot),
+        i_mu = L["mu"].start  # node 0's copy (all are equal by consensus)
+        MU = X[i_mu]
+        J_mu = ca.DM.triplet([0], [i_mu], ca.DM([1.0]), 1, N)
+        rows.add("objectives", ca.vertcat(Etot, T, Ctot, MU),
                  ca.vertcat(ca.horzcat(ca.vec(jb["E"]).T, ca.MX(1, 1)), J_T,
-                            ca.horzcat(ca.vec(jb["C"]).T, ca.MX(1, 1))),
+                            ca.horzcat(ca.vec(jb["C"]).T, ca.MX(1, 1)), J_mu),
                  -np.inf, np.inf, lambda r: OBJECTIVES[r])
 
         g, J = rows.g, rows.jacobian
-        p = ca.MX.sym("p", 3)  # objective weights, already divided by their reference values
-        f = p[0] * Etot + p[1] * T + p[2] * Ctot
+        p = ca.MX.sym("p", len(OBJECTIVES))  # weights, already divided by reference values
+        f = p[0] * Etot + p[1] * T + p[2] * Ctot + p[3] * MU
         jac_g = ca.Function("jac_g", [X, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rows.size)
         hess = ca.Function("hess_lag", [X, p, lam_f, lam_g],
                            [self._hessian(Xn, p, lam_f, lam_g, W_, ds)],
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
         self.functions = {"g": ca.Function("g", [X], [g]),
-                          "objectives": ca.Function("objectives", [X], [Etot, T, Ctot]),
+                          "objectives": ca.Function("objectives", [X], [Etot, T, Ctot, MU]),
                           "nodes": ca.Function("node_values", [X], [v["gn"], v["tau_phys"],
                                                                     v["cg"]]),
                           "f": ca.Function("f", [X, p], [f]), "jac_g": jac_g, "hess_lag": hess}
@@ -286,6 +291,11 @@ class DesignProblem:
                     vals += [sgn / m.counts[j], -1.0]
         return ca.DM.triplet(rows, cols, ca.DM(vals), 2 * nw * n, N)
 
+    def _mu_entries(self) -> np.ndarray:
+        """Indices of every node's copy of μ in the decision vector."""
+        L = self.layout
+        return np.arange(len(self.xs)) * L.size + L["mu"].start
+
     def _bounds(self, N: int) -> None:
         n, L = len(self.xs), self.layout
         lbx, ubx = np.full(N, -np.inf), np.full(N, np.inf)
@@ -297,6 +307,8 @@ class DesignProblem:
 
         for sl in per_node("d"):
             lbx[sl], ubx[sl] = lo, hi
+        for sl in per_node("mu"):  # fixed unless solve() frees it
+            lbx[sl], ubx[sl] = self.limits.mu, self.limits.mu
         lbx[-1] = 0.0
         if self.limits.rate_factor is not None:
             # Keep the linkage away from dead points: near one, dc/dσ and d²c/dσ² blow up
@@ -331,8 +343,9 @@ class DesignProblem:
     def reference_values(self) -> dict[str, float]:
         """Objective values at the initial design (used to normalize the weights)."""
         if not hasattr(self, "_ref"):
-            E, T, C = (float(v) for v in self.functions["objectives"](self.x0()))
-            self._ref = {"energy": E, "peak_torque": T, "cg_straightness": math.sqrt(C)}
+            E, T, C, _ = (float(v) for v in self.functions["objectives"](self.x0()))
+            self._ref = {"energy": E, "peak_torque": T, "cg_straightness": math.sqrt(C),
+                         "friction_required": self.warm.mu_required}
         return self._ref
 
     def weights_vector(self, weights: dict[str, float]) -> np.ndarray:
@@ -383,13 +396,25 @@ class DesignProblem:
         for k, eps in (eps_constraints or {}).items():
             ubg[obj_rows.start + OBJECTIVES.index(k)] = eps**2 if k == "cg_straightness" else eps
         lbg = self.rows.lbg
-        x0 = self.x0() if x0 is None else x0
+        x0 = (self.x0() if x0 is None else x0).copy()
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        mu_sl = self._mu_entries()
+        if weights.get("friction_required", 0) > 0 or "friction_required" in (eps_constraints
+                                                                              or {}):
+            # The friction coefficient is free: the least a design needs, up to the rover's.
+            lbx[mu_sl] = 0.0
+            x0[mu_sl] = np.clip(x0[mu_sl] if x0 is not None else self.warm.mu_required,
+                                0.0, self.limits.mu)
+            if np.all(x0[mu_sl] == self.limits.mu):
+                x0[mu_sl] = min(self.warm.mu_required, self.limits.mu)
+        else:
+            x0[mu_sl] = self.limits.mu
         S, callback = self._solver(tol, max_iter, print_level, monitor is not None)
         if callback is not None:
             callback.start(monitor, lbg, ubg)
         t0 = time.perf_counter()
         with sigint_flag(), quiet_stdout():
-            sol = S(x0=x0, p=p, lbx=self.lbx, ubx=self.ubx, lbg=lbg, ubg=ubg)
+            sol = S(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         # Ipopt turns Ctrl-C into a status; make it an interruption again.
         raise_if_interrupted()
         secs = time.perf_counter() - t0
@@ -397,9 +422,9 @@ class DesignProblem:
         status = st.get("return_status", "unknown")
         x = np.asarray(sol["x"]).ravel()
         sl = self.parse(x)
-        E, T, C = (float(v) for v in self.functions["objectives"](x))
+        E, T, C, MU = (float(v) for v in self.functions["objectives"](x))
         objs = {"energy": E, "peak_torque": sl.peak_torque,
-                "cg_straightness": math.sqrt(max(C, 0.0))}
+                "cg_straightness": math.sqrt(max(C, 0.0)), "friction_required": MU}
         success = status == "Solve_Succeeded"
         stats = {"iterations": int(st.get("iter_count", -1)), "solve_seconds": secs,
                  "build_seconds": self.build_seconds, "return_status": status,

@@ -59,6 +59,9 @@ class Limits:
     max_height: float | None = None
     rate_factor: float | None = 3.0
     continuity: float = 2e-3
+    #: 'optimal': any torques (a traction controller); 'equal': τ_j = n_j·s at every node
+    #: (no controller), in the NLP and in the verification.
+    torques: str = "optimal"
 
     @classmethod
     def for_rover(cls, rover: RoverDescription, **overrides: Any) -> Limits:

@@ -30,9 +30,14 @@ class WarmStart:
     Gn : ndarray (nc, n·nw)
         Rates for the virtual normal speeds, node after node.
     traction : list of TractionResult
-        Least-loss torques at each node (with the NLP's limits).
+        Least-loss torques at each node (with the NLP's limits), or equal torques when the
+        limits say ``torques: equal``.
     pose : ReferencePose
         Branch and extreme wheels at the first node: what the geometric checks hold.
+    mu : float
+        The rover's friction coefficient (the friction rows' fixed value).
+    mu_required : float
+        The largest μ_req over the nodes in the limits' torque mode (the start of a free μ).
     """
 
     C: np.ndarray
@@ -41,6 +46,8 @@ class WarmStart:
     Gn: np.ndarray
     traction: list[TractionResult]
     pose: ReferencePose
+    mu: float
+    mu_required: float
 
     @classmethod
     def from_simulator(cls, model: RoverModel, theta: np.ndarray, xs: np.ndarray,
@@ -48,10 +55,17 @@ class WarmStart:
         C = model.kin.march(xs, theta)
         r = model.rates.map(len(C))(c=C.T, theta=theta)
         T = model.evaluate_route(C, theta)
+        from ..metrics import FrictionSolver
+
         tc = TractionController(model, mu=limits.mu, N_min=limits.N_min)
-        traction = [tc.solve(T.at(i), speed) for i in range(len(C))]
+        pick = tc.equal if limits.torques == "equal" else tc.solve
+        traction = [pick(T.at(i), speed) for i in range(len(C))]
+        fs = FrictionSolver(model, limits.N_min)
+        needs = [getattr(fs.at(T.at(i), speed), limits.torques) for i in range(len(C))]
+        need = float(max(needs))
         return cls(C, np.asarray(r["G"]), np.asarray(r["H"]), np.asarray(r["Gn"]), traction,
-                   reference_pose(model, C[0], theta))
+                   reference_pose(model, C[0], theta), float(limits.mu),
+                   need if np.isfinite(need) else float(limits.mu))
 
     def vector(self, model: RoverModel, space: DesignSpace, layout: NodeLayout) -> np.ndarray:
         """The decision vector [x_0 … x_{n−1}, T_peak] of this start."""
@@ -68,5 +82,6 @@ class WarmStart:
         X[L["d"]] = space.d_init()[:, None]
         X[L["a"]] = cg[:, :1]
         X[L["b"]] = cg[:, -1:]
+        X[L["mu"]] = self.mu
         peak = np.abs(X[L["tau"]] / model.counts[:, None]).max()
         return np.concatenate([X.ravel(order="F"), [peak]])
