@@ -85,7 +85,9 @@ def get(d, path):
 
 
 def put(d, path, v):
-    get(d, path[:-1])[path[-1]] = v
+    for k in path[:-1]:  # a study without that constraint gets it
+        d = d.setdefault(k, {})
+    d[path[-1]] = v
 
 
 def dump(d) -> bytes:

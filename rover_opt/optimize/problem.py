@@ -387,28 +387,7 @@ class DesignProblem:
         KeyboardInterrupt
             On Ctrl-C: Ipopt is stopped at its next iteration and no result is returned.
         """
-        for k in eps_constraints or {}:
-            if k not in OBJECTIVES:
-                raise ValueError(f"unknown objective {k!r}; allowed: {', '.join(OBJECTIVES)}")
-        p = self.weights_vector(weights)
-        ubg = self.rows.ubg
-        obj_rows = self.rows["objectives"]
-        for k, eps in (eps_constraints or {}).items():
-            ubg[obj_rows.start + OBJECTIVES.index(k)] = eps**2 if k == "cg_straightness" else eps
-        lbg = self.rows.lbg
-        x0 = (self.x0() if x0 is None else x0).copy()
-        lbx, ubx = self.lbx.copy(), self.ubx.copy()
-        mu_sl = self._mu_entries()
-        if weights.get("friction_required", 0) > 0 or "friction_required" in (eps_constraints
-                                                                              or {}):
-            # The friction coefficient is free: the least a design needs, up to the rover's.
-            lbx[mu_sl] = 0.0
-            x0[mu_sl] = np.clip(x0[mu_sl] if x0 is not None else self.warm.mu_required,
-                                0.0, self.limits.mu)
-            if np.all(x0[mu_sl] == self.limits.mu):
-                x0[mu_sl] = min(self.warm.mu_required, self.limits.mu)
-        else:
-            x0[mu_sl] = self.limits.mu
+        p, x0, lbx, ubx, lbg, ubg = self.setup(weights, eps_constraints, x0)
         S, callback = self._solver(tol, max_iter, print_level, monitor is not None)
         if callback is not None:
             callback.start(monitor, lbg, ubg)
@@ -420,19 +399,51 @@ class DesignProblem:
         secs = time.perf_counter() - t0
         st = S.stats()
         status = st.get("return_status", "unknown")
-        x = np.asarray(sol["x"]).ravel()
+        stats = {"iterations": int(st.get("iter_count", -1)), "solve_seconds": secs,
+                 "build_seconds": self.build_seconds, "return_status": status,
+                 "n_variables": self.n_variables, "n_constraints": self.rows.size}
+        return self.result(np.asarray(sol["x"]).ravel(), float(sol["f"]), status, stats,
+                           np.asarray(sol["lam_x"]).ravel(), p)
+
+    def setup(self, weights: dict[str, float], eps_constraints: dict[str, float] | None = None,
+              x0: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+        """``(p, x0, lbx, ubx, lbg, ubg)`` of a solve: the weights vector, the start and the
+        bounds (the friction coefficient freed when ``friction_required`` is weighted or
+        ε-bounded)."""
+        for k in eps_constraints or {}:
+            if k not in OBJECTIVES:
+                raise ValueError(f"unknown objective {k!r}; allowed: {', '.join(OBJECTIVES)}")
+        p = self.weights_vector(weights)
+        ubg = self.rows.ubg
+        obj_rows = self.rows["objectives"]
+        for k, eps in (eps_constraints or {}).items():
+            ubg[obj_rows.start + OBJECTIVES.index(k)] = eps**2 if k == "cg_straightness" else eps
+        lbg = self.rows.lbg
+        x0 = (self.x0() if x0 is None else np.asarray(x0, float)).copy()
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        mu_sl = self._mu_entries()
+        if weights.get("friction_required", 0) > 0 or "friction_required" in (eps_constraints
+                                                                              or {}):
+            # The friction coefficient is free: the least a design needs, up to the rover's.
+            lbx[mu_sl] = 0.0
+            x0[mu_sl] = np.clip(x0[mu_sl], 0.0, self.limits.mu)
+            if np.all(x0[mu_sl] == self.limits.mu):
+                x0[mu_sl] = min(self.warm.mu_required, self.limits.mu)
+        else:
+            x0[mu_sl] = self.limits.mu
+        return p, x0, lbx, ubx, lbg, ubg
+
+    def result(self, x: np.ndarray, cost: float, status: str, stats: dict[str, Any],
+               lam_x: np.ndarray, p: np.ndarray) -> DesignResult:
+        """A :class:`DesignResult` from Ipopt's solution ``x`` (and its bound multipliers)."""
         sl = self.parse(x)
         E, T, C, MU = (float(v) for v in self.functions["objectives"](x))
         objs = {"energy": E, "peak_torque": sl.peak_torque,
                 "cg_straightness": math.sqrt(max(C, 0.0)), "friction_required": MU}
         success = status == "Solve_Succeeded"
-        stats = {"iterations": int(st.get("iter_count", -1)), "solve_seconds": secs,
-                 "build_seconds": self.build_seconds, "return_status": status,
-                 "n_variables": self.n_variables, "n_constraints": self.rows.size}
-        res = DesignResult(success, status, float(sol["f"]), sl.design, sl.theta, objs, stats,
+        res = DesignResult(success, status, cost, sl.design, sl.theta, objs, stats,
                            binding_constraints(self, x, sl, success), x, sl)
-        res.design_gradient = design_sensitivity(self, np.asarray(sol["lam_x"]).ravel(), p,
-                                                 objs["cg_straightness"])
+        res.design_gradient = design_sensitivity(self, lam_x, p, objs["cg_straightness"])
         return res
 
     def node_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
