@@ -86,7 +86,7 @@ def get(d, path):
 
 def put(d, path, v):
     for k in path[:-1]:  # a study without that constraint gets it
-        d = d.setdefault(k, {})
+        d = d.setdefault(k, {}) if isinstance(d, dict) else d[k]
     d[path[-1]] = v
 
 
