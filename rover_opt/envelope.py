@@ -117,7 +117,7 @@ class Envelope:
         X, k = np.broadcast_arrays(X, k)
         v = k < nv
         dxv = X[v] - self.xv[k[v]]
-        inside = np.abs(dxv) <= r
+        inside = np.abs(dxv) <= r * (1 + 1e-12)  # x_v − r itself, to rounding
         val = self.yv[k[v]] + np.sqrt(np.maximum(r * r - dxv**2, 0.0))
         out[v] = np.where(inside, val, -np.inf)
         s = k[~v] - nv
@@ -129,7 +129,8 @@ class Envelope:
                          / np.where(ok, self.xv[s + 1] - self.xv[s], 1.0), 0.0)
         Xs = X[~v]
         val = self.yv[s] + r * n[:, 1] + (Xs - x0) * slope
-        inside = (Xs >= x0) & (Xs <= x1) if not extend else True
+        tol = 1e-12 * max(r, 1.0)
+        inside = (Xs >= x0 - tol) & (Xs <= x1 + tol) if not extend else True
         out[~v] = np.where(ok & inside, val, -np.inf)
         return out
 
@@ -285,7 +286,10 @@ class Envelope:
                 side = 1 if ywall[i] > yA[i] else -1
                 ref = int(B[i] if B[i] < nv else A[i])
                 pieces.append(Piece("wall", ref, xj[i], yA[i], xj[i], ywall[i], side))
-        return [p for p in pieces if self._length(p) > 1e-12]
+        out = [p for p in pieces if self._length(p) > 1e-12]
+        if not all(np.isfinite([p.x0, p.y0, p.x1, p.y1]).all() for p in out):
+            raise RuntimeError("the envelope has a piece with a non-finite end (a bug)")
+        return out
 
     def _limit(self, x: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Candidate k's value at x, clamped into its domain (its end value at a wall)."""

@@ -13,9 +13,10 @@ motor limits (eq. 68):
 
 Where no torques meet the floor and the motor limits, μ_req is infinite (no friction helps).
 
-Quasi-static (u = 0, u̇ = 0) unless a speed is given. On the envelope path the metrics use the
-exact path, and at every kink the one-contact limit on each side is evaluated as its own state,
-so the route maximum is exact rather than sampled.
+Quasi-static (u = 0, u̇ = 0) unless a speed is given. Quasi-static metrics on the envelope
+path use the exact path, and at every kink the one-contact limit on each side is evaluated as
+its own state, so the route maximum is exact rather than sampled. At a speed the smoothed path
+is used (at a sharp corner the exact path would be an impact).
 """
 
 from __future__ import annotations
@@ -74,17 +75,22 @@ class FrictionSolver:
             self.lp2 = ca.conic("mu_step", "qpoases", {"a": ca.Sparsity.dense(1 + 3 * nw, nw + 1)},
                                 {"printLevel": "none", "error_on_fail": False})
 
-    def _fallback(self, **args: Any) -> dict:
-        if not hasattr(self, "_highs"):
+    def _fallback(self, kind: str, **args: Any) -> dict:
+        """The same LP by HiGHS's simplex (qpOASES's homotopy can stall on a degenerate or
+        badly scaled LP)."""
+        shape = {"phase1": (1 + self.nw, 2 * self.nw + 2),
+                 "step": (1 + 3 * self.nw, self.nw + 1)}[kind]
+        cache = self.__dict__.setdefault("_highs", {})
+        if kind not in cache:
             with quiet_stdout():
-                self._highs = ca.conic("mu_step_highs", "highs",
-                                       {"a": ca.Sparsity.dense(1 + 3 * self.nw, self.nw + 1)},
-                                       {"highs": {"output_flag": False},
-                                        "error_on_fail": False})
+                cache[kind] = ca.conic(f"mu_{kind}_highs", "highs",
+                                       {"a": ca.Sparsity.dense(*shape)},
+                                       {"highs": {"output_flag": False}, "error_on_fail": False})
         with quiet_stdout():
-            sol = self._highs(**args)
-        if not self._highs.stats()["success"]:
-            raise SolverError(f"μ_req LP failed: {self._highs.stats()['return_status']}")
+            sol = cache[kind](**args)
+        if not cache[kind].stats()["success"]:
+            raise SolverError(f"μ_req LP ({kind}) failed in qpOASES and HiGHS: "
+                              f"{cache[kind].stats()['return_status']}")
         return sol
 
     def torque_limits(self, t: Terms, u: float) -> np.ndarray:
@@ -127,6 +133,11 @@ class FrictionSolver:
     def _optimal(self, t: Terms, b: float, lim: np.ndarray, N0: np.ndarray, f0: np.ndarray,
                  Nt: np.ndarray, ft: np.ndarray) -> tuple[float, np.ndarray]:
         nw = self.nw
+        # E·τ = b with |τ_j| ≤ τ_max,j is possible only if |b| ≤ Σ|E_j|·τ_max,j (beside a
+        # wall at speed, b can be 1e30: no LP should see that).
+        data = np.concatenate([[b], N0, f0, np.ravel(Nt), np.ravel(ft), t.E])
+        if not np.all(np.isfinite(data)) or abs(b) > float(np.abs(t.E) @ lim) * (1 + 1e-9):
+            return math.inf, np.zeros(nw)
         scale = max(1.0, float(np.abs(N0).max()))
         # Phase 1: x = [τ, e+, e−, s_N]; min e+ + e− + Σ s_N (N): zero when feasible.
         A = np.zeros((1 + nw, 2 * nw + 2))
@@ -143,7 +154,7 @@ class FrictionSolver:
         _scale_rows(args1, keep=0)
         sol = self.lp1(**args1)
         if not self.lp1.stats()["success"]:
-            raise SolverError(f"μ_req phase-1 LP failed: {self.lp1.stats()['return_status']}")
+            sol = self._fallback("phase1", **args1)
         x = np.asarray(sol["x"]).ravel()
         viol = abs(x[nw] - x[nw + 1]) + float(np.sum(x[nw + 2:]))
         if viol > 1e-7 * scale:
@@ -175,7 +186,7 @@ class FrictionSolver:
             sol = self.lp2(**args)
             if not self.lp2.stats()["success"]:
                 # qpOASES's homotopy can stall on a degenerate LP: HiGHS's simplex does not.
-                sol = self._fallback(**args)
+                sol = self._fallback("step", **args)
             x = np.asarray(sol["x"]).ravel()
             z = x[nw]
             new, Nn = self._ratio(x[:nw], N0, f0, Nt, ft, tol=2 * slack)
@@ -296,7 +307,10 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
     AssemblyError
         Where the linkage cannot be assembled.
     """
-    m = exact_model(model)
+    # Quasi-static: the exact path, its kinks as one-sided states. At speed a sharp corner of
+    # the exact path is an impact, which a constant-speed rigid model cannot carry: the
+    # smoothed path (the dynamic model's, within the terrain's smoothing) is used.
+    m = exact_model(model) if speed == 0 else model
     th = m.theta0 if theta is None else np.asarray(theta, dtype=float)
     kin = m.kin
     lo, hi = route if route is not None else kin.route(th)

@@ -90,7 +90,9 @@ class EnvelopePath:
         # departure over the whole path is then measured, and the widths narrowed if the
         # blurs of neighbouring kinks add up beyond the smoothing.
         a = _INV_SQRT2PI * np.linalg.norm(self.d1, axis=0)
-        self.width = self.smoothing / np.maximum(a, 1e-300)
+        # A slight kink needs no wide blur: widths are capped at 4 smoothing lengths (else a
+        # 0.6° kink would be blurred over metres and every blur would overlap).
+        self.width = np.minimum(self.smoothing / np.maximum(a, 1e-300), 4 * self.smoothing)
         keep = np.ones(len(sig), dtype=bool)
         keep[1:] = np.diff(sig) > SPLINE_STEP / 20   # near-duplicate samples (tiny pieces)
         keep[-1] = True
@@ -102,11 +104,32 @@ class EnvelopePath:
                                      rem.T.ravel().tolist())
         self.departure = Departure(0.0, x_start, x_start)
         if not exact and len(self.s_kink):
-            for _ in range(8):
-                self.departure = self._departure()
-                if self.departure.distance <= self.smoothing:
+            # Where blurs of nearby kinks add up beyond the bound, narrow those kinks only
+            # (a sharp step among rough ground keeps its own rounding).
+            for _ in range(12):
+                d = self._departures()
+                worst = float(d.max())
+                if worst <= self.smoothing:
                     break
-                self.width = self.width * (0.98 * self.smoothing / self.departure.distance)
+                for k in range(len(self.s_kink)):
+                    near = np.abs(sig - self.s_kink[k]) <= 4 * self.width[k]
+                    loc = float(d[near].max()) if near.any() else 0.0
+                    if loc > self.smoothing:
+                        self.width[k] *= 0.97 * self.smoothing / loc
+            self.departure = self._departure()
+            # The smoothed path is one spline through its own samples, denser around each
+            # kink's blur: the NLP's path is then one call, not a sum over every kink.
+            extra = [sk + wk * np.linspace(-6, 6, 97) for sk, wk in zip(self.s_kink, self.width,
+                                                                        strict=True)]
+            ss = np.unique(np.concatenate([sig, *extra]))
+            ss = ss[(ss >= sig[0]) & (ss <= sig[-1])]
+            keep = np.ones(len(ss), dtype=bool)
+            keep[1:] = np.diff(ss) > 1e-9
+            ss = ss[keep]
+            rem_s = np.asarray(self.spline.map(len(ss))(ss.reshape(1, -1)))
+            O_s = rem_s + self._hinges_numeric(ss, exact=False)
+            self.smooth_spline = ca.interpolant("smoothed_path", "bspline", [ss.tolist()],
+                                                O_s.T.ravel().tolist())
 
     # ---- hinge terms -----------------------------------------------------------------------
     def _hinges_numeric(self, s: np.ndarray, exact: bool) -> np.ndarray:
@@ -126,10 +149,15 @@ class EnvelopePath:
         h1, h2 = _hinge(t, ca.DM(self.width), self.exact, ca)
         return ca.mtimes(ca.DM(self.d1), h1) + ca.mtimes(ca.DM(self.d2), h2)
 
-    def _departure(self) -> Departure:
+    def _departures(self) -> np.ndarray:
+        """Distance of the smoothed path from the exact one at every sample, m."""
         s = self.sigma
         diff = self._hinges_numeric(s, exact=False) - self._hinges_numeric(s, exact=True)
-        d = np.hypot(diff[0], diff[1])
+        return np.hypot(diff[0], diff[1])
+
+    def _departure(self) -> Departure:
+        s = self.sigma
+        d = self._departures()
         i = int(np.argmax(d)) if len(d) else 0
         return Departure(float(d[i]) if len(d) else 0.0, float(self.O[0, i]), float(s[i]))
 
@@ -137,7 +165,10 @@ class EnvelopePath:
     def at(self, s: Any, r: Any = None) -> tuple[Any, Any, Any, Any]:
         """Centre O, contact point, unit tangent ê_t and normal n̂ at parameter ``s``
         (``r`` is ignored: the path belongs to one radius)."""
-        O = self.spline(s) + self._hinges_symbolic(s)
+        if not self.exact and len(self.s_kink):
+            O = self.smooth_spline(s)
+        else:
+            O = self.spline(s) + self._hinges_symbolic(s)
         dO = ca.jacobian(O, s)
         et = dO / ca.norm_2(dO)
         n = ca.vertcat(-et[1], et[0])

@@ -135,7 +135,7 @@ def inverse_dynamics(model: RoverModel, theta: np.ndarray | None = None, speed: 
         out[f"feasible_{tag}"] = np.array([r.feasible for r in results])
         out[f"power_{tag}"] = np.array([r.power for r in results])
         out[f"violations_{tag}"] = [describe(r.violations) for r in results]
-        bad[tag] = [f"x_{model.rover.reference_wheel}={rt.xs[i]:.3f} m: {describe(r.violations)}"
+        bad[tag] = [f"{model.kin.position_name}={rt.xs[i]:.3f} m: {describe(r.violations)}"
                     for i, r in enumerate(results) if not r.feasible]
     return InverseResult(pd.DataFrame(out), rt, u, bad["qp"], bad["eq"])
 
@@ -269,8 +269,8 @@ def _route_ok(tc: TractionController, rt: Route, u: float, mode: str) -> tuple[b
         t = rt.state(i)
         r = tc.equal(t, u) if mode == "equal" else tc.solve(t, u)
         if not r.feasible:
-            ref = tc.model.rover.reference_wheel
-            return False, f"x_{ref}={rt.xs[i]:.3f} m: {describe(r.violations)}"
+            return False, f"{tc.model.kin.position_name}={rt.xs[i]:.3f} m: " \
+                f"{describe(r.violations)}"
     return True, ""
 
 

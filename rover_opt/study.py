@@ -45,7 +45,7 @@ CONSTRAINTS = {
 }
 STUDY_KEYS = {"name", "description", "rover", "terrain", "objective", "speed", "nodes",
               "verify_factor", "design", "constraints", "solver", "quick", "route_margin",
-              "torques"}
+              "torques", "terrains", "aggregate"}
 TORQUE_MODES = ("optimal", "equal")
 # Limits of a study (generous; beyond them a value was mistyped, and the NLP or the
 # verification would take hours). The study's speed shares the rover's MAX_SPEED.
@@ -86,6 +86,9 @@ class Study:
     route_margin: float
     backoff: float = 0.02
     raw: dict = field(default_factory=dict, compare=False)
+    #: A course (``terrains:``): every scenario's route in one NLP; empty for one terrain.
+    scenarios: tuple = ()
+    aggregate: str = "sum"
 
     def resolved(self) -> dict:
         out = copy.deepcopy(self.raw)
@@ -97,6 +100,10 @@ class Study:
                                "backoff": self.backoff}})
         out["design"] = {v.name: {"initial": v.initial, "lower": v.lower, "upper": v.upper,
                                   "free": v.free} for v in self.variables}
+        if self.scenarios:
+            out.pop("terrain", None)
+            out["terrains"] = [sc.resolved() for sc in self.scenarios]
+            out["aggregate"] = self.aggregate
         out.pop("quick", None)
         return out
 
@@ -128,14 +135,14 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     name = label(src, "name", d.get("name", path.stem))
     if "description" in d and not isinstance(d["description"], str):
         raise ConfigError(src, "description", "must be a text")
-    base = path.resolve().parent
+    study_dir = path.resolve().parent
 
-    def file_key(k: str) -> Path:
-        v = d[k]
+    def file_key(k: str, v: Any = None) -> Path:
+        v = d[k] if v is None else v
         if not isinstance(v, str) or not v.strip() or "\0" in v:
             raise ConfigError(src, k, f"must be the path of a {k} file, got {brief(v)}")
         try:
-            p = (base / v).resolve()
+            p = (study_dir / v).resolve()
         except (OSError, RuntimeError) as e:  # RuntimeError: a symlink loop (Python < 3.13)
             raise ConfigError(src, k, f"cannot be resolved ({e})") from None
         if not p.is_file():
@@ -144,8 +151,13 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
 
     rover_path = file_key("rover")
     rover = load_rover(rover_path)
+    if d.get("terrains") is not None and d.get("terrain") is not None:
+        raise ConfigError(src, "terrains", "give terrain (one) or terrains (a course), not both")
+    if "aggregate" in d and d.get("terrains") is None:
+        raise ConfigError(src, "aggregate", "goes with terrains (a course of several)")
     terrain_path = file_key("terrain") if d.get("terrain") is not None else REFERENCE_TERRAIN
-    terrain = load_terrain(terrain_path)
+    if d.get("terrains") is None:
+        terrain = load_terrain(terrain_path)
 
     obj = d["objective"]
     if isinstance(obj, str):
@@ -289,22 +301,37 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     margin = number(src, "route_margin", d.get("route_margin", 0.15), nonneg=True,
                     hi=MAX_ROUTE_MARGIN, unit="m")
 
+    scenarios: tuple = ()
+    aggregate = "sum"
+    if d.get("terrains") is not None:
+        from .optimize.course import AGGREGATES
+        from .scenario import parse_scenarios
+
+        scenarios = parse_scenarios(src, d["terrains"], study_dir, rover, variables, file_key)
+        aggregate = choice(src, "aggregate", d.get("aggregate", "sum"), AGGREGATES,
+                           "the aggregates (sum: the weighted sum; worst: the worst scenario)")
+        terrain, terrain_path = scenarios[0].terrain, scenarios[0].terrain_path
     # The route as prepare() derives it, checked while the error can still name the input.
-    th0 = np.array([initial[n] for n in rover.parameter_names], dtype=float)
-    kin = Kinematics(rover, terrain)
-    free_r = [v for v in variables if v.free and v.name == rover.wheel_radius]
-    if free_r and type(kin.path).__name__ != "OffsetPath":
-        raise ConfigError(src, f"design.{rover.wheel_radius}", "the wheel radius cannot be free "
-                          f"on {terrain.name}: a wheel cannot follow that ground everywhere, and "
-                          "the wheel-centre path (the envelope of the wheel circle) is computed "
-                          "for one radius; fix it (free: false) or use a terrain of bumps a "
-                          "wheel follows")
-    lo, hi = kin.route(th0)
-    check_route(terrain, (lo - margin, hi + margin), initial[rover.wheel_radius],
-                str(terrain_path))
+    for sc_rover, sc_terrain, sc_path in ([(sc.rover(rover), sc.terrain, sc.terrain_path)
+                                           for sc in scenarios] or
+                                          [(rover, terrain, terrain_path)]):
+        vals = {**sc_rover.parameters, **{v.name: v.initial for v in variables}}
+        th0 = np.array([vals[n] for n in rover.parameter_names], dtype=float)
+        kin = Kinematics(sc_rover, sc_terrain)
+        free_r = [v for v in variables if v.free and v.name == rover.wheel_radius]
+        if free_r and type(kin.path).__name__ != "OffsetPath":
+            raise ConfigError(src, f"design.{rover.wheel_radius}", "the wheel radius cannot be "
+                              f"free on {sc_terrain.name}: a wheel cannot follow that ground "
+                              "everywhere, and the wheel-centre path (the envelope of the wheel "
+                              "circle) is computed for one radius; fix it (free: false) or use "
+                              "a terrain of bumps a wheel follows")
+        lo, hi = kin.route(th0)
+        check_route(sc_terrain, (lo - margin, hi + margin), th0[
+            rover.parameter_names.index(rover.wheel_radius)], str(sc_path))
 
     study = Study(name, src, rover_path, Path(terrain_path), weights,
-                  speed, nodes, vf, tuple(variables), limits, tol, max_iter, margin, backoff, d)
+                  speed, nodes, vf, tuple(variables), limits, tol, max_iter, margin, backoff, d,
+                  scenarios, aggregate)
     return study, rover, terrain
 
 
@@ -334,6 +361,8 @@ class StudyResult:
     summary: dict
     folder: Path | None = None
     runs: StudyRuns | None = field(default=None, repr=False)
+    #: A course's re-runs: scenario name → StudyRuns (None for one terrain).
+    course: dict | None = field(default=None, repr=False)
 
 
 def design_description(rover: RoverDescription, model: RoverModel, theta: np.ndarray,
@@ -401,7 +430,16 @@ def study_fingerprint(study: Study, rover: RoverDescription, terrain: Terrain) -
     desc = rover.to_dict()
     for k in ("name", "description"):
         desc.pop(k, None)
-    ter = {"features": [dataclasses.asdict(f) for f in terrain.features], "route": terrain.route}
+    def content(t: Terrain) -> dict:
+        return {"features": [dataclasses.asdict(f) for f in t.features], "route": t.route,
+                "profile": dataclasses.asdict(t.profile) if t.profile is not None else None,
+                "smoothing": t.smoothing}
+
+    ter: Any = content(terrain)
+    if study.scenarios:
+        res.pop("terrains", None)
+        ter = [{**sc.resolved(), "file": None, "terrain": content(sc.terrain)}
+               for sc in study.scenarios]
     blob = json.dumps({"study": res, "rover": desc, "terrain": ter, "version": __version__},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
@@ -502,6 +540,8 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
 def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
                       progress: bool) -> StudyResult:
     """Build and solve the NLP, re-run both designs through the simulator, and summarize."""
+    if study.scenarios:
+        return _solve_and_verify_course(study, rover, progress)
     tag = f"[{study.name}]"
     t0 = time.perf_counter()
     log.info("%s building the NLP: %d design variables, %d nodes", tag,
@@ -544,6 +584,82 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
                        runs=StudyRuns(model, th0, (rt_init, df_init), (rt_opt, df_opt)))
 
 
+def _solve_and_verify_course(study: Study, rover: RoverDescription,
+                             progress: bool) -> StudyResult:
+    """A course: every scenario's NLP in one (:class:`~rover_opt.optimize.course.CourseProblem`)
+    with one design, then each route's re-run of both designs."""
+    from .optimize.course import CourseProblem
+    from .scenario import worst_over
+
+    tag = f"[{study.name}]"
+    t0 = time.perf_counter()
+    log.info("%s building the course NLP: %d scenarios, %d design variables, %d nodes each",
+             tag, len(study.scenarios), sum(v.free for v in study.variables), study.nodes)
+    preps: dict[str, Prepared] = {}
+    for sc in study.scenarios:
+        st = dataclasses.replace(study, limits=sc.limits(study.limits),
+                                 terrain_path=sc.terrain_path, scenarios=())
+        preps[sc.name] = prepare(st, sc.rover(rover), sc.terrain)
+    course = CourseProblem({k: p.problem for k, p in preps.items()},
+                           {sc.name: sc.weight for sc in study.scenarios}, study.aggregate)
+    log.info("%s solving with Ipopt: %d variables, %d constraints", tag, course.n_variables,
+             course.n_g)
+    bar = IpoptProgress(study.max_iter, "Ipopt", progress)
+    try:
+        res = course.solve(study.weights, tol=study.tol, max_iter=study.max_iter, monitor=bar)
+    finally:
+        bar.close()
+    log.info("%s Ipopt: %s after %d iterations, %.1f s", tag, res.status,
+             res.stats["iterations"], res.stats["solve_seconds"])
+    n_fine = study.nodes * study.verify_factor
+    per: dict[str, dict] = {}
+    runs: dict[str, StudyRuns] = {}
+    viol: list[str] = []
+    feasible = True
+    for sc in study.scenarios:
+        prep, r = preps[sc.name], res.results[sc.name]
+        log.info("%s verifying both designs on %s (%d states)", tag, sc.name, n_fine)
+        m_init, df_init, rt_init = evaluate_design(
+            prep.model, prep.theta0, study.speed, prep.span, n_fine, prep.study.limits,
+            checks=prep.problem.checks, c0=prep.problem.warm.C[0], progress=progress)
+        m_opt, df_opt, rt_opt = verify(prep, r, progress)
+        feasible &= m_opt.feasible
+        viol += [f"{sc.name}: {v}" for v in m_opt.violations[:20]]
+        per[sc.name] = {"weight": sc.weight, "overrides": {**sc.parameters, **sc.ground},
+                        "terrain": str(sc.terrain_path),
+                        "initial": {k: getattr(m_init, k) for k in METRIC_NAMES},
+                        "optimized": {k: getattr(m_opt, k) for k in METRIC_NAMES},
+                        "nlp_objectives_at_nodes": r.objectives,
+                        "verification_violations": m_opt.violations[:20]}
+        runs[sc.name] = StudyRuns(prep.model, prep.theta0, (rt_init, df_init), (rt_opt, df_opt))
+    if res.success:
+        status = "optimal" if feasible else "optimal_at_nodes_violated_between"
+    else:
+        status = "infeasible" if res.status == "Infeasible_Problem_Detected" else "not_converged"
+    first = res.results[study.scenarios[0].name]
+    summary = {
+        "study": study.name, "status": status, "solver_status": res.status,
+        "objective": res.cost, "objective_weights": study.weights,
+        "aggregate": study.aggregate, "scenario_objectives": res.scenario_costs,
+        "solve_seconds": res.stats["solve_seconds"], "build_seconds": res.stats["build_seconds"],
+        "wall_seconds": time.perf_counter() - t0, "iterations": res.stats["iterations"],
+        "n_variables": res.stats["n_variables"], "n_constraints": res.stats["n_constraints"],
+        "nodes": study.nodes, "verification_states": n_fine,
+        # The course's figure of merit per metric: the worst scenario.
+        "initial": worst_over({k: v["initial"] for k, v in per.items()}),
+        "optimized": worst_over({k: v["optimized"] for k, v in per.items()}),
+        "per_terrain": per,
+        "design": {v.name: res.design[v.name] for v in study.variables},
+        "design_sensitivity": None,
+        "binding_constraints": [f"{k}: {b}" for k, r in res.results.items() for b in r.binding],
+        "verification_violations": viol[:50],
+    }
+    out = StudyResult(status, status == "optimal", first, None, None, summary,
+                      runs=runs[study.scenarios[0].name])
+    out.course = runs
+    return out
+
+
 def sensitivity_table(study: Study, res: DesignResult) -> dict:
     """The design sensitivities for summary.json: per free parameter ∂J/∂θ (in the
     objective's unit per unit of the parameter), the relative sensitivity (∂J/∂θ)·θ/J and
@@ -576,6 +692,9 @@ def write_study_folder(folder: Path, study: Study, rover: RoverDescription,
     model, th0 = runs.model, runs.theta0
     (rt_init, df_init), (rt_opt, df_opt) = runs.initial, runs.optimized
     (folder / "study.yaml").write_text(yaml.safe_dump(study.resolved(), sort_keys=False))
+    if study.scenarios:
+        _write_course(folder, study, rover, result)
+        return
     if df_opt is not None:
         desc = design_description(rover, model, res.theta, rt_opt.C[0])
         header = (f"# Optimized by rover-opt study {study.source} ({summary['status']}); loads "
@@ -592,6 +711,52 @@ def write_study_folder(folder: Path, study: Study, rover: RoverDescription,
     sensitivity_figure(summary["design_sensitivity"], folder / "sensitivity.png",
                        f"{study.name}: design sensitivities at the optimum")
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=_json))
+
+
+def _write_course(folder: Path, study: Study, rover: RoverDescription,
+                  result: StudyResult) -> None:
+    """A course's files: design.yaml (the base rover with the shared design), metrics.csv (a
+    row per scenario and design, and the course's worst), and per scenario its series and
+    figures in terrains/<name>/; summary.json last."""
+    from .report import study_figures
+
+    summary, course = result.summary, result.course
+    design = summary["design"]
+    first = course[study.scenarios[0].name]
+    rt_opt = first.optimized[0]
+    if rt_opt is not None:
+        th = np.array([{**rover.parameters, **design}[n] for n in rover.parameter_names], float)
+        desc = design_description(rover, first.model, th, rt_opt.C[0])
+        header = (f"# Optimized by rover-opt study {study.source} ({summary['status']}) over "
+                  f"{len(study.scenarios)} terrains; loads back as a rover config.\n")
+        (folder / "design.yaml").write_text(header + yaml.safe_dump(desc, sort_keys=False))
+    rows = []
+    for name, v in summary["per_terrain"].items():
+        for d in ("initial", "optimized"):
+            rows.append({"terrain": name, "design": d, **v[d]})
+    for d in ("initial", "optimized"):
+        rows.append({"terrain": "worst", "design": d, **summary[d]})
+    pd.DataFrame(rows).to_csv(folder / "metrics.csv", index=False)
+    for name, runs in course.items():
+        sub = folder / "terrains" / name
+        sub.mkdir(parents=True)
+        (rt_i, df_i), (rt_o, df_o) = runs.initial, runs.optimized
+        df_i.to_csv(sub / "series_initial.csv", index=False)
+        if df_o is not None:
+            df_o.to_csv(sub / "series_optimized.csv", index=False)
+            th_o = _scenario_theta(runs, design)
+            study_figures(runs.model, (runs.theta0, rt_i.C, df_i), (th_o, rt_o.C, df_o), sub,
+                          f"{study.name} on {name}")
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=_json))
+
+
+def _scenario_theta(runs: StudyRuns, design: dict[str, float]) -> np.ndarray:
+    """A scenario's parameters (its overrides kept) with the shared design."""
+    names = runs.model.rover.parameter_names
+    th = runs.theta0.copy()
+    for k, v in design.items():
+        th[names.index(k)] = v
+    return th
 
 
 def _json(o: Any) -> Any:

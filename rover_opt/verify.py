@@ -90,7 +90,7 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     loss = TractionController(model, mu=limits.mu, N_min=limits.N_min)
     peak = TractionController(model, mu=limits.mu, N_min=limits.N_min, objective="peak")
     n = model.counts
-    ref = f"x_{R.reference_wheel}"
+    ref = model.kin.position_name
     rows, viol = [], []
     bar = Progress(n_points, "re-run (traction QPs)", enabled=progress)
     equal = limits.torques == "equal"  # no traction controller: equal torques everywhere
@@ -138,10 +138,11 @@ def route_mu_required(model: RoverModel, theta: np.ndarray, speed: float,
                       span: tuple[float, float], n_points: int, C: np.ndarray,
                       N_min: float) -> tuple[float, float]:
     """Route maxima of μ_req (optimal, equal torques) at ``speed``: on the re-run's states
-    ``C`` when the path has no kinks, else on the exact path with its one-sided kink states."""
+    ``C`` at a speed or where the path has no kinks; quasi-statically on a path with kinks,
+    on the exact path with its one-sided kink states."""
     from .metrics import FrictionSolver, exact_model, friction_profile
 
-    if exact_model(model) is model:
+    if speed > 0 or exact_model(model) is model:
         T = model.evaluate_route(C, theta)
         solver = FrictionSolver(model, N_min)
         needs = [solver.at(T.at(i), speed) for i in range(len(C))]

@@ -19,7 +19,7 @@ def binding_constraints(prob: DesignProblem, x: np.ndarray, sol: DesignSolution,
     v = prob.node_values(x)
     g, eq = v["ineq"], np.abs(v["eq"])
     names = prob.nodes.ineq_names
-    xs, ref = prob.xs, f"x_{prob.model.rover.reference_wheel}"
+    xs, ref = prob.xs, prob.model.kin.position_name
     out: list[str] = []
     at_bound = [f"{var.name} at its {side} bound" for var in prob.free
                 if (side := var.bound_at(sol.design[var.name])) is not None]

@@ -163,7 +163,7 @@ class DesignProblem:
         v = self.node.val.map(n)(x=Xn, s=S_, w=W_)
         jb = self.node.jac.map(n)(x=Xn, s=S_, w=W_)
         rows = self.rows = RowRegistry()
-        ref = f"x_{m.rover.reference_wheel}"
+        ref = m.kin.position_name
         names = self.nodes.eq_names + self.nodes.ineq_names
         xs = self.xs
 
