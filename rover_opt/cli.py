@@ -425,7 +425,7 @@ def build_parser() -> argparse.ArgumentParser:
                  cmd_pareto)
     sp.add_argument("study", help="study YAML (its design, constraints and settings)")
     sp.add_argument("--objectives", default="energy,peak_torque", metavar="A,B",
-                    help="two of energy, peak_torque, cg_straightness")
+                    help="two of energy, peak_torque, cg_straightness, friction_required")
     sp.add_argument("--points", type=_count(2, 201), default=11,
                     help="points on the front, ends included")
     sp.add_argument("--out", metavar="DIR", type=_path,

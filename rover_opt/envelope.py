@@ -54,7 +54,8 @@ class Kink:
 
     ``sigma``: arc length from the path's start, m; ``point``: the centre there; ``t_in``,
     ``t_out``: unit tangents before and after; ``k_in``, ``k_out``: curvature vectors
-    (d²O/dσ²) before and after, 1/m; ``angle``: the left turn, rad."""
+    (d²O/dσ²) before and after, 1/m; ``j_in``, ``j_out``: d³O/dσ³ before and after, 1/m²;
+    ``angle``: the left turn, rad."""
 
     sigma: float
     point: tuple[float, float]
@@ -63,6 +64,8 @@ class Kink:
     k_in: tuple[float, float]
     k_out: tuple[float, float]
     angle: float
+    j_in: tuple[float, float] = (0.0, 0.0)
+    j_out: tuple[float, float] = (0.0, 0.0)
 
 
 class Envelope:
@@ -136,25 +139,40 @@ class Envelope:
 
     def _best(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Highest candidate at each X: (Y, k)."""
-        nv, r, xv = len(self.xv), self.r, self.xv
+        nv, r, xv, yv = len(self.xv), self.r, self.xv, self.yv
+        if not hasattr(self, "_seg"):
+            ns = nv - 1
+            n = self.nrm
+            ok = np.diff(xv) > 0
+            slope = np.where(ok, np.diff(yv) / np.where(ok, np.diff(xv), 1.0), 0.0)
+            self._seg = (xv[:ns] + r * n[:, 0], xv[1:] + r * n[:, 0], yv[:ns] + r * n[:, 1],
+                         slope, ok)
+        sx0, sx1, sy0, sslope, sok = self._seg
         Y, K = np.empty(len(X)), np.empty(len(X), dtype=int)
         for c0 in range(0, len(X), CHUNK):
-            x = X[c0:c0 + CHUNK]
-            a = np.searchsorted(xv, x - r, "left")
-            b = np.searchsorted(xv, x + r, "right")
-            # vertices a..b-1, segments a-1..b-1 (clipped to the polyline)
+            x = X[c0:c0 + CHUNK, None]
+            a = np.searchsorted(xv, x[:, 0] - r, "left")
+            b = np.searchsorted(xv, x[:, 0] + r, "right")
             lo = np.maximum(a - 1, 0)
             w = int((b - lo).max()) + 1
             idx = lo[:, None] + np.arange(w)[None, :]
-            vk = np.where(idx < np.minimum(b, nv)[:, None], idx, -1)
-            sk = np.where(idx < np.minimum(b, nv - 1)[:, None], idx + nv, -1)
-            cand = np.concatenate([vk, sk], axis=1)
-            val = np.full(cand.shape, -np.inf)
-            m = cand >= 0
-            val[m] = self._value(np.broadcast_to(x[:, None], cand.shape)[m], cand[m])
-            j = np.argmax(val, axis=1)
-            Y[c0:c0 + CHUNK] = val[np.arange(len(x)), j]
-            K[c0:c0 + CHUNK] = cand[np.arange(len(x)), j]
+            # Vertex circles (vertices lo..b-1).
+            iv = np.minimum(idx, nv - 1)
+            dxv = x - xv[iv]
+            vv = yv[iv] + np.sqrt(np.maximum(r * r - dxv * dxv, 0.0))
+            vv[(idx >= np.minimum(b, nv)[:, None]) | (np.abs(dxv) > r * (1 + 1e-12))] = -np.inf
+            # Segment offsets (segments lo..b-1).
+            js = np.minimum(idx, nv - 2)
+            tol = 1e-12 * max(r, 1.0)
+            vs = sy0[js] + (x - sx0[js]) * sslope[js]
+            vs[(idx >= np.minimum(b, nv - 1)[:, None]) | ~sok[js] | (x < sx0[js] - tol)
+               | (x > sx1[js] + tol)] = -np.inf
+            jv, jsg = np.argmax(vv, axis=1), np.argmax(vs, axis=1)
+            rows = np.arange(len(x))
+            bv, bs = vv[rows, jv], vs[rows, jsg]
+            take_v = bv >= bs
+            Y[c0:c0 + CHUNK] = np.where(take_v, bv, bs)
+            K[c0:c0 + CHUNK] = np.where(take_v, iv[rows, jv], js[rows, jsg] + nv)
         return Y, K
 
     # ---- search ----------------------------------------------------------------------------
@@ -323,6 +341,12 @@ class Envelope:
         a = self._angles(p)[end]
         return -np.array([math.cos(a), math.sin(a)]) / self.r
 
+    def _jerk(self, p: Piece, end: int) -> np.ndarray:
+        """d³O/dσ³ at an end of a piece: −ê_t/r² on an arc, 0 on a line or wall."""
+        if p.kind != "arc":
+            return np.zeros(2)
+        return -self._tangents(p)[end] / self.r**2
+
     def _kinks(self) -> list[Kink]:
         out, s = [], 0.0
         for i in range(len(self.pieces) - 1):
@@ -332,7 +356,8 @@ class Envelope:
             ang = math.atan2(t0[0] * t1[1] - t0[1] * t1[0], float(t0 @ t1))
             if abs(ang) > 1e-9:
                 out.append(Kink(s, (p.x1, p.y1), tuple(t0), tuple(t1),
-                                tuple(self._curvature(p, 1)), tuple(self._curvature(q, 0)), ang))
+                                tuple(self._curvature(p, 1)), tuple(self._curvature(q, 0)), ang,
+                                tuple(self._jerk(p, 1)), tuple(self._jerk(q, 0))))
         return out
 
     # ---- samples ---------------------------------------------------------------------------
@@ -363,6 +388,38 @@ class Envelope:
         return {"sigma": np.concatenate(sig), "O": np.concatenate(O, axis=1),
                 "contact": np.concatenate(C, axis=1), "n": np.concatenate(N, axis=1),
                 "piece": np.concatenate(P)}
+
+    def at(self, sigma: np.ndarray) -> dict[str, np.ndarray]:
+        """The path at arc lengths ``sigma`` (from the start, m; clipped to the path):
+        ``O``, ``contact``, ``n`` (2 × len(sigma)) and ``piece`` (index)."""
+        sigma = np.clip(np.asarray(sigma, dtype=float), 0.0, float(self.lengths.sum()))
+        ends = np.cumsum(self.lengths)
+        idx = np.minimum(np.searchsorted(ends, sigma, "left"), len(self.pieces) - 1)
+        start = ends - self.lengths
+        t = np.where(self.lengths[idx] > 0, (sigma - start[idx]) / self.lengths[idx], 0.0)
+        t = np.clip(t, 0.0, 1.0)
+        P = self.pieces
+        kind = np.array([{"line": 0, "arc": 1, "wall": 2}[p.kind] for p in P])[idx]
+        x0 = np.array([p.x0 for p in P])[idx]
+        y0 = np.array([p.y0 for p in P])[idx]
+        x1 = np.array([p.x1 for p in P])[idx]
+        y1 = np.array([p.y1 for p in P])[idx]
+        ref = np.array([p.ref for p in P])[idx]
+        side = np.array([p.side for p in P], dtype=float)[idx]
+        r = self.r
+        O = np.stack([x0 + (x1 - x0) * t, y0 + (y1 - y0) * t])
+        n = np.zeros_like(O)
+        line, arc, wall = kind == 0, kind == 1, kind == 2
+        n[:, line] = self.nrm[ref[line]].T
+        n[0, wall] = -side[wall]
+        if arc.any():
+            vx, vy = self.xv[ref[arc]], self.yv[ref[arc]]
+            a0 = np.arctan2(y0[arc] - vy, x0[arc] - vx)
+            a1 = np.arctan2(y1[arc] - vy, x1[arc] - vx)
+            a = a0 + (a1 - a0) * t[arc]
+            n[:, arc] = np.stack([np.cos(a), np.sin(a)])
+            O[:, arc] = np.stack([vx, vy]) + r * n[:, arc]
+        return {"O": O, "contact": O - r * n, "n": n, "piece": idx}
 
     def _points(self, p: Piece, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r = self.r

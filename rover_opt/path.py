@@ -26,7 +26,8 @@ import numpy as np
 
 from .envelope import Envelope
 
-SPLINE_STEP = 5e-4      # m of arc length between spline samples
+SPLINE_STEP = 5e-4      # m of arc length between spline samples (finer for narrow blurs)
+MAX_SAMPLES = 2_000_000  # spline samples of one path
 HINGE_ANGLE = 0.01      # rad: kinks turning more than this are exact hinges
 _SQRT2 = math.sqrt(2.0)
 _INV_SQRT2PI = 1.0 / math.sqrt(2.0 * math.pi)
@@ -76,16 +77,14 @@ class EnvelopePath:
     def __init__(self, envelope: Envelope, smoothing: float = 1e-3, exact: bool = False):
         self.envelope, self.exact, self.smoothing = envelope, exact, float(smoothing)
         self.r = envelope.r
-        S = envelope.sample(SPLINE_STEP)
-        x_start = float(S["O"][0, 0])
+        x_start = float(envelope.pieces[0].x0)
         self.offset = x_start
-        self.samples = S
-        sig = S["sigma"] + x_start
         hinges = [k for k in envelope.kinks if abs(k.angle) > HINGE_ANGLE]
         self.kinks = tuple(hinges)
         self.s_kink = np.array([k.sigma + x_start for k in hinges])
         self.d1 = np.array([np.subtract(k.t_out, k.t_in) for k in hinges]).reshape(-1, 2).T
         self.d2 = np.array([np.subtract(k.k_out, k.k_in) for k in hinges]).reshape(-1, 2).T
+        self.d3 = np.array([np.subtract(k.j_out, k.j_in) for k in hinges]).reshape(-1, 2).T
         # Width of each blurred hinge: its departure at the kink is 0.399·|Δt|·w; the largest
         # departure over the whole path is then measured, and the widths narrowed if the
         # blurs of neighbouring kinks add up beyond the smoothing.
@@ -93,11 +92,24 @@ class EnvelopePath:
         # A slight kink needs no wide blur: widths are capped at 4 smoothing lengths (else a
         # 0.6° kink would be blurred over metres and every blur would overlap).
         self.width = np.minimum(self.smoothing / np.maximum(a, 1e-300), 4 * self.smoothing)
-        keep = np.ones(len(sig), dtype=bool)
-        keep[1:] = np.diff(sig) > SPLINE_STEP / 20   # near-duplicate samples (tiny pieces)
-        keep[-1] = True
-        keep[-2] = keep[-2] and sig[-1] - sig[-2] > SPLINE_STEP / 20 if len(sig) > 2 else True
-        sig, O = sig[keep], S["O"][:, keep]
+        # Samples on a uniform grid of arc length (CasADi fits a B-spline to a uniform grid in
+        # a fraction of the time it takes on an uneven one), fine enough for every blur.
+        total = float(envelope.lengths.sum())
+        h = SPLINE_STEP if not len(self.width) else min(SPLINE_STEP,
+                                                        float(self.width.min()) / 3.5)
+        # As fine as the ground's own vertices (a measured profile's spacing), too.
+        dx = np.diff(envelope.xv)
+        dx = dx[dx > 1e-9]
+        if len(dx):
+            h = min(h, max(float(np.percentile(dx, 10)), 2e-5))
+        n = int(math.ceil(total / h)) + 1
+        if n > MAX_SAMPLES:
+            n = MAX_SAMPLES
+        grid = np.linspace(0.0, total, n)
+        S = envelope.at(grid)
+        self.samples = S
+        sig = grid + x_start
+        O = S["O"]
         self.sigma, self.O = sig, O
         rem = O - self._hinges_numeric(sig, exact=True)
         self.spline = ca.interpolant("envelope_path", "bspline", [sig.tolist()],
@@ -117,18 +129,10 @@ class EnvelopePath:
                     if loc > self.smoothing:
                         self.width[k] *= 0.97 * self.smoothing / loc
             self.departure = self._departure()
-            # The smoothed path is one spline through its own samples, denser around each
-            # kink's blur: the NLP's path is then one call, not a sum over every kink.
-            extra = [sk + wk * np.linspace(-6, 6, 97) for sk, wk in zip(self.s_kink, self.width,
-                                                                        strict=True)]
-            ss = np.unique(np.concatenate([sig, *extra]))
-            ss = ss[(ss >= sig[0]) & (ss <= sig[-1])]
-            keep = np.ones(len(ss), dtype=bool)
-            keep[1:] = np.diff(ss) > 1e-9
-            ss = ss[keep]
-            rem_s = np.asarray(self.spline.map(len(ss))(ss.reshape(1, -1)))
-            O_s = rem_s + self._hinges_numeric(ss, exact=False)
-            self.smooth_spline = ca.interpolant("smoothed_path", "bspline", [ss.tolist()],
+            # The smoothed path is one spline through its own samples: the NLP's path is then
+            # one call, not a sum over every kink.
+            O_s = rem + self._hinges_numeric(sig, exact=False)
+            self.smooth_spline = ca.interpolant("smoothed_path", "bspline", [sig.tolist()],
                                                 O_s.T.ravel().tolist())
 
     # ---- hinge terms -----------------------------------------------------------------------
@@ -138,16 +142,17 @@ class EnvelopePath:
         out = np.zeros((2, len(s)))
         for k in range(len(self.s_kink)):
             t = s - self.s_kink[k]
-            h1, h2 = _hinge(t, self.width[k], exact, np)
-            out += self.d1[:, k:k + 1] * h1 + self.d2[:, k:k + 1] * h2
+            h1, h2, h3 = _hinge(t, self.width[k], exact, np)
+            out += self.d1[:, k:k + 1] * h1 + self.d2[:, k:k + 1] * h2 + self.d3[:, k:k + 1] * h3
         return out
 
     def _hinges_symbolic(self, s: Any) -> Any:
         if len(self.s_kink) == 0:
             return ca.DM.zeros(2, 1)
         t = s - ca.DM(self.s_kink)
-        h1, h2 = _hinge(t, ca.DM(self.width), self.exact, ca)
-        return ca.mtimes(ca.DM(self.d1), h1) + ca.mtimes(ca.DM(self.d2), h2)
+        h1, h2, h3 = _hinge(t, ca.DM(self.width), self.exact, ca)
+        return (ca.mtimes(ca.DM(self.d1), h1) + ca.mtimes(ca.DM(self.d2), h2)
+                + ca.mtimes(ca.DM(self.d3), h3))
 
     def _departures(self) -> np.ndarray:
         """Distance of the smoothed path from the exact one at every sample, m."""
@@ -192,19 +197,22 @@ class EnvelopePath:
         return float(self.sigma[0]), float(self.sigma[-1])
 
 
-def _hinge(t: Any, w: Any, exact: bool, lib: Any) -> tuple[Any, Any]:
-    """t₊ and ½t₊², or smooth stand-ins of width w: the Gaussian blur t·Φ(t/w) + w·φ(t/w) of
-    t₊, and ½t²·Φ + ½t·w·φ for ½t₊²; both tend to the exact hinge on either side."""
+def _hinge(t: Any, w: Any, exact: bool, lib: Any) -> tuple[Any, Any, Any]:
+    """t₊, ½t₊² and t₊³/6 (the jumps of the path's first three derivatives at a kink, so that
+    the rest is smooth enough for a cubic spline), or for the first two smooth stand-ins of
+    width w: the Gaussian blur t·Φ(t/w) + w·φ(t/w) of t₊, and ½t²·Φ + ½t·w·φ for ½t₊²; both
+    tend to the exact hinge on either side (t₊³/6 is twice differentiable as it is)."""
+    tp = lib.fmax(t, 0) if lib is ca else np.maximum(t, 0)
+    h3 = tp * tp * tp / 6
     if exact:
-        tp = lib.fmax(t, 0) if lib is ca else np.maximum(t, 0)
-        return tp, 0.5 * tp * tp
+        return tp, 0.5 * tp * tp, h3
     z = t / w
     erf = ca.erf if lib is ca else _erf
     Phi = 0.5 * (1 + erf(z / _SQRT2))
     phi = _INV_SQRT2PI * lib.exp(-0.5 * z * z)
     h1 = t * Phi + w * phi
     h2 = 0.5 * t * t * Phi + 0.5 * t * w * phi
-    return h1, h2
+    return h1, h2, h3
 
 
 def _erf(x: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ from .verify import METRIC_NAMES
 
 log = logging.getLogger("rover_opt")
 METRIC_OF = {"energy": "energy_J", "peak_torque": "peak_torque_Nm",
-             "cg_straightness": "cg_straightness_m"}
+             "cg_straightness": "cg_straightness_m", "friction_required": "mu_required_optimal"}
 _CACHE: dict[tuple, Any] = {}
 
 
@@ -368,6 +368,12 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
     """
     a, b = _check_arguments(objectives, points, workers, executor)
     study, rover, terrain = load_study(study_path, quick)
+    if study.scenarios:
+        raise ConfigError(study.source, "terrains", "a Pareto sweep of a course (several "
+                          "terrains) is not supported yet; sweep one terrain at a time")
+    if "friction_required" in (a, b) and study.limits.torques == "equal":
+        raise ConfigError(study.source, "torques", "a friction_required sweep is supported with "
+                          "torques: optimal (its front reports mu_required_optimal)")
     fp = study_fingerprint(study, rover, terrain)
     folder = Path(out) if out else Path("runs") / f"pareto-{study.name}-{a}-{b}"
     h = sweep_hash(fp, a, b, points, quick)

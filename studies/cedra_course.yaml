@@ -1,13 +1,13 @@
 # Energy over a course, robust to a heavier payload: one CEDRA linkage for the bump at the
-# nominal mass, the bump with 6 kg more in the body (26 kg), and the obstacle course (bump,
-# sharp step, rough ground); the copper loss of the worst of the three is minimized.
+# nominal mass, the bump with 6 kg more in the body (26 kg), and a sharp step of the wheel
+# radius; the copper loss of the worst of the three is minimized.
 name: cedra_course
 description: Least copper loss of the worst of three scenarios, one shared linkage.
 rover: ../configs/cedra.yaml
 terrains:
   - {file: ../configs/bump.yaml, weight: 1}
   - {file: ../configs/bump.yaml, weight: 1, name: bump_loaded, overrides: {m_body: 26.0}}
-  - {file: ../configs/course.yaml, weight: 1}
+  - {file: ../configs/step.yaml, weight: 1}
 aggregate: worst
 objective: energy
 nodes: 100

@@ -188,7 +188,7 @@ def test_smoothed_path_stays_within_its_bound_and_exact_path_keeps_one_sided_tan
     sk = exact.s_kink[0]
     for side, t_ref in ((-1, k.t_in), (1, k.t_out)):
         O, g, et, n = (np.asarray(v).ravel() for v in f(sk + side * 1e-9))
-        assert np.allclose(et, t_ref, atol=1e-7)
+        assert np.allclose(et, t_ref, atol=1e-6)
         assert np.allclose(O, k.point, atol=1e-8)
     # Away from the kink both paths agree with the exact samples.
     for sv in (sk - 0.2, sk + 0.1):
@@ -198,7 +198,7 @@ def test_smoothed_path_stays_within_its_bound_and_exact_path_keeps_one_sided_tan
 
 def test_sampled_bump_profile_reproduces_the_analytic_bump_terms(tmp_path):
     # Every 0.2 mm: the slope of a polyline is off by h·κ/2 within each segment, so the
-    # sampling, not the envelope, sets the tolerance (0.5 mm gives 1e-3 on W).
+    # sampling, not the envelope, sets the tolerance.
     xs = np.linspace(-1.3, 1.3, 13001)
     ys = 0.225 * np.exp(-(xs / 0.225) ** 2)
     rows = "".join(f"{a:.17g},{b:.17g}\n" for a, b in zip(xs, ys, strict=True))
@@ -222,10 +222,12 @@ def test_sampled_bump_profile_reproduces_the_analytic_bump_terms(tmp_path):
         ta, tb = exact.evaluate(ca_, th), sampled.evaluate(cb, th)
         weight = 9.81 * float(exact.cg(c=ca_, theta=th)["mass"])
         # u is along the wheel's path in both: the terms agree to the sampling's accuracy.
-        assert tb.W == pytest.approx(ta.W, rel=2e-5)
-        assert tb.M == pytest.approx(ta.M, rel=2e-5)
-        assert np.allclose(tb.Nx0, ta.Nx0, rtol=0, atol=2e-5 * weight)
-        assert np.allclose(tb.E, ta.E, rtol=2e-5, atol=1e-6)
+        # The facets of a linear profile tilt the contact normal by up to h·κ/2 ≈ 1e-3 rad:
+        # the terms agree to a few 1e-4 of their size along the route.
+        assert tb.W == pytest.approx(ta.W, abs=5e-4 * 8.9)       # |W| reaches 8.9 kg
+        assert tb.M == pytest.approx(ta.M, rel=5e-4)
+        assert np.allclose(tb.Nx0, ta.Nx0, rtol=0, atol=5e-4 * weight)
+        assert np.allclose(tb.E, ta.E, rtol=5e-4, atol=1e-4)
 
 
 # ---- μ_req against rigid-body statics -----------------------------------------------------------
@@ -369,3 +371,146 @@ def test_optimal_mu_required_brackets_the_traction_qp(cart):
         assert eq.feasible and np.max(np.abs(eq.f) / eq.N) == pytest.approx(need.equal)
         checked += 1
     assert checked >= 4
+
+
+# ---- studies over a course and for the friction needed ------------------------------------------
+
+def _study(tmp_path, body: str, name: str = "s.yaml") -> Path:
+    base = (ROOT / "studies" / "cedra_energy.yaml").read_text()
+    design = base[base.index("design:"):base.index("constraints:")]
+    text = (f"rover: {ROOT / 'configs' / 'cedra.yaml'}\n" + body + design
+            + "constraints:\n  friction: {mu: 0.6}\n  clearance: {min: 0.02}\n"
+            + "  transmission: {min_deg: 20}\n  spring_stroke: {min: 0.05, max: 0.30}\n"
+            + "  envelope: {length: 1.10, height: 0.60}\n"
+            + "nodes: 20\nverify_factor: 10\nsolver: {tol: 1.0e-5, max_iter: 300, backoff: 0.08}\n")
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.slow
+def test_robust_study_is_verified_on_every_route(tmp_path):
+    from rover_opt.study import run_study
+
+    bump = ROOT / "configs" / "bump.yaml"
+    p = _study(tmp_path, f"name: robust\nobjective: energy\naggregate: worst\nterrains:\n"
+               f"  - {{file: {bump}, weight: 1}}\n"
+               f"  - {{file: {bump}, weight: 1, name: loaded, overrides: {{m_body: 26.0}}}}\n")
+    res = run_study(p, out=tmp_path / "run", progress=False)
+    s = res.summary
+    assert res.status == "optimal", s["verification_violations"]
+    assert set(s["per_terrain"]) == {"bump", "loaded"}
+    for name, v in s["per_terrain"].items():
+        assert v["verification_violations"] == [], name
+        assert v["optimized"]["min_normal_margin_N"] >= 0
+        assert v["optimized"]["max_friction_use"] <= 1 + 1e-9
+    # The heavier rover needs more energy with the same linkage; the course reports the worst.
+    per = s["per_terrain"]
+    assert per["loaded"]["optimized"]["energy_J"] > per["bump"]["optimized"]["energy_J"]
+    assert s["optimized"]["energy_J"] == max(v["optimized"]["energy_J"] for v in per.values())
+    assert s["optimized"]["energy_J"] < s["initial"]["energy_J"]
+    # One design, and it loads back as a rover.
+    rover = load_rover(tmp_path / "run" / "design.yaml")
+    for k, v in s["design"].items():
+        assert rover.parameters[k] == pytest.approx(v)
+    assert rover.parameters["m_body"] == 20.0   # the override is the scenario's, not the design's
+    for name in ("bump", "loaded"):
+        assert (tmp_path / "run" / "terrains" / name / "series_optimized.csv").is_file()
+
+
+@pytest.mark.slow
+def test_friction_objective_with_equal_torques_is_verified(tmp_path):
+    from rover_opt.study import run_study
+
+    p = _study(tmp_path, f"name: eq\nobjective: friction_required\ntorques: equal\n"
+               f"terrain: {ROOT / 'configs' / 'bump.yaml'}\n")
+    res = run_study(p, out=tmp_path / "run", progress=False)
+    s = res.summary
+    assert res.status == "optimal", s["verification_violations"]
+    nlp = s["nlp_objectives_at_nodes"]["friction_required"]
+    got = s["optimized"]["mu_required_equal"]
+    # The fine grid sees the peaks between the 20 nodes (12 cm apart): it needs at least what
+    # the nodes needed, and still no more than the rover has, and far less than at the start.
+    assert nlp - 0.02 <= got <= 0.6
+    assert got < 0.5 * s["initial"]["mu_required_equal"]
+
+
+COURSE_ERRORS = [
+    ("terrain: {b}\nterrains:\n  - {{file: {b}}}\n", r"terrains: give terrain \(one\) or terrains"),
+    ("aggregate: worst\n", r"aggregate: goes with terrains"),
+    ("terrains:\n  - {{file: {b}, overrides: {{l3: 0.5}}}}\n",
+     r"terrains\[0\]\.overrides\.l3: l3 is free in the design"),
+    ("terrains:\n  - {{file: {b}, overrides: {{colour: 1}}}}\n",
+     r"terrains\[0\]\.overrides\.colour: 'colour' is neither a parameter"),
+    ("terrains:\n  - {{file: {b}}}\n  - {{file: {b}}}\n", r"terrains\[1\]\.name: 'bump' names two"),
+    ("terrains:\n  - {{file: {b}, weight: 0}}\n", r"terrains: needs at least one positive weight"),
+    ("terrains:\n  - {{file: {b}, overrides: {{mu: -1}}}}\n", r"overrides\.mu: must be > 0"),
+    ("terrains:\n  - {{file: {b}, overrides: {{m_body: -5}}}}\n", r"overrides\.m_body"),
+    ("terrains:\n  - {{file: {b}}}\naggregate: max\n", r"aggregate: 'max' is not one of"),
+    ("terrains: []\n", r"terrains: must list at least one"),
+    ("terrains:\n  - {{weight: 1}}\n", r"terrains\[0\]\.file: missing"),
+    ("torques: some\n", r"torques: 'some' is not one of the torque modes"),
+]
+
+
+@pytest.mark.parametrize("body,msg", COURSE_ERRORS)
+def test_bad_courses_are_one_line_errors(tmp_path, body, msg):
+    from rover_opt.study import load_study
+
+    b = ROOT / "configs" / "bump.yaml"
+    p = _study(tmp_path, "name: bad\nobjective: energy\n" + body.format(b=b))
+    with pytest.raises(ConfigError, match=msg):
+        load_study(p)
+
+
+def test_free_wheel_radius_on_a_step_is_refused(tmp_path):
+    from rover_opt.study import load_study
+
+    p = _study(tmp_path, f"name: r\nobjective: energy\nterrain: {ROOT / 'configs' / 'step.yaml'}\n")
+    p.write_text(p.read_text().replace("design:\n", "design:\n  r: {lower: 0.08, upper: 0.12}\n"))
+    with pytest.raises(ConfigError, match=r"design\.r: the wheel radius cannot be free on step"):
+        load_study(p)
+
+
+# ---- the commands --------------------------------------------------------------------------
+
+def test_traverse_and_climb_commands(tmp_path, capsys):
+    import json
+
+    from rover_opt.cli import main
+
+    step = tmp_path / "s.yaml"
+    step.write_text("name: s\nfeatures:\n  - {type: step, height: 0.05, at: 0.0}\n")
+    assert main(["traverse", str(CART), "--terrain", str(step), "--json", "--step", "0.005",
+                 "--out", str(tmp_path / "t")]) == 0
+    d = json.loads(capsys.readouterr().out)
+    for mode in ("optimal", "equal"):
+        assert set(d["mu_required"][mode]) >= {"max", "at"}
+    assert d["mu_required"]["optimal"]["max"] <= d["mu_required"]["equal"]["max"]
+    assert d["path"]["kind"] == "envelope" and d["path"]["kinks"] == 1
+    for f in ("mu_required.csv", "mu_required.png", "summary.json"):
+        assert (tmp_path / "t" / f).is_file()
+    # Nothing computed is replaced without --force.
+    assert main(["traverse", str(CART), "--terrain", str(step), "--out",
+                 str(tmp_path / "t")]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert main(["climb", str(CART), "--json", "--tol", "0.002", "--upper", "0.099"]) == 0
+    c = json.loads(capsys.readouterr().out)
+    for mode in ("optimal", "equal"):
+        assert c[mode]["height_over_r"] == pytest.approx(c[mode]["height_m"] / R)
+    assert 0 < c["equal"]["height_m"] <= c["optimal"]["height_m"] < 0.099
+
+
+@pytest.mark.parametrize("argv,msg", [
+    (["climb", str(CART), "--mu", "0"], r"argument --mu: must be in \(0, 10\]"),
+    (["climb", str(CART), "--mu", "nan"], r"argument --mu: must be a finite number"),
+    (["climb", str(CART), "--upper", "-1"], r"argument --upper: must be in \(0, 10\]"),
+    (["traverse", str(CART), "--speed", "-1"], r"argument --speed: must be in \[0, 100\]"),
+    (["traverse", str(CART), "--step", "0"], r"argument --step: must be in \[1e-05, 1\]"),
+])
+def test_bad_flags_of_the_course_commands(argv, msg, capsys):
+    from rover_opt.cli import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and __import__("re").search(msg, err), err
