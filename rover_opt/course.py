@@ -1,5 +1,5 @@
 """The ``traverse`` and ``climb`` commands: the field's metrics of one rover, written as run
-folders (docs/model.md §10)."""
+folders (docs/model.md §11)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The pre-processor of paper §III.1: the wheel-centre path as the exact envelope of the wheel
-circle rolled over a polyline ground (docs/model.md §10).
+circle rolled over a polyline ground (docs/model.md §11).
 
 The centre of a wheel of radius r that touches the ground from above, at abscissa X, is at the
 height Y(X) = max over ground points p with |p_x − X| ≤ r of p_y + √(r² − (p_x − X)²). For a

@@ -1,4 +1,4 @@
-"""Ground features summed onto flat ground (docs/model.md §2 and §10).
+"""Ground features summed onto flat ground (docs/model.md §2, §11).
 
 Each feature gives its height numerically on any abscissas (``values``, with the left or right
 limit at a jump), the abscissas where its value or slope jumps (``breaks``), and a grid that

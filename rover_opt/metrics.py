@@ -1,4 +1,4 @@
-"""The field's metrics (docs/model.md §10): the friction a rover needs and the highest step
+"""The field's metrics (docs/model.md §11): the friction a rover needs and the highest step
 it climbs.
 
 μ_req at a state (Thüer et al., J. Field Robotics 2007) is the least friction coefficient at

@@ -1,4 +1,4 @@
-"""Wheel-centre paths as CasADi expressions of a path parameter (docs/model.md §2 and §10).
+"""Wheel-centre paths as CasADi expressions of a path parameter (docs/model.md §2, §11).
 
 Two kinds, one interface ``at(s, r) -> (O, ground point, ê_t, n̂)``:
 

@@ -1,5 +1,5 @@
 """A study's course: several terrains, each with its weight and the conditions that differ
-there (a heavier payload, a slipperier ground), designed for at once (docs/model.md §10).
+there (a heavier payload, a slipperier ground), designed for at once (docs/model.md §11).
 
 A study names ``terrains:`` instead of ``terrain:``::
 

@@ -441,7 +441,7 @@ def terrain_from_dict(data: Any, source: str = "<dict>", base: Path | None = Non
     """Build a :class:`Terrain` from a mapping (the YAML ``terrain`` document).
 
     Keys: ``name`` (str), ``features`` (list of ``{type: bump|step|ramp|sine|rough, ...}``, m;
-    see docs/model.md §10), ``profile`` (``{file: ground.csv}``, relative to ``base``),
+    see docs/model.md §11), ``profile`` (``{file: ground.csv}``, relative to ``base``),
     ``smoothing`` (m, default 1 mm), ``route`` (optional ``{start, end}``: reference wheel
     position, m).
 

@@ -1,5 +1,5 @@
 """One design over several routes at once: a course of terrains and conditions
-(docs/model.md §10).
+(docs/model.md §11).
 
 Each scenario is a :class:`~.problem.DesignProblem` of its own (its model, route, limits and
 normalization); the course NLP stacks them with one shared design:
