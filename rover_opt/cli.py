@@ -183,8 +183,8 @@ def cmd_traverse(args: argparse.Namespace) -> int:
     else:
         for mode, v in s["mu_required"].items():
             mx = v["max"] if isinstance(v["max"], str) else f"{v['max']:.4f}"
-            print(f"mu_required {mode:<8} {mx:>8}  at s_{s['reference_wheel']} = "
-                  f"{v['at']:.4f} m ({v['state']})")
+            print(f"mu_required {mode:<8} {mx:>8}  at {s['position']} = {v['at']:.4f} m "
+                  f"({v['state']})")
     if run.folder is not None:
         print(f"wrote {run.folder}/ (mu_required.csv, mu_required.png, summary.json)",
               file=sys.stderr)

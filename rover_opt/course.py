@@ -33,7 +33,8 @@ def traverse_summary(model: RoverModel, prof: FrictionProfile) -> dict[str, Any]
     path = model.kin.path
     out: dict[str, Any] = {"rover": model.rover.name, "terrain": model.terrain.name,
                            "speed_m_s": prof.speed, "reference_wheel":
-                           model.rover.reference_wheel, "mu_required": prof.summary(),
+                           model.rover.reference_wheel, "position": model.kin.position_name,
+                           "mu_required": prof.summary(),
                            "mu": model.rover.ground.mu, "states": len(prof.s)}
     if isinstance(path, EnvelopePath):
         d = path.departure if not model.exact else None
@@ -84,7 +85,7 @@ def run_traverse(model: RoverModel, speed: float = 0.0, step: float = 1e-3,
 
 def table(prof: FrictionProfile, model: RoverModel) -> pd.DataFrame:
     """One row per state: the reference position, μ_req of both modes and the state kind."""
-    d = {f"s_{model.rover.reference_wheel}": prof.s, "mu_required_optimal": prof.optimal,
+    d = {model.kin.position_name: prof.s, "mu_required_optimal": prof.optimal,
          "mu_required_equal": prof.equal, "state": list(prof.kind)}
     for j, w in enumerate(model.rover.wheel_names):
         d[f"tau_optimal_{w}"] = prof.tau_optimal[:, j]
@@ -112,7 +113,7 @@ def figure(model: RoverModel, prof: FrictionProfile, path: Path) -> None:
             a0.plot(prof.s[inf], np.zeros(inf.sum()), "x", color=style[:2],
                     label=f"{mode}: no torques meet the floor and motor limits")
     a0.axhline(model.rover.ground.mu, color="0.4", lw=0.8, ls=":", label="μ of the rover")
-    a0.set_xlabel(f"reference position s_{model.rover.reference_wheel} [m]")
+    a0.set_xlabel(f"reference position {m.kin.position_name} [m]")
     a0.set_ylabel("μ required")
     a0.grid(alpha=0.3)
     a0.legend(fontsize=8)

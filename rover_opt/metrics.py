@@ -161,18 +161,20 @@ class FrictionSolver:
             return math.inf, x[:nw]
         tau = x[:nw]
         slack = viol + 1e-9 * scale
-        lam, N = self._ratio(tau, N0, f0, Nt, ft, tol=2 * slack)
-        if not math.isfinite(lam):  # a wheel at zero load with friction: start high
-            lam = 10.0
-        for _ in range(60):
-            d = np.maximum(N, 1e-9 * scale)
+        hi, _ = self._ratio(tau, N0, f0, Nt, ft, tol=2 * slack)
+        if not math.isfinite(hi):  # a wheel at zero load with friction: start high
+            hi = 10.0
+        # Each LP: is there τ with |f_j| − λ·N_j < 0 for every wheel, at λ just below the best
+        # ratio found? If not, that ratio is μ_req (certified to 1e-7); if so, its τ is better.
+        for _ in range(200):
+            lam = hi * (1 - 1e-7)
             A2 = np.zeros((1 + 3 * nw, nw + 1))
             A2[0, :nw] = t.E
             A2[1:1 + nw, :nw] = Nt
             A2[1 + nw:1 + 2 * nw, :nw] = ft - lam * Nt
-            A2[1 + nw:1 + 2 * nw, nw] = -d
+            A2[1 + nw:1 + 2 * nw, nw] = -1.0
             A2[1 + 2 * nw:, :nw] = -ft - lam * Nt
-            A2[1 + 2 * nw:, nw] = -d
+            A2[1 + 2 * nw:, nw] = -1.0
             # Phase 1 met eq. 54 and the floor to ``slack``: so may this LP (else it can be
             # infeasible by a rounding).
             lba2 = np.concatenate([[b - slack], self.N_min - N0 - slack, np.full(2 * nw, -np.inf)])
@@ -180,22 +182,18 @@ class FrictionSolver:
                                    f0 + lam * N0])
             g2 = np.zeros(nw + 1)
             g2[nw] = 1.0
-            args = dict(g=g2, a=A2, lba=lba2, uba=uba2, lbx=np.concatenate([-lim, [-1e6]]),
-                        ubx=np.concatenate([lim, [1e6]]))
+            args = dict(g=g2, a=A2, lba=lba2, uba=uba2, lbx=np.concatenate([-lim, [-1e9]]),
+                        ubx=np.concatenate([lim, [1e9]]))
             _scale_rows(args)
             sol = self.lp2(**args)
             if not self.lp2.stats()["success"]:
-                # qpOASES's homotopy can stall on a degenerate LP: HiGHS's simplex does not.
                 sol = self._fallback("step", **args)
             x = np.asarray(sol["x"]).ravel()
-            z = x[nw]
-            new, Nn = self._ratio(x[:nw], N0, f0, Nt, ft, tol=2 * slack)
-            if new < lam:
-                tau, N = x[:nw], Nn
-            if z >= -_LP_TOL or new >= lam * (1 - 1e-13):
-                return min(lam, new), tau
-            lam = new
-        raise SolverError("μ_req did not converge in 60 LP steps")
+            new, _ = self._ratio(x[:nw], N0, f0, Nt, ft, tol=2 * slack)
+            if x[nw] >= -_LP_TOL * scale or not new < lam:
+                return hi, tau
+            hi, tau = new, x[:nw]
+        raise SolverError("μ_req did not converge in 200 LP steps")
 
 
 def _scale_rows(args: dict, keep: int | None = None) -> None:
