@@ -204,7 +204,19 @@ class Kinematics:
                 break
             # Damp steps that would jump branches (angles move by more than ~0.3 rad).
             scale = min(1.0, 0.3 / max(np.abs(dp).max(), 1e-300))
-            c[idx] += scale * dp
+            step = scale * dp
+            if res < 1e-4:
+                # Close to a solution Newton's step shrinks the residual; where it does not, a
+                # wheel sits on a corner of its path (the one-sided Jacobian of one side
+                # overshoots to the other): halve the step until it does.
+                for _ in range(40):
+                    trial = c.copy()
+                    trial[idx] += step
+                    r_new = np.abs(np.asarray(self.closure(c=trial, theta=theta)["phi"])).max()
+                    if r_new < res:
+                        break
+                    step = 0.5 * step
+            c[idx] += step
         if res < 1e-9:
             return c
         phi = np.asarray(self.closure(c=c, theta=theta)["phi"]).ravel()

@@ -399,6 +399,8 @@ class ClimbResult:
     mu : float
     speed : float
     evaluations : list of (height, μ_req optimal, μ_req equal)
+    notes : dict
+        height → why it was not crossed, where the linkage could not be assembled on it.
     at_limit : dict
         mode → True when the highest step tried (``upper_bound_m``) was crossed.
     """
@@ -411,6 +413,7 @@ class ClimbResult:
     upper_bound_m: float
     evaluations: list[tuple[float, float, float]]
     at_limit: dict[str, bool]
+    notes: dict[float, str] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {m: {"height_m": self.height_m[m],
@@ -419,7 +422,9 @@ class ClimbResult:
         out.update({"mu": self.mu, "speed_m_s": self.speed, "wheel_radius_m": self.radius,
                     "upper_bound_m": self.upper_bound_m,
                     "evaluations": [{"height_m": h, "mu_required_optimal": _num(a),
-                                     "mu_required_equal": _num(b)}
+                                     "mu_required_equal": _num(b),
+                                     **({"not_assembled": self.notes[h]} if h in self.notes
+                                        else {})}
                                     for h, a, b in self.evaluations]})
         return out
 
@@ -429,9 +434,12 @@ def _num(v: float) -> float | str:
 
 
 def step_need(rover: Any, height: float, speed: float = 0.0, step: float = 2e-3,
-              theta: np.ndarray | None = None, smoothing: float = 1e-3) -> tuple[float, float]:
-    """Route maxima of μ_req (optimal, equal) over a sharp step up of ``height`` (m) at x = 0
-    (inf where the linkage cannot be assembled on it)."""
+              theta: np.ndarray | None = None, smoothing: float = 1e-3,
+              notes: dict | None = None) -> tuple[float, float]:
+    """Route maxima of μ_req (optimal, equal) over a sharp step up of ``height`` (m) at x = 0:
+    inf where the linkage cannot be assembled on it (then ``notes[height]`` says where; with a
+    wheel against a wall this is a dead point of the reference wheel's parameterization, where
+    it would have to stop or back up while the linkage moves)."""
     from .features import Step
     from .terrain import Terrain
 
@@ -439,7 +447,9 @@ def step_need(rover: Any, height: float, speed: float = 0.0, step: float = 2e-3,
     m = RoverModel(rover, T, exact=True)
     try:
         prof = friction_profile(m, theta, speed, step)
-    except AssemblyError:
+    except AssemblyError as e:
+        if notes is not None:
+            notes[float(height)] = str(e).split(": ", 1)[-1]
         return math.inf, math.inf
     return prof.worst("optimal")[0], prof.worst("equal")[0]
 
@@ -479,10 +489,11 @@ def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: f
     mu = rover.ground.mu if mu is None else float(mu)
     hi_lim = 4 * r if upper is None else float(upper)
     cache: dict[float, tuple[float, float]] = {}
+    notes: dict[float, str] = {}
 
     def need(h: float) -> tuple[float, float]:
         if h not in cache:
-            cache[h] = step_need(rover, h, speed, step, th)
+            cache[h] = step_need(rover, h, speed, step, th, notes=notes)
             if progress is not None:
                 progress(h, cache[h])
         return cache[h]
@@ -508,7 +519,7 @@ def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: f
         heights[mode] = lo
     evals = sorted((h, a, b) for h, (a, b) in cache.items())
     return ClimbResult(heights, {m: heights[m] / r for m in MODES}, mu, float(speed), r,
-                       hi_lim, evals, at_limit)
+                       hi_lim, evals, at_limit, notes)
 
 
 __all__ = ["ClimbResult", "FrictionNeed", "FrictionProfile", "FrictionSolver", "MODES",
