@@ -25,25 +25,31 @@ class TraverseRun:
     folder: Path | None
 
 
-def traverse_summary(model: RoverModel, prof: FrictionProfile) -> dict[str, Any]:
-    """The JSON of ``rover-opt traverse``: ``{"mu_required": {mode: {"max", "at", "state"}},
-    ...}`` and what the path is (offset or envelope, with its smoothing)."""
+def path_summary(model: RoverModel) -> dict[str, Any]:
+    """What the wheel-centre path is: ``{"kind": "offset"|"envelope", "kinks", and for an
+    envelope the smoothing bound and the largest departure of the smoothed path (m) and where
+    (centre abscissa, m)}``."""
     from .path import EnvelopePath
 
     path = model.kin.path
+    if not isinstance(path, EnvelopePath):
+        return {"kind": "offset", "kinks": 0}
+    out: dict[str, Any] = {"kind": "envelope", "kinks": len(path.kinks),
+                           "smoothing_bound_m": path.smoothing}
+    if not model.exact:
+        out["smoothed_departure_m"] = {"max": path.departure.distance, "at_x": path.departure.x}
+    return out
+
+
+def traverse_summary(model: RoverModel, prof: FrictionProfile) -> dict[str, Any]:
+    """The JSON of ``rover-opt traverse``: ``{"mu_required": {mode: {"max", "at", "state"}},
+    ...}`` and what the path is (offset or envelope, with its smoothing)."""
     out: dict[str, Any] = {"rover": model.rover.name, "terrain": model.terrain.name,
                            "speed_m_s": prof.speed, "reference_wheel":
                            model.rover.reference_wheel, "position": model.kin.position_name,
                            "mu_required": prof.summary(),
-                           "mu": model.rover.ground.mu, "states": len(prof.s)}
-    if isinstance(path, EnvelopePath):
-        d = path.departure if not model.exact else None
-        out["path"] = {"kind": "envelope", "kinks": len(path.kinks),
-                       "smoothing_bound_m": path.smoothing}
-        if d is not None:
-            out["path"]["smoothed_departure_m"] = {"max": d.distance, "at_x": d.x}
-    else:
-        out["path"] = {"kind": "offset", "kinks": 0}
+                           "mu": model.rover.ground.mu, "states": len(prof.s),
+                           "path": path_summary(model)}
     return out
 
 
@@ -153,4 +159,4 @@ def _fmt(v: float) -> str:
     return f"{v:.4g}" if math.isfinite(v) else "inf"
 
 
-__all__ = ["TraverseRun", "run_climb", "run_traverse", "traverse_summary"]
+__all__ = ["TraverseRun", "path_summary", "run_climb", "run_traverse", "traverse_summary"]

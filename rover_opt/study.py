@@ -540,6 +540,8 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
 def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
                       progress: bool) -> StudyResult:
     """Build and solve the NLP, re-run both designs through the simulator, and summarize."""
+    from .course import path_summary
+
     if study.scenarios:
         return _solve_and_verify_course(study, rover, progress)
     tag = f"[{study.name}]"
@@ -571,6 +573,7 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
         "wall_seconds": time.perf_counter() - t0, "iterations": res.stats["iterations"],
         "n_variables": res.stats["n_variables"], "n_constraints": res.stats["n_constraints"],
         "nodes": study.nodes, "verification_states": n_fine,
+        "path": path_summary(model),
         "initial": {k: getattr(m_init, k) for k in METRIC_NAMES},
         "optimized": {k: getattr(m_opt, k) for k in METRIC_NAMES},
         "nlp_objectives_at_nodes": res.objectives,
@@ -588,6 +591,7 @@ def _solve_and_verify_course(study: Study, rover: RoverDescription,
                              progress: bool) -> StudyResult:
     """A course: every scenario's NLP in one (:class:`~rover_opt.optimize.course.CourseProblem`)
     with one design, then each route's re-run of both designs."""
+    from .course import path_summary
     from .optimize.course import CourseProblem
     from .scenario import worst_over
 
@@ -626,7 +630,7 @@ def _solve_and_verify_course(study: Study, rover: RoverDescription,
         feasible &= m_opt.feasible
         viol += [f"{sc.name}: {v}" for v in m_opt.violations[:20]]
         per[sc.name] = {"weight": sc.weight, "overrides": {**sc.parameters, **sc.ground},
-                        "terrain": str(sc.terrain_path),
+                        "terrain": str(sc.terrain_path), "path": path_summary(prep.model),
                         "initial": {k: getattr(m_init, k) for k in METRIC_NAMES},
                         "optimized": {k: getattr(m_opt, k) for k in METRIC_NAMES},
                         "nlp_objectives_at_nodes": r.objectives,
