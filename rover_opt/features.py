@@ -21,6 +21,7 @@ import numpy as np
 SAMPLES_PER_WIDTH = 200
 _HALF_SAMPLES = int(4.6 * SAMPLES_PER_WIDTH)
 SAMPLES_PER_WAVELENGTH = 200
+ROUGH_SAMPLES_PER_WAVELENGTH = 20  # of the shortest wavelength
 ARC_SAMPLES = 64  # per rounded step corner
 
 # ISO 8608 road classes: geometric mean of the displacement PSD G_d(n0) at n0 = 0.1 cycle/m,
@@ -256,7 +257,8 @@ class Rough:
         return []
 
     def grid(self) -> np.ndarray:
-        n = int(math.ceil((self.end - self.start) / self.min_wavelength * 20)) + 1
+        n = int(math.ceil((self.end - self.start) / self.min_wavelength
+                          * ROUGH_SAMPLES_PER_WAVELENGTH)) + 1
         return np.linspace(self.start, self.end, max(n, 2))
 
 

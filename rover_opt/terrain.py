@@ -41,6 +41,8 @@ MAX_FEATURES = 50           # the profile is evaluated on every feature's grid: 
 MAX_PROFILE_POINTS = 200_000
 MIN_WAVELENGTH = 1e-3       # m, of a sine or of rough ground
 DEFAULT_SMOOTHING = 1e-3    # m, largest departure of the smoothed envelope path
+# Vertices of the ground polyline (every feature's grid): the envelope's cost grows with them.
+MAX_GROUND_POINTS = 200_000
 _HALF_SAMPLES = int(4.6 * SAMPLES_PER_WIDTH)
 
 
@@ -381,6 +383,17 @@ def _feature(source: str, key: str, f: dict) -> Feature:
     return Rough(a, b, seed, rms=rms, correlation_length=ell, min_wavelength=lmin)
 
 
+def _grid_size(f: Feature) -> int:
+    """How many ground vertices a feature adds (its grid), without building it."""
+    from .features import ROUGH_SAMPLES_PER_WAVELENGTH, SAMPLES_PER_WAVELENGTH
+
+    if isinstance(f, Sine):
+        return int((f.end - f.start) / f.wavelength * SAMPLES_PER_WAVELENGTH) + 1
+    if isinstance(f, Rough):
+        return int((f.end - f.start) / f.min_wavelength * ROUGH_SAMPLES_PER_WAVELENGTH) + 1
+    return 2 * _HALF_SAMPLES + 1 if isinstance(f, Bump) else 70
+
+
 def load_profile(path: str | Path, source: str, key: str) -> Profile:
     """Read a measured profile: a CSV of x, y in m (an optional header line ``x,y``), x
     non-decreasing, at most two rows at one x (a vertical wall).
@@ -462,6 +475,13 @@ def terrain_from_dict(data: Any, source: str = "<dict>", base: Path | None = Non
     sequence(source, "features", raw, MAX_FEATURES)
     feats = [_feature(source, f"features[{i}]", mapping(source, f"features[{i}]", f))
              for i, f in enumerate(raw)]
+    total = 0
+    for i, f in enumerate(feats):
+        total += _grid_size(f)
+        if total > MAX_GROUND_POINTS:
+            raise ConfigError(source, f"features[{i}]", f"the ground would have more than "
+                              f"{MAX_GROUND_POINTS} vertices (this feature: {_grid_size(f)}); "
+                              "a sine or rough stretch that long needs a longer (min_)wavelength")
     profile = None
     if d.get("profile") is not None:
         pr = mapping(source, "profile", d["profile"])
@@ -473,6 +493,9 @@ def terrain_from_dict(data: Any, source: str = "<dict>", base: Path | None = Non
         if not path.is_absolute() and base is not None:
             path = base / path
         profile = load_profile(path, source, "profile.file")
+        if total + len(profile.x) > MAX_GROUND_POINTS:
+            raise ConfigError(source, "profile.file", f"the profile's {len(profile.x)} rows and "
+                              f"the features' {total} vertices exceed {MAX_GROUND_POINTS}")
     smoothing = number(source, "smoothing", d.get("smoothing", DEFAULT_SMOOTHING), lo=1e-6,
                        hi=0.05, unit="m")
     route = None
