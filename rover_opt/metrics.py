@@ -164,17 +164,22 @@ class FrictionSolver:
         hi, _ = self._ratio(tau, N0, f0, Nt, ft, tol=2 * slack)
         if not math.isfinite(hi):  # a wheel at zero load with friction: start high
             hi = 10.0
-        # Each LP: is there τ with |f_j| − λ·N_j < 0 for every wheel, at λ just below the best
-        # ratio found? If not, that ratio is μ_req (certified to 1e-7); if so, its τ is better.
+        # Each LP at λ just below the best ratio found: is there τ with |f_j| − λ·N_j < 0 for
+        # every wheel? Its rows are divided by N_j at the last τ (positive, so the answer is
+        # the same; the τ it returns is then balanced, and the steps converge superlinearly:
+        # Crouzeix, Ferland and Schaible). If not, the best ratio is μ_req to 1e-7 (relative,
+        # certified); if so, its τ is better and the next step starts from it.
+        N = N0 + Nt @ tau
         for _ in range(200):
             lam = hi * (1 - 1e-7)
+            d = np.maximum(N, 1e-3 * scale)
             A2 = np.zeros((1 + 3 * nw, nw + 1))
             A2[0, :nw] = t.E
             A2[1:1 + nw, :nw] = Nt
             A2[1 + nw:1 + 2 * nw, :nw] = ft - lam * Nt
-            A2[1 + nw:1 + 2 * nw, nw] = -1.0
+            A2[1 + nw:1 + 2 * nw, nw] = -d
             A2[1 + 2 * nw:, :nw] = -ft - lam * Nt
-            A2[1 + 2 * nw:, nw] = -1.0
+            A2[1 + 2 * nw:, nw] = -d
             # Phase 1 met eq. 54 and the floor to ``slack``: so may this LP (else it can be
             # infeasible by a rounding).
             lba2 = np.concatenate([[b - slack], self.N_min - N0 - slack, np.full(2 * nw, -np.inf)])
@@ -189,10 +194,10 @@ class FrictionSolver:
             if not self.lp2.stats()["success"]:
                 sol = self._fallback("step", **args)
             x = np.asarray(sol["x"]).ravel()
-            new, _ = self._ratio(x[:nw], N0, f0, Nt, ft, tol=2 * slack)
-            if x[nw] >= -_LP_TOL * scale or not new < lam:
+            new, Nn = self._ratio(x[:nw], N0, f0, Nt, ft, tol=2 * slack)
+            if x[nw] >= -_LP_TOL or not new < lam:
                 return hi, tau
-            hi, tau = new, x[:nw]
+            hi, tau, N = new, x[:nw], Nn
         raise SolverError("μ_req did not converge in 200 LP steps")
 
 
