@@ -50,6 +50,8 @@ def traverse_summary(model: RoverModel, prof: FrictionProfile) -> dict[str, Any]
                            "mu_required": prof.summary(),
                            "mu": model.rover.ground.mu, "states": len(prof.s),
                            "path": path_summary(model)}
+    if prof.skipped:
+        out["skipped_kink_states"] = list(prof.skipped)
     return out
 
 

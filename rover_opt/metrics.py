@@ -21,6 +21,7 @@ is used (at a sharp corner the exact path would be an impact).
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,6 +34,7 @@ from .errors import AssemblyError, SolverError
 from .util import quiet_stdout
 
 MODES = ("optimal", "equal")
+log = logging.getLogger("rover_opt")
 KINK_EPS = 1e-9      # m: a one-sided state sits this far from its kink along the wheel's path
 _LP_TOL = 1e-10
 
@@ -162,7 +164,10 @@ class FrictionSolver:
         tau = x[:nw]
         slack = viol + 1e-9 * scale
         hi, _ = self._ratio(tau, N0, f0, Nt, ft, tol=2 * slack)
-        if not math.isfinite(hi):  # a wheel at zero load with friction: start high
+        # No finite ratio yet (a wheel at zero load that needs friction): trial λ from 10 up,
+        # until some τ beats one (or none does up to 1e6: then no friction suffices).
+        found = math.isfinite(hi)
+        if not found:
             hi = 10.0
         # Each LP at λ just below the best ratio found: is there τ with |f_j| − λ·N_j < 0 for
         # every wheel? Its rows are divided by N_j at the last τ (positive, so the answer is
@@ -196,8 +201,13 @@ class FrictionSolver:
             x = np.asarray(sol["x"]).ravel()
             new, Nn = self._ratio(x[:nw], N0, f0, Nt, ft, tol=2 * slack)
             if x[nw] >= -_LP_TOL or not new < lam:
-                return hi, tau
-            hi, tau, N = new, x[:nw], Nn
+                if found:
+                    return hi, tau
+                if hi >= 1e6:
+                    return math.inf, tau
+                hi *= 10.0
+                continue
+            hi, tau, N, found = new, x[:nw], Nn, True
         raise SolverError("μ_req did not converge in 200 LP steps")
 
 
@@ -244,6 +254,8 @@ class FrictionProfile:
     speed: float
     tau_optimal: np.ndarray = field(repr=False, default=None)
     tau_equal: np.ndarray = field(repr=False, default=None)
+    #: One-sided kink states that could not be placed (their maxima are the samples').
+    skipped: tuple[str, ...] = ()
 
     def worst(self, mode: str) -> tuple[float, float, int]:
         """(route maximum, reference position of the worst state, its index)."""
@@ -320,7 +332,7 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
     n = n_points if n_points is not None else max(int(math.ceil((hi - lo) / step)), 1) + 1
     xs = np.linspace(lo, hi, n)
     C = kin.march(xs, th, c0, progress=progress)
-    extra_s, extra_c, extra_k = _kink_states(m, th, xs, C)
+    extra_s, extra_c, extra_k, skipped = _kink_states(m, th, xs, C)
     if extra_s:
         S = np.concatenate([xs, extra_s])
         CC = np.vstack([C, np.array(extra_c)])
@@ -336,7 +348,7 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
     for i in range(len(S)):
         need = solver.at(T.at(i), speed)
         opt[i], eq[i], to[i], te[i] = need.optimal, need.equal, need.tau_optimal, need.tau_equal
-    return FrictionProfile(S, opt, eq, CC, tuple(kinds), float(speed), to, te)
+    return FrictionProfile(S, opt, eq, CC, tuple(kinds), float(speed), to, te, tuple(skipped))
 
 
 def _kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray
@@ -348,6 +360,7 @@ def _kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray
     out_s: list[float] = []
     out_c: list[np.ndarray] = []
     out_k: list[str] = []
+    skipped: list[str] = []
     names = m.rover.wheel_names
     for j in range(m.nw):
         cj = C[:, j]
@@ -358,12 +371,16 @@ def _kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray
                     try:
                         s, c = _place(kin, th, xs[i], C[i], j, tgt)
                     except AssemblyError:
+                        skipped.append(f"{names[j]} {side} kink {k + 1}")
                         continue
                     if xs[0] <= s <= xs[-1]:
                         out_s.append(s)
                         out_c.append(c)
                         out_k.append(f"{names[j]} {side} kink {k + 1}")
-    return out_s, out_c, out_k
+    if skipped:
+        log.warning("μ_req: %d one-sided kink state(s) could not be placed (%s); the route "
+                    "maximum there is the nearest samples'", len(skipped), ", ".join(skipped[:4]))
+    return out_s, out_c, out_k, skipped
 
 
 def _place(kin: Any, th: np.ndarray, s0: float, c0: np.ndarray, j: int, target: float
@@ -449,7 +466,8 @@ def step_need(rover: Any, height: float, speed: float = 0.0, step: float = 2e-3,
     from .terrain import Terrain
 
     T = Terrain((Step(float(height), 0.0),), name=f"step {height:g} m", smoothing=smoothing)
-    m = RoverModel(rover, T, exact=True)
+    # At rest friction_profile takes the exact path (exact_model); at a speed the smoothed one.
+    m = RoverModel(rover, T, exact=speed == 0)
     try:
         prof = friction_profile(m, theta, speed, step)
     except AssemblyError as e:
@@ -505,16 +523,18 @@ def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: f
 
     heights: dict[str, float] = {}
     at_limit: dict[str, bool] = {}
-    lo_known = 0.0
     for k, mode in enumerate(MODES):
         lo, hi = 0.0, hi_lim
-        if mode == "equal":
-            hi = min(hi, heights["optimal"] + 2 * tol) if heights else hi
-        if need(hi)[k] <= mu:
+        if mode == "equal" and heights["optimal"] < hi_lim:
+            # Equal torques are among all torques: they climb no higher.
+            hi = heights["optimal"]
+            if need(hi)[k] <= mu:
+                heights[mode], at_limit[mode] = hi, False
+                continue
+        elif need(hi)[k] <= mu:
             heights[mode], at_limit[mode] = hi, True
             continue
         at_limit[mode] = False
-        lo = max(lo, lo_known if mode == "optimal" else 0.0)
         while hi - lo > tol:
             mid = 0.5 * (lo + hi)
             if need(mid)[k] <= mu:

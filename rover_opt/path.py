@@ -92,6 +92,11 @@ class EnvelopePath:
         # A slight kink needs no wide blur: widths are capped at 4 smoothing lengths (else a
         # 0.6° kink would be blurred over metres and every blur would overlap).
         self.width = np.minimum(self.smoothing / np.maximum(a, 1e-300), 4 * self.smoothing)
+        # Each hinge is switched off smoothly (C³) between L1 and L2 past its kink, beyond its
+        # blur: the spline then absorbs a smooth bounded part instead of t³ growing over a long
+        # route (which cost 1e-4 rad of tangent at the end of 80 m).
+        self.L1 = np.maximum(0.02, 8 * self.width)
+        self.L2 = self.L1 + 0.04
         # Samples on a uniform grid of arc length (CasADi fits a B-spline to a uniform grid in
         # a fraction of the time it takes on an uneven one), fine enough for every blur.
         total = float(envelope.lengths.sum())
@@ -143,6 +148,8 @@ class EnvelopePath:
         for k in range(len(self.s_kink)):
             t = s - self.s_kink[k]
             h1, h2, h3 = _hinge(t, self.width[k], exact, np)
+            cut = _cutoff(t, self.L1[k], self.L2[k], np)
+            h1, h2, h3 = h1 * cut, h2 * cut, h3 * cut
             out += self.d1[:, k:k + 1] * h1 + self.d2[:, k:k + 1] * h2 + self.d3[:, k:k + 1] * h3
         return out
 
@@ -151,6 +158,8 @@ class EnvelopePath:
             return ca.DM.zeros(2, 1)
         t = s - ca.DM(self.s_kink)
         h1, h2, h3 = _hinge(t, ca.DM(self.width), self.exact, ca)
+        cut = _cutoff(t, ca.DM(self.L1), ca.DM(self.L2), ca)
+        h1, h2, h3 = h1 * cut, h2 * cut, h3 * cut
         return (ca.mtimes(ca.DM(self.d1), h1) + ca.mtimes(ca.DM(self.d2), h2)
                 + ca.mtimes(ca.DM(self.d3), h3))
 
@@ -197,11 +206,20 @@ class EnvelopePath:
         return float(self.sigma[0]), float(self.sigma[-1])
 
 
+def _cutoff(t: Any, L1: Any, L2: Any, lib: Any) -> Any:
+    """1 up to L1, 0 from L2, between them 1 − P(x) with the C³ smoothstep
+    P(x) = x⁴(35 − 84x + 70x² − 20x³)."""
+    clip = (lambda v: ca.fmin(ca.fmax(v, 0), 1)) if lib is ca else (lambda v: np.clip(v, 0, 1))
+    x = clip((t - L1) / (L2 - L1))
+    return 1 - x**4 * (35 - 84 * x + 70 * x**2 - 20 * x**3)
+
+
 def _hinge(t: Any, w: Any, exact: bool, lib: Any) -> tuple[Any, Any, Any]:
     """t₊, ½t₊² and t₊³/6 (the jumps of the path's first three derivatives at a kink, so that
     the rest is smooth enough for a cubic spline), or for the first two smooth stand-ins of
-    width w: the Gaussian blur t·Φ(t/w) + w·φ(t/w) of t₊, and ½t²·Φ + ½t·w·φ for ½t₊²; both
-    tend to the exact hinge on either side (t₊³/6 is twice differentiable as it is)."""
+    width w: the Gaussian blur t·Φ(t/w) + w·φ(t/w) of t₊, and ½t²·Φ + ½t·w·φ for ½t₊² (a C^∞
+    stand-in, not its blur); both tend to the exact hinge on either side (t₊³/6 is twice
+    differentiable as it is)."""
     tp = lib.fmax(t, 0) if lib is ca else np.maximum(t, 0)
     h3 = tp * tp * tp / 6
     if exact:

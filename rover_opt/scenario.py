@@ -82,7 +82,7 @@ def parse_scenarios(src: str, raw: Any, base: Path, rover: RoverDescription,
     items = sequence(src, "terrains", raw, MAX_SCENARIOS)
     if not items:
         raise ConfigError(src, "terrains", "must list at least one {file: T.yaml, weight: w}")
-    free = {v.name for v in variables if v.free}
+    listed = {v.name for v in variables}
     initial = dict(rover.parameters)
     initial.update({v.name: v.initial for v in variables})
     out: list[Scenario] = []
@@ -104,10 +104,10 @@ def parse_scenarios(src: str, raw: Any, base: Path, rover: RoverDescription,
                 ground[k] = number(src, kk, v, positive=k == "mu", nonneg=k != "mu",
                                    lo=None if k == "mu" else lo, hi=hi)
             elif k in rover.parameters:
-                if k in free:
-                    raise ConfigError(src, kk, f"{k} is free in the design: an override would fix "
-                                      "it in one scenario only; fix it in the design or drop "
-                                      "the override")
+                if k in listed:
+                    raise ConfigError(src, kk, f"{k} is in the design (its value is the design's "
+                                      "in every scenario); drop it from the design to override "
+                                      "it per scenario")
                 params[k] = number(src, kk, v, lo=-MAX_MAGNITUDE, hi=MAX_MAGNITUDE)
             else:
                 raise ConfigError(src, kk, f"{brief(k)} is neither a parameter of rover "

@@ -318,13 +318,15 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         vals = {**sc_rover.parameters, **{v.name: v.initial for v in variables}}
         th0 = np.array([vals[n] for n in rover.parameter_names], dtype=float)
         kin = Kinematics(sc_rover, sc_terrain)
-        free_r = [v for v in variables if v.free and v.name == rover.wheel_radius]
-        if free_r and type(kin.path).__name__ != "OffsetPath":
+        listed_r = [v for v in variables if v.name == rover.wheel_radius
+                    and (v.free or v.initial != sc_rover.parameters[rover.wheel_radius])]
+        if listed_r and type(kin.path).__name__ != "OffsetPath":
             raise ConfigError(src, f"design.{rover.wheel_radius}", "the wheel radius cannot be "
-                              f"free on {sc_terrain.name}: a wheel cannot follow that ground "
-                              "everywhere, and the wheel-centre path (the envelope of the wheel "
-                              "circle) is computed for one radius; fix it (free: false) or use "
-                              "a terrain of bumps a wheel follows")
+                              f"free (or other than the rover's) on {sc_terrain.name}: a wheel "
+                              "cannot follow that ground everywhere, and the wheel-centre path "
+                              "(the envelope of the wheel circle) is computed for the rover's "
+                              "radius; drop it from the design, change it in the rover file, or "
+                              "use a terrain of bumps a wheel follows")
         lo, hi = kin.route(th0)
         check_route(sc_terrain, (lo - margin, hi + margin), th0[
             rover.parameter_names.index(rover.wheel_radius)], str(sc_path))
@@ -714,7 +716,8 @@ def write_study_folder(folder: Path, study: Study, rover: RoverDescription,
                       study.name)
     sensitivity_figure(summary["design_sensitivity"], folder / "sensitivity.png",
                        f"{study.name}: design sensitivities at the optimum")
-    (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=_json))
+    (folder / "summary.json").write_text(json.dumps(strict_json(summary), indent=2,
+                                                    default=_json, allow_nan=False))
 
 
 def _write_course(folder: Path, study: Study, rover: RoverDescription,
@@ -751,7 +754,8 @@ def _write_course(folder: Path, study: Study, rover: RoverDescription,
             th_o = _scenario_theta(runs, design)
             study_figures(runs.model, (runs.theta0, rt_i.C, df_i), (th_o, rt_o.C, df_o), sub,
                           f"{study.name} on {name}")
-    (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=_json))
+    (folder / "summary.json").write_text(json.dumps(strict_json(summary), indent=2,
+                                                    default=_json, allow_nan=False))
 
 
 def _scenario_theta(runs: StudyRuns, design: dict[str, float]) -> np.ndarray:
@@ -761,6 +765,19 @@ def _scenario_theta(runs: StudyRuns, design: dict[str, float]) -> np.ndarray:
     for k, v in design.items():
         th[names.index(k)] = v
     return th
+
+
+def strict_json(o: Any) -> Any:
+    """``o`` with non-finite floats as strict JSON allows them: "inf", "-inf", null (NaN)."""
+    if isinstance(o, float) and not math.isfinite(o):
+        return None if math.isnan(o) else ("inf" if o > 0 else "-inf")
+    if isinstance(o, dict):
+        return {k: strict_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [strict_json(v) for v in o]
+    if isinstance(o, np.floating):
+        return strict_json(float(o))
+    return o
 
 
 def _json(o: Any) -> Any:

@@ -12,6 +12,7 @@ solution: zero slacks mean feasible; otherwise the slacks say which wheel hits w
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -133,7 +134,13 @@ class TractionController:
 
     def equal(self, t: Terms, u: float, udot: float = 0.0) -> TractionResult:
         """Equal torque on every physical wheel (τ_j = n_j·s) giving the wanted u̇."""
-        s = t.required_drive(u, udot) / float(np.dot(self.n, t.E))
+        den = float(np.dot(self.n, t.E))
+        if den == 0:  # no torque moves the rover here: equal torques cannot give this u̇
+            tau = np.zeros(len(self.n))
+            res = self.assess(t, u, tau)
+            return TractionResult(False, tau, res.N, res.f, res.friction_use, 0.0,
+                                  res.violations + (Violation(self.names[0], "motor", math.inf),))
+        s = t.required_drive(u, udot) / den
         return self.assess(t, u, self.n * s)
 
     def solve(self, t: Terms, u: float, udot: float = 0.0) -> TractionResult:

@@ -439,7 +439,7 @@ COURSE_ERRORS = [
     ("terrain: {b}\nterrains:\n  - {{file: {b}}}\n", r"terrains: give terrain \(one\) or terrains"),
     ("aggregate: worst\n", r"aggregate: goes with terrains"),
     ("terrains:\n  - {{file: {b}, overrides: {{l3: 0.5}}}}\n",
-     r"terrains\[0\]\.overrides\.l3: l3 is free in the design"),
+     r"terrains\[0\]\.overrides\.l3: l3 is in the design"),
     ("terrains:\n  - {{file: {b}, overrides: {{colour: 1}}}}\n",
      r"terrains\[0\]\.overrides\.colour: 'colour' is neither a parameter"),
     ("terrains:\n  - {{file: {b}}}\n  - {{file: {b}}}\n", r"terrains\[1\]\.name: 'bump' names two"),
@@ -468,7 +468,7 @@ def test_free_wheel_radius_on_a_step_is_refused(tmp_path):
 
     p = _study(tmp_path, f"name: r\nobjective: energy\nterrain: {ROOT / 'configs' / 'step.yaml'}\n")
     p.write_text(p.read_text().replace("design:\n", "design:\n  r: {lower: 0.08, upper: 0.12}\n"))
-    with pytest.raises(ConfigError, match=r"design\.r: the wheel radius cannot be free on step"):
+    with pytest.raises(ConfigError, match=r"design\.r: the wheel radius cannot be free \(or"):
         load_study(p)
 
 

@@ -345,7 +345,10 @@ class DesignProblem:
         if not hasattr(self, "_ref"):
             E, T, C, _ = (float(v) for v in self.functions["objectives"](self.x0()))
             self._ref = {"energy": E, "peak_torque": T, "cg_straightness": math.sqrt(C),
-                         "friction_required": self.warm.mu_required}
+                         # A design that needs no friction at its start (flat ground at rest)
+                         # is normalized by the rover's μ instead of by 0.
+                         "friction_required": self.warm.mu_required
+                         if self.warm.mu_required > 1e-9 else self.limits.mu}
         return self._ref
 
     def weights_vector(self, weights: dict[str, float]) -> np.ndarray:
