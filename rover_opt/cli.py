@@ -188,6 +188,12 @@ def cmd_traverse(args: argparse.Namespace) -> int:
     if run.folder is not None:
         print(f"wrote {run.folder}/ (mu_required.csv, mu_required.png, summary.json)",
               file=sys.stderr)
+    need, mu = s["mu_required"]["optimal"]["max"], s["mu"]
+    if need == "inf" or need > mu:
+        print(f"{PROG}: the rover cannot cross with μ = {mu:g}: it needs "
+              f"{need if need == 'inf' else f'{need:.4g}'} even with a traction controller",
+              file=sys.stderr)
+        return 1
     return 0
 
 
@@ -268,7 +274,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     # loader's "missing" message.
     kind = "study" if {"objective", "design", "rover"} & set(d) else \
         "rover" if {"wheels", "parameters", "points", "bodies"} & set(d) else \
-        "terrain" if {"features", "route"} & set(d) else None
+        "terrain" if {"features", "route", "profile", "smoothing"} & set(d) else None
     if kind is None:
         hint = "; a compare file (has studies): check each study it lists" \
             if "studies" in d else ""

@@ -149,8 +149,12 @@ class Envelope:
                          slope, ok)
         sx0, sx1, sy0, sslope, sok = self._seg
         Y, K = np.empty(len(X)), np.empty(len(X), dtype=int)
-        for c0 in range(0, len(X), CHUNK):
-            x = X[c0:c0 + CHUNK, None]
+        # Chunks sized so that a chunk's candidate block stays near 4 million entries (a fine
+        # sine puts 40,000 vertices under one wheel).
+        win = np.searchsorted(xv, X + r, "right") - np.searchsorted(xv, X - r, "left")
+        chunk = max(1, min(CHUNK, int(4_000_000 // max(int(win.max()) + 2, 1))))
+        for c0 in range(0, len(X), chunk):
+            x = X[c0:c0 + chunk, None]
             a = np.searchsorted(xv, x[:, 0] - r, "left")
             b = np.searchsorted(xv, x[:, 0] + r, "right")
             lo = np.maximum(a - 1, 0)
@@ -171,8 +175,8 @@ class Envelope:
             rows = np.arange(len(x))
             bv, bs = vv[rows, jv], vs[rows, jsg]
             take_v = bv >= bs
-            Y[c0:c0 + CHUNK] = np.where(take_v, bv, bs)
-            K[c0:c0 + CHUNK] = np.where(take_v, iv[rows, jv], js[rows, jsg] + nv)
+            Y[c0:c0 + chunk] = np.where(take_v, bv, bs)
+            K[c0:c0 + chunk] = np.where(take_v, iv[rows, jv], js[rows, jsg] + nv)
         return Y, K
 
     # ---- search ----------------------------------------------------------------------------

@@ -19,6 +19,7 @@ from .errors import AssemblyError
 from .expr import evaluate
 from .mechanism import RoverDescription
 from .terrain import Terrain
+from .util import raise_if_interrupted
 
 # Common-subexpression elimination roughly halves the instructions of the SX functions.
 CSE = {"cse": True}
@@ -244,6 +245,7 @@ class Kinematics:
         c = self.assemble(float(xs[0]), theta, c0)
         out[0] = c
         for i in range(1, len(xs)):
+            raise_if_interrupted()
             c = self._advance(c, float(xs[i - 1]), float(xs[i]), theta)
             out[i] = c
             if progress is not None:

@@ -31,7 +31,7 @@ import numpy as np
 
 from .dynamics import RoverModel, Terms
 from .errors import AssemblyError, SolverError
-from .util import quiet_stdout
+from .util import quiet_stdout, raise_if_interrupted
 
 MODES = ("optimal", "equal")
 log = logging.getLogger("rover_opt")
@@ -155,6 +155,7 @@ class FrictionSolver:
         args1 = dict(g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         _scale_rows(args1, keep=0)
         sol = self.lp1(**args1)
+        raise_if_interrupted()  # CasADi turns a Ctrl-C inside the solver into a failure
         if not self.lp1.stats()["success"]:
             sol = self._fallback("phase1", **args1)
         x = np.asarray(sol["x"]).ravel()
@@ -196,6 +197,7 @@ class FrictionSolver:
                         ubx=np.concatenate([lim, [1e9]]))
             _scale_rows(args)
             sol = self.lp2(**args)
+            raise_if_interrupted()
             if not self.lp2.stats()["success"]:
                 sol = self._fallback("step", **args)
             x = np.asarray(sol["x"]).ravel()
@@ -346,6 +348,7 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
     opt, eq = np.empty(len(S)), np.empty(len(S))
     to, te = np.empty((len(S), m.nw)), np.empty((len(S), m.nw))
     for i in range(len(S)):
+        raise_if_interrupted()
         need = solver.at(T.at(i), speed)
         opt[i], eq[i], to[i], te[i] = need.optimal, need.equal, need.tau_optimal, need.tau_equal
     return FrictionProfile(S, opt, eq, CC, tuple(kinds), float(speed), to, te, tuple(skipped))

@@ -264,8 +264,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
             lim["max_length"], lim["max_height"] = (None, None) if off else (
                 val("length", "max_length", True), val("height", "max_height", True))
     lim["torques"] = choice(src, "torques", d.get("torques", "optimal"), TORQUE_MODES,
-                            "the torque modes (optimal: a traction controller; equal: the same "
-                            "torque on every physical wheel)")
+                            "the torque modes")
     limits = dataclasses.replace(base, **lim)
 
     def grid(prefix: str, section: dict, nodes_default: int, vf_default: int) -> tuple[int, int]:
@@ -309,7 +308,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
 
         scenarios = parse_scenarios(src, d["terrains"], study_dir, rover, variables, file_key)
         aggregate = choice(src, "aggregate", d.get("aggregate", "sum"), AGGREGATES,
-                           "the aggregates (sum: the weighted sum; worst: the worst scenario)")
+                           "the aggregates")
         terrain, terrain_path = scenarios[0].terrain, scenarios[0].terrain_path
     # The route as prepare() derives it, checked while the error can still name the input.
     for sc_rover, sc_terrain, sc_path in ([(sc.rover(rover), sc.terrain, sc.terrain_path)

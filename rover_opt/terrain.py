@@ -321,6 +321,8 @@ FEATURE_KEYS = {
 
 
 def _feature(source: str, key: str, f: dict) -> Feature:
+    if "type" not in f:
+        raise ConfigError(source, key + ".type", f"missing; allowed: {', '.join(FEATURE_TYPES)}")
     typ = f.get("type")
     if not isinstance(typ, str) or typ not in FEATURE_TYPES:
         raise ConfigError(source, key + ".type",
@@ -364,6 +366,10 @@ def _feature(source: str, key: str, f: dict) -> Feature:
                                                  MAX_FEATURE_WIDTH), a, b)
     seed = integer(source, key + ".seed", f["seed"], lo=0, hi=2**32 - 1)
     lmin = num("min_wavelength", MIN_WAVELENGTH, MAX_FEATURE_WIDTH, 0.05)
+    if lmin >= 0.5 * (b - a):
+        raise ConfigError(source, key + ".min_wavelength", f"must be below half the stretch "
+                          f"({0.5 * (b - a):g} m: rough ground needs waves shorter than the "
+                          f"stretch), got {lmin:g}")
     has_class, has_rms = "class" in f, "rms" in f or "correlation_length" in f
     if has_class == has_rms:
         raise ConfigError(source, key, "give either class (ISO 8608: A to H) or rms with "

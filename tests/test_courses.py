@@ -480,7 +480,7 @@ def test_traverse_and_climb_commands(tmp_path, capsys):
     from rover_opt.cli import main
 
     step = tmp_path / "s.yaml"
-    step.write_text("name: s\nfeatures:\n  - {type: step, height: 0.05, at: 0.0}\n")
+    step.write_text("name: s\nfeatures:\n  - {type: step, height: 0.02, at: 0.0}\n")
     assert main(["traverse", str(CART), "--terrain", str(step), "--json", "--step", "0.005",
                  "--out", str(tmp_path / "t")]) == 0
     d = json.loads(capsys.readouterr().out)
@@ -494,6 +494,11 @@ def test_traverse_and_climb_commands(tmp_path, capsys):
     assert main(["traverse", str(CART), "--terrain", str(step), "--out",
                  str(tmp_path / "t")]) == 2
     assert "exists" in capsys.readouterr().err
+    # A step the cart cannot cross with its μ = 0.6: exit 1, and why.
+    high = tmp_path / "h.yaml"
+    high.write_text("name: h\nfeatures:\n  - {type: step, height: 0.05, at: 0.0}\n")
+    assert main(["traverse", str(CART), "--terrain", str(high), "--step", "0.005"]) == 1
+    assert "cannot cross with μ = 0.6: it needs 0.92" in capsys.readouterr().err
     assert main(["climb", str(CART), "--json", "--tol", "0.002", "--upper", "0.099"]) == 0
     c = json.loads(capsys.readouterr().out)
     for mode in ("optimal", "equal"):
@@ -514,3 +519,30 @@ def test_bad_flags_of_the_course_commands(argv, msg, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and __import__("re").search(msg, err), err
+
+
+def test_hostile_ground_is_refused_or_bounded(tmp_path):
+    # Rough ground needs waves shorter than its stretch.
+    with pytest.raises(ConfigError, match=r"features\[0\]\.min_wavelength: must be below half"):
+        terrain_from_dict({"features": [{"type": "rough", "from": 0, "to": 1, "class": "D",
+                                         "seed": 1, "min_wavelength": 2}]}, "t.yaml")
+    with pytest.raises(ConfigError, match=r"features\[0\]\.type: missing; allowed: bump"):
+        terrain_from_dict({"features": [{"height": 0.1}]}, "t.yaml")
+    # A fine sine: 40,000 vertices under one wheel; memory stays bounded by chunks (it took
+    # 10 GB at once before).
+    T = terrain_from_dict({"features": [{"type": "sine", "amplitude": 0.001,
+                                         "wavelength": 0.001, "from": 0, "to": 0.1}]}, "t.yaml")
+    import time
+    t0 = time.perf_counter()
+    path = T.wheel_path(R, (-0.3, 0.8))
+    assert time.perf_counter() - t0 < 60
+    assert path.O[1].max() == pytest.approx(R + 0.001, abs=2e-5)  # rides on the crests
+
+
+def test_check_knows_a_profile_only_terrain(tmp_path, capsys):
+    from rover_opt.cli import main
+
+    (tmp_path / "g.csv").write_text("0,0\n1,0.01\n2,0\n")
+    (tmp_path / "p.yaml").write_text("name: p\nprofile: {file: g.csv}\n")
+    assert main(["check", str(tmp_path / "p.yaml"), "--rover", str(CART)]) == 0
+    assert "ok: terrain p" in capsys.readouterr().out
