@@ -122,18 +122,11 @@ class Step:
         return lo + (hi - lo) * t
 
 
-@dataclass(frozen=True)
-class Ramp:
-    """A straight slope from 0 at ``start`` to ``height`` at ``end`` (and ``height`` after)."""
+class _Stretch:
+    """A feature that lives on [start, end] with breaks at both ends."""
 
     start: float
     end: float
-    height: float
-    smooth = False
-
-    def values(self, x: np.ndarray, side: int = 1) -> np.ndarray:
-        t = np.clip((np.asarray(x, dtype=float) - self.start) / (self.end - self.start), 0, 1)
-        return self.height * t
 
     @property
     def support(self) -> tuple[float, float]:
@@ -145,12 +138,26 @@ class Ramp:
     def jumps(self) -> list[float]:
         return []
 
+
+@dataclass(frozen=True)
+class Ramp(_Stretch):
+    """A straight slope from 0 at ``start`` to ``height`` at ``end`` (and ``height`` after)."""
+
+    start: float
+    end: float
+    height: float
+    smooth = False
+
+    def values(self, x: np.ndarray, side: int = 1) -> np.ndarray:
+        t = np.clip((np.asarray(x, dtype=float) - self.start) / (self.end - self.start), 0, 1)
+        return self.height * t
+
     def grid(self) -> np.ndarray:
         return np.array([self.start, self.end])
 
 
 @dataclass(frozen=True)
-class Sine:
+class Sine(_Stretch):
     """``amplitude``·sin(2π(x − start)/``wavelength``) between ``start`` and ``end``, 0
     elsewhere (a jump at ``end`` unless the stretch is a whole number of half waves)."""
 
@@ -168,13 +175,6 @@ class Sine:
         inside = (x >= self.start) & ((x < self.end) if side > 0 else (x <= self.end))
         return np.where(inside, self._raw(x), 0.0)
 
-    @property
-    def support(self) -> tuple[float, float]:
-        return self.start, self.end
-
-    def breaks(self) -> list[float]:
-        return [self.start, self.end]
-
     def jumps(self) -> list[float]:
         return [self.end] if abs(self._raw(np.array(self.end))) > 1e-12 else []
 
@@ -185,7 +185,7 @@ class Sine:
 
 
 @dataclass(frozen=True)
-class Rough:
+class Rough(_Stretch):
     """Random ground between ``start`` and ``end``: a sum of harmonics with random phases
     (seeded) whose displacement PSD is an ISO 8608 class, or a Gaussian correlation of a given
     RMS and correlation length. Wavelengths from the stretch length down to
@@ -245,16 +245,6 @@ class Rough:
         if inside.any():
             out[inside] = self._profile(x[inside])
         return out
-
-    @property
-    def support(self) -> tuple[float, float]:
-        return self.start, self.end
-
-    def breaks(self) -> list[float]:
-        return [self.start, self.end]
-
-    def jumps(self) -> list[float]:
-        return []
 
     def grid(self) -> np.ndarray:
         n = int(math.ceil((self.end - self.start) / self.min_wavelength

@@ -538,6 +538,18 @@ def run_study(path: str | Path, out: str | Path | None = None, force: bool = Fal
     return result
 
 
+def _solve(tag: str, problem: Any, study: Study, progress: bool) -> Any:
+    """Ipopt on a study's NLP (one route or a course) with its progress bar, logged."""
+    bar = IpoptProgress(study.max_iter, "Ipopt", progress)
+    try:
+        res = problem.solve(study.weights, tol=study.tol, max_iter=study.max_iter, monitor=bar)
+    finally:
+        bar.close()
+    log.info("%s Ipopt: %s after %d iterations, %.1f s", tag, res.status,
+             res.stats["iterations"], res.stats["solve_seconds"])
+    return res
+
+
 def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
                       progress: bool) -> StudyResult:
     """Build and solve the NLP, re-run both designs through the simulator, and summarize."""
@@ -553,13 +565,7 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
     model, th0, span, problem = prep.model, prep.theta0, prep.span, prep.problem
     log.info("%s solving with Ipopt: %d variables, %d constraints (built in %.1f s)", tag,
              problem.n_variables, problem.rows.size, problem.build_seconds)
-    bar = IpoptProgress(study.max_iter, "Ipopt", progress)
-    try:
-        res = problem.solve(study.weights, tol=study.tol, max_iter=study.max_iter, monitor=bar)
-    finally:
-        bar.close()
-    log.info("%s Ipopt: %s after %d iterations, %.1f s", tag, res.status,
-             res.stats["iterations"], res.stats["solve_seconds"])
+    res = _solve(tag, problem, study, progress)
     n_fine = study.nodes * study.verify_factor
     log.info("%s verifying both designs with the simulator on %d states", tag, n_fine)
     m_init, df_init, rt_init = evaluate_design(model, th0, study.speed, span, n_fine,
@@ -609,13 +615,7 @@ def _solve_and_verify_course(study: Study, rover: RoverDescription,
                            {sc.name: sc.weight for sc in study.scenarios}, study.aggregate)
     log.info("%s solving with Ipopt: %d variables, %d constraints", tag, course.n_variables,
              course.n_g)
-    bar = IpoptProgress(study.max_iter, "Ipopt", progress)
-    try:
-        res = course.solve(study.weights, tol=study.tol, max_iter=study.max_iter, monitor=bar)
-    finally:
-        bar.close()
-    log.info("%s Ipopt: %s after %d iterations, %.1f s", tag, res.status,
-             res.stats["iterations"], res.stats["solve_seconds"])
+    res = _solve(tag, course, study, progress)
     n_fine = study.nodes * study.verify_factor
     per: dict[str, dict] = {}
     runs: dict[str, StudyRuns] = {}

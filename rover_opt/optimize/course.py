@@ -16,15 +16,14 @@ link and epigraph rows) and reuse each scenario's exact derivatives.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from ..util import quiet_stdout, raise_if_interrupted, sigint_flag
-from .problem import OBJECTIVES, DesignProblem, DesignResult, Monitor, _IterationCallback
+from ..util import quiet_stdout
+from .problem import OBJECTIVES, DesignProblem, DesignResult, Monitor, _IterationCallback, run_ipopt
 
 AGGREGATES = ("sum", "worst")
 
@@ -186,20 +185,11 @@ class CourseProblem:
         lbg = np.concatenate([q[4] for q in parts] + [np.zeros(self.n_link), np.full(n_w, -np.inf)])
         ubg = np.concatenate([q[5] for q in parts] + [np.zeros(self.n_link), np.zeros(n_w)])
         S, cb = self._solver(tol, max_iter, monitor is not None)
-        if cb is not None:
-            cb.start(monitor, lbg, ubg)
-        t0 = time.perf_counter()
-        with sigint_flag(), quiet_stdout():
-            sol = S(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        raise_if_interrupted()
-        secs = time.perf_counter() - t0
-        st = S.stats()
-        status = st.get("return_status", "unknown")
+        sol, status, stats = run_ipopt(S, cb, monitor, x0, p, lbx, ubx, lbg, ubg)
         x = np.asarray(sol["x"]).ravel()
         lam_x = np.asarray(sol["lam_x"]).ravel()
-        stats = {"iterations": int(st.get("iter_count", -1)), "solve_seconds": secs,
-                 "build_seconds": sum(pr.build_seconds for pr in self.problems.values()),
-                 "return_status": status, "n_variables": self.N, "n_constraints": self.n_g}
+        stats.update({"build_seconds": sum(pr.build_seconds for pr in self.problems.values()),
+                      "n_variables": self.N, "n_constraints": self.n_g})
         results: dict[str, DesignResult] = {}
         costs = np.asarray(self.functions["costs"](x, p)).ravel()
         k = len(OBJECTIVES)

@@ -392,19 +392,9 @@ class DesignProblem:
         """
         p, x0, lbx, ubx, lbg, ubg = self.setup(weights, eps_constraints, x0)
         S, callback = self._solver(tol, max_iter, print_level, monitor is not None)
-        if callback is not None:
-            callback.start(monitor, lbg, ubg)
-        t0 = time.perf_counter()
-        with sigint_flag(), quiet_stdout():
-            sol = S(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        # Ipopt turns Ctrl-C into a status; make it an interruption again.
-        raise_if_interrupted()
-        secs = time.perf_counter() - t0
-        st = S.stats()
-        status = st.get("return_status", "unknown")
-        stats = {"iterations": int(st.get("iter_count", -1)), "solve_seconds": secs,
-                 "build_seconds": self.build_seconds, "return_status": status,
-                 "n_variables": self.n_variables, "n_constraints": self.rows.size}
+        sol, status, stats = run_ipopt(S, callback, monitor, x0, p, lbx, ubx, lbg, ubg)
+        stats.update({"build_seconds": self.build_seconds, "n_variables": self.n_variables,
+                      "n_constraints": self.rows.size})
         return self.result(np.asarray(sol["x"]).ravel(), float(sol["f"]), status, stats,
                            np.asarray(sol["lam_x"]).ravel(), p)
 
@@ -454,6 +444,23 @@ class DesignProblem:
         gv, tp, cgv = (np.asarray(v) for v in self.functions["nodes"](x))
         n_eq = self.node.n_eq
         return {"eq": gv[:n_eq], "ineq": gv[n_eq:], "tau_phys": tp, "cg": cgv}
+
+
+def run_ipopt(S: ca.Function, callback: _IterationCallback | None, monitor: Monitor | None,
+              x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
+              lbg: np.ndarray, ubg: np.ndarray) -> tuple[dict, str, dict[str, Any]]:
+    """One Ipopt solve: ``(solution, return status, {iterations, solve_seconds,
+    return_status})``; Ctrl-C raises KeyboardInterrupt (Ipopt turns it into a status)."""
+    if callback is not None:
+        callback.start(monitor, lbg, ubg)
+    t0 = time.perf_counter()
+    with sigint_flag(), quiet_stdout():
+        sol = S(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    raise_if_interrupted()
+    st = S.stats()
+    status = st.get("return_status", "unknown")
+    return sol, status, {"iterations": int(st.get("iter_count", -1)),
+                         "solve_seconds": time.perf_counter() - t0, "return_status": status}
 
 
 class _IterationCallback(ca.Callback):
