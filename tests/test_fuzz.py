@@ -46,8 +46,10 @@ ROVERS = {"cedra": ROOT / "configs" / "cedra.yaml",
           "rocker_bogie": ROOT / "configs" / "rocker_bogie.yaml"}
 TERRAINS = {"bump": ROOT / "configs" / "bump.yaml",
             "two_bumps": ROOT / "configs" / "two_bumps.yaml"}
+# Studies of one terrain (a course's terrains have their own table of refusals in
+# test_courses.py).
 STUDIES = {p.stem: p for p in sorted((ROOT / "studies").glob("*.yaml"))
-           if "objective" in yaml.safe_load(p.read_text())}
+           if "objective" in (d := yaml.safe_load(p.read_text())) and "terrains" not in d}
 # x2 inside the route, near its start (inspect marches there from the start in 2 mm steps).
 X2 = {"cedra": -1.5, "rocker_bogie": -1.4}
 STUDY_ROVER = {name: Path(yaml.safe_load(p.read_text())["rover"]).stem
