@@ -10,7 +10,7 @@ terrains:
   - {file: ../configs/step.yaml, weight: 1}
 aggregate: worst
 objective: energy
-nodes: 100
+nodes: 40
 verify_factor: 10
 design:
   l1: {lower: 0.105, upper: 0.195}
@@ -38,5 +38,5 @@ constraints:
   transmission: {min_deg: 20}
   spring_stroke: {min: 0.05, max: 0.30}
   envelope: {length: 1.10, height: 0.60}
-solver: {tol: 1.0e-6, max_iter: 500}
+solver: {tol: 1.0e-6, max_iter: 500, backoff: 0.05}   # 40 nodes: a larger back-off
 quick: {nodes: 30, tol: 1.0e-5, backoff: 0.08, max_iter: 300}
