@@ -13,9 +13,12 @@ vertices; the path is a chain of exact pieces:
 joined tangentially or at kinks, where the wheel touches the ground at two places (a bridge
 over a concave corner or a narrow dip). Every kink turns the path to the left.
 
-The pieces are found on a grid of X and every change of the highest candidate is bisected
-until it is between two candidates that meet there (so a piece shorter than the grid is not
-lost); then its point is exact: the tangent point of a segment and its end vertex, the
+The pieces are found on a grid of X (r/100) and every change of the highest candidate is
+bisected until it is between two candidates that meet there, so a piece shorter than the grid
+between two others is found (not one that starts and ends within one grid cell between two
+sightings of the same candidate, nor one above the crossing of two consecutive segments' offsets
+inside one cell: both need ground detail far below r/100); then its point is exact: the
+tangent point of a segment and its end vertex, the
 meeting point of two candidates, or the foot of a wall.
 """
 

@@ -17,6 +17,7 @@ the path's start: on flat ground before any feature σ equals the contact abscis
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -109,6 +110,10 @@ class EnvelopePath:
             h = min(h, max(float(np.percentile(dx, 10)), 2e-5))
         n = int(math.ceil(total / h)) + 1
         if n > MAX_SAMPLES:
+            logging.getLogger("rover_opt").warning(
+                "the wheel-centre path of %.1f m needs %d spline samples; using %d (%.2g mm "
+                "apart): narrow kink blurs may be under-resolved", total, n, MAX_SAMPLES,
+                total / MAX_SAMPLES * 1e3)
             n = MAX_SAMPLES
         grid = np.linspace(0.0, total, n)
         S = envelope.at(grid)
@@ -134,6 +139,11 @@ class EnvelopePath:
                     if loc > self.smoothing:
                         self.width[k] *= 0.97 * self.smoothing / loc
             self.departure = self._departure()
+            if self.departure.distance > self.smoothing * 1.001:
+                logging.getLogger("rover_opt").warning(
+                    "the smoothed wheel-centre path departs %.3g m from the exact one at x = "
+                    "%.3f m, beyond the terrain's smoothing %.3g m", self.departure.distance,
+                    self.departure.x, self.smoothing)
             # The smoothed path is one spline through its own samples: the NLP's path is then
             # one call, not a sum over every kink.
             O_s = rem + self._hinges_numeric(sig, exact=False)
