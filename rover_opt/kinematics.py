@@ -18,6 +18,7 @@ import numpy as np
 from .errors import AssemblyError
 from .expr import evaluate
 from .mechanism import RoverDescription
+from .path import OffsetPath as _OffsetPath
 from .terrain import Terrain
 from .util import raise_if_interrupted
 
@@ -206,17 +207,20 @@ class Kinematics:
             # Damp steps that would jump branches (angles move by more than ~0.3 rad).
             scale = min(1.0, 0.3 / max(np.abs(dp).max(), 1e-300))
             step = scale * dp
-            if res < 1e-4:
+            if res < 1e-4 and not isinstance(self.path, _OffsetPath):
                 # Close to a solution Newton's step shrinks the residual; where it does not, a
-                # wheel sits on a corner of its path (the one-sided Jacobian of one side
-                # overshoots to the other): halve the step until it does.
-                for _ in range(40):
+                # wheel may sit on a corner of its path (the one-sided Jacobian of one side
+                # overshoots to the other): try halving the step; if no halving helps (a near-
+                # singular linkage converges slowly but surely), take the full step.
+                trial_step = step
+                for _ in range(20):
                     trial = c.copy()
-                    trial[idx] += step
+                    trial[idx] += trial_step
                     r_new = np.abs(np.asarray(self.closure(c=trial, theta=theta)["phi"])).max()
                     if r_new < res:
+                        step = trial_step
                         break
-                    step = 0.5 * step
+                    trial_step = 0.5 * trial_step
             c[idx] += step
         if res < 1e-9:
             return c

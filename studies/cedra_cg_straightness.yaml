@@ -32,5 +32,5 @@ constraints:
   transmission: {min_deg: 20}
   spring_stroke: {min: 0.05, max: 0.30}
   envelope: {length: 1.10, height: 0.60}
-solver: {tol: 1.0e-6, max_iter: 500}
+solver: {tol: 1.0e-6, max_iter: 500, backoff: 0.03}   # its optimum rides the transmission limit
 quick: {nodes: 30, tol: 1.0e-5, backoff: 0.08, max_iter: 300}   # coarser nodes need a larger back-off

@@ -176,6 +176,10 @@ class DesignProblem:
                  lambda r: f"{names[r % ng]} at {ref}={xs[r // ng]:.3f} m")
         # Consensus: every node's copy of d, a, b, μ equals the next one's.
         zr = list(range(L["d"].start, L["mu"].stop))
+        # μ's own consensus rows (one per node pair); with μ fixed they have no free variable
+        # and are switched off in setup(): an equality row without a Jacobian would make the
+        # KKT system singular (and Ipopt's iterates differ).
+        self._mu_consensus = np.arange(n - 1) * len(zr) + zr.index(L["mu"].start)
         rows.add("consensus", ca.vec(Xn[zr, 1:] - Xn[zr, :-1]),
                  self._consensus_jacobian(n, nxn, zr), 0.0, 0.0,
                  lambda r: f"design copy {r % len(zr)} between nodes {r // len(zr)} and "
@@ -424,6 +428,8 @@ class DesignProblem:
                 x0[mu_sl] = min(self.warm.mu_required, self.limits.mu)
         else:
             x0[mu_sl] = self.limits.mu
+            cr = self.rows["consensus"].start + self._mu_consensus
+            lbg[cr], ubg[cr] = -np.inf, np.inf
         return p, x0, lbx, ubx, lbg, ubg
 
     def result(self, x: np.ndarray, cost: float, status: str, stats: dict[str, Any],
