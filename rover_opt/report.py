@@ -244,7 +244,11 @@ def compare_figure(table, path: Path, title: str) -> None:
     fig, axes = plt.subplots(1, len(metrics), figsize=(3 * len(metrics), 3.8))
     for ax, m in zip(axes, metrics, strict=True):
         vals = table[m].to_numpy(dtype=float)
+        inf = np.isinf(vals)
+        vals = np.where(inf, np.nan, vals)  # no bar for "no torques suffice"; marked instead
         ax.bar(range(len(vals)), vals, color=[f"C{i}" for i in range(len(vals))])
+        for i in np.flatnonzero(inf):
+            ax.text(i, 0, "∞", ha="center", va="bottom", fontsize=12)
         ax.set_xticks(range(len(vals)), table["design"], rotation=35, ha="right", fontsize=8)
         ax.set_title(m, fontsize=9)
         ax.axhline(float(base[m]), color="k", lw=0.8, ls=":")
