@@ -244,8 +244,9 @@ def _hinge(t: Any, w: Any, exact: bool, lib: Any) -> tuple[Any, Any, Any]:
 
 
 def _erf(x: np.ndarray) -> np.ndarray:
-    from scipy.special import erf
-    return erf(x)
+    """erf elementwise (CasADi's, so that the numeric and symbolic paths are the same)."""
+    x = np.asarray(x, dtype=float)
+    return np.asarray(ca.erf(ca.DM(x.ravel()))).reshape(x.shape)
 
 
 __all__ = ["Departure", "EnvelopePath", "OffsetPath"]
