@@ -546,3 +546,21 @@ def test_check_knows_a_profile_only_terrain(tmp_path, capsys):
     (tmp_path / "p.yaml").write_text("name: p\nprofile: {file: g.csv}\n")
     assert main(["check", str(tmp_path / "p.yaml"), "--rover", str(CART)]) == 0
     assert "ok: terrain p" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_energy_against_friction_needed_front(tmp_path):
+    from rover_opt.sweep import run_pareto
+
+    res = run_pareto(ROOT / "studies" / "cedra_energy.yaml", ("energy", "friction_required"),
+                     3, out=tmp_path / "front", quick=True, progress=False)
+    f = res.front.sort_values("nlp_b")
+    assert (f["status"] == "optimal").all()
+    # Less friction needed costs energy: the verified metrics move against each other.
+    assert f["mu_required_optimal"].iloc[0] < f["mu_required_optimal"].iloc[-1]
+    assert f["energy_J"].iloc[0] > f["energy_J"].iloc[-1]
+    # Where μ is minimized (the min-b end) the NLP's μ at the nodes is what the fine re-run
+    # needs, to the node spacing; elsewhere it is only a bound (ε, or the rover's μ).
+    end = f[f["kind"] == "min_b"].iloc[0]
+    assert end["nlp_b"] == pytest.approx(end["mu_required_optimal"], rel=0.1)
+    assert (f["nlp_b"] >= f["mu_required_optimal"] - 0.02).all()
