@@ -382,7 +382,8 @@ def _kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray
                         out_k.append(f"{names[j]} {side} kink {k + 1}")
     if skipped:
         log.warning("μ_req: %d one-sided kink state(s) could not be placed (%s); the route "
-                    "maximum there is the nearest samples'", len(skipped), ", ".join(skipped[:4]))
+                    "maximum there is that of the nearest samples", len(skipped),
+                    ", ".join(skipped[:4]))
     return out_s, out_c, out_k, skipped
 
 
