@@ -109,7 +109,7 @@ def figure(model: RoverModel, prof: FrictionProfile, path: Path) -> None:
     from .metrics import exact_model
     from .report import _x_span, draw_ground, draw_rover
 
-    m = exact_model(model)
+    m = exact_model(model) if prof.speed == 0 else model  # the model the states came from
     th = m.theta0
     fig, (a0, a1) = plt.subplots(2, 1, figsize=(11, 7), gridspec_kw={"height_ratios": [1, 1.3]})
     for mode, style in zip(MODES, ("C0-", "C3--"), strict=True):
