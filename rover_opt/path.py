@@ -155,12 +155,22 @@ class EnvelopePath:
         if len(self.s_kink) == 0:
             return np.zeros((2, len(s)))
         out = np.zeros((2, len(s)))
+        s = np.asarray(s, dtype=float)
+        ordered = bool(np.all(np.diff(s) >= 0))
         for k in range(len(self.s_kink)):
-            t = s - self.s_kink[k]
+            # A hinge is zero before its blur (10 widths: Φ < 1e-23) and after its cutoff L2.
+            lo_s, hi_s = self.s_kink[k] - 10 * self.width[k], self.s_kink[k] + self.L2[k]
+            if ordered:
+                sl = slice(int(np.searchsorted(s, lo_s)), int(np.searchsorted(s, hi_s, "right")))
+            else:
+                sl = (s >= lo_s) & (s <= hi_s)
+            t = s[sl] - self.s_kink[k]
+            if t.size == 0:
+                continue
             h1, h2, h3 = _hinge(t, self.width[k], exact, np)
             cut = _cutoff(t, self.L1[k], self.L2[k], np)
-            h1, h2, h3 = h1 * cut, h2 * cut, h3 * cut
-            out += self.d1[:, k:k + 1] * h1 + self.d2[:, k:k + 1] * h2 + self.d3[:, k:k + 1] * h3
+            out[:, sl] += (self.d1[:, k:k + 1] * (h1 * cut) + self.d2[:, k:k + 1] * (h2 * cut)
+                           + self.d3[:, k:k + 1] * (h3 * cut))
         return out
 
     def _hinges_symbolic(self, s: Any) -> Any:
