@@ -400,9 +400,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--step", type=_number(1e-5, 1.0, what=" (m)"), default=1e-3,
                     help="spacing of the reference position, m")
     sp.add_argument("--json", action="store_true", help="print the summary as JSON")
-    sp.add_argument("--out", metavar="DIR", type=_path,
-                    help="also write a run folder: the μ_req profile (CSV), a figure, summary")
-    sp.add_argument("--force", action="store_true", help="replace an existing run folder")
+    out_args(sp, "none: nothing is written; with a folder, the μ_req profile (CSV), a figure "
+             "and the summary")
     quiet(sp)
 
     sp = command("climb", "the highest sharp step up the rover crosses with μ_req <= μ "

@@ -3,6 +3,7 @@ folders (docs/model.md §11)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from dataclasses import dataclass
@@ -72,20 +73,20 @@ def run_traverse(model: RoverModel, speed: float = 0.0, step: float = 1e-3,
     from .runs import RunOwner, staged_folder
     from .util import Progress
 
-    R = model.rover
     lo, hi = model.kin.route(model.theta0)
+    final = Path(out) if out is not None else None
+    # Staged from the start: a folder that may not be written is refused before the work.
+    stage = staged_folder(final, RunOwner("traverse", model.rover.name), force) \
+        if final is not None else contextlib.nullcontext(None)
     bar = Progress(int((hi - lo) / step) + 1, "assembling", enabled=progress)
     try:
-        if out is None:
-            prof = friction_profile(model, speed=speed, step=step, progress=bar)
-            return TraverseRun(traverse_summary(model, prof), prof, None)
-        final = Path(out)
-        with staged_folder(final, RunOwner("traverse", R.name), force) as tmp:
+        with stage as tmp:
             prof = friction_profile(model, speed=speed, step=step, progress=bar)
             summary = traverse_summary(model, prof)
-            table(prof, model).to_csv(tmp / "mu_required.csv", index=False)
-            figure(model, prof, tmp / "mu_required.png")
-            (tmp / "summary.json").write_text(json.dumps(summary, indent=2))
+            if tmp is not None:
+                table(prof, model).to_csv(tmp / "mu_required.csv", index=False)
+                figure(model, prof, tmp / "mu_required.png")
+                (tmp / "summary.json").write_text(json.dumps(summary, indent=2))
         return TraverseRun(summary, prof, final)
     finally:
         bar.close()

@@ -377,24 +377,13 @@ class Envelope:
             ``sigma`` (arc length from the start, m), ``O`` (centre, 2 × n), ``contact``
             (ground contact point, 2 × n), ``n`` (unit normal, contact → centre), ``piece``.
         """
-        sig, O, C, N, P = [], [], [], [], []
-        s0 = 0.0
-        for i, p in enumerate(self.pieces):
-            L = self.lengths[i]
-            m = max(int(math.ceil(L / h)), 1)
-            t = np.linspace(0.0, 1.0, m + 1)
-            if i > 0:
-                t = t[1:]
-            o, c, n = self._points(p, t)
-            sig.append(s0 + L * t)
-            O.append(o)
-            C.append(c)
-            N.append(n)
-            P.append(np.full(len(t), i))
+        sig, s0 = [], 0.0
+        for i, L in enumerate(self.lengths):
+            t = np.linspace(0.0, 1.0, max(int(math.ceil(L / h)), 1) + 1)
+            sig.append(s0 + L * (t if i == 0 else t[1:]))
             s0 += L
-        return {"sigma": np.concatenate(sig), "O": np.concatenate(O, axis=1),
-                "contact": np.concatenate(C, axis=1), "n": np.concatenate(N, axis=1),
-                "piece": np.concatenate(P)}
+        sigma = np.concatenate(sig)
+        return {"sigma": sigma, **self.at(sigma)}
 
     def at(self, sigma: np.ndarray) -> dict[str, np.ndarray]:
         """The path at arc lengths ``sigma`` (from the start, m; clipped to the path):
@@ -427,21 +416,6 @@ class Envelope:
             n[:, arc] = np.stack([np.cos(a), np.sin(a)])
             O[:, arc] = np.stack([vx, vy]) + r * n[:, arc]
         return {"O": O, "contact": O - r * n, "n": n, "piece": idx}
-
-    def _points(self, p: Piece, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        r = self.r
-        if p.kind == "arc":
-            a0, a1 = self._angles(p)
-            a = a0 + (a1 - a0) * t
-            n = np.stack([np.cos(a), np.sin(a)])
-            v = np.array([[self.xv[p.ref]], [self.yv[p.ref]]])
-            return v + r * n, np.repeat(v, len(t), axis=1), n
-        o = np.stack([p.x0 + (p.x1 - p.x0) * t, p.y0 + (p.y1 - p.y0) * t])
-        if p.kind == "line":
-            n = np.repeat(self.nrm[p.ref][:, None], len(t), axis=1)
-        else:
-            n = np.repeat(np.array([[-float(p.side)], [0.0]]), len(t), axis=1)
-        return o, o - r * n, n
 
 
 def _clean(xv: np.ndarray, yv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

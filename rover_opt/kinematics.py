@@ -18,7 +18,7 @@ import numpy as np
 from .errors import AssemblyError
 from .expr import evaluate
 from .mechanism import RoverDescription
-from .path import OffsetPath as _OffsetPath
+from .path import OffsetPath
 from .terrain import Terrain
 from .util import raise_if_interrupted
 
@@ -63,10 +63,11 @@ class Kinematics:
         #: The wheel-centre path (rover_opt.path): the offset path on bumps a wheel follows,
         #: else the envelope of the wheel circle (smoothed, or with exact kinks).
         self.path = terrain.wheel_path(self.radius0, self.path_range(), exact)
-        from .path import OffsetPath
+        #: True on the analytic offset path (contact abscissas; r may be a design variable).
+        self.on_offset_path = isinstance(self.path, OffsetPath)
         # Common-subexpression elimination pays on analytic paths; with spline call nodes it
         # costs more to build (1.6 s for CEDRA) than it saves in a run.
-        self.cse = CSE if isinstance(self.path, OffsetPath) else {}
+        self.cse = CSE if self.on_offset_path else {}
         nw, na = rover.n_wheels, len(rover.angles)
         self.nw, self.na, self.nc = nw, na, nw + na
         self.ref = rover.ref_index
@@ -207,7 +208,7 @@ class Kinematics:
             # Damp steps that would jump branches (angles move by more than ~0.3 rad).
             scale = min(1.0, 0.3 / max(np.abs(dp).max(), 1e-300))
             step = scale * dp
-            if res < 1e-4 and not isinstance(self.path, _OffsetPath):
+            if res < 1e-4 and not self.on_offset_path:
                 # Close to a solution Newton's step shrinks the residual; where it does not, a
                 # wheel may sit on a corner of its path (the one-sided Jacobian of one side
                 # overshoots to the other): try halving the step; if no halving helps (a near-
@@ -280,9 +281,7 @@ class Kinematics:
     def position_name(self) -> str:
         """``x_<wheel>`` (contact abscissa) on an offset path, ``s_<wheel>`` (position along
         the envelope path) otherwise: the reference coordinate in messages."""
-        from .path import OffsetPath
-
-        kind = "x" if isinstance(self.path, OffsetPath) else "s"
+        kind = "x" if self.on_offset_path else "s"
         return f"{kind}_{self.rover.reference_wheel}"
 
     def _default_route(self, r: float, margin: float) -> tuple[float, float]:

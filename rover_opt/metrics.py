@@ -31,6 +31,7 @@ import numpy as np
 
 from .dynamics import RoverModel, Terms
 from .errors import AssemblyError, SolverError
+from .traction import motor_limits
 from .util import quiet_stdout, raise_if_interrupted
 
 MODES = ("optimal", "equal")
@@ -62,10 +63,8 @@ class FrictionSolver:
 
     def __init__(self, model: RoverModel, N_min: float | None = None):
         R = model.rover
-        self.model = model
         self.N_min = R.ground.N_min if N_min is None else float(N_min)
-        self.n = model.counts
-        self.stall, self.w0 = R.motors.stall_torque, R.motors.no_load_speed
+        self.n, self.motors = model.counts, R.motors
         nw = model.nw
         self.nw = nw
         with quiet_stdout():
@@ -95,13 +94,9 @@ class FrictionSolver:
                               f"{cache[kind].stats()['return_status']}")
         return sol
 
-    def torque_limits(self, t: Terms, u: float) -> np.ndarray:
-        """n_j·τ_stall·max(0, 1 − |E_j·u|/ω0), N·m."""
-        return self.n * self.stall * np.maximum(0.0, 1 - np.abs(t.E * u) / self.w0)
-
     def at(self, t: Terms, u: float = 0.0, udot: float = 0.0) -> FrictionNeed:
         """μ_req at a state with terms ``t`` moving at ``u`` (m/s) with acceleration ``udot``."""
-        lim = self.torque_limits(t, u)
+        lim = motor_limits(self.n, self.motors, t, u)
         b = t.required_drive(u, udot)
         N0 = t.Nx0 + t.Nx2 * u**2
         f0 = t.fx0 + t.fx2 * u**2

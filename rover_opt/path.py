@@ -37,9 +37,6 @@ _INV_SQRT2PI = 1.0 / math.sqrt(2.0 * math.pi)
 class OffsetPath:
     """O(x) = (x, y_g(x)) + r·n̂(x) of a smooth terrain (``terrain.y`` analytic)."""
 
-    exact = True
-    kinks: tuple = ()
-
     def __init__(self, terrain: Any):
         self.terrain = terrain
 
@@ -79,7 +76,6 @@ class EnvelopePath:
         self.envelope, self.exact, self.smoothing = envelope, exact, float(smoothing)
         self.r = envelope.r
         x_start = float(envelope.pieces[0].x0)
-        self.offset = x_start
         hinges = [k for k in envelope.kinks if abs(k.angle) > HINGE_ANGLE]
         self.kinks = tuple(hinges)
         self.s_kink = np.array([k.sigma + x_start for k in hinges])
@@ -116,29 +112,29 @@ class EnvelopePath:
                 total / MAX_SAMPLES * 1e3)
             n = MAX_SAMPLES
         grid = np.linspace(0.0, total, n)
-        S = envelope.at(grid)
-        self.samples = S
         sig = grid + x_start
-        O = S["O"]
+        O = envelope.at(grid)["O"]
         self.sigma, self.O = sig, O
-        rem = O - self._hinges_numeric(sig, exact=True)
+        exact_h = self._hinges_numeric(sig, exact=True)
+        rem = O - exact_h
         self.spline = ca.interpolant("envelope_path", "bspline", [sig.tolist()],
                                      rem.T.ravel().tolist())
         self.departure = Departure(0.0, x_start, x_start)
         if not exact and len(self.s_kink):
             # Where blurs of nearby kinks add up beyond the bound, narrow those kinks only
             # (a sharp step among rough ground keeps its own rounding).
-            for _ in range(12):
-                d = self._departures()
-                worst = float(d.max())
-                if worst <= self.smoothing:
+            for it in range(13):
+                smooth_h = self._hinges_numeric(sig, exact=False)
+                d = np.hypot(*(smooth_h - exact_h))
+                if d.max() <= self.smoothing or it == 12:
                     break
                 for k in range(len(self.s_kink)):
                     near = np.abs(sig - self.s_kink[k]) <= 4 * self.width[k]
                     loc = float(d[near].max()) if near.any() else 0.0
                     if loc > self.smoothing:
                         self.width[k] *= 0.97 * self.smoothing / loc
-            self.departure = self._departure()
+            i = int(np.argmax(d))
+            self.departure = Departure(float(d[i]), float(O[0, i]), float(sig[i]))
             if self.departure.distance > self.smoothing * 1.001:
                 logging.getLogger("rover_opt").warning(
                     "the smoothed wheel-centre path departs %.3g m from the exact one at x = "
@@ -146,24 +142,18 @@ class EnvelopePath:
                     self.departure.x, self.smoothing)
             # The smoothed path is one spline through its own samples: the NLP's path is then
             # one call, not a sum over every kink.
-            O_s = rem + self._hinges_numeric(sig, exact=False)
+            O_s = rem + smooth_h
             self.smooth_spline = ca.interpolant("smoothed_path", "bspline", [sig.tolist()],
                                                 O_s.T.ravel().tolist())
 
     # ---- hinge terms -----------------------------------------------------------------------
     def _hinges_numeric(self, s: np.ndarray, exact: bool) -> np.ndarray:
-        if len(self.s_kink) == 0:
-            return np.zeros((2, len(s)))
+        """The hinge terms at increasing parameters ``s`` (2 × len(s)), m."""
         out = np.zeros((2, len(s)))
-        s = np.asarray(s, dtype=float)
-        ordered = bool(np.all(np.diff(s) >= 0))
         for k in range(len(self.s_kink)):
             # A hinge is zero before its blur (10 widths: Φ < 1e-23) and after its cutoff L2.
             lo_s, hi_s = self.s_kink[k] - 10 * self.width[k], self.s_kink[k] + self.L2[k]
-            if ordered:
-                sl = slice(int(np.searchsorted(s, lo_s)), int(np.searchsorted(s, hi_s, "right")))
-            else:
-                sl = (s >= lo_s) & (s <= hi_s)
+            sl = slice(int(np.searchsorted(s, lo_s)), int(np.searchsorted(s, hi_s, "right")))
             t = s[sl] - self.s_kink[k]
             if t.size == 0:
                 continue
@@ -182,18 +172,6 @@ class EnvelopePath:
         h1, h2, h3 = h1 * cut, h2 * cut, h3 * cut
         return (ca.mtimes(ca.DM(self.d1), h1) + ca.mtimes(ca.DM(self.d2), h2)
                 + ca.mtimes(ca.DM(self.d3), h3))
-
-    def _departures(self) -> np.ndarray:
-        """Distance of the smoothed path from the exact one at every sample, m."""
-        s = self.sigma
-        diff = self._hinges_numeric(s, exact=False) - self._hinges_numeric(s, exact=True)
-        return np.hypot(diff[0], diff[1])
-
-    def _departure(self) -> Departure:
-        s = self.sigma
-        d = self._departures()
-        i = int(np.argmax(d)) if len(d) else 0
-        return Departure(float(d[i]) if len(d) else 0.0, float(self.O[0, i]), float(s[i]))
 
     # ---- interface -------------------------------------------------------------------------
     def at(self, s: Any, r: Any = None) -> tuple[Any, Any, Any, Any]:
@@ -216,14 +194,6 @@ class EnvelopePath:
         x0, x1 = X[i - 1], X[i]
         t = 0.0 if x1 <= x0 else (x - x0) / (x1 - x0)
         return float(self.sigma[i - 1] + t * (self.sigma[i] - self.sigma[i - 1]))
-
-    def abscissa(self, s: np.ndarray) -> np.ndarray:
-        """Centre abscissa at parameters ``s`` (interpolated from the exact samples), m."""
-        return np.interp(s, self.sigma, self.O[0])
-
-    @property
-    def domain(self) -> tuple[float, float]:
-        return float(self.sigma[0]), float(self.sigma[-1])
 
 
 def _cutoff(t: Any, L1: Any, L2: Any, lib: Any) -> Any:

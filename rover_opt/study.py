@@ -319,7 +319,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         kin = Kinematics(sc_rover, sc_terrain)
         listed_r = [v for v in variables if v.name == rover.wheel_radius
                     and (v.free or v.initial != sc_rover.parameters[rover.wheel_radius])]
-        if listed_r and type(kin.path).__name__ != "OffsetPath":
+        if listed_r and not kin.on_offset_path:
             raise ConfigError(src, f"design.{rover.wheel_radius}", "the wheel radius cannot be "
                               f"free (or other than the rover's) on {sc_terrain.name}: a wheel "
                               "cannot follow that ground everywhere, and the wheel-centre path "
@@ -346,6 +346,7 @@ class StudyRuns:
     theta0: np.ndarray
     initial: tuple
     optimized: tuple
+    theta: np.ndarray | None = None   # the optimized design's parameters (a course's: its own)
 
 
 @dataclass
@@ -462,9 +463,10 @@ def verify(prep: Prepared, res: DesignResult, progress: bool = False):
             None, None
 
 
-def classify(res: DesignResult, verified: Metrics) -> str:
-    """'optimal' only for Solve_Succeeded confirmed by the re-run."""
-    if res.success and verified.feasible:
+def classify(res: Any, verified: bool) -> str:
+    """'optimal' only for Solve_Succeeded (``res``: a design or course result) confirmed by the
+    re-run (``verified``: every limit met on the fine grid)."""
+    if res.success and verified:
         return "optimal"
     if res.success:
         return "optimal_at_nodes_violated_between"
@@ -572,7 +574,7 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
                                                study.limits, checks=problem.checks,
                                                c0=problem.warm.C[0], progress=progress)
     m_opt, df_opt, rt_opt = verify(prep, res, progress)
-    status = classify(res, m_opt)
+    status = classify(res, m_opt.feasible)
     summary = {
         "study": study.name, "status": status, "solver_status": res.status,
         "objective": res.cost, "objective_weights": study.weights,
@@ -636,11 +638,9 @@ def _solve_and_verify_course(study: Study, rover: RoverDescription,
                         "optimized": {k: getattr(m_opt, k) for k in METRIC_NAMES},
                         "nlp_objectives_at_nodes": r.objectives,
                         "verification_violations": m_opt.violations[:20]}
-        runs[sc.name] = StudyRuns(prep.model, prep.theta0, (rt_init, df_init), (rt_opt, df_opt))
-    if res.success:
-        status = "optimal" if feasible else "optimal_at_nodes_violated_between"
-    else:
-        status = "infeasible" if res.status == "Infeasible_Problem_Detected" else "not_converged"
+        runs[sc.name] = StudyRuns(prep.model, prep.theta0, (rt_init, df_init), (rt_opt, df_opt),
+                                  r.theta)
+    status = classify(res, feasible)
     first = res.results[study.scenarios[0].name]
     summary = {
         "study": study.name, "status": status, "solver_status": res.status,
@@ -750,20 +750,10 @@ def _write_course(folder: Path, study: Study, rover: RoverDescription,
         df_i.to_csv(sub / "series_initial.csv", index=False)
         if df_o is not None:
             df_o.to_csv(sub / "series_optimized.csv", index=False)
-            th_o = _scenario_theta(runs, design)
-            study_figures(runs.model, (runs.theta0, rt_i.C, df_i), (th_o, rt_o.C, df_o), sub,
+            study_figures(runs.model, (runs.theta0, rt_i.C, df_i), (runs.theta, rt_o.C, df_o), sub,
                           f"{study.name} on {name}")
     (folder / "summary.json").write_text(json.dumps(strict_json(summary), indent=2,
                                                     default=_json, allow_nan=False))
-
-
-def _scenario_theta(runs: StudyRuns, design: dict[str, float]) -> np.ndarray:
-    """A scenario's parameters (its overrides kept) with the shared design."""
-    names = runs.model.rover.parameter_names
-    th = runs.theta0.copy()
-    for k, v in design.items():
-        th[names.index(k)] = v
-    return th
 
 
 def strict_json(o: Any) -> Any:

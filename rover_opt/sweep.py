@@ -81,7 +81,8 @@ def solve_point(task: PointTask) -> dict:
         res = prob.solve({task.a: 1.0}, eps_constraints={task.b: task.eps}, **kw)
     m, _, _ = verify(prep, res)
     return {"index": task.index, "kind": task.kind, "eps": task.eps,
-            "status": classify(res, m), "solver_status": res.status, "success": res.success,
+            "status": classify(res, m.feasible), "solver_status": res.status,
+            "success": res.success,
             "nlp_a": res.objectives[task.a], "nlp_b": res.objectives[task.b],
             "metrics": {k: getattr(m, k) for k in METRIC_NAMES},
             "violations": m.violations[:20], "design": res.design,

@@ -93,7 +93,6 @@ class Terrain:
             xv, yv = self.polyline(lo - 1.0, hi + 1.0)
             # A wall (two vertices at one x) becomes a slope 1e-9 m wide: the interpolant
             # needs increasing abscissas.
-            xv = xv + np.arange(len(xv)) * 0.0
             for i in range(1, len(xv)):
                 if xv[i] <= xv[i - 1]:
                     xv[i] = xv[i - 1] + 1e-9
@@ -400,15 +399,15 @@ def _grid_size(f: Feature) -> int:
     return 2 * _HALF_SAMPLES + 1 if isinstance(f, Bump) else 70
 
 
-def load_profile(path: str | Path, source: str, key: str) -> Profile:
+def load_profile(path: str | Path) -> Profile:
     """Read a measured profile: a CSV of x, y in m (an optional header line ``x,y``), x
     non-decreasing, at most two rows at one x (a vertical wall).
 
     Raises
     ------
     ConfigError
-        Naming the CSV file and the row (1-based, header included) at fault, or the terrain
-        file and ``key`` when the CSV cannot be read.
+        Naming the CSV file, and the row (1-based, header included) at fault or ``<file>``
+        when it cannot be read.
     """
     from .validate import read_text
 
@@ -498,7 +497,7 @@ def terrain_from_dict(data: Any, source: str = "<dict>", base: Path | None = Non
         path = Path(f)
         if not path.is_absolute() and base is not None:
             path = base / path
-        profile = load_profile(path, source, "profile.file")
+        profile = load_profile(path)
         if total + len(profile.x) > MAX_GROUND_POINTS:
             raise ConfigError(source, "profile.file", f"the profile's {len(profile.x)} rows and "
                               f"the features' {total} vertices exceed {MAX_GROUND_POINTS}")

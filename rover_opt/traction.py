@@ -20,6 +20,7 @@ import numpy as np
 
 from .dynamics import RoverModel, Terms
 from .errors import SolverError
+from .mechanism import Motors
 from .util import quiet_stdout
 
 PENALTY = 1e4      # W per N of violated constraint; far above any multiplier of the true QP
@@ -89,7 +90,6 @@ class TractionController:
         self.N_min = R.ground.N_min if N_min is None else N_min
         self.n = model.counts
         self.names = R.wheel_names
-        self.stall, self.w0 = R.motors.stall_torque, R.motors.no_load_speed
         self.c_loss = R.motors.loss_coefficient
         nw = model.nw
         peak = objective == "peak"
@@ -110,7 +110,7 @@ class TractionController:
 
     def torque_limits(self, t: Terms, u: float) -> np.ndarray:
         """Motor limits n_j·τ_stall·max(0, 1 − |E_j·u|/ω0), N·m."""
-        return self.n * self.stall * np.maximum(0.0, 1 - np.abs(t.E * u) / self.w0)
+        return motor_limits(self.n, self.model.rover.motors, t, u)
 
     def assess(self, t: Terms, u: float, tau: np.ndarray) -> TractionResult:
         """Ground forces (u̇ from eq. 54) and the limits these torques violate."""
@@ -191,6 +191,13 @@ class TractionController:
             res = TractionResult(False, tau, res.N, res.f, res.friction_use, res.power,
                                  tuple(viol))
         return res
+
+
+def motor_limits(counts: np.ndarray, motors: Motors, t: Terms, u: float) -> np.ndarray:
+    """The torque–speed limits n_j·τ_stall·max(0, 1 − |ω_j|/ω0) with ω_j = E_j·u, N·m
+    (eq. 68): what every torque allocation of the re-runs may use."""
+    return counts * motors.stall_torque * np.maximum(0.0, 1 - np.abs(t.E * u)
+                                                     / motors.no_load_speed)
 
 
 def _use(f: np.ndarray, N: np.ndarray, mu: float) -> np.ndarray:

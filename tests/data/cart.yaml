@@ -1,4 +1,6 @@
-# A rigid two-wheel cart: the simplest rover, for hand-derived force and moment balances.
+# A rigid two-wheel cart: the simplest rover, for hand-derived force and moment balances on a
+# step. Not conftest's cart_dict: its motors are strong enough (100 N·m) that no torque limit
+# enters the hand balance, and r = 0.10 m like the shipped rovers.
 name: cart
 parameters:
   L: 0.5        # wheelbase
