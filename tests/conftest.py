@@ -64,6 +64,12 @@ def rocker_bogie_model():
 
 
 @pytest.fixture(scope="session")
+def six_wheeler_model():
+    """The baseline of the topology comparison: a description only, no code of its own."""
+    return RoverModel(load_rover(ROOT / "configs" / "six_wheeler.yaml"), load_terrain(BUMP))
+
+
+@pytest.fixture(scope="session")
 def cart_model():
     return RoverModel(rover_from_dict(cart_dict()), load_terrain(BUMP))
 

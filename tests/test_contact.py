@@ -31,7 +31,7 @@ def test_ground_forces_agree_with_lagrange_multipliers(bump_model, lagrange, x2,
     assert t.udot(u, tau) == pytest.approx(ref.udot, rel=1e-8, abs=1e-10)
 
 
-@pytest.mark.parametrize("name", ["cart_model", "rocker_bogie_model"])
+@pytest.mark.parametrize("name", ["cart_model", "rocker_bogie_model", "six_wheeler_model"])
 @pytest.mark.parametrize("x2", [-0.4, 0.0, 0.3])
 def test_other_rovers_ground_forces_agree_with_lagrange_multipliers(request, name, x2):
     m = request.getfixturevalue(name)
@@ -44,7 +44,7 @@ def test_other_rovers_ground_forces_agree_with_lagrange_multipliers(request, nam
     assert np.allclose(f, ref.f, atol=1e-8 * np.abs(ref.N).max())
 
 
-@pytest.mark.parametrize("name", ["flat_model", "flat_cart"])
+@pytest.mark.parametrize("name", ["flat_model", "flat_cart", "flat_six_wheeler"])
 def test_flat_ground_statics(request, name):
     """At rest with τ = 0: no friction, normal forces carry the weight and balance moments."""
     m = request.getfixturevalue(name)
@@ -101,6 +101,15 @@ def flat_cart():
 
     from .conftest import cart_dict
     return RoverModel(rover_from_dict(cart_dict()), FLAT)
+
+
+@pytest.fixture(scope="module")
+def flat_six_wheeler():
+    from rover_opt import RoverModel, load_rover
+    from rover_opt.terrain import FLAT
+
+    from .conftest import ROOT
+    return RoverModel(load_rover(ROOT / "configs" / "six_wheeler.yaml"), FLAT)
 
 
 def test_cart_statics_closed_form(flat_cart):

@@ -34,7 +34,7 @@ def _sigma_derivative(model, c, f, h=1e-5):
     return (f(cp) - f(cm)) / ds
 
 
-@pytest.fixture(params=["bump_model", "cart_model", "rocker_bogie_model"])
+@pytest.fixture(params=["bump_model", "cart_model", "rocker_bogie_model", "six_wheeler_model"])
 def rover(request):
     return request.getfixturevalue(request.param)
 

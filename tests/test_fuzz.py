@@ -43,7 +43,8 @@ N_ROVER, N_TERRAIN, N_STUDY = 110, 80, 110
 VALID_SHARE = 0.3  # of each kind; the rest must be refused
 
 ROVERS = {"cedra": ROOT / "configs" / "cedra.yaml",
-          "rocker_bogie": ROOT / "configs" / "rocker_bogie.yaml"}
+          "rocker_bogie": ROOT / "configs" / "rocker_bogie.yaml",
+          "six_wheeler": ROOT / "configs" / "six_wheeler.yaml"}
 TERRAINS = {"bump": ROOT / "configs" / "bump.yaml",
             "two_bumps": ROOT / "configs" / "two_bumps.yaml"}
 # Studies of one terrain (a course's terrains have their own table of refusals in
@@ -51,7 +52,7 @@ TERRAINS = {"bump": ROOT / "configs" / "bump.yaml",
 STUDIES = {p.stem: p for p in sorted((ROOT / "studies").glob("*.yaml"))
            if "objective" in (d := yaml.safe_load(p.read_text())) and "terrains" not in d}
 # x2 inside the route, near its start (inspect marches there from the start in 2 mm steps).
-X2 = {"cedra": -1.5, "rocker_bogie": -1.4}
+X2 = {"cedra": -1.5, "rocker_bogie": -1.4, "six_wheeler": -1.5}
 STUDY_ROVER = {name: Path(yaml.safe_load(p.read_text())["rover"]).stem
                for name, p in STUDIES.items()}
 

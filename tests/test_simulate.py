@@ -19,8 +19,11 @@ def test_coasting_over_the_bump_conserves_energy(bump_model):
     assert d["kinetic"].min() < 0.7 * d["kinetic"].iloc[0]
 
 
-def test_coasting_cart_conserves_energy(cart_model):
-    res = forward_dynamics(cart_model, controller="coast", u0=1.5, dt=2e-3, t_max=3.0)
+@pytest.mark.parametrize("name", ["cart_model", "six_wheeler_model"])
+def test_coasting_cart_conserves_energy(request, name):
+    """Also the six-wheeler, whose sprung arm exchanges spring energy on the bump."""
+    res = forward_dynamics(request.getfixturevalue(name), controller="coast", u0=2.2,
+                           dt=2e-3, t_max=3.0)
     d = res.data
     E = d["kinetic"] + d["V_gravity"] + d["V_spring"]
     assert np.abs(E - E.iloc[0]).max() / d["kinetic"].iloc[0] < 1e-6
