@@ -191,7 +191,8 @@ class Kinematics:
         c = (self.guess(x_ref) if guess is None else np.array(guess, dtype=float)).copy()
         c[self.ref] = x_ref
         idx = self.unknown
-        res = np.inf
+        res = best = np.inf
+        stalled = 0
         for _ in range(max_iter):
             out = self.closure(c=c, theta=theta)
             phi = np.asarray(out["phi"]).ravel()
@@ -200,6 +201,11 @@ class Kinematics:
                 break
             if res < tol:
                 return c
+            # Six iterations without a tenth off the best residual: no solution near here
+            # (past a dead point); a slow but sure convergence keeps shrinking it.
+            best, stalled = (res, 0) if res < 0.9 * best else (best, stalled + 1)
+            if stalled >= 6:
+                break
             J = np.asarray(out["phi_p"])
             try:
                 dp = np.linalg.solve(J, -phi)
@@ -222,6 +228,9 @@ class Kinematics:
                         step = trial_step
                         break
                     trial_step = 0.5 * trial_step
+                else:
+                    if res < 1e-9:  # at the rounding floor: what the loop's end would accept
+                        return c
             c[idx] += step
         if res < 1e-9:
             return c

@@ -102,7 +102,8 @@ class FrictionSolver:
         f0 = t.fx0 + t.fx2 * u**2
         Nt, ft = np.atleast_2d(t.Ntau), np.atleast_2d(t.ftau)
         mu_eq, tau_eq = self._equal(t, b, lim, N0, f0, Nt, ft)
-        mu_opt, tau_opt = self._optimal(t, b, lim, N0, f0, Nt, ft)
+        with quiet_stdout():  # qpOASES prints its errors even at printLevel none
+            mu_opt, tau_opt = self._optimal(t, b, lim, N0, f0, Nt, ft)
         if mu_eq < mu_opt:  # equal torques are among all torques: the LP missed a digit
             mu_opt, tau_opt = mu_eq, tau_eq
         return FrictionNeed(mu_opt, mu_eq, tau_opt, tau_eq)
@@ -328,7 +329,15 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
     lo, hi = route if route is not None else kin.route(th)
     n = n_points if n_points is not None else max(int(math.ceil((hi - lo) / step)), 1) + 1
     xs = np.linspace(lo, hi, n)
-    C = kin.march(xs, th, c0, progress=progress)
+    try:
+        C = kin.march(xs, th, c0, progress=progress)
+    except AssemblyError:
+        if speed != 0:
+            raise
+        # A dead point of the reference wheel (it would have to stop or back up while the
+        # linkage moves on): at rest the states do not depend on which wheel's position
+        # parameterizes the crossing, so it goes on through them by another wheel's.
+        return _profile_through_dead_points(m, th, xs, c0, N_min)
     extra_s, extra_c, extra_k, skipped = _kink_states(m, th, xs, C)
     if extra_s:
         S = np.concatenate([xs, extra_s])
@@ -347,6 +356,101 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
         need = solver.at(T.at(i), speed)
         opt[i], eq[i], to[i], te[i] = need.optimal, need.equal, need.tau_optimal, need.tau_equal
     return FrictionProfile(S, opt, eq, CC, tuple(kinds), float(speed), to, te, tuple(skipped))
+
+
+def reparameterized(model: RoverModel, wheel: str) -> RoverModel:
+    """``model`` with ``wheel``'s path position as the coordinate that parameterizes the
+    crossing (the same states; at rest the same μ_req), built once and kept on the model."""
+    import dataclasses
+
+    if wheel == model.rover.reference_wheel:
+        return model
+    cache = model.__dict__.setdefault("_by_wheel", {})
+    if wheel not in cache:
+        cache[wheel] = RoverModel(dataclasses.replace(model.rover, reference_wheel=wheel),
+                                  model.terrain, exact=model.exact)
+    return cache[wheel]
+
+
+def _profile_through_dead_points(m: RoverModel, th: np.ndarray, xs: np.ndarray,
+                                 c0: np.ndarray | None, N_min: float | None
+                                 ) -> FrictionProfile:
+    """The quasi-static profile of a crossing whose reference wheel has dead points.
+
+    The linkage is marched by one wheel's path position at a time, in steps of the route's
+    spacing: the reference wheel's first; where the wheel marching it cannot advance (a
+    dead point), a wheel that moves forward there takes over (the fastest that can take a
+    step). The
+    crossing ends when the reference wheel reaches the end of its route. Each state is
+    evaluated with the model of the wheel that marched it (the equation of motion at rest
+    differs only by a positive factor, μ_req not at all), and every kink a wheel crosses gets
+    its one-sided states as in :func:`friction_profile`.
+    """
+    names = m.rover.wheel_names
+    ref0 = m.rover.ref_index
+    h = float(xs[1] - xs[0])
+    end = float(xs[-1])
+    p = ref0
+    c = m.kin.assemble(float(xs[0]), th, c0)
+    segments: list[tuple[int, list[np.ndarray]]] = [(p, [c])]
+    max_states = 20 * len(xs)
+    count = 1
+    while c[ref0] < end:
+        raise_if_interrupted()
+        mp = reparameterized(m, names[p])
+        target = c[p] + h
+        if p == ref0:
+            target = min(target, end)
+        try:
+            c = mp.kin._advance(c, float(c[p]), float(target), th)
+        except AssemblyError:
+            # The others, fastest first by the rates on this side (past a kink of a path the
+            # order may change: each is tried for one step).
+            G = mp.kin.rates(c, th)[: m.nw]
+            # Only wheels moving forward: marching one that moves back would turn round.
+            for q in sorted((j for j in range(m.nw) if j != p and G[j] > 0),
+                            key=lambda j: -G[j]):
+                mq = reparameterized(m, names[q])
+                try:
+                    nxt = mq.kin._advance(c, float(c[q]), float(c[q] + h), th)
+                except AssemblyError:
+                    continue
+                p = q
+                segments.append((p, [c]))
+                c = nxt
+                break
+            else:
+                raise  # no wheel can move on: the linkage is stuck here
+        segments[-1][1].append(c)
+        count += 1
+        if count > max_states:
+            raise AssemblyError("march", float(c[ref0]), f"{max_states} states without the "
+                                "reference wheel reaching the end of its route",
+                                source=m.rover.source, ref_name=m.kin.position_name)
+    S, CC, kinds, opt, eq, to, te, skipped = [], [], [], [], [], [], [], []
+    for p, states in segments:
+        mp = reparameterized(m, names[p])
+        Cs = np.array(states)
+        extra_s, extra_c, extra_k, sk = _kink_states(mp, th, Cs[:, p], Cs)
+        skipped += sk
+        allc = np.vstack([Cs, np.array(extra_c)]) if extra_c else Cs
+        kind = ["sample"] * len(Cs) + extra_k
+        order = np.argsort(np.concatenate([Cs[:, p], extra_s]), kind="stable")
+        allc, kind = allc[order], [kind[i] for i in order]
+        T = mp.evaluate_route(allc, th)
+        solver = FrictionSolver(mp, N_min)
+        for i in range(len(allc)):
+            raise_if_interrupted()
+            need = solver.at(T.at(i), 0.0)
+            opt.append(need.optimal)
+            eq.append(need.equal)
+            to.append(need.tau_optimal)
+            te.append(need.tau_equal)
+        S += list(allc[:, ref0])
+        CC.append(allc)
+        kinds += [k if p == ref0 else f"{k}, marched by {names[p]}" for k in kind]
+    return FrictionProfile(np.array(S), np.array(opt), np.array(eq), np.vstack(CC),
+                           tuple(kinds), 0.0, np.array(to), np.array(te), tuple(skipped))
 
 
 def _kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray
@@ -547,4 +651,4 @@ def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: f
 
 
 __all__ = ["ClimbResult", "FrictionNeed", "FrictionProfile", "FrictionSolver", "MODES",
-           "climb_height", "exact_model", "friction_profile", "step_need"]
+           "climb_height", "exact_model", "friction_profile", "reparameterized", "step_need"]
