@@ -22,9 +22,9 @@ from .simulate import Route, build_route
 from .traction import TractionController, describe
 from .util import Progress
 
-METRIC_NAMES = ("energy_J", "peak_torque_Nm", "cg_straightness_m", "min_normal_margin_N",
-                "max_friction_use", "min_clearance_m", "mu_required_optimal",
-                "mu_required_equal")
+METRIC_NAMES = ("energy_J", "energy_J_per_m", "peak_torque_Nm", "cg_straightness_m",
+                "min_normal_margin_N", "max_friction_use", "min_clearance_m",
+                "mu_required_optimal", "mu_required_equal")
 
 
 @dataclass
@@ -32,7 +32,8 @@ class Metrics:
     """A design's performance over the route, from the simulator.
 
     energy_J: copper loss ∫ c·Σ τ²/n dt with traction-QP torques (equal torques when the
-    limits say ``torques: equal``); peak_torque_Nm: the largest per-physical-wheel torque when
+    limits say ``torques: equal``); energy_J_per_m: energy_J over the distance the reference
+    wheel centre travels along its path; peak_torque_Nm: the largest per-physical-wheel torque when
     each state uses its least-peak torques (or the equal ones); cg_straightness_m:
     RMS distance of the CG path from the chord through its ends; min_normal_margin_N:
     min_j,t (N_j − N_min); max_friction_use: max |f|/(μN); min_clearance_m: lowest clearance
@@ -43,6 +44,7 @@ class Metrics:
     """
 
     energy_J: float
+    energy_J_per_m: float
     peak_torque_Nm: float
     cg_straightness_m: float
     min_normal_margin_N: float
@@ -122,8 +124,9 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     Nmat = df[[f"N_{w}" for w in R.wheel_names]].to_numpy()
     use = df[[f"use_{w}" for w in R.wheel_names]].to_numpy()
     mu_opt, mu_eq = route_mu_required(model, theta, speed, span, n_points, C, limits.N_min)
+    energy = float(np.trapezoid(df["power"], df["t"]))
     m = Metrics(
-        energy_J=float(np.trapezoid(df["power"], df["t"])),
+        energy_J=energy, energy_J_per_m=energy / float(sigma[-1] - sigma[0]),
         peak_torque_Nm=float(df["peak_phys"].max()),
         cg_straightness_m=cg_straightness(cg),
         min_normal_margin_N=float((Nmat - limits.N_min).min()),
