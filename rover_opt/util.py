@@ -21,7 +21,7 @@ def _on_sigint(signum: int, frame: object) -> None:
 
 @contextlib.contextmanager
 def sigint_flag() -> Iterator[None]:
-    """While inside, Ctrl-C also sets a flag (and raises KeyboardInterrupt as usual).
+    """While inside, Ctrl-C (and SIGTERM) also sets a flag and raises KeyboardInterrupt.
 
     Ipopt and CasADi catch the KeyboardInterrupt of a Ctrl-C inside their loops and return
     a status instead; with the flag set, :func:`raise_if_interrupted` after the call turns it
@@ -34,10 +34,16 @@ def sigint_flag() -> Iterator[None]:
         return
     _INTERRUPTED.clear()  # the outermost guard starts afresh (a notebook's earlier Ctrl-C)
     old = signal.signal(signal.SIGINT, _on_sigint)
+    # A plain `kill` is treated as Ctrl-C: the run folder is cleaned up and worker processes
+    # are stopped (by default SIGTERM would leave both behind).
+    term = signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+    old_term = signal.signal(signal.SIGTERM, _on_sigint) if term else None
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, old)
+        if term:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 def interrupted() -> bool:

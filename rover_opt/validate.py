@@ -56,6 +56,21 @@ class _Loader(yaml.SafeLoader):
 
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _EXP_FLOAT, list("-+0123456789."))
 
+# YAML 1.1 reads the keys off, on, yes, no as booleans: `{off: true}` would be {False: True}.
+# A key is a name here, never a truth value.
+_WORD_KEYS = {"off", "on", "yes", "no", "y", "n"}
+
+
+def _construct_mapping(loader: _Loader, node: MappingNode, deep: bool = False) -> dict:
+    for key, _ in node.value:
+        if isinstance(key, ScalarNode) and key.style is None and \
+                key.tag == "tag:yaml.org,2002:bool" and key.value.lower() in _WORD_KEYS:
+            key.tag = "tag:yaml.org,2002:str"
+    return yaml.SafeLoader.construct_mapping(loader, node, deep)
+
+
+_Loader.construct_mapping = _construct_mapping  # type: ignore[method-assign]
+
 
 # Aliases (*name) are allowed (PyYAML's own dumper writes them for shared objects), but what
 # they expand to is bounded: nested aliases can make a "billion laughs" of a 2 kB file.

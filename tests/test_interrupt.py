@@ -101,3 +101,33 @@ def test_ctrl_c_stops_a_two_worker_sweep_at_once(tmp_path):
     # Only finished points are stored (both ends may have finished in those 3 s).
     rows = _stored(out / "store.sqlite")
     assert len(rows) <= 4 and all(s == "optimal" for _, _, s in rows), rows
+
+
+def test_sigterm_stops_a_two_worker_compare_and_its_workers(tmp_path):
+    """A plain `kill` is as safe as Ctrl-C: exit 130, no folder, no worker left running."""
+    spec = tmp_path / "cmp.yaml"
+    spec.write_text(f"studies: [{ROOT / 'studies' / 'rocker_bogie_energy.yaml'}, "
+                    f"{ROOT / 'studies' / 'six_wheeler_energy.yaml'}]\n"
+                    "objectives: [energy]\nclimb: false\n")
+    out = tmp_path / "run"
+    p = _start("compare", str(spec), "--quick", "--workers", "2", "--out", str(out))
+    t0 = time.monotonic()
+    while len(subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True
+                             ).stdout.split()) < 2:  # the workers are up
+        assert p.poll() is None and time.monotonic() - t0 < 30
+        time.sleep(0.1)
+    time.sleep(3.0)  # and solving
+    children = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True
+                              ).stdout.split()
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=30)
+    secs = time.monotonic() - t0
+    err = err.decode(errors="replace")
+    assert p.returncode == 130 and secs < 5.0, (p.returncode, secs, err[-500:])
+    assert "Traceback" not in err
+    assert [f.name for f in tmp_path.iterdir()] == ["cmp.yaml"]
+    time.sleep(0.5)
+    alive = [c for c in children if os.path.exists(f"/proc/{c}") and
+             "zombie" not in open(f"/proc/{c}/status").read().lower()]
+    assert not alive, alive
