@@ -254,12 +254,17 @@ def cmd_pareto(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    import pandas as pd
+
     from .compare import run_compare
 
     res = run_compare(args.spec, out=args.out, force=args.force, quick=args.quick,
-                      progress=not args.quiet)
-    print(res.table.to_string(index=False))
-    print(f"wrote {res.folder}/ (compare.csv, compare.png, summary.json, one folder per study)")
+                      progress=not args.quiet, workers=args.workers)
+    with pd.option_context("display.width", 200, "display.max_columns", 30,
+                           "display.float_format", "{:.4g}".format):
+        print(res.table.to_string(index=False))
+    print(f"wrote {res.folder}/ (compare.csv, compare.png, summary.json, inputs/, one folder "
+          "per study)")
     return 0 if res.success else 1
 
 
@@ -272,18 +277,24 @@ def cmd_check(args: argparse.Namespace) -> int:
     d = mapping(args.file, "<top>", read_yaml(args.file))
     # Keys only one kind has, so that a file missing one (e.g. objective) still gets its
     # loader's "missing" message.
-    kind = "study" if {"objective", "design", "rover"} & set(d) else \
+    kind = "compare" if "studies" in d else \
+        "study" if {"objective", "design", "rover"} & set(d) else \
         "rover" if {"wheels", "parameters", "points", "bodies"} & set(d) else \
         "terrain" if {"features", "route", "profile", "smoothing"} & set(d) else None
     if kind is None:
-        hint = "; a compare file (has studies): check each study it lists" \
-            if "studies" in d else ""
-        raise ConfigError(args.file, "<top>", "not a study (has objective), a rover (has wheels) "
-                          f"or a terrain (has features or route){hint}")
+        raise ConfigError(args.file, "<top>", "not a study (has objective), a rover (has wheels), "
+                          "a terrain (has features or route) or a compare file (has studies)")
     for opt, ok in (("terrain", "rover"), ("rover", "terrain")):
         if getattr(args, opt) is not None and kind != ok:
             raise FlagError(f"--{opt}", f"only for checking a {ok}; {args.file} is a {kind}")
-    if kind == "study":
+    if kind == "compare":
+        from .compare import load_compare
+
+        c = load_compare(args.file)
+        rovers = ", ".join(f"{k} {v['total_mass_kg']:.4g} kg" for k, v in c.rovers.items())
+        print(f"ok: compare {c.name} ({len(c.runs)} studies; rovers {rovers}; every derived "
+              "study checked)")
+    elif kind == "study":
         i = check_study(args.file)
         print(f"ok: study {i['name']} (rover {i['rover']}, {i['free']} free parameters, "
               f"{i['nodes']} nodes, route [{i['route'][0]:.3f}, {i['route'][1]:.3f}] m)")
@@ -450,9 +461,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = command("compare", "optimize for several objectives and score every design on every "
                  "metric", cmd_compare)
-    sp.add_argument("spec", help="compare YAML (e.g. studies/compare_cg_vs_dynamic.yaml)")
+    sp.add_argument("spec", help="compare YAML (e.g. studies/compare_topologies.yaml)")
     out_args(sp, "runs/<name>")
-    sp.add_argument("--quick", action="store_true", help="the studies' quick settings")
+    sp.add_argument("--quick", action="store_true", help="the studies' quick settings and a "
+                    "coarser climb tolerance")
+    sp.add_argument("--workers", type=_count(1, 64), default=1, help="processes running "
+                    "studies and scores side by side (default: %(default)s, in this process)")
     quiet(sp)
 
     sp = command("check", "check a study, rover or terrain file without solving anything",

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import itertools
+import math
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -238,22 +241,82 @@ def pareto_figure(front, rover: RoverDescription, a_metric: str, b_metric: str, 
 
 
 def compare_figure(table, path: Path, title: str) -> None:
-    """Every design's metrics side by side, relative to the initial design."""
-    metrics = [c for c in table.columns if c != "design"]
-    base = table.iloc[0]
-    fig, axes = plt.subplots(1, len(metrics), figsize=(3 * len(metrics), 3.8))
-    for ax, m in zip(axes, metrics, strict=True):
-        vals = table[m].to_numpy(dtype=float)
-        inf = np.isinf(vals)
-        vals = np.where(inf, np.nan, vals)  # no bar for "no torques suffice"; marked instead
-        ax.bar(range(len(vals)), vals, color=[f"C{i}" for i in range(len(vals))])
-        for i in np.flatnonzero(inf):
-            ax.text(i, 0, "∞", ha="center", va="bottom", fontsize=12)
-        ax.set_xticks(range(len(vals)), table["design"], rotation=35, ha="right", fontsize=8)
+    """Every design's metrics side by side: a panel per metric, bars grouped by rover (one
+    colour per design); ∞ marks a metric no torques achieve, × a design without a value."""
+    skip = {"rover", "design", "status"}
+    metrics = [c for c in table.columns if c not in skip]
+    rovers = list(dict.fromkeys(table["rover"])) if "rover" in table else [""]
+    designs = list(dict.fromkeys(table["design"]))
+    ncol = min(len(metrics), 5)
+    nrow = -(-len(metrics) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.3 * ncol, 3.2 * nrow + 0.8), squeeze=False)
+    width = 0.8 / len(designs)
+    for ax, m in zip(axes.ravel(), metrics, strict=False):
+        labelled: set[str] = set()
+        for k, d in enumerate(designs):
+            for g, rv in enumerate(rovers):
+                sel = table[(table["design"] == d) & ((table["rover"] == rv) if rv else True)]
+                if sel.empty:
+                    continue
+                v = float(sel[m].iloc[0])
+                x = g + (k - (len(designs) - 1) / 2) * width
+                color = "0.6" if d == "initial" else f"C{k % 10}"
+                lab = None if d in labelled else d
+                labelled.add(d)
+                if math.isfinite(v):
+                    ax.bar(x, v, width * 0.95, color=color, label=lab)
+                else:
+                    ax.bar(x, 0, width * 0.95, color=color, label=lab)
+                    ax.text(x, 0, "∞" if v == math.inf else "×", ha="center", va="bottom",
+                            fontsize=11)
+        ax.set_xticks(range(len(rovers)), rovers, fontsize=8)
         ax.set_title(m, fontsize=9)
-        ax.axhline(float(base[m]), color="k", lw=0.8, ls=":")
         ax.grid(alpha=0.3, axis="y")
+    for ax in axes.ravel()[len(metrics):]:
+        ax.axis("off")
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(designs), fontsize=9)
     fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def worst_states_figure(states: dict, path: Path, title: str) -> None:
+    """Each design drawn at its worst state: ``states`` maps 'rover/design' to (the rover
+    file, the state as the compare's summary.json gives it); a row per rover."""
+    from .mechanism import load_rover
+    from .terrain import load_terrain
+
+    rovers = list(dict.fromkeys(k.split("/")[0] for k in states))
+    designs = list(dict.fromkeys(k.split("/", 1)[1] for k in states))
+    fig, axes = plt.subplots(len(rovers), len(designs), figsize=(4.6 * len(designs),
+                             2.9 * len(rovers) + 0.6), squeeze=False)
+    terrains: dict[str, Any] = {}
+    for (i, rv), (j, d) in itertools.product(enumerate(rovers), enumerate(designs)):
+        ax = axes[i, j]
+        key = f"{rv}/{d}"
+        if key not in states:
+            ax.axis("off")
+            continue
+        file, w = states[key]
+        rover = load_rover(file)
+        if w["overrides"]:
+            rover = rover.with_parameters(**w["overrides"])
+        if w["terrain"] not in terrains:
+            terrains[w["terrain"]] = load_terrain(w["terrain"])
+        kin = Kinematics(rover, terrains[w["terrain"]], exact=w.get("exact_path", False))
+        th = np.array(list(rover.parameters.values()), float)
+        c = np.asarray(w["c"], float)
+        P = kin.positions(c, th)
+        xs = [P[wh.centre][0] for wh in rover.wheels]
+        draw_ground(ax, kin.terrain, min(xs) - 0.25, max(xs) + 0.25)
+        draw_rover(ax, kin, c, th, color=f"C{j % 10}" if d != "initial" else "0.4")
+        ax.set_aspect("equal")
+        ax.set_title(f"{rv}, {d}: μ_req {w['mu_required_optimal']:.3f}\n"
+                     f"at {w['position']} = {w['s']:.3f} m ({w['state']})", fontsize=9)
+        ax.tick_params(labelsize=7)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

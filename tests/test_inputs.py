@@ -431,8 +431,16 @@ def test_check_command_prints_one_line(capsys, path, line):
 
 
 def test_check_command_refusals(tmp_path, capsys):
-    assert main(["check", str(ROOT / "studies" / "compare_cg_vs_dynamic.yaml")]) == 2
-    assert "a compare file (has studies): check each study it lists" in capsys.readouterr().err
+    assert main(["check", str(ROOT / "studies" / "compare_cg_vs_dynamic.yaml")]) == 0
+    assert "ok: compare compare_cg_vs_dynamic (3 studies; rovers cedra 32 kg" in \
+        capsys.readouterr().out
+    bad = tmp_path / "cmp.yaml"
+    bad.write_text("studies: [a.yaml]\n")
+    assert main(["check", str(bad)]) == 2
+    assert "cmp.yaml: studies: must list at least two study files" in capsys.readouterr().err
+    bad.write_text("name: x\n")
+    assert main(["check", str(bad)]) == 2
+    assert "or a compare file (has studies)" in capsys.readouterr().err
     assert main(["check", str(ENERGY), "--terrain", str(BUMP)]) == 2
     assert "rover-opt: error: --terrain: only for checking a rover" in capsys.readouterr().err
     assert main(["check", str(CEDRA), "--terrain", str(ROOT / "configs" / "two_bumps.yaml")]) == 0

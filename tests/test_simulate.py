@@ -19,10 +19,10 @@ def test_coasting_over_the_bump_conserves_energy(bump_model):
     assert d["kinetic"].min() < 0.7 * d["kinetic"].iloc[0]
 
 
-@pytest.mark.parametrize("name", ["cart_model", "six_wheeler_model"])
-def test_coasting_cart_conserves_energy(request, name):
-    """Also the six-wheeler, whose sprung arm exchanges spring energy on the bump."""
-    res = forward_dynamics(request.getfixturevalue(name), controller="coast", u0=2.2,
+@pytest.mark.parametrize("name,u0", [("cart_model", 1.5), ("six_wheeler_model", 2.2)])
+def test_coasting_rovers_conserve_energy(request, name, u0):
+    """The cart, and the six-wheeler, whose sprung arm exchanges spring energy on the bump."""
+    res = forward_dynamics(request.getfixturevalue(name), controller="coast", u0=u0,
                            dt=2e-3, t_max=3.0)
     d = res.data
     E = d["kinetic"] + d["V_gravity"] + d["V_spring"]

@@ -144,9 +144,19 @@ def test_store_of_another_study_is_refused_and_unchanged(clean, capsys):
 
 @pytest.mark.slow
 def test_compare_cg_vs_dynamic(tmp_path):
+    import yaml
+
     from rover_opt.compare import run_compare
-    res = run_compare(ROOT / "studies" / "compare_cg_vs_dynamic.yaml", out=tmp_path / "cmp",
-                      quick=True, progress=False)
+    # The shipped file with its climbs off (test_topologies.py checks the climb columns) and
+    # two workers.
+    spec = yaml.safe_load((ROOT / "studies" / "compare_cg_vs_dynamic.yaml").read_text())
+    spec["studies"] = [str(ROOT / "studies" / p) for p in spec["studies"]]
+    spec["climb"] = False
+    (tmp_path / "cmp.yaml").write_text(yaml.safe_dump(spec))
+    res = run_compare(tmp_path / "cmp.yaml", out=tmp_path / "cmp", quick=True, progress=False,
+                      workers=2)
+    assert "climb_height_over_r_optimal" not in res.table
+    assert set(res.table["rover"]) == {"cedra"}
     t = res.table.set_index("design")
     assert list(t.index) == ["initial", "cedra_cg_straightness", "cedra_energy",
                              "cedra_peak_torque"]
