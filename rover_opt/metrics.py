@@ -335,8 +335,8 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
         if speed != 0:
             raise
         # A dead point of the reference wheel (it would have to stop or back up while the
-        # linkage moves on): at rest the states do not depend on which wheel's position
-        # parameterizes the crossing, so it goes on through them by another wheel's.
+        # linkage moves on): at rest neither the states nor μ_req depend on which wheel's
+        # position parameterizes the crossing, so it goes on through them by another wheel's.
         return _profile_through_dead_points(m, th, xs, c0, N_min)
     extra_s, extra_c, extra_k, skipped = _kink_states(m, th, xs, C)
     if extra_s:
@@ -381,10 +381,12 @@ def _profile_through_dead_points(m: RoverModel, th: np.ndarray, xs: np.ndarray,
     spacing: the reference wheel's first; where the wheel marching it cannot advance (a
     dead point), a wheel that moves forward there takes over (the fastest that can take a
     step). The
-    crossing ends when the reference wheel reaches the end of its route. Each state is
-    evaluated with the model of the wheel that marched it (the equation of motion at rest
-    differs only by a positive factor, μ_req not at all), and every kink a wheel crosses gets
-    its one-sided states as in :func:`friction_profile`.
+    crossing ends when the reference wheel reaches the end of its route; it takes over again
+    wherever it moves forward and can step. Each state is evaluated with the model of the
+    wheel that marched it (the equation of motion at rest is the balance E·τ = b scaled by a
+    non-zero factor, so μ_req is the same), and every kink a wheel crosses gets its one-sided
+    states as in :func:`friction_profile`. The reference positions ``s`` of the profile then
+    run backwards where the reference wheel backs up: the states are in march order.
     """
     names = m.rover.wheel_names
     ref0 = m.rover.ref_index
@@ -397,6 +399,21 @@ def _profile_through_dead_points(m: RoverModel, th: np.ndarray, xs: np.ndarray,
     count = 1
     while c[ref0] < end:
         raise_if_interrupted()
+        G = reparameterized(m, names[p]).kin.rates(c, th) if p != ref0 else None
+        if G is not None and G[ref0] > 0.2 * G[p]:
+            # The reference wheel moves forward again, well clear of its dead point (at a
+            # fifth of the marching wheel's pace or more): it takes over when it can step.
+            try:
+                nxt = m.kin._advance(c, float(c[ref0]), min(float(c[ref0]) + h, end), th)
+            except AssemblyError:
+                pass
+            else:
+                p = ref0
+                segments.append((p, [c]))
+                c = nxt
+                segments[-1][1].append(c)
+                count += 1
+                continue
         mp = reparameterized(m, names[p])
         target = c[p] + h
         if p == ref0:
@@ -428,10 +445,13 @@ def _profile_through_dead_points(m: RoverModel, th: np.ndarray, xs: np.ndarray,
                                 "reference wheel reaching the end of its route",
                                 source=m.rover.source, ref_name=m.kin.position_name)
     S, CC, kinds, opt, eq, to, te, skipped = [], [], [], [], [], [], [], []
-    for p, states in segments:
+    for k, (p, states) in enumerate(segments):
         mp = reparameterized(m, names[p])
-        Cs = np.array(states)
-        extra_s, extra_c, extra_k, sk = _kink_states(mp, th, Cs[:, p], Cs)
+        # A segment starts at the last state of the one before: there for the kinks crossed
+        # in between, evaluated once.
+        full = np.array(states)
+        extra_s, extra_c, extra_k, sk = _kink_states(mp, th, full[:, p], full)
+        Cs = full[1:] if k > 0 else full
         skipped += sk
         allc = np.vstack([Cs, np.array(extra_c)]) if extra_c else Cs
         kind = ["sample"] * len(Cs) + extra_k
@@ -562,9 +582,10 @@ def step_need(rover: Any, height: float, speed: float = 0.0, step: float = 2e-3,
               theta: np.ndarray | None = None, smoothing: float = 1e-3,
               notes: dict | None = None) -> tuple[float, float]:
     """Route maxima of μ_req (optimal, equal) over a sharp step up of ``height`` (m) at x = 0:
-    inf where the linkage cannot be assembled on it (then ``notes[height]`` says where; with a
-    wheel against a wall this is a dead point of the reference wheel's parameterization, where
-    it would have to stop or back up while the linkage moves)."""
+    inf where the linkage cannot be assembled on it (then ``notes[height]`` says where: no
+    wheel can move on there, or a wheel cannot reach the ground). At rest a dead point of the
+    reference wheel is marched through by another wheel (:func:`friction_profile`); at a
+    speed it counts as not crossed."""
     from .features import Step
     from .terrain import Terrain
 
