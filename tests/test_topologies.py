@@ -116,6 +116,22 @@ def test_bad_compare_files_are_refused_with_the_key(tmp_path, extra, match):
         load_compare(_compare(tmp_path, body + extra + "\n"))
 
 
+def test_course_energy_is_the_sum_over_the_summed_distance():
+    from rover_opt.compare import ClimbSettings, _row
+    from rover_opt.verify import METRIC_NAMES
+
+    def m(e, per_m):
+        return {**{k: 1.0 for k in METRIC_NAMES}, "energy_J": e, "energy_J_per_m": per_m}
+
+    # 2 J over 2 m and 3 J over 6 m: 5 J over 8 m; the top level is the worst terrain's.
+    summary = {"optimized": m(3.0, 1.0), "per_terrain": {"a": {"optimized": m(2.0, 1.0)},
+                                                         "b": {"optimized": m(3.0, 0.5)}}}
+    c = type("C", (), {"climb": ClimbSettings(0.6, 0.0, 1e-3)})()
+    row = _row(c, "r", "energy", "optimal", summary, "optimized", None)
+    assert row["course_energy_J"] == 5.0 and row["course_energy_J_per_m"] == 0.625
+    assert row["energy_J"] == 3.0 and math.isnan(row["climb_height_over_r_optimal"])
+
+
 def test_climb_switches(tmp_path):
     assert load_compare(_compare(tmp_path, GOOD + "climb: false\n")).climb is None
     assert load_compare(_compare(tmp_path, GOOD + "climb: {off: true}\n")).climb is None
@@ -239,17 +255,18 @@ SMALL = """name: small
 studies: [STUDIES/rocker_bogie_energy.yaml, STUDIES/six_wheeler_energy.yaml]
 normalize: {total_mass: 30.0, wheel_radius: 0.10}
 common:
-  terrains: [{file: CONFIGS/bump.yaml}, {file: CONFIGS/step_low.yaml}]
+  terrain: CONFIGS/step_low.yaml
   quick: {nodes: 30, backoff: 0.08}
-objectives: {energy: {aggregate: sum}}
-climb: {mu: 0.6, tol: 0.04}
+objectives: [energy]
+climb: {mu: 0.6, tol: 0.05}
 draw_on: step_low
 """
 
 
 @pytest.fixture(scope="module")
 def small_compare(tmp_path_factory):
-    """Two rovers over a two-terrain course, quick: about a minute on two cores."""
+    """Two rovers over the low step, quick (the shipped comparison's course is run by
+    benchmarks/bench_topologies.py)."""
     tmp = tmp_path_factory.mktemp("cmp")
     f = tmp / "small.yaml"
     f.write_text(SMALL.replace("STUDIES", str(ROOT / "studies"))
@@ -286,6 +303,9 @@ def test_compare_scores_every_rover_and_design(small_compare):
         # The initial row is the normalized rover's re-run, not the description's.
         ini = t[(t["rover"] == rv) & (t["design"] == "initial")].iloc[0]
         assert ini["energy_J"] == pytest.approx(st["initial"]["energy_J"], rel=1e-12)
+    # One terrain: the course is that route.
+    assert np.allclose(t["course_energy_J"], t["energy_J"], rtol=1e-12)
+    assert np.allclose(t["course_energy_J_per_m"], t["energy_J_per_m"], rtol=1e-12)
     for f in ("compare.png", "worst_states.png"):
         assert (out / f).stat().st_size > 10_000
     assert set(s["worst_states"]) == {"rocker_bogie/initial", "rocker_bogie/energy",
@@ -299,7 +319,7 @@ def test_compare_climb_heights_are_those_of_the_climb_command(small_compare, cap
     for rv, design, file in [("rocker_bogie", "energy", out / "rocker_bogie_energy" /
                               "design.yaml")]:
         capsys.readouterr()
-        assert main(["climb", str(file), "--mu", "0.6", "--tol", "0.04", "--json"]) == 0
+        assert main(["climb", str(file), "--mu", "0.6", "--tol", "0.05", "--json"]) == 0
         d = json.loads(capsys.readouterr().out)
         row = t[(t["rover"] == rv) & (t["design"] == design)].iloc[0]
         assert row["climb_height_over_r_optimal"] == d["optimal"]["height_over_r"]
