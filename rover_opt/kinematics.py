@@ -228,9 +228,6 @@ class Kinematics:
                         step = trial_step
                         break
                     trial_step = 0.5 * trial_step
-                else:
-                    if res < 1e-9:  # at the rounding floor: what the loop's end would accept
-                        return c
             c[idx] += step
         if res < 1e-9:
             return c
