@@ -338,24 +338,39 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
         # linkage moves on): at rest neither the states nor μ_req depend on which wheel's
         # position parameterizes the crossing, so it goes on through them by another wheel's.
         return _profile_through_dead_points(m, th, xs, c0, N_min)
+    S, CC, kinds, skipped = _with_kink_states(m, th, xs, C)
+    opt, eq, to, te = _needs(m, th, CC, speed, N_min)
+    return FrictionProfile(S, opt, eq, CC, tuple(kinds), float(speed), to, te, tuple(skipped))
+
+
+def _with_kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray,
+                      first: int = 0) -> tuple[np.ndarray, np.ndarray, list[str], list[str]]:
+    """States ``C[first:]`` (reference positions ``xs``) with the one-sided states of every
+    kink crossed along ``C`` merged in, in route order: positions, states, kinds, skipped."""
     extra_s, extra_c, extra_k, skipped = _kink_states(m, th, xs, C)
+    S, CC = xs[first:], C[first:]
+    kinds = ["sample"] * len(S)
     if extra_s:
-        S = np.concatenate([xs, extra_s])
-        CC = np.vstack([C, np.array(extra_c)])
-        kinds = ["sample"] * len(xs) + extra_k
+        S = np.concatenate([S, extra_s])
+        CC = np.vstack([CC, np.array(extra_c)])
+        kinds += extra_k
         order = np.argsort(S, kind="stable")
         S, CC, kinds = S[order], CC[order], [kinds[i] for i in order]
-    else:
-        S, CC, kinds = xs, C, ["sample"] * len(xs)
-    T = m.evaluate_route(CC, th)
+    return S, CC, kinds, skipped
+
+
+def _needs(m: RoverModel, th: np.ndarray, C: np.ndarray, speed: float, N_min: float | None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """μ_req (optimal, equal) and their torques at states ``C`` with ``m``'s terms."""
+    T = m.evaluate_route(C, th)
     solver = FrictionSolver(m, N_min)
-    opt, eq = np.empty(len(S)), np.empty(len(S))
-    to, te = np.empty((len(S), m.nw)), np.empty((len(S), m.nw))
-    for i in range(len(S)):
+    opt, eq = np.empty(len(C)), np.empty(len(C))
+    to, te = np.empty((len(C), m.nw)), np.empty((len(C), m.nw))
+    for i in range(len(C)):
         raise_if_interrupted()
         need = solver.at(T.at(i), speed)
         opt[i], eq[i], to[i], te[i] = need.optimal, need.equal, need.tau_optimal, need.tau_equal
-    return FrictionProfile(S, opt, eq, CC, tuple(kinds), float(speed), to, te, tuple(skipped))
+    return opt, eq, to, te
 
 
 def reparameterized(model: RoverModel, wheel: str) -> RoverModel:
@@ -444,32 +459,20 @@ def _profile_through_dead_points(m: RoverModel, th: np.ndarray, xs: np.ndarray,
             raise AssemblyError("march", float(c[ref0]), f"{max_states} states without the "
                                 "reference wheel reaching the end of its route",
                                 source=m.rover.source, ref_name=m.kin.position_name)
-    S, CC, kinds, opt, eq, to, te, skipped = [], [], [], [], [], [], [], []
+    S, CC, kinds, parts, skipped = [], [], [], [], []
     for k, (p, states) in enumerate(segments):
         mp = reparameterized(m, names[p])
         # A segment starts at the last state of the one before: there for the kinks crossed
         # in between, evaluated once.
         full = np.array(states)
-        extra_s, extra_c, extra_k, sk = _kink_states(mp, th, full[:, p], full)
-        Cs = full[1:] if k > 0 else full
+        _, allc, kind, sk = _with_kink_states(mp, th, full[:, p], full, first=1 if k else 0)
         skipped += sk
-        allc = np.vstack([Cs, np.array(extra_c)]) if extra_c else Cs
-        kind = ["sample"] * len(Cs) + extra_k
-        order = np.argsort(np.concatenate([Cs[:, p], extra_s]), kind="stable")
-        allc, kind = allc[order], [kind[i] for i in order]
-        T = mp.evaluate_route(allc, th)
-        solver = FrictionSolver(mp, N_min)
-        for i in range(len(allc)):
-            raise_if_interrupted()
-            need = solver.at(T.at(i), 0.0)
-            opt.append(need.optimal)
-            eq.append(need.equal)
-            to.append(need.tau_optimal)
-            te.append(need.tau_equal)
+        parts.append(_needs(mp, th, allc, 0.0, N_min))
         S += list(allc[:, ref0])
         CC.append(allc)
-        kinds += [k if p == ref0 else f"{k}, marched by {names[p]}" for k in kind]
-    return FrictionProfile(np.array(S), np.array(opt), np.array(eq), np.vstack(CC),
+        kinds += [kd if p == ref0 else f"{kd}, marched by {names[p]}" for kd in kind]
+    opt, eq, to, te = (np.concatenate(a) for a in zip(*parts, strict=True))
+    return FrictionProfile(np.array(S), opt, eq, np.vstack(CC),
                            tuple(kinds), 0.0, np.array(to), np.array(te), tuple(skipped))
 
 
