@@ -59,6 +59,16 @@ def cart_dict() -> dict:
 
 
 @pytest.fixture(scope="session")
+def energy_peak_front(tmp_path_factory):
+    """The quick three-point energy / peak-torque front of the shipped energy study, solved once
+    for every test that compares a sweep against an uninterrupted one."""
+    from rover_opt.sweep import run_pareto
+    out = tmp_path_factory.mktemp("sweep") / "clean"
+    return run_pareto(ROOT / "studies" / "cedra_energy.yaml", ("energy", "peak_torque"), 3,
+                      out=out, quick=True, progress=False)
+
+
+@pytest.fixture(scope="session")
 def rocker_bogie_model():
     return RoverModel(load_rover(ROOT / "configs" / "rocker_bogie.yaml"), load_terrain(BUMP))
 

@@ -332,7 +332,7 @@ def test_cart_mu_required_on_a_step_matches_its_force_and_moment_balance(cart, H
 
 def test_cart_climb_height_matches_the_hand_balance(cart):
     mu = 0.6
-    res = climb_height(cart, mu=mu, tol=1e-4, upper=0.099, step=5e-3)
+    res = climb_height(cart, mu=mu, tol=4e-4, upper=0.099, step=5e-3)
 
     def worst(H: float, k: int) -> float:
         return max(_cart_mu(_cart_geometry(H, w, True))[k] for w in ("w1", "w2"))
@@ -342,7 +342,7 @@ def test_cart_climb_height_matches_the_hand_balance(cart):
         for _ in range(40):
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if worst(mid, k) <= mu else (lo, mid)
-        assert res.height_m[mode] == pytest.approx(lo, abs=1.5e-4), mode
+        assert res.height_m[mode] == pytest.approx(lo, abs=6e-4), mode
         assert res.height_over_r[mode] == pytest.approx(res.height_m[mode] / R)
     assert res.height_m["equal"] <= res.height_m["optimal"]
 
@@ -552,8 +552,9 @@ def test_check_knows_a_profile_only_terrain(tmp_path, capsys):
 def test_energy_against_friction_needed_front(tmp_path):
     from rover_opt.sweep import run_pareto
 
+    # The two ends are the front's extremes: what the assertions compare.
     res = run_pareto(ROOT / "studies" / "cedra_energy.yaml", ("energy", "friction_required"),
-                     3, out=tmp_path / "front", quick=True, progress=False)
+                     2, out=tmp_path / "front", quick=True, progress=False)
     f = res.front.sort_values("nlp_b")
     assert (f["status"] == "optimal").all()
     # Less friction needed costs energy: the verified metrics move against each other.

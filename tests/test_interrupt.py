@@ -66,9 +66,10 @@ def _stored(db) -> list[tuple]:
             return []
 
 
-def test_ctrl_c_during_a_sweep_stores_no_interrupted_point_and_the_rerun_finishes(tmp_path):
+def test_ctrl_c_during_a_sweep_stores_no_interrupted_point_and_the_rerun_finishes(
+        tmp_path, energy_peak_front):
     args = (ENERGY, ("energy", "peak_torque"), 3)
-    clean = run_pareto(*args, out=tmp_path / "clean", quick=True, progress=False)
+    clean = energy_peak_front
     out = tmp_path / "cut"
     p = _start("pareto", str(ENERGY), "--quick", "--points", "3", "--out", str(out))
     t0 = time.monotonic()

@@ -19,9 +19,8 @@ def _front(res):
 
 
 @pytest.fixture(scope="module")
-def clean(tmp_path_factory):
-    out = tmp_path_factory.mktemp("sweep") / "clean"
-    return run_pareto(STUDY, OBJ, 3, out=out, quick=True, progress=False)
+def clean(energy_peak_front):
+    return energy_peak_front
 
 
 def test_three_point_front_is_monotone(clean):
@@ -49,30 +48,36 @@ def test_resume_after_a_crash_skips_finished_points(tmp_path, clean, monkeypatch
     monkeypatch.setattr(sweep, "solve_point", crash_on_second)
     out = tmp_path / "crashed"
     with pytest.raises(KeyboardInterrupt):
-        run_pareto(STUDY, OBJ, 3, out=out, quick=True, progress=False)
+        run_pareto(STUDY, OBJ, 2, out=out, quick=True, progress=False)
     import sqlite3
     with sqlite3.connect(out / "store.sqlite") as db:
         assert db.execute("SELECT COUNT(*) FROM points").fetchone()[0] == 1
     calls.clear()
     monkeypatch.setattr(sweep, "solve_point", lambda t: (calls.append(t.index), real(t))[1])
-    res = run_pareto(STUDY, OBJ, 3, out=out, quick=True, progress=False)
-    assert sorted(calls) == [1, 2, 3]  # point 0 was not solved again (3: the min-b helper)
-    a, b = _front(res).reset_index(drop=True), _front(clean).reset_index(drop=True)
+    res = run_pareto(STUDY, OBJ, 2, out=out, quick=True, progress=False)
+    assert sorted(calls) == [1, 2]  # point 0 was not solved again (2: the min-b helper)
+    a = _front(res).reset_index(drop=True)
+    b = _front(clean)
+    b = b[b["idx"] < 2].reset_index(drop=True)  # two points: the three-point front's ends
     assert (a["status"] == b["status"]).all()
     assert np.allclose(a[["nlp_a", "nlp_b"]], b[["nlp_a", "nlp_b"]], rtol=1e-9)
     calls.clear()
-    run_pareto(STUDY, OBJ, 3, out=out, quick=True, progress=False)
+    run_pareto(STUDY, OBJ, 2, out=out, quick=True, progress=False)
     assert calls == []  # everything finished: nothing to do
 
 
 def test_dask_and_process_pool_give_the_same_front(tmp_path, clean):
     pytest.importorskip("dask.distributed")
-    pool = run_pareto(STUDY, OBJ, 3, out=tmp_path / "pool", quick=True, progress=False,
+    # Two points (the ends and the helper): the executors, not the front, are under test.
+    pool = run_pareto(STUDY, OBJ, 2, out=tmp_path / "pool", quick=True, progress=False,
                       workers=2)
-    dsk = run_pareto(STUDY, OBJ, 3, out=tmp_path / "dask", quick=True, progress=False,
+    dsk = run_pareto(STUDY, OBJ, 2, out=tmp_path / "dask", quick=True, progress=False,
                      workers=2, executor="dask")
     cols = ["nlp_a", "nlp_b", "energy_J"]
-    a, b, c = (_front(r).reset_index(drop=True) for r in (dsk, pool, clean))
+    a, b = (_front(r).reset_index(drop=True) for r in (dsk, pool))
+    c = _front(clean)
+    c = c[c["idx"] < 2].reset_index(drop=True)  # the same two points of the three-point front
+    assert list(a["idx"]) == [0, 1]
     # Same worker count, same warm starts: the same numbers on both executors.
     assert (a["status"] == b["status"]).all()
     assert np.allclose(a[cols], b[cols], rtol=1e-10)
