@@ -94,3 +94,6 @@ checks:              # what a design study keeps feasible (DESIGN.md §6)
   same_track: [[w2, w3], [w1, w4]]      # wheels that share a track and can collide
   clearance_points: [P_m, P_b, B]       # body and linkage points that must clear the ground
   transmission: [[A, B, P_b]]           # four-bar transmission angle at B
+
+three_d:             # only for export-mujoco: the planar model has no width
+  track: 0.55        # m between the left and right wheels of a pair

@@ -56,3 +56,7 @@ links:
 checks:
   same_track: [[w1, w2], [w2, w3]]
   clearance_points: [P_bogie]
+
+three_d:             # only for export-mujoco: the planar model has no width
+  track: 0.60        # m between the left and right wheels
+  differential: P_rocker   # each side's rocker pivots here; the body pitches at their mean

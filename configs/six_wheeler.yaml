@@ -66,3 +66,6 @@ links:
 checks:
   same_track: [[w1, w2], [w2, w3]]
   clearance_points: [P_arm]
+
+three_d:             # only for export-mujoco: the planar model has no width
+  track: 0.60        # m between the left and right wheels; each side has its own middle arm

@@ -339,6 +339,100 @@ def cmd_draw(args: argparse.Namespace) -> int:
     return 0
 
 
+def _new_file(out: Path, suffixes: tuple[str, ...], force: bool) -> Path:
+    """An output file that may be written: the right suffix, not a folder, not an existing
+    file unless --force."""
+    if out.suffix.lower() not in suffixes:
+        raise FlagError("--out", f"must be a {' or '.join(suffixes)} file, got {str(out)[:80]}")
+    if out.is_dir():
+        raise FlagError("--out", f"{out} is a folder; give the file's name")
+    if out.exists() and not force:
+        raise FlagError("--out", f"{out} exists; pass --force to replace it, or another --out")
+    return out
+
+
+def cmd_export_mujoco(args: argparse.Namespace) -> int:
+    from .mjcf import export_mujoco
+    from .runs import atomic_write
+
+    out = _new_file(Path(args.out), (".xml",), args.force)
+    model = _load(args)
+    ex = export_mujoco(model, mu=args.mu, track=args.track)
+    try:
+        import mujoco
+    except ImportError:
+        mujoco = None
+    if mujoco is not None:  # prove it loads before writing it
+        m = mujoco.MjModel.from_xml_string(ex.xml)
+        checked = (f"loads in MuJoCo {mujoco.__version__}: {m.nbody - 1} bodies, {m.nv} "
+                   f"degrees of freedom, {m.nu} motors, {m.neq} equalities, "
+                   f"{float(m.body_mass.sum()):.3f} kg")
+    else:
+        checked = "not loaded: the mujoco package is not installed (pip install mujoco)"
+    try:
+        atomic_write(out, ex.xml)
+    except OSError as e:
+        raise FlagError("--out", f"cannot write {out} ({e.strerror})") from None
+    print(f"wrote {out} ({len(ex.wheels)} physical wheels, track {ex.track:.3f} m); {checked}")
+    return 0
+
+
+def cmd_validate_mujoco(args: argparse.Namespace) -> int:
+    from .mujoco_run import import_mujoco, validate_mujoco, write_validation
+    from .runs import RunOwner, check_writable
+
+    import_mujoco()
+    model = _load(args)
+    out = Path(args.out) if args.out else Path("runs") / f"validate-mujoco-{model.rover.name}"
+    check_writable(out, RunOwner("validate-mujoco", model.rover.name), args.force)
+    run = validate_mujoco(model, speed=args.speed, torques=args.torques, mu=args.mu,
+                          progress=not args.quiet)
+    folder = write_validation(run, model, out, args.force)
+    s = {k: v for k, v in run.summary.items() if not k.startswith("static_loads")}
+    print(json.dumps(s, indent=2))
+    print(f"wrote {folder}/ (summary.json, series.csv, planar.csv, validation.png, model.xml, "
+          "frames.npz: rover-opt animate it)", file=sys.stderr)
+    if not run.summary["reached_end"]:
+        print(f"{PROG}: the MuJoCo rover did not reach the end of the route", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    from .animate import animate_mujoco_run, animate_planar, render_mujoco_run
+
+    out = _new_file(Path(args.out), (".gif",), args.force)
+    src = Path(args.source)
+    if src.is_dir():
+        if (src / "frames.npz").is_file():
+            if args.terrain:
+                raise FlagError("--terrain", "a validate-mujoco run has its own terrain")
+            n = (render_mujoco_run(src, out) if args.render else animate_mujoco_run(src, out))
+        elif (src / "design.yaml").is_file():
+            if args.render:
+                raise FlagError("--render", "only a validate-mujoco run can be rendered")
+            from .dynamics import RoverModel
+            terrain = args.terrain
+            if terrain is None:
+                import yaml
+                st = yaml.safe_load((src / "study.yaml").read_text()) \
+                    if (src / "study.yaml").is_file() else {}
+                terrain = st.get("terrain") if isinstance(st, dict) else None
+                if not isinstance(terrain, str):
+                    raise FlagError("--terrain", f"{src} is a study over several terrains (or "
+                                    "names none); give the one to cross")
+            n = animate_planar(RoverModel.from_files(src / "design.yaml", terrain), out)
+        else:
+            raise FlagError("source", f"{src} is neither a validate-mujoco run (frames.npz) "
+                            "nor a study run (design.yaml)")
+    else:
+        if args.render:
+            raise FlagError("--render", "only a validate-mujoco run can be rendered")
+        n = animate_planar(_load(argparse.Namespace(rover=str(src), terrain=args.terrain)), out)
+    print(f"wrote {out} ({n} frames)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, formatter_class=_Formatter, epilog=EPILOG,
                 description="Rover suspension dynamics and design optimization: Kane's "
@@ -483,6 +577,40 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", metavar="PNG", type=_path,
                     help="image file (default: <rover>_parameters.png)")
     sp.add_argument("--force", action="store_true", help="replace an existing image")
+
+    mu_flag = dict(type=_number(0, 100, lo_open=True),
+                   help="MuJoCo's friction coefficient (default: export: the rover's μ; "
+                   "validate: μ + 0.2, since the QP drives a wheel's traction to μ·N)")
+    sp = command("export-mujoco", "the rover as a 3D MuJoCo model (MJCF): both sides, every "
+                 "physical wheel, loops, spring, motors, the terrain extruded", cmd_export_mujoco)
+    rover_args(sp)
+    sp.add_argument("--out", metavar="XML", type=_path, required=True, help="MJCF file to write")
+    sp.add_argument("--force", action="store_true", help="replace an existing file")
+    sp.add_argument("--mu", **mu_flag)
+    sp.add_argument("--track", type=_number(0, 20, lo_open=True, what=" (m)"),
+                    help="left-right wheel distance, m (default: the rover's three_d.track, "
+                    "else 0.8 x its wheelbase)")
+
+    sp = command("validate-mujoco", "drive the MuJoCo model over the route with the planar "
+                 "torques and compare wheel loads, slip, pitch and closure", cmd_validate_mujoco)
+    rover_args(sp)
+    sp.add_argument("--speed", type=_number(0, 5.0, lo_open=True, what=" (m/s)"),
+                    help="drive speed, m/s (default: the rover's)")
+    sp.add_argument("--torques", choices=("qp", "equal"), default="qp",
+                    help="feed-forward torques: the traction QP's or equal ones")
+    sp.add_argument("--mu", **mu_flag)
+    out_args(sp, "runs/validate-mujoco-<rover>")
+    quiet(sp)
+
+    sp = command("animate", "a GIF of a crossing: a rover (planar model), a study run "
+                 "(its design) or a validate-mujoco run (MuJoCo over planar)", cmd_animate)
+    sp.add_argument("source", help="rover YAML, study run folder or validate-mujoco folder")
+    sp.add_argument("--terrain", help="terrain YAML (rover or study: default the reference "
+                    "bump, or the study's terrain)")
+    sp.add_argument("--out", metavar="GIF", type=_path, required=True, help="GIF to write")
+    sp.add_argument("--force", action="store_true", help="replace an existing file")
+    sp.add_argument("--render", action="store_true",
+                    help="validate-mujoco run: render MuJoCo's own 3D view (needs EGL)")
     return p
 
 

@@ -22,7 +22,7 @@ from .validate import brief, choice, integer, keys, label, mapping, number, read
 
 TOP_KEYS = {"name", "description", "parameters", "positive", "angles", "root", "reference_wheel",
             "wheel", "wheels", "points", "loops", "bodies", "springs", "motors", "ground",
-            "drive", "links", "checks"}
+            "drive", "links", "checks", "three_d"}
 REQUIRED = ("parameters", "angles", "root", "reference_wheel", "wheel", "wheels", "points",
             "bodies", "motors", "ground", "drive")
 
@@ -130,6 +130,25 @@ class Checks:
 
 
 @dataclass(frozen=True)
+class ThreeD:
+    """What the planar model leaves out and a 3D export needs (docs/model.md §13).
+
+    Attributes
+    ----------
+    track : float or None
+        Lateral distance between the left and right wheel of a pair, m (None: 0.8 × the
+        wheelbase of the description's ``x_guess`` spacing).
+    differential : str or None
+        A point of the root body: the root body is then one rocker per side pivoting there,
+        and the body between them pitches at the mean of the two (the rocker-bogie's
+        differential). None: the root body is one rigid body.
+    """
+
+    track: float | None = None
+    differential: str | None = None
+
+
+@dataclass(frozen=True)
 class RoverDescription:
     """A planar rover. Build with :func:`load_rover` or :func:`rover_from_dict`.
 
@@ -157,6 +176,7 @@ class RoverDescription:
     drive: Drive
     links: tuple[tuple[str, ...], ...] = ()
     checks: Checks = Checks()
+    three_d: ThreeD = ThreeD()
     source: str = "<dict>"
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -524,6 +544,17 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         trans.append(tuple(point_ref(f"checks.transmission[{i}]", p) for p in tr))
     checks = Checks(tuple(pairs), clear, tuple(trans))
 
+    td = mapping(src, "three_d", d.get("three_d", {}) or {})
+    keys(src, "three_d", td, {"track", "differential"})
+    track = (number(src, "three_d.track", td["track"], positive=True, hi=MAX_WHEEL_RADIUS * 10,
+                    unit="m") if "track" in td else None)
+    diff = point_ref("three_d.differential", td["differential"]) if "differential" in td else None
+    root_angle = wheels[names.index(d["root"])].carrier
+    if diff is not None and diff != root_centre and points[diff].angle != root_angle:
+        raise ConfigError(src, "three_d.differential", f"{diff} must be a point of the root body "
+                          f"(angle {root_angle}), where the rockers pivot")
+    three_d = ThreeD(track, diff)
+
     n_unknown = len(wheels) - 1 + len(angles)
     n_eq = 2 * (len(wheels) - 1) + 2 * len(loops)
     if n_eq != n_unknown:
@@ -536,7 +567,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         wheel_radius=wheel["radius"], wheel_mass=wmass, wheel_inertia=winertia,
         wheels=tuple(wheels), points=points, loops=loops, bodies=tuple(bodies),
         springs=tuple(springs), motors=motors, ground=ground, drive=drive, links=tuple(links),
-        checks=checks, source=src, raw=copy.deepcopy(d))
+        checks=checks, three_d=three_d, source=src, raw=copy.deepcopy(d))
     check_parameter_values(rover, params, src)
     return rover
 

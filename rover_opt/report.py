@@ -344,3 +344,41 @@ def sensitivity_figure(sens: dict, path: Path, title: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def mujoco_figures(series, export, summary: dict, path: Path) -> None:
+    """MuJoCo against the planar model along the route: normal force per physical wheel,
+    slip speed of the contact points, body pitch and speed."""
+    fig, ax = plt.subplots(4, 1, figsize=(11, 10), sharex=True,
+                           gridspec_kw={"height_ratios": [3, 1.4, 1.4, 1.2]})
+    s = series["sigma"]
+    planars = list(dict.fromkeys(w.planar for w in export.wheels))
+    for w in export.wheels:
+        j = planars.index(w.planar)
+        ls = "--" if w.side == "right" else "-"
+        ax[0].plot(s, series[f"N_mj_{w.body}"], ls, color=f"C{j}", lw=1,
+                   label=f"{w.body} MuJoCo")
+        if w.side != "right":
+            ax[0].plot(s, series[f"N_pl_{w.body}"], "-", color="k", lw=2.2, alpha=0.35,
+                       label="planar" if j == 0 else None)
+        ax[1].plot(s, 1e3 * series[f"slip_{w.body}"], ls, color=f"C{j}", lw=1)
+    e = summary["normal_force_error_pct_of_weight"]
+    ax[0].set_ylabel("normal force per wheel [N]")
+    ax[0].set_title(f"{summary['rover']} on {summary['terrain']} at {summary['speed_m_s']} m/s, "
+                    f"{summary['torques']} torques: |ΔN| median {e['median']:.2f} %, "
+                    f"p90 {e['p90']:.2f} %, p99 {e['p99']:.1f} % of the weight")
+    ax[0].legend(fontsize=7, ncol=4)
+    ax[1].set_ylabel("slip speed [mm/s]")
+    ax[2].plot(s, np.degrees(series["pitch_pl"]), "k-", lw=2.2, alpha=0.35, label="planar")
+    ax[2].plot(s, np.degrees(series["pitch_mj"]), "C3-", lw=1, label="MuJoCo")
+    ax[2].set_ylabel("body pitch [°]")
+    ax[2].legend(fontsize=7)
+    ax[3].plot(s, series["u"], "C0-", lw=1)
+    ax[3].axhline(summary["speed_m_s"], color="k", lw=1, alpha=0.4)
+    ax[3].set_ylabel("speed [m/s]")
+    ax[3].set_xlabel("σ: arc length of the reference wheel's centre [m]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,224 @@
+"""Animations of a crossing as GIF (matplotlib and pillow).
+
+- a rover description (or a study's run folder: its optimized ``design.yaml``): the planar
+  model driven over the route at its drive speed;
+- a ``validate-mujoco`` run folder: the MuJoCo run (its recorded poses, left side and middle)
+  drawn over the planar poses at the same arc length; with ``render=True`` the MuJoCo model
+  itself rendered off-screen (needs headless OpenGL, e.g. EGL).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use(os.environ.get("MPLBACKEND", "Agg"))
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+
+from .dynamics import RoverModel  # noqa: E402
+from .errors import UsageError  # noqa: E402
+
+MAX_FRAMES = 400
+MUJOCO_FPS = 12.0  # a validate-mujoco run's frames are thinned to this rate
+
+
+def _thin(times: np.ndarray, fps: float) -> np.ndarray:
+    """Indices of recorded frames about 1/fps apart (at most MAX_FRAMES)."""
+    if len(times) < 2:
+        return np.arange(len(times))
+    every = max(1, int(round(1 / (fps * float(np.median(np.diff(times)))))))
+    keep = np.arange(0, len(times), every)
+    if len(keep) > MAX_FRAMES:
+        keep = np.linspace(0, len(times) - 1, MAX_FRAMES).round().astype(int)
+    return keep
+
+
+def _links(rover, names: list[str]) -> list[list[int]]:
+    idx = {n: i for i, n in enumerate(names)}
+    return [[idx[p] for p in ln if p in idx] for ln in rover.links]
+
+
+def _draw_frames(path: Path, ground: tuple[np.ndarray, np.ndarray], rover,
+                 layers: list[dict], times: np.ndarray, title: str, fps: float) -> int:
+    """Write a GIF: each layer has 'pos' (frames × points × 2), 'names', 'wheels' (indices of
+    wheel centres), 'color', 'label'."""
+    gx, gy = ground
+    allp = np.concatenate([ly["pos"].reshape(-1, 2) for ly in layers])
+    r = layers[0]["radius"]
+    x0, x1 = allp[:, 0].min() - r - 0.05, allp[:, 0].max() + r + 0.05
+    y0 = min(gy.min(), allp[:, 1].min() - r) - 0.03
+    y1 = allp[:, 1].max() + r + 0.05
+    fig, ax = plt.subplots(figsize=(9, min(6.0, 1.2 + 8.4 * (y1 - y0) / (x1 - x0))))
+    ax.fill_between(gx, gy, gy.min() - 0.05, color="0.85")
+    ax.plot(gx, gy, "k-", lw=1)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("height [m]")
+    artists = []
+    for ly in layers:
+        lines = [ax.plot([], [], "-", color=ly["color"], lw=ly.get("lw", 2), alpha=0.9,
+                         label=ly["label"] if k == 0 else None)[0]
+                 for k, _ in enumerate(ly["links"])]
+        circles = [plt.Circle((0, 0), r, fill=False, color=ly["color"], lw=1.2)
+                   for _ in ly["wheels"]]
+        for c in circles:
+            ax.add_patch(c)
+        artists.append((lines, circles))
+    stamp = ax.text(0.01, 0.95, "", transform=ax.transAxes, va="top", fontsize=8)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+
+    def update(k: int):
+        out = []
+        for ly, (lines, circles) in zip(layers, artists, strict=True):
+            P = ly["pos"][k]
+            for ln, idx in zip(lines, ly["links"], strict=True):
+                ln.set_data(P[idx, 0], P[idx, 1])
+                out.append(ln)
+            for c, i in zip(circles, ly["wheels"], strict=True):
+                c.center = (P[i, 0], P[i, 1])
+                out.append(c)
+        stamp.set_text(f"t = {times[k]:.2f} s")
+        return out + [stamp]
+
+    anim = FuncAnimation(fig, update, frames=len(times), blit=False)
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}.gif")
+    try:
+        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=80)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
+    return len(times)
+
+
+def animate_planar(model: RoverModel, out: str | Path, theta: np.ndarray | None = None,
+                   fps: float = 12.0, speed: float | None = None) -> int:
+    """GIF of the planar model crossing its route at ``speed`` (default: the drive speed).
+
+    Returns
+    -------
+    int
+        Frames written.
+    """
+    from .mujoco_run import planar_frames
+    from .simulate import build_route
+
+    th = model.theta0 if theta is None else theta
+    u = model.rover.drive.speed if speed is None else speed
+    rt = build_route(model, th, step=5e-3)
+    T = rt.sigma[-1] / u
+    n = int(min(MAX_FRAMES, max(2, T * fps)))
+    times = np.linspace(0, T, n)
+    fr = planar_frames(model, th, rt, times * u)
+    names = list(fr["planar_points"])
+    R = model.rover
+    layer = {"pos": fr["planar_pos"], "links": _links(R, names), "radius": float(fr["radius"]),
+             "wheels": [names.index(w.centre) for w in R.wheels], "color": "C0",
+             "label": "planar model"}
+    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), R, [layer],
+                        times, f"{R.name} on {model.terrain.name} at {u:g} m/s",
+                        fps=n / T if T > 0 else fps)
+
+
+def animate_mujoco_run(folder: str | Path, out: str | Path, fps: float = MUJOCO_FPS) -> int:
+    """GIF of a ``validate-mujoco`` run: MuJoCo's poses (left side and middle links) over the
+    planar poses at the same arc length."""
+    import json
+
+    from .mechanism import load_rover
+
+    folder = Path(folder)
+    fr = np.load(folder / "frames.npz")
+    rover = load_rover(folder / "rover.yaml")
+    summary = json.loads((folder / "summary.json").read_text())
+    sites = list(fr["site_names"])
+    names = list(fr["planar_points"])
+    # The MuJoCo layer: each point's site on the left side (or in the middle).
+    col = []
+    for n in names:
+        for cand in (n, f"{n}_left"):
+            if cand in sites:
+                col.append(sites.index(cand))
+                break
+        else:
+            col.append(-1)
+    wc = []
+    for w in rover.wheels:
+        for cand in (f"centre_{w.name}", f"centre_{w.name}_left"):
+            if cand in sites:
+                wc.append(sites.index(cand))
+                break
+    mpos = fr["sites"][:, [c if c >= 0 else 0 for c in col], :]
+    mpos = np.concatenate([mpos, fr["sites"][:, wc, :]], axis=1)
+    mnames = names + [f"__wheel_{w.name}" for w in rover.wheels]
+    keep = _thin(fr["t"], fps)
+    times, mpos, ppos = fr["t"][keep], mpos[keep], fr["planar_pos"][keep]
+    r = float(fr["radius"])
+    layers = [
+        {"pos": ppos, "links": _links(rover, names), "radius": r, "lw": 4,
+         "wheels": [names.index(w.centre) for w in rover.wheels], "color": "0.6",
+         "label": "planar model"},
+        {"pos": mpos, "links": _links(rover, [n if c >= 0 else "" for n, c in zip(
+            names, col, strict=True)]), "radius": r,
+         "wheels": list(range(len(names), len(mnames))), "color": "C3", "label": "MuJoCo"},
+    ]
+    dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.1
+    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), rover, layers, times,
+                        f"{summary['rover']} on {summary['terrain']} at "
+                        f"{summary['speed_m_s']} m/s: MuJoCo over the planar model",
+                        fps=1 / dt)
+
+
+def render_mujoco_run(folder: str | Path, out: str | Path, width: int = 640,
+                      height: int = 320) -> int:
+    """GIF of a ``validate-mujoco`` run rendered by MuJoCo off-screen (side view following
+    the rover). Needs headless OpenGL (``MUJOCO_GL=egl``)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from PIL import Image
+
+    from .mujoco_run import import_mujoco
+
+    mujoco = import_mujoco()
+    folder = Path(folder)
+    fr = np.load(folder / "frames.npz")
+    m = mujoco.MjModel.from_xml_path(str(folder / "model.xml"))
+    d = mujoco.MjData(m)
+    try:
+        renderer = mujoco.Renderer(m, height, width)
+    except Exception as e:  # no OpenGL context: a clear line instead of a GL traceback
+        raise UsageError(f"MuJoCo cannot render here ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0][:120]}); headless rendering needs EGL "
+                         "(MUJOCO_GL=egl) or OSMesa") from None
+    cam = mujoco.MjvCamera()
+    cam.distance, cam.azimuth, cam.elevation = 2.2, 90.0, -8.0
+    times = fr["t"]
+    keep = _thin(times, MUJOCO_FPS)
+    images = []
+    for k in keep:
+        d.qpos[:] = fr["qpos"][k]
+        mujoco.mj_forward(m, d)
+        cam.lookat[:] = [d.qpos[0] + m.body_pos[1][0] + 0.3, 0.0, 0.15]
+        renderer.update_scene(d, cam)
+        images.append(Image.fromarray(renderer.render()))
+    renderer.close()
+    dt = float(np.median(np.diff(times[keep]))) if len(keep) > 1 else 0.1
+    path = Path(out)
+    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}.gif")
+    try:
+        images[0].save(tmp, save_all=True, append_images=images[1:],
+                       duration=int(1000 * dt), loop=0)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return len(images)
+
+
+__all__ = ["animate_mujoco_run", "animate_planar", "render_mujoco_run"]
