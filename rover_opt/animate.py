@@ -178,7 +178,7 @@ def animate_mujoco_run(folder: str | Path, out: str | Path, fps: float = MUJOCO_
 
 
 def render_mujoco_run(folder: str | Path, out: str | Path, width: int = 640,
-                      height: int = 320) -> int:
+                      height: int = 320, fps: float = MUJOCO_FPS) -> int:
     """GIF of a ``validate-mujoco`` run rendered by MuJoCo off-screen (side view following
     the rover). Needs headless OpenGL (``MUJOCO_GL=egl``)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -200,7 +200,7 @@ def render_mujoco_run(folder: str | Path, out: str | Path, width: int = 640,
     cam = mujoco.MjvCamera()
     cam.distance, cam.azimuth, cam.elevation = 2.2, 90.0, -8.0
     times = fr["t"]
-    keep = _thin(times, MUJOCO_FPS)
+    keep = _thin(times, fps)
     images = []
     for k in keep:
         d.qpos[:] = fr["qpos"][k]

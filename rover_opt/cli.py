@@ -407,7 +407,8 @@ def cmd_animate(args: argparse.Namespace) -> int:
         if (src / "frames.npz").is_file():
             if args.terrain:
                 raise FlagError("--terrain", "a validate-mujoco run has its own terrain")
-            n = (render_mujoco_run(src, out) if args.render else animate_mujoco_run(src, out))
+            n = (render_mujoco_run(src, out, fps=args.fps) if args.render
+                 else animate_mujoco_run(src, out, fps=args.fps))
         elif (src / "design.yaml").is_file():
             if args.render:
                 raise FlagError("--render", "only a validate-mujoco run can be rendered")
@@ -421,14 +422,16 @@ def cmd_animate(args: argparse.Namespace) -> int:
                 if not isinstance(terrain, str):
                     raise FlagError("--terrain", f"{src} is a study over several terrains (or "
                                     "names none); give the one to cross")
-            n = animate_planar(RoverModel.from_files(src / "design.yaml", terrain), out)
+            n = animate_planar(RoverModel.from_files(src / "design.yaml", terrain), out,
+                               fps=args.fps)
         else:
             raise FlagError("source", f"{src} is neither a validate-mujoco run (frames.npz) "
                             "nor a study run (design.yaml)")
     else:
         if args.render:
             raise FlagError("--render", "only a validate-mujoco run can be rendered")
-        n = animate_planar(_load(argparse.Namespace(rover=str(src), terrain=args.terrain)), out)
+        n = animate_planar(_load(argparse.Namespace(rover=str(src), terrain=args.terrain)), out,
+                           fps=args.fps)
     print(f"wrote {out} ({n} frames)")
     return 0
 
@@ -611,6 +614,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--force", action="store_true", help="replace an existing file")
     sp.add_argument("--render", action="store_true",
                     help="validate-mujoco run: render MuJoCo's own 3D view (needs EGL)")
+    sp.add_argument("--fps", type=_number(0.5, 60, what=" (frames/s)"), default=12.0,
+                    help="frames per second of the crossing's time")
     return p
 
 

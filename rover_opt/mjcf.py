@@ -482,7 +482,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     if diff is not None:
         jl, jr = f"j_{root}_left", f"j_{root}_right"
         ET.SubElement(eq, "joint", name="differential", joint1=jl, joint2=jr,
-                      polycoef="0 -1 0 0 0")
+                      polycoef="0 -1 0 0 0", solref="0.005 1")
         differential = (jl, jr)
     tendon = ET.SubElement(mj, "tendon")
     for sp in R.springs:
