@@ -20,10 +20,64 @@ import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
 from .dynamics import RoverModel  # noqa: E402
-from .errors import UsageError  # noqa: E402
+from .errors import ConfigError, UsageError  # noqa: E402
 
 MAX_FRAMES = 400
 MUJOCO_FPS = 12.0  # a validate-mujoco run's frames are thinned to this rate
+
+
+FRAME_KEYS = ("t", "sigma", "qpos", "sites", "site_names", "planar_points", "planar_pos",
+              "radius", "ground_x", "ground_y")
+
+
+def load_frames(folder: str | Path) -> dict:
+    """The poses a ``validate-mujoco`` run recorded (``frames.npz``), checked: every array
+    there, of matching lengths, finite, with times increasing.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the array, for a file that is missing, not an archive of arrays,
+        or inconsistent.
+    """
+    path = Path(folder) / "frames.npz"
+    src = str(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            fr = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise ConfigError(src, "<file>", "missing: not a validate-mujoco run folder") from None
+    except (OSError, ValueError, EOFError) as e:  # truncated, not a zip, pickled objects
+        raise ConfigError(src, "<file>", f"cannot be read as the run's frames "
+                          f"({type(e).__name__}); rerun validate-mujoco") from None
+    except Exception as e:  # zipfile.BadZipFile and kin
+        raise ConfigError(src, "<file>", f"cannot be read as the run's frames "
+                          f"({type(e).__name__}); rerun validate-mujoco") from None
+    for k in FRAME_KEYS:
+        if k not in fr:
+            raise ConfigError(src, k, "missing from the run's frames; rerun validate-mujoco")
+    n = len(fr["t"])
+    if n < 1:
+        raise ConfigError(src, "t", "no frames recorded")
+    for k in ("sigma", "qpos", "sites", "planar_pos"):
+        if len(fr[k]) != n:
+            raise ConfigError(src, k, f"has {len(fr[k])} frames, t has {n}")
+    if fr["qpos"].ndim != 2 or fr["sites"].ndim != 3 or fr["planar_pos"].ndim != 3:
+        raise ConfigError(src, "qpos", "poses are not arrays of frames")
+    if fr["sites"].shape[1:] != (len(fr["site_names"]), 2) or \
+            fr["planar_pos"].shape[1:] != (len(fr["planar_points"]), 2):
+        raise ConfigError(src, "sites", "positions do not match the names recorded")
+    if len(fr["ground_x"]) != len(fr["ground_y"]) or len(fr["ground_x"]) < 2:
+        raise ConfigError(src, "ground_x", "the ground polyline is not two matching arrays")
+    for k in ("t", "sigma", "qpos", "sites", "planar_pos", "radius", "ground_x", "ground_y"):
+        a = fr[k]
+        if not np.issubdtype(a.dtype, np.number) or not np.all(np.isfinite(a)):
+            raise ConfigError(src, k, "must hold finite numbers")
+    if n > 1 and not np.all(np.diff(fr["t"]) > 0):
+        raise ConfigError(src, "t", "times must increase")
+    if not float(fr["radius"]) > 0:
+        raise ConfigError(src, "radius", "must be > 0")
+    return fr
 
 
 def _thin(times: np.ndarray, fps: float) -> np.ndarray:
@@ -91,7 +145,7 @@ def _draw_frames(path: Path, ground: tuple[np.ndarray, np.ndarray], rover,
     anim = FuncAnimation(fig, update, frames=len(times), blit=False)
     tmp = path.with_name(f".{path.name}.partial-{os.getpid()}.gif")
     try:
-        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=80)
+        anim.save(tmp, writer=PillowWriter(fps=max(fps, 1.0)), dpi=80)
         os.replace(tmp, path)
     finally:
         plt.close(fig)
@@ -128,19 +182,36 @@ def animate_planar(model: RoverModel, out: str | Path, theta: np.ndarray | None 
                         fps=n / T if T > 0 else fps)
 
 
+def _summary(folder: Path) -> dict:
+    import json
+
+    src = folder / "summary.json"
+    try:
+        s = json.loads(src.read_text())
+        return {"rover": str(s["rover"]), "terrain": str(s["terrain"]),
+                "speed_m_s": float(s["speed_m_s"])}
+    except FileNotFoundError:
+        raise ConfigError(str(src), "<file>", "missing: not a validate-mujoco run") from None
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError(str(src), "<file>", f"not the run's summary ({type(e).__name__})"
+                          ) from None
+
+
 def animate_mujoco_run(folder: str | Path, out: str | Path, fps: float = MUJOCO_FPS) -> int:
     """GIF of a ``validate-mujoco`` run: MuJoCo's poses (left side and middle links) over the
     planar poses at the same arc length."""
-    import json
-
     from .mechanism import load_rover
 
     folder = Path(folder)
-    fr = np.load(folder / "frames.npz")
+    fr = load_frames(folder)
     rover = load_rover(folder / "rover.yaml")
-    summary = json.loads((folder / "summary.json").read_text())
+    summary = _summary(folder)
     sites = list(fr["site_names"])
     names = list(fr["planar_points"])
+    for w in rover.wheels:
+        if w.centre not in names:
+            raise ConfigError(str(folder / "frames.npz"), "planar_points", f"has no {w.centre}: "
+                              "the frames are not of the run's rover.yaml")
     # The MuJoCo layer: each point's site on the left side (or in the middle).
     col = []
     for n in names:
@@ -152,10 +223,12 @@ def animate_mujoco_run(folder: str | Path, out: str | Path, fps: float = MUJOCO_
             col.append(-1)
     wc = []
     for w in rover.wheels:
-        for cand in (f"centre_{w.name}", f"centre_{w.name}_left"):
-            if cand in sites:
-                wc.append(sites.index(cand))
-                break
+        cands = (f"centre_{w.name}", f"centre_{w.name}_left", w.centre, f"{w.centre}_left")
+        found = [sites.index(c) for c in cands if c in sites]
+        if not found:
+            raise ConfigError(str(folder / "frames.npz"), "site_names", f"has no site of "
+                              f"wheel {w.name}: the frames are not of the run's rover.yaml")
+        wc.append(found[0])
     mpos = fr["sites"][:, [c if c >= 0 else 0 for c in col], :]
     mpos = np.concatenate([mpos, fr["sites"][:, wc, :]], axis=1)
     mnames = names + [f"__wheel_{w.name}" for w in rover.wheels]
@@ -188,8 +261,15 @@ def render_mujoco_run(folder: str | Path, out: str | Path, width: int = 640,
 
     mujoco = import_mujoco()
     folder = Path(folder)
-    fr = np.load(folder / "frames.npz")
-    m = mujoco.MjModel.from_xml_path(str(folder / "model.xml"))
+    fr = load_frames(folder)
+    try:
+        m = mujoco.MjModel.from_xml_path(str(folder / "model.xml"))
+    except ValueError as e:  # missing or broken: MuJoCo's parser says which
+        raise ConfigError(str(folder / "model.xml"), "<file>", "cannot be loaded by MuJoCo ("
+                          f"{str(e).splitlines()[0][:120]})") from None
+    if fr["qpos"].shape[1] != m.nq:
+        raise ConfigError(str(folder / "frames.npz"), "qpos", f"{fr['qpos'].shape[1]} "
+                          f"coordinates per frame; model.xml has {m.nq}")
     d = mujoco.MjData(m)
     try:
         renderer = mujoco.Renderer(m, height, width)

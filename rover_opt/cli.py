@@ -46,6 +46,7 @@ MAX_STATES = 200_000     # states of an inverse run or a speed-limit scan
 MAX_DT = 0.05            # s, forward run
 MAX_STEPS = 600_000      # time steps of a forward run (60 s at 0.1 ms)
 FORWARD_T_MAX = 60.0     # s
+MAX_MUJOCO_TIME = 120.0  # s of simulated crossing (about 2 minutes of wall time)
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter):
@@ -346,8 +347,14 @@ def _new_file(out: Path, suffixes: tuple[str, ...], force: bool) -> Path:
         raise FlagError("--out", f"must be a {' or '.join(suffixes)} file, got {str(out)[:80]}")
     if out.is_dir():
         raise FlagError("--out", f"{out} is a folder; give the file's name")
-    if out.exists() and not force:
+    if (out.exists() or out.is_symlink()) and not force:
         raise FlagError("--out", f"{out} exists; pass --force to replace it, or another --out")
+    try:  # before any work: a folder that cannot be made or written is a flag error now
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if not os.access(out.parent, os.W_OK):
+            raise PermissionError(13, "Permission denied")
+    except OSError as e:
+        raise FlagError("--out", f"cannot write {out} ({e.strerror or e})") from None
     return out
 
 
@@ -383,6 +390,16 @@ def cmd_validate_mujoco(args: argparse.Namespace) -> int:
 
     import_mujoco()
     model = _load(args)
+    R = model.rover
+    u = R.drive.speed if args.speed is None else args.speed
+    if u > R.drive.top_speed:
+        raise FlagError("--speed", f"{u:g} m/s is above the rover's top speed "
+                        f"({R.drive.top_speed:g} m/s, drive.top_speed)")
+    lo, hi = model.kin.route(model.theta0)
+    if (hi - lo) / u > MAX_MUJOCO_TIME:
+        raise FlagError("--speed", f"{u:g} m/s takes {(hi - lo) / u:.0f} s over the "
+                        f"{hi - lo:.2f} m route; at most {MAX_MUJOCO_TIME:g} s of MuJoCo time "
+                        f"(a speed of at least {(hi - lo) / MAX_MUJOCO_TIME:.3g} m/s)")
     out = Path(args.out) if args.out else Path("runs") / f"validate-mujoco-{model.rover.name}"
     check_writable(out, RunOwner("validate-mujoco", model.rover.name), args.force)
     run = validate_mujoco(model, speed=args.speed, torques=args.torques, mu=args.mu,
@@ -415,13 +432,13 @@ def cmd_animate(args: argparse.Namespace) -> int:
             from .dynamics import RoverModel
             terrain = args.terrain
             if terrain is None:
-                import yaml
-                st = yaml.safe_load((src / "study.yaml").read_text()) \
-                    if (src / "study.yaml").is_file() else {}
+                from .validate import read_yaml
+                st = read_yaml(src / "study.yaml") if (src / "study.yaml").is_file() else {}
                 terrain = st.get("terrain") if isinstance(st, dict) else None
                 if not isinstance(terrain, str):
                     raise FlagError("--terrain", f"{src} is a study over several terrains (or "
                                     "names none); give the one to cross")
+                terrain = str(src / terrain)  # as a study's paths: relative to its file
             n = animate_planar(RoverModel.from_files(src / "design.yaml", terrain), out,
                                fps=args.fps)
         else:
@@ -581,7 +598,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="image file (default: <rover>_parameters.png)")
     sp.add_argument("--force", action="store_true", help="replace an existing image")
 
-    mu_flag = dict(type=_number(0, 100, lo_open=True),
+    mu_flag = dict(type=_number(1e-5, 100),
                    help="MuJoCo's friction coefficient (default: export: the rover's μ; "
                    "validate: μ + 0.2, since the QP drives a wheel's traction to μ·N)")
     sp = command("export-mujoco", "the rover as a 3D MuJoCo model (MJCF): both sides, every "
@@ -590,7 +607,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", metavar="XML", type=_path, required=True, help="MJCF file to write")
     sp.add_argument("--force", action="store_true", help="replace an existing file")
     sp.add_argument("--mu", **mu_flag)
-    sp.add_argument("--track", type=_number(0, 20, lo_open=True, what=" (m)"),
+    sp.add_argument("--track", type=_number(1e-3, 20, what=" (m)"),
                     help="left-right wheel distance, m (default: the rover's three_d.track, "
                     "else 0.8 x its wheelbase)")
 
@@ -607,7 +624,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = command("animate", "a GIF of a crossing: a rover (planar model), a study run "
                  "(its design) or a validate-mujoco run (MuJoCo over planar)", cmd_animate)
-    sp.add_argument("source", help="rover YAML, study run folder or validate-mujoco folder")
+    sp.add_argument("source", type=_path,
+                    help="rover YAML, study run folder or validate-mujoco folder")
     sp.add_argument("--terrain", help="terrain YAML (rover or study: default the reference "
                     "bump, or the study's terrain)")
     sp.add_argument("--out", metavar="GIF", type=_path, required=True, help="GIF to write")

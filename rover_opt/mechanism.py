@@ -31,6 +31,7 @@ REQUIRED = ("parameters", "angles", "root", "reference_wheel", "wheel", "wheels"
 MIN_WHEEL_RADIUS = 1e-3   # m (a smaller one overflows the wheel rates E ~ 1/r)
 MAX_WHEEL_RADIUS = 10.0   # m
 MAX_X_GUESS = 20.0        # m, |x_guess| of any wheel
+MAX_TRACK = 20.0          # m, three_d.track
 MAX_SPEED = 100.0         # m/s: drive speed and top speed (and a study's speed)
 MIN_SPEED = 1e-3          # m/s: slower, times (∝ 1/u) and energies explode
 MAX_WHEELS = 20           # planar wheels
@@ -546,8 +547,8 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
 
     td = mapping(src, "three_d", d.get("three_d", {}) or {})
     keys(src, "three_d", td, {"track", "differential"})
-    track = (number(src, "three_d.track", td["track"], positive=True, hi=MAX_WHEEL_RADIUS * 10,
-                    unit="m") if "track" in td else None)
+    track = (number(src, "three_d.track", td["track"], lo=1e-3, hi=MAX_TRACK, unit="m")
+             if "track" in td else None)
     diff = point_ref("three_d.differential", td["differential"]) if "differential" in td else None
     root_angle = wheels[names.index(d["root"])].carrier
     if diff is not None and diff != root_centre and points[diff].angle != root_angle:

@@ -119,7 +119,7 @@ def test_a_description_the_export_cannot_place_is_a_clear_error():
 
 
 BAD_THREE_D = [
-    ({"track": -0.5}, r"three_d\.track: must be > 0"),
+    ({"track": -0.5}, r"three_d\.track: must be"),
     ({"track": "wide"}, r"three_d\.track: must be a number"),
     ({"differential": "nowhere"}, r"three_d\.differential: unknown point 'nowhere'"),
     ({"differential": "B"}, r"three_d\.differential: B must be a point of the root body"),
@@ -227,3 +227,59 @@ def test_animate_a_rover_and_refuse_bad_sources(tmp_path, capsys):
                  str(tmp_path / "y.gif")]) == 2
     assert "only a validate-mujoco run can be rendered" in capsys.readouterr().err
     assert not (tmp_path / "x.gif").exists() and not (tmp_path / "y.gif").exists()
+
+
+def test_validate_refuses_speeds_it_cannot_drive_or_would_take_hours(tmp_path, capsys):
+    rover = str(ROOT / "configs" / "cedra.yaml")
+    assert main(["validate-mujoco", rover, "--speed", "0.001", "--out", str(tmp_path / "a")]) == 2
+    assert "at most 120 s of MuJoCo time" in capsys.readouterr().err
+    assert main(["validate-mujoco", rover, "--speed", "3", "--out", str(tmp_path / "b")]) == 2
+    assert "above the rover's top speed" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def _fake_run(folder, model, **change):
+    """A validate-mujoco folder with hand-made frames (what animate reads)."""
+    from rover_opt.mujoco_run import planar_frames
+    from rover_opt.simulate import build_route
+
+    folder.mkdir()
+    th = model.theta0
+    rt = build_route(model, th, step=5e-2)
+    sig = np.linspace(0, rt.sigma[-1], 4)
+    fr = planar_frames(model, th, rt, sig)
+    names = list(fr["planar_points"])
+    fr.update({"t": sig / 0.2, "sigma": sig, "qpos": np.zeros((4, 3)),
+               "sites": fr["planar_pos"], "site_names": np.array(names)})
+    fr.update({k: v(fr) if callable(v) else v for k, v in change.items()})
+    np.savez(folder / "frames.npz", **fr)
+    (folder / "rover.yaml").write_text(yaml.safe_dump(model.rover.to_dict()))
+    (folder / "summary.json").write_text(json.dumps({"rover": "cedra", "terrain": "flat",
+                                                     "speed_m_s": 0.2}))
+
+
+@pytest.mark.parametrize("how,msg", [
+    ("truncate", r"frames\.npz: <file>: cannot be read"),
+    ("nan", r"frames\.npz: sites: must hold finite numbers"),
+    ("short_t", r"frames\.npz: sigma: has 4 frames, t has 2"),
+    ("reversed_t", r"frames\.npz: t: times must increase"),
+])
+def test_animate_refuses_a_damaged_run_folder(tmp_path, capsys, how, msg):
+    model = _model("cedra")
+    change = {"nan": {"sites": lambda fr: np.full_like(fr["sites"], np.nan)},
+              "short_t": {"t": np.array([0., 1.])},
+              "reversed_t": {"t": np.array([3., 2., 1., 0.])}}.get(how, {})
+    run = tmp_path / "run"
+    _fake_run(run, model, **change)
+    if how == "truncate":
+        f = run / "frames.npz"
+        f.write_bytes(f.read_bytes()[:500])
+    assert main(["animate", str(run), "--out", str(tmp_path / "a.gif")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and __import__("re").search(msg, err), err
+    assert not (tmp_path / "a.gif").exists()
+    # The undamaged folder animates (the frames as recorded).
+    if how == "nan":
+        good = tmp_path / "good"
+        _fake_run(good, model)
+        assert main(["animate", str(good), "--out", str(tmp_path / "g.gif")]) == 0
