@@ -47,10 +47,7 @@ def load_frames(folder: str | Path) -> dict:
             fr = {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise ConfigError(src, "<file>", "missing: not a validate-mujoco run folder") from None
-    except (OSError, ValueError, EOFError) as e:  # truncated, not a zip, pickled objects
-        raise ConfigError(src, "<file>", f"cannot be read as the run's frames "
-                          f"({type(e).__name__}); rerun validate-mujoco") from None
-    except Exception as e:  # zipfile.BadZipFile and kin
+    except Exception as e:  # truncated, not a zip (BadZipFile), pickled objects, empty
         raise ConfigError(src, "<file>", f"cannot be read as the run's frames "
                           f"({type(e).__name__}); rerun validate-mujoco") from None
     for k in FRAME_KEYS:

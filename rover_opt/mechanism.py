@@ -138,7 +138,7 @@ class ThreeD:
     ----------
     track : float or None
         Lateral distance between the left and right wheel of a pair, m (None: 0.8 × the
-        wheelbase of the description's ``x_guess`` spacing).
+        larger of the ``x_guess`` spread and four wheel radii).
     differential : str or None
         A point of the root body: the root body is then one rocker per side pivoting there,
         and the body between them pitches at the mean of the two (the rocker-bogie's

@@ -83,8 +83,6 @@ class MujocoExport:
     root_point : str
         Planar point the root body's origin is at (the root wheel centre, or the differential
         pivot).
-    root_start : (float, float)
-        That point's planar position at the start pose, m.
     loops : tuple of (str, str)
         Site pairs that the connect equalities join (for the closure error).
     total_mass : float
@@ -102,7 +100,6 @@ class MujocoExport:
     angle_joints: dict[str, list[tuple[str, str | None]]]
     ref_angles: dict[str, float]
     root_point: str
-    root_start: tuple[float, float]
     loops: tuple[tuple[str, str], ...]
     total_mass: float
     filler_mass: float
@@ -130,8 +127,8 @@ def _fmt(v: Any) -> str:
 
 
 def _quat_y(phi: float) -> list[float]:
-    """Rotation by a planar angle ``phi`` (counter-clockwise in x–z seen from +y... that is,
-    about −y)."""
+    """Rotation by a planar angle ``phi``: counter-clockwise in the x–z plane seen from −y (the
+    planar view), i.e. about −y."""
     return [math.cos(phi / 2), 0.0, -math.sin(phi / 2), 0.0]
 
 
@@ -243,7 +240,8 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     mu : float, optional
         Friction coefficient of wheels and ground in MuJoCo (default: the description's μ).
     track : float, optional
-        Left–right wheel distance, m (default: ``three_d.track``, else 0.8 × the wheelbase).
+        Left–right wheel distance, m (default: ``three_d.track``, else 0.8 × the larger of
+        the ``x_guess`` spread and four wheel radii).
     ground_step : float
         Spacing of the ground profile's samples along x before it is cut into straight
         pieces, m.
@@ -313,23 +311,28 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
         masses[h].append((value(b.mass, env), value(b.inertia, env), b.com))
     m_wheel, i_wheel = value(R.wheel_mass, env), value(R.wheel_inertia, env)
     total_desc = sum(m for v in masses.values() for m, _, _ in v) + m_wheel * sum(model.counts)
-    n_filler = 0
-    for k, lk in links.items():
-        if not masses[k] and not (diff is not None and k == root):
-            n_filler += len(sides(lk))
     if diff is not None:
-        n_filler += 2  # the two rockers; the body keeps the root's mass
-    heavy = max(((k, i) for k, v in masses.items() for i in range(len(v))),
-                key=lambda ki: masses[ki[0]][ki[1]][0] / (2 if links[ki[0]].sided else 1))
+        for j in links[root].wheels:
+            if R.wheels[j].count != 2:
+                raise ConfigError(R.source, f"wheels[{j}].count", f"export-mujoco: "
+                                  f"{R.wheels[j].name} is on the rockers of the differential, "
+                                  "one per side: give it count 2")
+    # Every massless link instance (and the differential's two rockers) gets a filler mass.
+    n_filler = sum(len(sides(lk)) for k, lk in links.items() if not masses[k])
+    if diff is not None:
+        n_filler += 2
     filler_total = n_filler * FILLER_MASS
-    m0, i0, com0 = masses[heavy[0]][heavy[1]]
-    share = filler_total / (2 if links[heavy[0]].sided else 1)
-    if m0 - share <= 0.5 * m0:
+    bodies_on = [(k, i) for k, v in masses.items() for i in range(len(v))]
+    if not bodies_on:
+        raise ConfigError(R.source, "bodies", "export-mujoco: needs at least one massive body")
+    heaviest = max(bodies_on, key=lambda ki: masses[ki[0]][ki[1]][0])
+    m0, i0, com0 = masses[heaviest[0]][heaviest[1]]
+    if m0 - filler_total <= 0.5 * m0:
         raise ConfigError(R.source, "bodies", "export-mujoco: the bodies are too light for the "
                           f"{FILLER_MASS} kg given to each massless link")
-    masses[heavy[0]][heavy[1]] = (m0 - share, i0, com0)
-
-    root_el: dict[str, ET.Element] = {}
+    # The planar mass is the sum of both sides, so the whole filler comes off it.
+    masses[heaviest[0]][heaviest[1]] = (m0 - filler_total, i0, com0)
+    written: list[float] = []
     mj = ET.Element("mujoco", model=R.name)
     ET.SubElement(mj, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
     ET.SubElement(mj, "option", timestep=_fmt(timestep), integrator="implicitfast",
@@ -363,12 +366,15 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
 
     # A spring or loop between a central link and a sided one is one per side: the central
     # end then needs a site in each side's plane (not in the middle, which would slant it).
+    def per_side(p: str) -> bool:  # the point exists once per side
+        return links[home[p]].sided or (diff is not None and home[p] == root)
+
     side_sites: set[tuple[str, str]] = set()
     pairs = list(R.loops.values()) + [(sp.a, sp.b) for sp in R.springs]
     for a, b in pairs:
-        sa, sb = links[home[a]].sided, links[home[b]].sided
+        sa, sb = per_side(a), per_side(b)
         for p_, other in ((a, sb), (b, sa)):
-            if other and not links[home[p_]].sided:
+            if other and not per_side(p_):
                 side_sites |= {(p_, sd) for sd in SIDES}
     angle_joints: dict[str, list[tuple[str, str | None]]] = {a: [] for a in R.angles}
     wheels: list[PhysicalWheel] = []
@@ -378,6 +384,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
         if not items:
             ET.SubElement(el, "inertial", pos="0 0 0", mass=_fmt(FILLER_MASS),
                           diaginertia=_fmt([FILLER_INERTIA] * 3))
+            written.append(FILLER_MASS)
             return
         # One point mass per planar body on this link: combine (parallel-axis in the plane).
         ms = np.array([m for m, _, _ in items]) / half
@@ -388,6 +395,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
                    + sum(m * float(np.sum((c - cg) ** 2)) for m, c in zip(ms, cs, strict=True)))
         ET.SubElement(el, "inertial", pos=_fmt(pos3(cg, 0.0)), mass=_fmt(mt),
                       diaginertia=_fmt([iy, iy, iy]))
+        written.append(mt)
 
     def add_link(k: str, parent_el: ET.Element, parent_frame: tuple, side: str,
                  is_root_body: bool = False, rocker: bool = False) -> None:
@@ -409,7 +417,6 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
             ET.SubElement(el, "joint", name="root_z", type="slide", axis="0 0 1")
             ET.SubElement(el, "joint", name="root_pitch", type="hinge", axis="0 -1 0")
             angle_joints[lk.angle].append(("root_pitch", None))
-            root_el["el"] = el
             if diff is not None:  # the body of the differential: the root's mass, no wheels
                 inertial(el, masses[k], origin, a, y, 1)
                 ET.SubElement(el, "site", name=f"{diff}", pos="0 0 0", size="0.01")
@@ -451,6 +458,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
                                    pos=_fmt(pos3(local(P[w.centre], origin, a), dy)))
                 ET.SubElement(wb, "inertial", pos="0 0 0", mass=_fmt(m_wheel),
                               diaginertia=_fmt([i_wheel / 2, i_wheel, i_wheel / 2]))
+                written.append(m_wheel)
                 ET.SubElement(wb, "joint", name=f"spin_{wname}", type="hinge", axis="0 1 0")
                 ET.SubElement(wb, "geom", name=f"tyre_{wname}", type="sphere",
                               size=_fmt(radius), contype="1", conaffinity="0", condim="3",
@@ -472,8 +480,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     eq = ET.SubElement(mj, "equality")
     loops = []
     for lname, (a, b) in R.loops.items():
-        ha, hb = home[a], home[b]
-        both = links[ha].sided or links[hb].sided
+        both = per_side(a) or per_side(b)
         for side in (SIDES if both else ("",)):
             sa, sb = a + sfx(side), b + sfx(side)
             ET.SubElement(eq, "connect", name=f"{lname}{sfx(side)}", site1=sa, site2=sb)
@@ -486,8 +493,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
         differential = (jl, jr)
     tendon = ET.SubElement(mj, "tendon")
     for sp in R.springs:
-        ha, hb = home[sp.a], home[sp.b]
-        both = links[ha].sided or links[hb].sided
+        both = per_side(sp.a) or per_side(sp.b)
         k_s, l0 = value(sp.stiffness, env), value(sp.free_length, env)
         for side in (SIDES if both else ("",)):
             sa, sb = sp.a + sfx(side), sp.b + sfx(side)
@@ -507,9 +513,10 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
                       biasprm=_fmt([0.0, 0.0, -mo.stall_torque / mo.no_load_speed]))
     ET.indent(mj, space="  ")
     xml = ET.tostring(mj, encoding="unicode")
-    total = float(total_desc)
-    return MujocoExport(xml, tuple(wheels), angle_joints, ang, root_pt,
-                        (float(p_root[0]), float(p_root[1])), tuple(loops), total,
+    total = float(sum(written))
+    if abs(total - total_desc) > 1e-9 * total_desc:  # the bookkeeping above is wrong: a bug
+        raise RuntimeError(f"export-mujoco: {total} kg written for a {total_desc} kg rover")
+    return MujocoExport(xml, tuple(wheels), angle_joints, ang, root_pt, tuple(loops), total,
                         filler_total, float(tr), c0, differential)
 
 

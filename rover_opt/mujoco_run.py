@@ -183,19 +183,6 @@ def _planar_velocities(model: RoverModel, ex: MujocoExport, th: np.ndarray, c: n
     return out
 
 
-def _planar_joint_positions(model: RoverModel, ex: MujocoExport, c: np.ndarray
-                            ) -> dict[str, float]:
-    R = model.rover
-    a = {n: float(c[model.nw + i]) for i, n in enumerate(R.angles)}
-    out = {}
-    for n, joints in ex.angle_joints.items():
-        for jn, parent in joints:
-            rel = a[n] - (a[parent] if parent else 0.0)
-            ref = ex.ref_angles[n] - (ex.ref_angles[parent] if parent else 0.0)
-            out[jn] = rel - ref
-    return out
-
-
 def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
                     speed: float | None = None, torques: str = "qp", mu: float | None = None,
                     step: float = 1e-3, progress: bool = False, **export_options: Any
@@ -284,7 +271,7 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         rows[f"tau_{ex.wheels[k].body}"] = []
     frames: dict[str, list] = {"t": [], "sigma": [], "qpos": [], "sites": []}
     site_names = list(site_ids)
-    s_mj, z_int = 0.0, 0.0
+    s_mj, z_int, diff_max = 0.0, 0.0, 0.0
     next_frame = 0.0
     bar = Progress(100, "MuJoCo drive", enabled=progress, unit="%")
     wall0 = time.perf_counter()
@@ -298,13 +285,16 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         command(tau_ff + kp * e + ki * z_int)
         tau_now = d.ctrl * mo.stall_torque - mo.stall_torque * d.qvel[spin_v] / mo.no_load_speed
         mujoco.mj_step(m, d, CONTROL_STEPS)
+        if not np.all(np.isfinite(d.qpos)):  # MuJoCo diverged: keep the finite samples only
+            break
         s_mj += 0.5 * (u + ref_speed()) * dt_c
+        if diff is not None:
+            diff_max = max(diff_max, abs(float(d.qpos[qadr[diff[0]]] + d.qpos[qadr[diff[1]]])))
         N, slip = wheel_contacts()
         rows["t"].append(d.time)
         rows["sigma"].append(s_mj)
         rows["u"].append(u)
-        rows["pitch_mj"].append(float(d.qpos[pitch_adr]) + ex.ref_angles[
-            R.wheels[R.root_index].carrier])
+        rows["pitch_mj"].append(float(d.qpos[pitch_adr]) + ex.ref_angles[root_angle])
         rows["pitch_pl"].append(float(np.interp(s_mj, sigma, pitch_pl)))
         rows["closure_m"].append(max((float(np.linalg.norm(d.site_xpos[a] - d.site_xpos[b]))
                                       for a, b in loops), default=0.0))
@@ -324,8 +314,6 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         bar(int(100 * min(s_mj / sigma[-1], 1.0)))
         if s_mj >= sigma[-1]:
             reached = True
-            break
-        if not np.all(np.isfinite(d.qpos)):
             break
     bar.close()
     wall = time.perf_counter() - wall0
@@ -358,9 +346,8 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         "wall_seconds": wall, "planar_seconds": planar_seconds,
         "mujoco_version": mujoco.__version__,
     }
-    if diff is not None:
-        jl, jr = qadr[diff[0]], qadr[diff[1]]
-        summary["differential_residual_rad"] = float(abs(d.qpos[jl] + d.qpos[jr]))
+    if diff is not None:  # |q_left + q_right|: how far the soft equality gave
+        summary["differential_residual_max_rad"] = diff_max
     fr = {"t": np.array(frames["t"]), "sigma": np.array(frames["sigma"]),
           "qpos": np.array(frames["qpos"]), "sites": np.array(frames["sites"]),
           "site_names": np.array(site_names)}

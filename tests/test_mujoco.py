@@ -54,9 +54,11 @@ def test_export_loads_with_every_physical_wheel_and_the_description_mass(name):
     for i in range(m.nsite):
         n = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i)
         base = n.removesuffix("_left").removesuffix("_right")
+        side = n[len(base):]
+        if base.startswith("centre_"):  # a physical wheel's centre: its planar wheel's
+            base = next(w.centre for w in model.rover.wheels if w.name == base[7:])
         if base in P:
             assert d.site_xpos[i][[0, 2]] == pytest.approx(P[base], abs=1e-9), n
-            side = n[len(base):]
             if side:
                 assert abs(d.site_xpos[i][1]) == pytest.approx(ex.track / 2)
 
@@ -80,7 +82,8 @@ def test_flat_ground_wheel_loads_are_the_planar_statics(name):
 
 def test_the_differential_keeps_the_body_at_the_rockers_mean_pitch():
     """Blocks under the left front wheel and under the right bogie make the two rockers swing
-    opposite ways; the body between them pitches at their mean."""
+    opposite ways; the (soft) equality q_left = −q_right, which puts the body at their mean
+    pitch, gives by less than 1 % of that swing."""
     from dataclasses import replace
 
     from rover_opt.mujoco_run import Rig
@@ -107,6 +110,28 @@ def test_the_differential_keeps_the_body_at_the_rockers_mean_pitch():
     left, right = body + ql, body + qr                    # and absolute
     assert abs(left - right) > math.radians(5.0)          # measured 8.4°
     assert 0.5 * (left + right) == pytest.approx(body, abs=0.01 * abs(left - right))
+
+
+def test_a_heavy_body_on_a_sided_link_keeps_the_total_mass():
+    """The fillers come off the heaviest body even when it is split between two sides."""
+    d = yaml.safe_load((ROOT / "configs" / "cedra.yaml").read_text())
+    d["points"]["C_bogie"] = ["P_m", "theta_b", [0.0, -0.02]]
+    d["bodies"]["bogie"] = {"angle": "theta_b", "mass": 50.0, "inertia": 0.5, "com": "C_bogie"}
+    model = RoverModel(rover_from_dict(d, "heavy.yaml"), load_terrain(FLAT))
+    ex = export_mujoco(model)
+    m = mujoco.MjModel.from_xml_string(ex.xml)
+    assert float(m.body_mass.sum()) == pytest.approx(82.0, rel=1e-12) == ex.total_mass
+    left = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "theta_b_left")
+    assert m.body_mass[left] == pytest.approx(25.0 - ex.filler_mass / 2, rel=1e-12)
+
+
+def test_a_single_wheel_on_the_differential_rockers_is_refused():
+    d = yaml.safe_load((ROOT / "configs" / "rocker_bogie.yaml").read_text())
+    d["wheels"][2]["count"] = 1
+    model = RoverModel(rover_from_dict(d, "rb1.yaml"), load_terrain(FLAT))
+    with pytest.raises(ConfigError, match=r"rb1\.yaml: wheels\[2\]\.count: export-mujoco: w3 "
+                       r"is on the rockers of the differential"):
+        export_mujoco(model)
 
 
 def test_a_description_the_export_cannot_place_is_a_clear_error():
