@@ -125,21 +125,21 @@ def test_a_heavy_body_on_a_sided_link_keeps_the_total_mass():
     assert m.body_mass[left] == pytest.approx(25.0 - ex.filler_mass / 2, rel=1e-12)
 
 
-def test_a_single_wheel_on_the_differential_rockers_is_refused():
-    d = yaml.safe_load((ROOT / "configs" / "rocker_bogie.yaml").read_text())
-    d["wheels"][2]["count"] = 1
-    model = RoverModel(rover_from_dict(d, "rb1.yaml"), load_terrain(FLAT))
-    with pytest.raises(ConfigError, match=r"rb1\.yaml: wheels\[2\]\.count: export-mujoco: w3 "
-                       r"is on the rockers of the differential"):
-        export_mujoco(model)
+UNPLACEABLE = [
+    ("cedra", 1, 3, r"wheels\[1\]\.count: export-mujoco: w2 stands for 3 physical wheels"),
+    ("rocker_bogie", 2, 1, r"wheels\[2\]\.count: export-mujoco: w3 is on the rockers of the "
+     r"differential"),
+    ("cedra", 1, 1, r"wheels\[1\]\.count: export-mujoco: w2 is one wheel on the link of "
+     r"theta_b, which is one per side"),
+]
 
 
-def test_a_description_the_export_cannot_place_is_a_clear_error():
-    d = yaml.safe_load((ROOT / "configs" / "cedra.yaml").read_text())
-    d["wheels"][1]["count"] = 3
-    model = RoverModel(rover_from_dict(d, "three.yaml"), load_terrain(FLAT))
-    with pytest.raises(ConfigError, match=r"three\.yaml: wheels\[1\]\.count: export-mujoco: "
-                       r"w2 stands for 3 physical wheels"):
+@pytest.mark.parametrize("name,wheel,count,msg", UNPLACEABLE)
+def test_a_description_the_export_cannot_place_is_a_clear_error(name, wheel, count, msg):
+    d = yaml.safe_load((ROOT / "configs" / f"{name}.yaml").read_text())
+    d["wheels"][wheel]["count"] = count
+    model = RoverModel(rover_from_dict(d, "bad.yaml"), load_terrain(FLAT))
+    with pytest.raises(ConfigError, match=r"bad\.yaml: " + msg):
         export_mujoco(model)
 
 
