@@ -269,6 +269,7 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         rows[f"N_pl_{ex.wheels[k].body}"] = []
         rows[f"slip_{ex.wheels[k].body}"] = []
         rows[f"tau_{ex.wheels[k].body}"] = []
+        rows[f"x_{ex.wheels[k].body}"] = []
     frames: dict[str, list] = {"t": [], "sigma": [], "qpos": [], "sites": []}
     site_names = list(site_ids)
     s_mj, z_int, diff_max = 0.0, 0.0, 0.0
@@ -305,6 +306,7 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
                                      / counts[k])
             rows[f"slip_{b}"].append(slip[k])
             rows[f"tau_{b}"].append(float(tau_now[k]))
+            rows[f"x_{b}"].append(float(d.xpos[sim.body_w[k]][0]))
         if d.time >= next_frame:
             next_frame += FRAME_DT
             frames["t"].append(d.time)
