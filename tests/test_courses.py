@@ -339,7 +339,7 @@ def test_cart_climb_height_matches_the_hand_balance(cart):
 
     for k, mode in enumerate(("optimal", "equal")):
         lo, hi = 1e-4, 0.099
-        for _ in range(40):
+        for _ in range(16):  # to 1.5e-6 m, far inside the tolerance below
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if worst(mid, k) <= mu else (lo, mid)
         assert res.height_m[mode] == pytest.approx(lo, abs=6e-4), mode
