@@ -17,17 +17,25 @@ import matplotlib
 matplotlib.use(os.environ.get("MPLBACKEND", "Agg"))
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+from PIL import Image  # noqa: E402
 
 from .dynamics import RoverModel  # noqa: E402
 from .errors import ConfigError, UsageError  # noqa: E402
 
 MAX_FRAMES = 400
+GIF_DPI = 80
+GIF_COLOURS = 64
 MUJOCO_FPS = 12.0  # a validate-mujoco run's frames are thinned to this rate
 
 
 FRAME_KEYS = ("t", "sigma", "qpos", "sites", "site_names", "planar_points", "planar_pos",
               "radius", "ground_x", "ground_y")
+
+
+def _save_gif(frames: list, path: Path, dt: float) -> None:
+    """Write palette images as a looping GIF, ``dt`` seconds per frame."""
+    frames[0].save(path, format="GIF", save_all=True, append_images=frames[1:],
+                   duration=max(20, int(round(1000 * dt))), loop=0)
 
 
 def load_frames(folder: str | Path) -> dict:
@@ -139,10 +147,19 @@ def _draw_frames(path: Path, ground: tuple[np.ndarray, np.ndarray], rover,
         stamp.set_text(f"t = {times[k]:.2f} s")
         return out + [stamp]
 
-    anim = FuncAnimation(fig, update, frames=len(times), blit=False)
     tmp = path.with_name(f".{path.name}.partial-{os.getpid()}.gif")
     try:
-        anim.save(tmp, writer=PillowWriter(fps=max(fps, 1.0)), dpi=80)
+        # Each frame is quantized as it is drawn, so the final write only encodes (and Ctrl-C
+        # is answered between frames instead of after a long quantization of all of them).
+        fig.set_dpi(GIF_DPI)
+        frames = []
+        for k in range(len(times)):
+            update(k)
+            fig.canvas.draw()
+            rgb = Image.frombuffer("RGBA", fig.canvas.get_width_height(),
+                                   fig.canvas.buffer_rgba()).convert("RGB")
+            frames.append(rgb.quantize(colors=GIF_COLOURS, method=Image.Quantize.MEDIANCUT))
+        _save_gif(frames, tmp, 1 / max(fps, 1e-3))
         os.replace(tmp, path)
     finally:
         plt.close(fig)
@@ -252,8 +269,6 @@ def render_mujoco_run(folder: str | Path, out: str | Path, width: int = 640,
     """GIF of a ``validate-mujoco`` run rendered by MuJoCo off-screen (side view following
     the rover). Needs headless OpenGL (``MUJOCO_GL=egl``)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from PIL import Image
-
     from .mujoco_run import import_mujoco
 
     mujoco = import_mujoco()
@@ -284,14 +299,14 @@ def render_mujoco_run(folder: str | Path, out: str | Path, width: int = 640,
         mujoco.mj_forward(m, d)
         cam.lookat[:] = [d.qpos[0] + m.body_pos[1][0] + 0.3, 0.0, 0.15]
         renderer.update_scene(d, cam)
-        images.append(Image.fromarray(renderer.render()))
+        images.append(Image.fromarray(renderer.render()).quantize(
+            colors=GIF_COLOURS * 2, method=Image.Quantize.MEDIANCUT))
     renderer.close()
     dt = float(np.median(np.diff(times[keep]))) if len(keep) > 1 else 0.1
     path = Path(out)
     tmp = path.with_name(f".{path.name}.partial-{os.getpid()}.gif")
     try:
-        images[0].save(tmp, save_all=True, append_images=images[1:],
-                       duration=int(1000 * dt), loop=0)
+        _save_gif(images, tmp, dt)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
