@@ -132,3 +132,15 @@ def test_sigterm_stops_a_two_worker_compare_and_its_workers(tmp_path):
     alive = [c for c in children if os.path.exists(f"/proc/{c}") and
              "zombie" not in open(f"/proc/{c}/status").read().lower()]
     assert not alive, alive
+
+
+def test_ctrl_c_during_an_animation_leaves_no_gif(tmp_path):
+    """The GIF's frames are being drawn: Ctrl-C stops at once, with no partial file."""
+    gif = tmp_path / "crossing.gif"
+    p = _start("animate", str(ROOT / "configs" / "cedra.yaml"), "--out", str(gif))
+    time.sleep(6.0)  # the route is assembled and frames are being drawn (it takes ~15 s)
+    assert p.poll() is None
+    secs, code, err = _interrupt(p)
+    assert code == 130 and secs < 3.0, (code, secs, err[-500:])
+    assert "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
