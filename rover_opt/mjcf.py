@@ -110,7 +110,6 @@ class MujocoExport:
 
 @dataclass
 class _Link:
-    key: str
     angle: str
     parent: str | None
     pivot: str
@@ -143,8 +142,8 @@ def _links(model: RoverModel) -> tuple[dict[str, _Link], dict[str, str], dict[st
     R = model.rover
     src = R.source
     root_w = R.wheels[R.root_index]
-    links: dict[str, _Link] = {root_w.carrier: _Link(root_w.carrier, root_w.carrier, None,
-                                                       root_w.centre, [root_w.centre], [])}
+    links: dict[str, _Link] = {root_w.carrier: _Link(root_w.carrier, None, root_w.centre,
+                                                       [root_w.centre], [])}
     home: dict[str, str] = {root_w.centre: root_w.carrier}
     owners: dict[str, set] = {root_w.centre: {root_w.carrier}}
 
@@ -172,7 +171,7 @@ def _links(model: RoverModel) -> tuple[dict[str, _Link], dict[str, str], dict[st
                     raise ConfigError(src, f"points.{p}", f"export-mujoco: angle {d.angle} turns "
                                       f"two links (pivots {links[d.angle].pivot} and {d.base}); "
                                       "give each link its own angle")
-                links[d.angle] = _Link(d.angle, d.angle, home[d.base], d.base, [d.base], [])
+                links[d.angle] = _Link(d.angle, home[d.base], d.base, [d.base], [])
                 owners[d.base].add(d.angle)
                 h = d.angle
         home[p] = h
@@ -191,7 +190,7 @@ def _links(model: RoverModel) -> tuple[dict[str, _Link], dict[str, str], dict[st
                               f"on its carrier {w.carrier}")
         links[h].wheels.append(j)
     for lk in links.values():
-        lk.children = [k for k, o in links.items() if o.parent == lk.key]
+        lk.children = [k for k, o in links.items() if o.parent == lk.angle]
     return links, home, owners
 
 
@@ -345,7 +344,10 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     ET.SubElement(vis, "global", offwidth="1280", offheight="720")
     world = ET.SubElement(mj, "worldbody")
     ET.SubElement(world, "light", pos="0 -3 4", dir="0 0.6 -0.8", directional="true")
-    _ground(model, th, (lo, hi), world, tr, radius, mu_mj, ground_step)
+    # The ground covers the wheels from the route's start pose to its end pose.
+    P1 = kin.positions(kin.assemble(hi, th), th)
+    ends = [Q[w.centre][0] for Q in (P, P1) for w in R.wheels]
+    _ground(model.terrain, (min(ends), max(ends)), world, tr, radius, mu_mj, ground_step)
 
     # Frames at the start pose: origin at the pivot, rotated by the link's angle (the root and
     # the differential's body: not rotated, so that the root's slides are along world x and z).
@@ -378,7 +380,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
                 side_sites |= {(p_, sd) for sd in SIDES}
     angle_joints: dict[str, list[tuple[str, str | None]]] = {a: [] for a in R.angles}
     wheels: list[PhysicalWheel] = []
-    site_body: dict[str, str] = {}
+    site_names: set[str] = set()
 
     def inertial(el: ET.Element, items: list[tuple[float, float, str]], origin, a, y, half):
         if not items:
@@ -397,8 +399,8 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
                       diaginertia=_fmt([iy, iy, iy]))
         written.append(mt)
 
-    def add_link(k: str, parent_el: ET.Element, parent_frame: tuple, side: str,
-                 is_root_body: bool = False, rocker: bool = False) -> None:
+    def add_link(k: str, parent_el: ET.Element, parent_frame: tuple, parent_y: float,
+                 side: str, is_root_body: bool = False, rocker: bool = False) -> None:
         lk = links[k]
         origin, a = frame(k, is_root_body)
         if rocker:
@@ -408,10 +410,8 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
         po, pa = parent_frame
         rel = local(origin, po, pa)
         el = ET.SubElement(parent_el, "body", name=name,
-                           pos=_fmt(pos3(rel, y - parent_frame_y.get(id(parent_el), 0.0))),
-                           quat=_fmt(_quat_y(a - pa)))
-        parent_frame_y[id(el)] = y
-        half = 2 if (lk.sided and not (is_root_body and diff is not None)) else 1
+                           pos=_fmt(pos3(rel, y - parent_y)), quat=_fmt(_quat_y(a - pa)))
+        half = 2 if lk.sided else 1  # the root (body or rockers) is never sided
         if is_root_body:
             ET.SubElement(el, "joint", name="root_x", type="slide", axis="1 0 0")
             ET.SubElement(el, "joint", name="root_z", type="slide", axis="0 0 1")
@@ -421,7 +421,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
                 inertial(el, masses[k], origin, a, y, 1)
                 ET.SubElement(el, "site", name=f"{diff}", pos="0 0 0", size="0.01")
                 for sd in SIDES:
-                    add_link(k, el, (origin, a), sd, rocker=True)
+                    add_link(k, el, (origin, a), y, sd, rocker=True)
                 return
         else:
             jn = f"j_{k}{sfx(side)}"
@@ -431,18 +431,15 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
                 angle_joints[lk.angle].append((jn, parent_angle))
         inertial(el, [] if rocker else masses[k], origin, a, y, half)
         for p in lk.points:
-            sname = p + sfx(side)
-            if sname in site_body:
+            if p + sfx(side) in site_names:  # a pivot: already on the parent link
                 continue
-            site_body[sname] = name
-            ET.SubElement(el, "site", name=sname, pos=_fmt(pos3(local(P[p], origin, a), 0.0)),
-                          size="0.008", rgba="0.9 0.5 0.1 1")
-            for p_, sd in sorted(side_sites):
-                if p_ == p and not side:
-                    site_body[p + sfx(sd)] = name
-                    ET.SubElement(el, "site", name=p + sfx(sd),
-                                  pos=_fmt(pos3(local(P[p], origin, a), lat(sd) - y)),
-                                  size="0.008", rgba="0.9 0.5 0.1 1")
+            # Its site, and on a central link one in each side's plane where needed.
+            extra = [sd for sd in SIDES if not side and (p, sd) in side_sites]
+            for sd, dy in [(side, 0.0)] + [(sd, lat(sd) - y) for sd in extra]:
+                site_names.add(p + sfx(sd))
+                ET.SubElement(el, "site", name=p + sfx(sd),
+                              pos=_fmt(pos3(local(P[p], origin, a), dy)),
+                              size="0.008", rgba="0.9 0.5 0.1 1")
         for seg in _segments(R, owners, k):
             a_, b_ = (pos3(local(P[q], origin, a), 0.0) for q in seg)
             if np.linalg.norm(np.subtract(a_, b_)) > 1e-6:
@@ -471,10 +468,9 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
             for cs_ in sides(links[c]):
                 if (lk.sided or rocker) and cs_ != side:
                     continue
-                add_link(c, el, (origin, a), cs_)
+                add_link(c, el, (origin, a), y, cs_)
 
-    parent_frame_y: dict[int, float] = {}
-    add_link(root, world, (np.zeros(2), 0.0), "", is_root_body=True)
+    add_link(root, world, (np.zeros(2), 0.0), 0.0, "", is_root_body=True)
 
     # Loops, springs, the differential, motors.
     eq = ET.SubElement(mj, "equality")
@@ -530,18 +526,13 @@ def _segments(R, owners: dict[str, set], k: str) -> list[tuple[str, str]]:
     return out
 
 
-def _ground(model: RoverModel, th: np.ndarray, span: tuple[float, float], world: ET.Element,
-            track: float, radius: float, mu: float, step: float) -> None:
-    """The terrain extruded across the track: a plane on flat ground, else one box per
-    straight piece of the profile."""
-    kin = model.kin
-    ends = []
-    for s in span:  # both ends of the route lie on flat ground: the rest guess assembles
-        P = kin.positions(kin.assemble(s, th), th)
-        ends += [P[w.centre][0] for w in model.rover.wheels]
-    x_lo, x_hi = min(ends) - 2 * radius - 0.3, max(ends) + 2 * radius + 0.3
+def _ground(terrain, wheels_x: tuple[float, float], world: ET.Element, track: float,
+            radius: float, mu: float, step: float) -> None:
+    """The terrain extruded across the track under wheel centres from ``wheels_x[0]`` to
+    ``wheels_x[1]`` (m): a plane on flat ground, else one box per straight piece of the
+    profile."""
+    x_lo, x_hi = wheels_x[0] - 2 * radius - 0.3, wheels_x[1] + 2 * radius + 0.3
     width = track + 4 * radius + 0.4
-    terrain = model.terrain
     n = int(math.ceil((x_hi - x_lo) / step)) + 1
     xs = np.linspace(x_lo, x_hi, n)
     h = terrain.heights(xs)
