@@ -91,8 +91,9 @@ class Rig:
                                       self._vel[i], 0)
             self._xpos[i] = self.d.xpos[self.body_w[i]]
 
-    def wheel_contacts(self) -> tuple[np.ndarray, np.ndarray]:
-        """Normal force (N) and the largest contact-point slip speed (m/s) of every wheel."""
+    def wheel_contacts(self, fresh: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Normal force (N) and the largest contact-point slip speed (m/s) of every wheel
+        (``fresh=False``: with the wheel velocities already read at this state)."""
         d, nwp = self.d, self.nwp
         N, slip = np.zeros(nwp), np.zeros(nwp)
         nc = d.ncon
@@ -105,7 +106,8 @@ class Rig:
         k = k[ok]
         # Elliptic cones: a contact's first constraint row is its normal force.
         np.add.at(N, k, d.efc_force[con.efc_address[:nc][ok]])
-        self._wheel_velocities()
+        if fresh:
+            self._wheel_velocities()
         r = con.pos[:nc][ok] - self._xpos[k]
         v = self._vel[k, 3:] + np.cross(self._vel[k, :3], r)
         n = con.frame[:nc][ok][:, :3]
@@ -114,7 +116,8 @@ class Rig:
         return N, slip
 
     def ref_speed(self) -> float:
-        """Speed of the reference wheel's centre (mean of its physical wheels), m/s."""
+        """Speed of the reference wheel's centre (mean of its physical wheels), m/s; reads
+        every wheel's velocity, which :meth:`wheel_contacts` may then reuse."""
         self._wheel_velocities()
         v = self._vel[self.ref_k, 3:]
         return float(np.mean(np.copysign(np.linalg.norm(v, axis=1), v[:, 0])))
@@ -141,6 +144,11 @@ class Rig:
                 loads.append(self.wheel_contacts()[0])
         return np.mean(loads, axis=0)
 
+    def planar_statics(self, model: RoverModel, theta: np.ndarray) -> np.ndarray:
+        """The planar normal forces at the start pose at rest, per physical wheel (a pair's
+        split evenly), N."""
+        return model.evaluate(self.ex.c_start, theta).Nx0[self.windex] / self.counts
+
 
 def static_loads(model: RoverModel, theta: np.ndarray | None = None, **export_options: Any
                  ) -> tuple[np.ndarray, np.ndarray, float, MujocoExport]:
@@ -159,9 +167,7 @@ def static_loads(model: RoverModel, theta: np.ndarray | None = None, **export_op
     th = model.theta0 if theta is None else np.asarray(theta, dtype=float)
     ex = export_mujoco(model, th, **export_options)
     rig = Rig(mujoco, model, ex)
-    N_mj = rig.settle()
-    N_pl = model.evaluate(ex.c_start, th).Nx0[rig.windex] / rig.counts
-    return N_mj, N_pl, ex.total_mass * GRAVITY, ex
+    return rig.settle(), rig.planar_statics(model, th), ex.total_mass * GRAVITY, ex
 
 
 def _planar_velocities(model: RoverModel, ex: MujocoExport, th: np.ndarray, c: np.ndarray,
@@ -250,7 +256,7 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
 
     # 1. At rest at the start pose, wheels braked: the static loads.
     N_static_mj = sim.settle()
-    N_static_pl = model.evaluate(ex.c_start, th).Nx0[windex] / counts
+    N_static_pl = sim.planar_statics(model, th)
     static_err = float(np.max(np.abs(N_static_mj - N_static_pl)) / weight * 100)
 
     # 2. The planar start velocities, then the drive.
@@ -278,8 +284,9 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
     wall0 = time.perf_counter()
     reached = False
     dt_c = m.opt.timestep * CONTROL_STEPS
+    u_next = ref_speed()
     for _ in range(n_ctrl):
-        u = ref_speed()
+        u = u_next
         e = u_ref - u
         z_int += e * dt_c
         tau_ff = np.array([np.interp(s_mj, sigma, tau_pl[:, j]) for j in windex]) / counts
@@ -288,10 +295,11 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         mujoco.mj_step(m, d, CONTROL_STEPS)
         if not np.all(np.isfinite(d.qpos)):  # MuJoCo diverged: keep the finite samples only
             break
-        s_mj += 0.5 * (u + ref_speed()) * dt_c
+        u_next = ref_speed()  # also reads the wheel velocities wheel_contacts uses
+        s_mj += 0.5 * (u + u_next) * dt_c
         if diff is not None:
             diff_max = max(diff_max, abs(float(d.qpos[qadr[diff[0]]] + d.qpos[qadr[diff[1]]])))
-        N, slip = wheel_contacts()
+        N, slip = wheel_contacts(fresh=False)
         rows["t"].append(d.time)
         rows["sigma"].append(s_mj)
         rows["u"].append(u)
