@@ -33,9 +33,15 @@ FRAME_KEYS = ("t", "sigma", "qpos", "sites", "site_names", "planar_points", "pla
 
 
 def _save_gif(frames: list, path: Path, dt: float) -> None:
-    """Write palette images as a looping GIF, ``dt`` seconds per frame."""
-    frames[0].save(path, format="GIF", save_all=True, append_images=frames[1:],
+    """Write palette images as a looping GIF, ``dt`` seconds per frame (atomically)."""
+    import io
+
+    from .runs import atomic_write
+
+    buf = io.BytesIO()
+    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:],
                    duration=max(20, int(round(1000 * dt))), loop=0)
+    atomic_write(path, buf.getvalue())
 
 
 def load_frames(folder: str | Path) -> dict:
@@ -101,8 +107,8 @@ def _links(rover, names: list[str]) -> list[list[int]]:
     return [[idx[p] for p in ln if p in idx] for ln in rover.links]
 
 
-def _draw_frames(path: Path, ground: tuple[np.ndarray, np.ndarray], rover,
-                 layers: list[dict], times: np.ndarray, title: str, fps: float) -> int:
+def _draw_frames(path: Path, ground: tuple[np.ndarray, np.ndarray], layers: list[dict],
+                 times: np.ndarray, title: str, fps: float) -> int:
     """Write a GIF: each layer has 'pos' (frames × points × 2), 'names', 'wheels' (indices of
     wheel centres), 'color', 'label'."""
     gx, gy = ground
@@ -134,36 +140,26 @@ def _draw_frames(path: Path, ground: tuple[np.ndarray, np.ndarray], rover,
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
 
-    def update(k: int):
-        out = []
-        for ly, (lines, circles) in zip(layers, artists, strict=True):
-            P = ly["pos"][k]
-            for ln, idx in zip(lines, ly["links"], strict=True):
-                ln.set_data(P[idx, 0], P[idx, 1])
-                out.append(ln)
-            for c, i in zip(circles, ly["wheels"], strict=True):
-                c.center = (P[i, 0], P[i, 1])
-                out.append(c)
-        stamp.set_text(f"t = {times[k]:.2f} s")
-        return out + [stamp]
-
-    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}.gif")
     try:
         # Each frame is quantized as it is drawn, so the final write only encodes (and Ctrl-C
         # is answered between frames instead of after a long quantization of all of them).
         fig.set_dpi(GIF_DPI)
         frames = []
         for k in range(len(times)):
-            update(k)
+            for ly, (lines, circles) in zip(layers, artists, strict=True):
+                P = ly["pos"][k]
+                for ln, idx in zip(lines, ly["links"], strict=True):
+                    ln.set_data(P[idx, 0], P[idx, 1])
+                for c, i in zip(circles, ly["wheels"], strict=True):
+                    c.center = (P[i, 0], P[i, 1])
+            stamp.set_text(f"t = {times[k]:.2f} s")
             fig.canvas.draw()
             rgb = Image.frombuffer("RGBA", fig.canvas.get_width_height(),
                                    fig.canvas.buffer_rgba()).convert("RGB")
             frames.append(rgb.quantize(colors=GIF_COLOURS, method=Image.Quantize.MEDIANCUT))
-        _save_gif(frames, tmp, 1 / max(fps, 1e-3))
-        os.replace(tmp, path)
+        _save_gif(frames, path, 1 / max(fps, 1e-3))
     finally:
         plt.close(fig)
-        tmp.unlink(missing_ok=True)
     return len(times)
 
 
@@ -191,7 +187,7 @@ def animate_planar(model: RoverModel, out: str | Path, theta: np.ndarray | None 
     layer = {"pos": fr["planar_pos"], "links": _links(R, names), "radius": float(fr["radius"]),
              "wheels": [names.index(w.centre) for w in R.wheels], "color": "C0",
              "label": "planar model"}
-    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), R, [layer],
+    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), [layer],
                         times, f"{R.name} on {model.terrain.name} at {u:g} m/s",
                         fps=n / T if T > 0 else fps)
 
@@ -258,7 +254,7 @@ def animate_mujoco_run(folder: str | Path, out: str | Path, fps: float = MUJOCO_
          "wheels": list(range(len(names), len(mnames))), "color": "C3", "label": "MuJoCo"},
     ]
     dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.1
-    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), rover, layers, times,
+    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), layers, times,
                         f"{summary['rover']} on {summary['terrain']} at "
                         f"{summary['speed_m_s']} m/s: MuJoCo over the planar model",
                         fps=1 / dt)
@@ -303,13 +299,7 @@ def render_mujoco_run(folder: str | Path, out: str | Path, width: int = 640,
             colors=GIF_COLOURS * 2, method=Image.Quantize.MEDIANCUT))
     renderer.close()
     dt = float(np.median(np.diff(times[keep]))) if len(keep) > 1 else 0.1
-    path = Path(out)
-    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}.gif")
-    try:
-        _save_gif(images, tmp, dt)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    _save_gif(images, Path(out), dt)
     return len(images)
 
 

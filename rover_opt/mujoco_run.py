@@ -373,7 +373,9 @@ def planar_frames(model: RoverModel, th: np.ndarray, route, sigmas: np.ndarray) 
                          for i in range(route.C.shape[1])])
     kin = model.kin
     names = kin.point_names
-    pos = np.array([[kin.positions(c, th)[n] for n in names] for c in C])
+    # One mapped call over the frames: P is 2 × (frames · points), frame after frame.
+    P = np.asarray(kin.points_fun.map(len(C))(c=C.T, theta=th)["P"])
+    pos = P.T.reshape(len(C), len(names), 2)
     lo = float(pos[..., 0].min()) - 0.4
     hi = float(pos[..., 0].max()) + 0.4
     if model.terrain.smooth:
