@@ -416,9 +416,21 @@ def cmd_validate_mujoco(args: argparse.Namespace) -> int:
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
+    out = _new_file(Path(args.out), (".gif",), args.force)
+    try:
+        n = _animate(args, out)
+    except OSError as e:
+        if e.filename == str(out):  # the GIF itself could not be written
+            raise FlagError("--out", f"cannot write {out} ({e.strerror or e})") from None
+        raise
+    print(f"wrote {out} ({n} frames)")
+    return 0
+
+
+def _animate(args: argparse.Namespace, out: Path) -> int:
+    """The GIF of ``args.source``: the frames written."""
     from .animate import animate_mujoco_run, animate_planar, render_mujoco_run
 
-    out = _new_file(Path(args.out), (".gif",), args.force)
     src = Path(args.source)
     if src.is_dir():
         if (src / "frames.npz").is_file():
@@ -449,8 +461,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
             raise FlagError("--render", "only a validate-mujoco run can be rendered")
         n = animate_planar(_load(argparse.Namespace(rover=str(src), terrain=args.terrain)), out,
                            fps=args.fps)
-    print(f"wrote {out} ({n} frames)")
-    return 0
+    return n
 
 
 def build_parser() -> argparse.ArgumentParser:
