@@ -323,13 +323,8 @@ def cmd_draw(args: argparse.Namespace) -> int:
     from .runs import atomic_write
 
     rover = load_rover(args.rover)
-    out = Path(args.out) if args.out else Path(f"{rover.name}_parameters.png")
-    if out.suffix.lower() != ".png":
-        raise FlagError("--out", f"must be a .png file, got {str(out)[:80]}")
-    if out.is_dir():
-        raise FlagError("--out", f"{out} is a folder; give the image's file name")
-    if out.exists() and not args.force:
-        raise FlagError("--out", f"{out} exists; pass --force to replace it, or another --out")
+    out = _new_file(Path(args.out) if args.out else Path(f"{rover.name}_parameters.png"),
+                    (".png",), args.force)
     png = io.BytesIO()
     parameter_figure(rover, png)
     try:
