@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -155,16 +156,22 @@ class ForwardResult:
 
 
 def forward_dynamics(model: RoverModel, theta: np.ndarray | None = None,
-                     speed: float | None = None, dt: float = 2e-3, t_max: float = 60.0,
-                     controller: str = "pi", u0: float = 0.0,
+                     speed: float | Callable[[float], float] | None = None, dt: float = 2e-3,
+                     t_max: float = 60.0, controller: str = "pi", u0: float = 0.0,
                      span: tuple[float, float] | None = None, stop_at_first: bool = False,
-                     progress: bool = False) -> ForwardResult:
+                     progress: bool = False,
+                     feedforward: Callable[[float], np.ndarray] | None = None) -> ForwardResult:
     """Integrate eq. 54 with RK4 over the route (paper §V.2).
 
     Parameters
     ----------
-    speed : float, optional
-        Reference speed of the PI controller, m/s (default: the drive speed).
+    speed : float or callable, optional
+        Reference speed of the PI controller, m/s (default: the drive speed), or a function
+        of the reference abscissa (m) giving it along the route (a speed profile); the series
+        then has ``u_ref``.
+    feedforward : callable, optional
+        Planar wheel torques (N·m) as a function of the reference abscissa, added to the PI's
+        equal torques (e.g. the torques a profile was planned with).
     dt : float
         Time step, s.
     controller : {'pi', 'coast'}
@@ -177,7 +184,13 @@ def forward_dynamics(model: RoverModel, theta: np.ndarray | None = None,
     """
     th = model.theta0 if theta is None else theta
     R = model.rover
-    v_ref = R.drive.speed if speed is None else speed
+    if callable(speed):
+        v_ref = speed
+    else:
+        v_const = R.drive.speed if speed is None else float(speed)
+
+        def v_ref(s: float) -> float:
+            return v_const
     lo, hi = span if span is not None else model.kin.route(th)
     kin, ref, nw = model.kin, model.kin.ref, model.nw
     n_phys = model.counts
@@ -191,17 +204,20 @@ def forward_dynamics(model: RoverModel, theta: np.ndarray | None = None,
         cache["c"] = c
         return c, model.evaluate(c, th)
 
-    def torque(t: Terms, u: float, z: float) -> np.ndarray:
+    def torque(t: Terms, x: float, u: float, z: float) -> np.ndarray:
         if controller == "coast":
             return np.zeros(nw)
-        s = R.drive.kp * (v_ref - u) + R.drive.ki * z
-        cap = float(np.min(tc.torque_limits(t, u) / n_phys))
-        return n_phys * float(np.clip(s, -cap, cap))
+        s = R.drive.kp * (v_ref(x) - u) + R.drive.ki * z
+        lim = tc.torque_limits(t, u)
+        if feedforward is None:
+            cap = float(np.min(lim / n_phys))
+            return n_phys * float(np.clip(s, -cap, cap))
+        return np.clip(feedforward(x) + n_phys * s, -lim, lim)
 
     def rhs(y: np.ndarray) -> tuple[np.ndarray, Terms, np.ndarray]:
         _, t = state_at(y[0])
-        tau = torque(t, y[1], y[2])
-        return np.array([t.g_s * y[1], t.udot(y[1], tau), v_ref - y[1]]), t, tau
+        tau = torque(t, y[0], y[1], y[2])
+        return np.array([t.g_s * y[1], t.udot(y[1], tau), v_ref(y[0]) - y[1]]), t, tau
 
     y = np.array([lo, u0, 0.0])
     rows, events, open_ev = [], [], {}
@@ -215,7 +231,8 @@ def forward_dynamics(model: RoverModel, theta: np.ndarray | None = None,
         kin_energy = 0.5 * t.M * y[1] ** 2
         pot = model.potential(c=c, theta=th)
         Vg, Vs = float(pot["V_gravity"]), float(pot["V_spring"])
-        row = {"t": time, "u": y[1], "x_ref": y[0], "kinetic": kin_energy, "V_gravity": Vg,
+        row = {"t": time, "u": y[1], "u_ref": v_ref(y[0]), "x_ref": y[0], "kinetic": kin_energy,
+               "V_gravity": Vg,
                "V_spring": Vs, "power": tc.power(tau)}
         row.update({n: c[j] for j, n in enumerate(model.rover.coordinate_names)})
         for j, w in enumerate(R.wheel_names):

@@ -26,6 +26,7 @@ from .errors import ConfigError, RoverOptError
 from .mechanism import RoverDescription, load_rover
 from .optimize import OBJECTIVES, DesignProblem, DesignResult, DesignVariable, Limits
 from .runs import RunOwner, staged_folder
+from .speed import FreeSpeed, parse_speed
 from .terrain import REFERENCE_TERRAIN, Terrain, load_terrain
 from .util import Progress
 from .validate import choice, keys, mapping, number, read_yaml
@@ -89,12 +90,15 @@ class Study:
     #: A course (``terrains:``): every scenario's route in one NLP; empty for one terrain.
     scenarios: tuple = ()
     aggregate: str = "sum"
+    #: A free speed profile (None: the constant ``speed``).
+    profile: FreeSpeed | None = None
 
     def resolved(self) -> dict:
         out = copy.deepcopy(self.raw)
         out.update({"name": self.name, "rover": str(self.rover_path),
                     "terrain": str(self.terrain_path), "objective": dict(self.weights),
-                    "speed": self.speed, "nodes": self.nodes, "verify_factor": self.verify_factor,
+                    "speed": self.profile.resolved() if self.profile else self.speed,
+                    "nodes": self.nodes, "verify_factor": self.verify_factor,
                     "route_margin": self.route_margin,
                     "solver": {"tol": self.tol, "max_iter": self.max_iter,
                                "backoff": self.backoff}})
@@ -295,8 +299,14 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     q_max_iter = integer(src, "quick.max_iter", q.get("max_iter", max_iter), 1, MAX_SOLVER_ITER)
     if quick:
         backoff, nodes, tol, vf, max_iter = q_backoff, q_nodes, q_tol, q_vf, q_max_iter
-    speed = number(src, "speed", d.get("speed", rover.drive.speed), lo=MIN_SPEED, hi=MAX_SPEED,
-                   unit="m/s")
+    speed, profile = parse_speed(src, d.get("speed"), rover.drive.speed, rover.drive.top_speed,
+                                 MIN_SPEED, MAX_SPEED)
+    if profile is not None and d.get("terrains") is not None:
+        raise ConfigError(src, "speed.profile", "a free speed profile is for one terrain; a "
+                          "course (terrains) crosses each at a constant speed")
+    if "traversal_time" in weights and (profile is None or profile.target_time(1.0) is not None):
+        raise ConfigError(src, "objective.traversal_time", "needs a free speed whose time is "
+                          "free: speed: {profile: free, max: U} without mean or time")
     margin = number(src, "route_margin", d.get("route_margin", 0.15), nonneg=True,
                     hi=MAX_ROUTE_MARGIN, unit="m")
 
@@ -332,7 +342,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
 
     study = Study(name, src, rover_path, Path(terrain_path), weights,
                   speed, nodes, vf, tuple(variables), limits, tol, max_iter, margin, backoff, d,
-                  scenarios, aggregate)
+                  scenarios, aggregate, profile)
     return study, rover, terrain
 
 
@@ -347,6 +357,9 @@ class StudyRuns:
     initial: tuple
     optimized: tuple
     theta: np.ndarray | None = None   # the optimized design's parameters (a course's: its own)
+    #: A free profile's baseline (constant speed m/s, per-state table) and forward-run series.
+    baseline: tuple | None = None
+    forward: pd.DataFrame | None = None
 
 
 @dataclass
@@ -417,7 +430,8 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain) -> Prepared
     xs = np.linspace(span[0], span[1], study.nodes)
     weight = float(model.cg(c=model.kin.assemble(xs[0], th0), theta=th0)["mass"]) * GRAVITY
     nlp_limits = study.limits.tightened(study.backoff, weight / model.nw)
-    problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits)
+    problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits,
+                            study.profile.tightened(study.backoff) if study.profile else None)
     return Prepared(study, model, th0, span, xs, problem)
 
 
@@ -455,11 +469,20 @@ def verify(prep: Prepared, res: DesignResult, progress: bool = False):
     """
     st, model = prep.study, prep.model
     try:
-        return evaluate_design(model, res.theta, st.speed, prep.span, st.nodes * st.verify_factor,
-                               st.limits, checks=prep.problem.checks, c0=res.solution.C[0],
-                               progress=progress)
+        m, df, rt = evaluate_design(model, res.theta, st.speed, prep.span,
+                                    st.nodes * st.verify_factor, st.limits,
+                                    checks=prep.problem.checks, c0=res.solution.C[0],
+                                    progress=progress,
+                                    profile=res.solution.profile if st.profile else None)
+        if st.profile is not None:  # the profile's own limits, between the nodes too
+            bad = st.profile.violations(df["x_ref"].to_numpy(), df["u"].to_numpy(),
+                                        df["udot"].to_numpy(), model.kin.position_name)
+            m.violations += bad
+            m.feasible = m.feasible and not bad
+        return m, df, rt
     except RoverOptError as e:
-        return Metrics(*([math.nan] * 8), feasible=False, violations=[f"re-run failed: {e}"]), \
+        return Metrics(*([math.nan] * len(METRIC_NAMES)), feasible=False,
+                       violations=[f"re-run failed: {e}"]), \
             None, None
 
 
@@ -570,7 +593,7 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
     res = _solve(tag, problem, study, progress)
     n_fine = study.nodes * study.verify_factor
     log.info("%s verifying both designs with the simulator on %d states", tag, n_fine)
-    m_init, df_init, rt_init = evaluate_design(model, th0, study.speed, span, n_fine,
+    m_init, df_init, rt_init = evaluate_design(model, th0, problem.speed, span, n_fine,
                                                study.limits, checks=problem.checks,
                                                c0=problem.warm.C[0], progress=progress)
     m_opt, df_opt, rt_opt = verify(prep, res, progress)
@@ -591,9 +614,70 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
         "binding_constraints": res.binding,
         "verification_violations": m_opt.violations[:50],
         "initial_violations": m_init.violations[:20],
+        "traversal_time_s": m_opt.traversal_time_s,
     }
-    return StudyResult(status, status == "optimal", res, m_init, m_opt, summary,
-                       runs=StudyRuns(model, th0, (rt_init, df_init), (rt_opt, df_opt)))
+    runs = StudyRuns(model, th0, (rt_init, df_init), (rt_opt, df_opt))
+    if study.profile is not None:
+        summary["speed_profile"] = _free_speed_summary(prep, res, m_opt, df_opt, runs, progress)
+        summary["wall_seconds"] = time.perf_counter() - t0
+    return StudyResult(status, status == "optimal", res, m_init, m_opt, summary, runs=runs)
+
+
+#: Bound of the forward run's speed error that a free-profile study reports as tracked, m/s.
+TRACKING_TOL = 0.01
+#: The tracking run's RK4 step, s: the 1-DOF motion and the PI loop are slow beside it (the
+#: speed error of the shipped study is the same to 0.1 mm/s at 2 ms).
+FORWARD_DT = 1e-2
+
+
+def _free_speed_summary(prep: Prepared, res: DesignResult, m_opt: Metrics,
+                        df_opt: pd.DataFrame | None, runs: StudyRuns, progress: bool) -> dict:
+    """A free profile's extras: the optimized design at the constant speed of the same
+    traversal time (the baseline the profile must beat), and a forward run in which the
+    rover's speed loop tracks the profile (fed forward with the re-run's QP torques)."""
+    from .simulate import forward_dynamics
+
+    st, model = prep.study, prep.model
+    out: dict[str, Any] = {"settings": st.profile.resolved(),
+                           "nlp_traversal_time_s": res.objectives["traversal_time"],
+                           "target_time_s": prep.problem.target_time}
+    if df_opt is None:
+        return out
+    T = m_opt.traversal_time_s
+    rt = runs.optimized[0]
+    length = float(rt.sigma[-1] - rt.sigma[0])
+    u_c = length / T
+    log.info("[%s] the optimized design at the constant speed of the same time (%.4g m/s)",
+             st.name, u_c)
+    m_c, df_c, _ = evaluate_design(model, res.theta, u_c, prep.span, len(df_opt), st.limits,
+                                   checks=prep.problem.checks, c0=rt.C[0], progress=progress)
+    out["constant_speed_m_s"] = u_c
+    out["constant_speed_same_time"] = {k: getattr(m_c, k) for k in METRIC_NAMES}
+    out["constant_speed_violations"] = m_c.violations[:20]
+    out["speed_min_m_s"], out["speed_max_m_s"] = float(df_opt["u"].min()), float(df_opt["u"].max())
+    out["accel_max_m_s2"] = float(np.abs(df_opt["udot"]).max())
+    runs.baseline = (u_c, df_c)
+    # Forward run: the description's speed loop tracks u(s), the planned torques fed forward.
+    xs = df_opt["x_ref"].to_numpy()
+    taus = df_opt[[f"tau_{w}" for w in model.rover.wheel_names]].to_numpy()
+    prof = res.solution.profile
+    log.info("[%s] forward run tracking the profile", st.name)
+    fw = forward_dynamics(model, res.theta, speed=lambda x: float(prof.at(x, 1.0)[0]),
+                          span=(xs[0], xs[-1]), u0=float(df_opt["u"].iloc[0]),
+                          t_max=2 * T + 5.0, dt=FORWARD_DT, progress=progress,
+                          feedforward=lambda x: np.array([np.interp(x, xs, taus[:, j])
+                                                          for j in range(taus.shape[1])]))
+    err = (fw.data["u"] - fw.data["u_ref"]).to_numpy()
+    out["tracking"] = {"reached_end": fw.reached_end,
+                       "max_speed_error_m_s": float(np.abs(err).max()),
+                       "rms_speed_error_m_s": float(np.sqrt(np.mean(err**2))),
+                       "tolerance_m_s": TRACKING_TOL,
+                       "within_tolerance": bool(np.abs(err).max() <= TRACKING_TOL),
+                       "time_s": float(fw.data["t"].iloc[-1]),
+                       "events": [{"t0": a, "t1": b, "wheel": w, "kind": k}
+                                  for a, b, w, k in fw.events[:20]]}
+    runs.forward = fw.data
+    return out
 
 
 def _solve_and_verify_course(study: Study, rover: RoverDescription,

@@ -19,12 +19,13 @@ from .checks import GeometricChecks, reference_pose
 from .dynamics import RoverModel
 from .optimize import Limits
 from .simulate import Route, build_route
+from .speed import SpeedProfile, traversal_time
 from .traction import TractionController, describe
 from .util import Progress
 
 METRIC_NAMES = ("energy_J", "energy_J_per_m", "peak_torque_Nm", "cg_straightness_m",
                 "min_normal_margin_N", "max_friction_use", "min_clearance_m",
-                "mu_required_optimal", "mu_required_equal")
+                "mu_required_optimal", "mu_required_equal", "traversal_time_s")
 
 
 @dataclass
@@ -39,8 +40,9 @@ class Metrics:
     min_j,t (N_j − N_min); max_friction_use: max |f|/(μN); min_clearance_m: lowest clearance
     point above the ground; mu_required_optimal, mu_required_equal: the route maxima of
     μ_req at the speed, with any torques and with equal torques (:mod:`rover_opt.metrics`;
-    inf where no torques meet the normal-force floor and the motor limits). ``violations``
-    lists every limit broken between or at nodes.
+    inf where no torques meet the normal-force floor and the motor limits); traversal_time_s:
+    the time to cross the route, ∫ dσ/u. ``violations`` lists every limit broken between or
+    at nodes.
     """
 
     energy_J: float
@@ -52,6 +54,7 @@ class Metrics:
     min_clearance_m: float
     mu_required_optimal: float
     mu_required_equal: float
+    traversal_time_s: float
     feasible: bool
     violations: list[str] = field(default_factory=list)
 
@@ -66,10 +69,11 @@ def cg_straightness(cg: np.ndarray) -> float:
 
 def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tuple[float, float],
                     n_points: int, limits: Limits, *, checks: GeometricChecks | None = None,
-                    c0: np.ndarray | None = None, progress: bool = False
+                    c0: np.ndarray | None = None, progress: bool = False,
+                    profile: SpeedProfile | None = None
                     ) -> tuple[Metrics, pd.DataFrame, Route]:
-    """Simulate ``theta`` at constant ``speed`` (m/s) over ``span`` (m) with ``n_points``
-    states and measure it against ``limits``.
+    """Simulate ``theta`` at constant ``speed`` (m/s), or following a speed ``profile``, over
+    ``span`` (m) with ``n_points`` states and measure it against ``limits``.
 
     Parameters
     ----------
@@ -78,6 +82,9 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
         default: built with this design's first state as the reference.
     c0 : ndarray, optional
         Warm start of the first assembly (selects the branch).
+    profile : SpeedProfile, optional
+        The speed along the route (a free profile's optimum, cubic Hermite in u² between its
+        nodes): every state gets its u and u̇ = ½·d(u²)/dσ, the traction QPs the wanted u̇.
 
     Returns
     -------
@@ -87,6 +94,11 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     R = model.rover
     route = build_route(model, theta, span=span, n_points=n_points, c0=c0, progress=progress)
     xs, C, sigma = route.xs, route.C, route.sigma
+    if profile is None:
+        u, udot = np.full(n_points, float(speed)), np.zeros(n_points)
+    else:
+        u, udot = profile.at(xs, route.terms.g_s)
+    times = traversal_time(sigma, u)
     if checks is None:
         checks = GeometricChecks(model, reference_pose(model, C[0], theta))
     loss = TractionController(model, mu=limits.mu, N_min=limits.N_min)
@@ -98,11 +110,11 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     equal = limits.torques == "equal"  # no traction controller: equal torques everywhere
     for i in range(n_points):
         t = route.state(i)
-        a = loss.equal(t, speed) if equal else loss.solve(t, speed)
-        b = a if equal else peak.solve(t, speed)
+        a = loss.equal(t, u[i], udot[i]) if equal else loss.solve(t, u[i], udot[i])
+        b = a if equal else peak.solve(t, u[i], udot[i])
         if not a.feasible:
             viol.append(f"{ref}={xs[i]:.3f} m: {describe(a.violations)}")
-        row = {"x_ref": xs[i], "t": sigma[i] / speed, "power": a.power,
+        row = {"x_ref": xs[i], "t": times[i], "u": u[i], "udot": udot[i], "power": a.power,
                "peak_phys": float(np.abs(b.tau / n).max())}
         for j, w in enumerate(R.wheel_names):
             row.update({f"tau_{w}": a.tau[j], f"N_{w}": a.N[j], f"f_{w}": a.f[j],
@@ -123,7 +135,8 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     clear = [measure[:, i] for i, rw in enumerate(checks.rows) if rw.kind == "clearance"]
     Nmat = df[[f"N_{w}" for w in R.wheel_names]].to_numpy()
     use = df[[f"use_{w}" for w in R.wheel_names]].to_numpy()
-    mu_opt, mu_eq = route_mu_required(model, theta, speed, span, n_points, C, limits.N_min)
+    mu_opt, mu_eq = route_mu_required(model, theta, speed, span, n_points, C, limits.N_min,
+                                      None if profile is None else (u, udot))
     energy = float(np.trapezoid(df["power"], df["t"]))
     m = Metrics(
         energy_J=energy, energy_J_per_m=energy / float(sigma[-1] - sigma[0]),
@@ -133,18 +146,25 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
         max_friction_use=float(np.nanmax(np.abs(use))),
         min_clearance_m=float(min(c.min() for c in clear)) if clear else math.nan,
         mu_required_optimal=mu_opt, mu_required_equal=mu_eq,
-        feasible=not viol, violations=viol)
+        traversal_time_s=float(times[-1]), feasible=not viol, violations=viol)
     return m, df, route
 
 
 def route_mu_required(model: RoverModel, theta: np.ndarray, speed: float,
                       span: tuple[float, float], n_points: int, C: np.ndarray,
-                      N_min: float) -> tuple[float, float]:
+                      N_min: float, motion: tuple[np.ndarray, np.ndarray] | None = None
+                      ) -> tuple[float, float]:
     """Route maxima of μ_req (optimal, equal torques) at ``speed``: on the re-run's states
     ``C`` at a speed or where the path has no kinks; quasi-statically on a path with kinks,
-    on the exact path with its one-sided kink states."""
+    on the exact path with its one-sided kink states. ``motion``: (u, u̇) per state instead
+    of the constant speed (a speed profile)."""
     from .metrics import FrictionSolver, exact_model, friction_profile
 
+    if motion is not None:
+        T = model.evaluate_route(C, theta)
+        solver = FrictionSolver(model, N_min)
+        needs = [solver.at(T.at(i), motion[0][i], motion[1][i]) for i in range(len(C))]
+        return (float(max(n.optimal for n in needs)), float(max(n.equal for n in needs)))
     if speed > 0 or exact_model(model) is model:
         T = model.evaluate_route(C, theta)
         solver = FrictionSolver(model, N_min)

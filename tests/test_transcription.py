@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from rover_opt import RoverModel, load_rover, load_terrain
-from rover_opt.optimize import DesignProblem, DesignVariable, Limits
+from rover_opt.optimize import OBJECTIVES, DesignProblem, DesignVariable, Limits
+from rover_opt.speed import FreeSpeed
 from rover_opt.verify import evaluate_design
 
 from .conftest import BUMP, CEDRA
@@ -15,9 +16,7 @@ from .conftest import BUMP, CEDRA
 SPEED = 0.2
 
 
-@pytest.fixture(scope="module")
-def small():
-    """CEDRA over the bump on 6 nodes, six parameters free, every check on."""
+def _small(profile=None):
     m = RoverModel(load_rover(CEDRA), load_terrain(BUMP))
     lo, hi = m.kin.route(m.theta0)
     xs = np.linspace(lo, hi, 6)
@@ -25,7 +24,22 @@ def small():
     vs = [DesignVariable(n, m.param(n), 0.8 * m.param(n), 1.2 * m.param(n)) for n in names]
     lim = Limits.for_rover(m.rover, spring_min=0.05, spring_max=0.3, max_length=1.1,
                            max_height=0.6)
-    return DesignProblem(m, vs, xs, SPEED, lim)
+    return DesignProblem(m, vs, xs, SPEED, lim, profile)
+
+
+@pytest.fixture(scope="module")
+def small():
+    """CEDRA over the bump on 6 nodes, six parameters free, every check on."""
+    return _small()
+
+
+@pytest.fixture(scope="module", params=["constant", "free"])
+def either(request, small):
+    """The same at constant speed, and with a free speed profile (u² and d(u²)/ds unknowns
+    at every node, u̇ in eq. 54, the motors' limits at u = √b, the time a sum of ρ/√b)."""
+    if request.param == "constant":
+        return small
+    return _small(FreeSpeed(mean=SPEED, time=None, max=0.4, min=0.05, accel=0.3))
 
 
 def _points(prob, n=3, seed=0):
@@ -35,9 +49,10 @@ def _points(prob, n=3, seed=0):
     return [x0] + [x0 * (1 + 1e-2 * rng.standard_normal(x0.size)) for _ in range(n - 1)]
 
 
-def test_hand_built_jacobian_equals_automatic_differentiation(small):
+def test_hand_built_jacobian_equals_automatic_differentiation(either):
+    small = either
     X, g = small.nlp["x"], small.nlp["g"]
-    p = ca.MX.sym("p", 4)
+    p = ca.MX.sym("p", len(OBJECTIVES))
     ad = ca.Function("ad", [X, p], [ca.jacobian(g, X)])
     hand = small.functions["jac_g"]
     w = small.weights_vector({"energy": 1.0})
@@ -52,7 +67,8 @@ def test_hand_built_jacobian_equals_automatic_differentiation(small):
                            np.asarray(small.functions["g"](x)).ravel(), rtol=0, atol=0)
 
 
-def test_hand_built_hessian_equals_automatic_differentiation(small):
+def test_hand_built_hessian_equals_automatic_differentiation(either):
+    small = either
     X, g, f, p = small.nlp["x"], small.nlp["g"], small.nlp["f"], small.nlp["p"]
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", g.shape[0])
@@ -62,7 +78,7 @@ def test_hand_built_hessian_equals_automatic_differentiation(small):
     rng = np.random.default_rng(1)
     for k, x in enumerate(_points(small, 2)):
         w = small.weights_vector({"energy": 1.0, "peak_torque": 0.5, "cg_straightness": 2.0,
-                                  "friction_required": 0.3})
+                                  "friction_required": 0.3, "traversal_time": 0.4})
         lg = rng.standard_normal(g.shape[0])
         H_hand = np.asarray(ca.DM(hand(x=x, p=w, lam_f=0.7 + k, lam_g=lg)["hess_gamma_x_x"]))
         H_ad = np.asarray(ca.DM(ad(x, w, 0.7 + k, lg)))
@@ -79,7 +95,8 @@ def test_registry_names_and_bounds_every_row(small):
     labels = [rows.label(i) for i in range(rows.size)]
     assert labels[0].startswith("closure wheel w2 on ground at x_w2=")
     assert "envelope length w4-w1 at x_w2=" in " ".join(labels)
-    assert labels[-4:] == ["energy", "peak_torque", "cg_straightness", "friction_required"]
+    assert labels[-5:] == ["energy", "peak_torque", "cg_straightness", "friction_required",
+                           "traversal_time"]
 
 
 def test_nlp_node_rows_equal_the_simulator_and_the_verifier(small):

@@ -7,7 +7,8 @@ of those coordinates), ``Gnp`` ((nc−1)·nw, column-major: rates for the virtua
 speeds), ``tau`` (nw wheel torques, N·m), ``d`` (the free design, scaled; a copy per node),
 ``a``, ``b`` (the CG line's end points, m; a copy per node), ``mu`` (the friction coefficient
 the friction rows use: fixed at the rover's μ, or free when the friction needed is an
-objective; a copy per node). G, H and Gn are unknowns tied by
+objective; a copy per node), and with a free speed profile ``u2`` (b = u², m²/s²) and ``du2``
+(db/ds, m/s²). G, H and Gn are unknowns tied by
 Φ_p·G = −Φ_s·g_s, Φ_p·H = −(Φ_s·g_s' + ∂(Φ_c·G)/∂c·G), Φ_p·Gn = −Φ_ζ rather than a symbolic
 solve.
 """
@@ -36,9 +37,11 @@ class NodeLayout:
     size: int
 
     @classmethod
-    def build(cls, nc: int, nw: int, n_free: int) -> NodeLayout:
+    def build(cls, nc: int, nw: int, n_free: int, free_speed: bool = False) -> NodeLayout:
         sizes = [("cp", nc - 1), ("Gp", nc - 1), ("Hp", nc - 1), ("Gnp", (nc - 1) * nw),
                  ("tau", nw), ("d", n_free), ("a", 2), ("b", 2), ("mu", 1)]
+        if free_speed:
+            sizes += [("u2", 1), ("du2", 1)]
         out, k = {}, 0
         for nm, sz in sizes:
             out[nm] = slice(k, k + sz)
@@ -47,6 +50,10 @@ class NodeLayout:
 
     def __getitem__(self, name: str) -> slice:
         return self.slices[name]
+
+    @property
+    def free_speed(self) -> bool:
+        return "u2" in self.slices
 
 
 @dataclass(frozen=True)
@@ -59,12 +66,20 @@ class NodeModel:
     ineq_names: list[str]
 
 
-def build_node(model: RoverModel, limits: Limits, speed: float, checks: GeometricChecks
-               ) -> NodeModel:
-    """The per-node function ``(cp, Gp, Hp, Gnp, tau, mu, s, theta) -> eq, ineq, power, cg,
-    rho, tau_phys``: closure and rate equations, eq. 54 at u̇ = 0 (and equal torques with
+def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: GeometricChecks,
+               accel: float | None = None) -> NodeModel:
+    """The per-node function ``(cp, Gp, Hp, Gnp, tau, mu, u2, du2, s, g_hat, theta) -> eq,
+    ineq, power, cg, rho, tau_phys, u``: closure and rate equations, eq. 54 (and equal torques with
     ``limits.torques == 'equal'``), and the inequalities ≥ 0 (contact with friction
-    coefficient ``mu``, motors, then the enabled geometric checks at ``limits``)."""
+    coefficient ``mu``, motors, then the enabled geometric checks at ``limits``, then with a
+    free profile |u̇| ≤ ``accel``).
+
+    With ``speed`` (m/s) the rover moves at that constant speed: eq. 54 at u̇ = 0, and the
+    inputs ``u2``, ``du2`` and ``g_hat`` are unused. With ``speed=None`` the speed is free:
+    u² = ``u2``, u̇ = ½·``du2``·g_s (``du2`` = d(u²)/ds, m/s²), u = √``u2``; the acceleration
+    rows bound ½·|du2|·``g_hat`` with ``g_hat`` the largest g_s = ds/dσ on the node's two
+    intervals, so that |u̇| stays within ``accel`` between nodes too (d(u²)/ds is linear there,
+    but g_s is not: it reaches 1.27 in the bump's concave foot)."""
     kin, R = model.kin, model.rover
     nc, nw, ref = model.nc, model.nw, kin.ref
     unk = kin.unknown
@@ -74,6 +89,7 @@ def build_node(model: RoverModel, limits: Limits, speed: float, checks: Geometri
     Gnp = ca.SX.sym("Gnp", nc - 1, nw)
     tau = ca.SX.sym("tau", nw)
     mu = ca.SX.sym("mu")
+    u2s, du2s, g_hat = ca.SX.sym("u2"), ca.SX.sym("du2"), ca.SX.sym("g_hat")
 
     def full(xp: Any, xr: Any) -> Any:
         parts = [None] * nc
@@ -94,9 +110,14 @@ def build_node(model: RoverModel, limits: Limits, speed: float, checks: Geometri
     eq = [cl["phi"], ca.mtimes(Jp, Gp) + Js * g_s, ca.mtimes(Jp, Hp) + Js * dg_s + jt,
           ca.vec(ca.mtimes(Jp, Gnp) + cl["phi_zeta"])]
     kr = model.kane_rows(c=c, G=G, H=H, Gn=Gn, theta=th)
-    u = speed
-    Q = kr["Nr"] * u**2 + GRAVITY * kr["Wr"] + kr["kKr"] - ca.mtimes(kr["Er"], tau)
-    eq.append(-Q[0])  # eq. 54 at u̇ = 0: τ·E = N·u² + g·W + kK
+    if speed is None:  # free profile: u² and u̇ from the node's b = u² and db/ds
+        u, u_sq, udot = ca.sqrt(u2s), u2s, 0.5 * du2s * g_s
+        Q = (kr["Mr"] * udot + kr["Nr"] * u_sq + GRAVITY * kr["Wr"] + kr["kKr"]
+             - ca.mtimes(kr["Er"], tau))
+    else:
+        u, u_sq, udot = speed, speed**2, None
+        Q = kr["Nr"] * u**2 + GRAVITY * kr["Wr"] + kr["kKr"] - ca.mtimes(kr["Er"], tau)
+    eq.append(-Q[0])  # eq. 54: τ·E = M·u̇ + N·u² + g·W + kK
     Nf, ff = Q[1:1 + nw], Q[1 + nw:]
     E = kr["Er"][0, :].T
     n = ca.DM(model.counts)
@@ -118,7 +139,8 @@ def build_node(model: RoverModel, limits: Limits, speed: float, checks: Geometri
     if limits.motor:
         mo = R.motors
         for j in range(nw):
-            lim = n[j] * mo.stall_torque * (1 - ca.sqrt((E[j] * u) ** 2 + 1e-12) / mo.no_load_speed)
+            w2 = (E[j] * u) ** 2 if udot is None else E[j] ** 2 * u_sq
+            lim = n[j] * mo.stall_torque * (1 - ca.sqrt(w2 + 1e-12) / mo.no_load_speed)
             add(lim - tau[j], f"motor {wn[j]} (+)")
             add(lim + tau[j], f"motor {wn[j]} (-)")
     on = checks.enabled(limits)
@@ -126,14 +148,18 @@ def build_node(model: RoverModel, limits: Limits, speed: float, checks: Geometri
         g = checks.function(c=c, theta=th, limit=np.nan_to_num(checks.limit_vector(limits)))["g"]
         for i in on:
             add(g[i], checks.rows[i].name)
+    if udot is not None and accel is not None:  # a drivable profile
+        add(accel - 0.5 * du2s * g_hat, "acceleration (+)")
+        add(accel + 0.5 * du2s * g_hat, "acceleration (-)")
     cg = model.cg(c=c, theta=th)["cg"]
     power = R.motors.loss_coefficient * ca.sum1(tau**2 / n)
     rho = 1 / g_s
     eqv = ca.vertcat(*eq)
-    node = ca.Function("node", [cp, Gp, Hp, Gnp, tau, mu, s, th],
-                       [eqv, ca.vertcat(*ineq), power, cg, rho, tau / n],
-                       ["cp", "Gp", "Hp", "Gnp", "tau", "mu", "s", "theta"],
-                       ["eq", "ineq", "power", "cg", "rho", "tau_phys"], kin.cse)
+    node = ca.Function("node", [cp, Gp, Hp, Gnp, tau, mu, u2s, du2s, s, g_hat, th],
+                       [eqv, ca.vertcat(*ineq), power, cg, rho, tau / n, ca.SX(u)],
+                       ["cp", "Gp", "Hp", "Gnp", "tau", "mu", "u2", "du2", "s", "g_hat",
+                        "theta"],
+                       ["eq", "ineq", "power", "cg", "rho", "tau_phys", "u"], kin.cse)
     phi = kin.sym.phi_names
     eq_names = ([f"closure {nm}" for nm in phi] + [f"rate G ({nm})" for nm in phi]
                 + [f"rate H ({nm})" for nm in phi]
@@ -145,36 +171,42 @@ def build_node(model: RoverModel, limits: Limits, speed: float, checks: Geometri
 
 class NodeTranscription:
     """A node's rows, objective pieces and their exact derivatives as functions of the node
-    block ``x_i`` (with the node's abscissa ``s`` and quadrature weight ``w``).
+    block ``x_i`` (with the node's abscissa ``s``, quadrature weight ``w`` and the bound
+    ``g`` of ds/dσ around it that the acceleration rows use).
 
     Attributes
     ----------
     val : casadi.Function
-        ``(x, s, w) -> gn, E, C, e, tau_phys, cg, q, h``: node rows (eq then ineq), energy
+        ``(x, s, w, g) -> gn, E, C, e, tau_phys, cg, q, h, T``: node rows (eq then ineq), energy
         and CG-straightness contributions, CG-line end rows ``e = [a − cg; b − cg]``,
-        physical-wheel torques, CG, and dc/ds, d²c/ds² of the coordinates (continuity).
+        physical-wheel torques, CG, dc/ds, d²c/ds² of the coordinates (continuity), and the
+        node's share of the traversal time w·ρ/u (s).
     jac : casadi.Function
-        ``(x, s, w) -> ∂gn/∂x, ∂e/∂x, ∇E, ∇C, ∂q/∂x, ∂h/∂x`` (row vectors for E and C).
+        ``(x, s, w, g) -> ∂gn/∂x, ∂e/∂x, ∇E, ∇C, ∂q/∂x, ∂h/∂x, ∇T`` (row vectors for E, C, T).
     hess : casadi.Function
-        ``(x, s, w, lam_g, lam_e, wE, wC, wq, wh) -> triu(∇²L)`` of the node's part of the
+        ``(x, s, w, g, lam_g, lam_e, wE, wC, wq, wh, wT) -> triu(∇²L)`` of the node's part of the
         Lagrangian with the given multipliers and weights.
     """
 
     def __init__(self, model: RoverModel, space: DesignSpace, nodes: NodeModel,
-                 layout: NodeLayout, speed: float, n: int):
+                 layout: NodeLayout, speed: float | None, n: int):
         nc, nw = model.nc, model.nw
         L = layout
         xi = ca.SX.sym("x", layout.size)
-        s, w = ca.SX.sym("s"), ca.SX.sym("w")
+        s, w, gh = ca.SX.sym("s"), ca.SX.sym("w"), ca.SX.sym("g")
         theta = space.theta_of(xi[L["d"]])
         out = nodes.node(cp=xi[L["cp"]], Gp=xi[L["Gp"]], Hp=xi[L["Hp"]],
                          Gnp=ca.reshape(xi[L["Gnp"]], nc - 1, nw), tau=xi[L["tau"]],
-                         mu=xi[L["mu"]], s=s, theta=theta)
+                         mu=xi[L["mu"]], s=s, g_hat=gh, theta=theta,
+                         u2=xi[L["u2"]] if layout.free_speed else 0,
+                         du2=xi[L["du2"]] if layout.free_speed else 0)
         gn = ca.vertcat(out["eq"], out["ineq"])
         self.n_eq, self.n_in = out["eq"].shape[0], out["ineq"].shape[0]
         self.ng = gn.shape[0]
         cg = out["cg"]
-        E = w * out["power"] * out["rho"] / speed
+        u = out["u"] if speed is None else speed
+        E = w * out["power"] * out["rho"] / u
+        Tt = w * out["rho"] / u  # dt = ρ·ds/u
         Lv = xi[L["b"]] - xi[L["a"]]
         rel = cg - xi[L["a"]]
         dist = (rel[0] * Lv[1] - rel[1] * Lv[0]) / ca.norm_2(Lv)
@@ -192,16 +224,22 @@ class NodeTranscription:
         lam_e = ca.SX.sym("lam_e", 4)
         wE, wC = ca.SX.sym("wE"), ca.SX.sym("wC")
         wq, wh = ca.SX.sym("wq", k), ca.SX.sym("wh", k)
+        wT = ca.SX.sym("wT")
         lag = (ca.dot(lam_g, gn) + ca.dot(lam_e, e) + wE * E + wC * C + ca.dot(wq, q)
-               + ca.dot(wh, h))
-        self.val = ca.Function("node_val", [xi, s, w], [gn, E, C, e, out["tau_phys"], cg, q, h],
-                               ["x", "s", "w"], ["gn", "E", "C", "e", "tau_phys", "cg", "q", "h"],
+               + ca.dot(wh, h) + wT * Tt)
+        self.val = ca.Function("node_val", [xi, s, w, gh],
+                               [gn, E, C, e, out["tau_phys"], cg, q, h, Tt],
+                               ["x", "s", "w", "g"],
+                               ["gn", "E", "C", "e", "tau_phys", "cg", "q", "h", "T"],
                                model.kin.cse)
-        self.jac = ca.Function("node_jac", [xi, s, w],
+        self.jac = ca.Function("node_jac", [xi, s, w, gh],
                                [ca.jacobian(gn, xi), ca.jacobian(e, xi), ca.gradient(E, xi).T,
-                                ca.gradient(C, xi).T, ca.jacobian(q, xi), ca.jacobian(h, xi)],
-                               ["x", "s", "w"], ["gn", "e", "E", "C", "q", "h"], model.kin.cse)
-        self.hess = ca.Function("node_hess", [xi, s, w, lam_g, lam_e, wE, wC, wq, wh],
+                                ca.gradient(C, xi).T, ca.jacobian(q, xi), ca.jacobian(h, xi),
+                                ca.gradient(Tt, xi).T],
+                               ["x", "s", "w", "g"], ["gn", "e", "E", "C", "q", "h", "T"],
+                               model.kin.cse)
+        self.hess = ca.Function("node_hess", [xi, s, w, gh, lam_g, lam_e, wE, wC, wq, wh, wT],
                                 [ca.triu(ca.hessian(lag, xi)[0])],
-                                ["x", "s", "w", "lam_g", "lam_e", "wE", "wC", "wq", "wh"],
+                                ["x", "s", "w", "g", "lam_g", "lam_e", "wE", "wC", "wq", "wh",
+                                 "wT"],
                                 ["hess"], model.kin.cse)

@@ -12,8 +12,11 @@ graph).
 Constraint rows, in the order of the registry (:mod:`.rows`): ``nodes`` (each node's
 equalities and inequalities), ``consensus``, ``cg_line``, ``peak_torque``, ``continuity``
 (Hermite steps between consecutive nodes: no branch jump, no dead point crossed between two
-nodes) and ``objectives`` (energy, T_peak, CG-straightness sum, the friction coefficient μ of
-the friction rows: bounded only in ε-constraint sweeps). μ is fixed at the rover's value unless
+nodes), ``speed_profile`` (with a free profile: the trapezoid rows b_{i+1} − b_i =
+½·(b′_i + b′_{i+1})·Δs that make the nodes' u² and d(u²)/ds one profile) and ``objectives``
+(energy, T_peak, CG-straightness sum, the friction coefficient μ of the friction rows, the
+traversal time: bounded only in ε-constraint sweeps, and the time also by a free profile's
+mean speed or time). μ is fixed at the rover's value unless
 ``friction_required`` is weighted or ε-bounded: then it is free in [0, μ_rover] and minimizing
 it minimizes the route-maximum friction the design needs (at the nodes).
 """
@@ -31,6 +34,7 @@ import numpy as np
 
 from ..checks import GeometricChecks
 from ..dynamics import RoverModel
+from ..speed import FreeSpeed
 from ..util import quiet_stdout, raise_if_interrupted, sigint_flag
 from .diagnostics import binding_constraints, design_sensitivity
 from .node import NodeLayout, NodeTranscription, build_node
@@ -39,7 +43,11 @@ from .solution import DesignSolution, parse_solution
 from .space import DesignSpace, DesignVariable, Limits
 from .warmstart import WarmStart
 
-OBJECTIVES = ("energy", "peak_torque", "cg_straightness", "friction_required")
+#: Where within each interval a free profile's speed bounds are imposed besides the nodes.
+INTERIOR_FRACTIONS = (0.25, 0.5, 0.75)
+
+OBJECTIVES = ("energy", "peak_torque", "cg_straightness", "friction_required",
+              "traversal_time")
 
 #: ``monitor(iteration, objective, constraint_violation) -> None``, called every Ipopt iteration.
 Monitor = Callable[[int, float, float], None]
@@ -62,7 +70,8 @@ class DesignResult:
     theta : ndarray
         The same in the description's order.
     objectives : dict
-        energy (J), peak_torque (N·m per physical wheel), cg_straightness (m RMS) at the nodes.
+        energy (J), peak_torque (N·m per physical wheel), cg_straightness (m RMS),
+        friction_required, traversal_time (s) at the nodes.
     stats : dict
         iterations, solve_seconds, build_seconds, return_status, problem size.
     binding : list of str
@@ -99,9 +108,12 @@ class DesignProblem:
     xs : ndarray
         Reference wheel contact abscissas of the nodes, m.
     speed : float
-        Drive speed, m/s.
+        Drive speed, m/s; with a free ``profile`` the constant speed the solve starts from.
     limits : Limits
         The limits imposed at the nodes (a study passes backed-off ones).
+    profile : FreeSpeed, optional
+        A free speed profile: u² and d(u²)/ds become unknowns of every node (docs/model.md
+        §8.7), within the profile's speed and acceleration bounds and for its traversal time.
 
     Attributes
     ----------
@@ -114,17 +126,27 @@ class DesignProblem:
     """
 
     def __init__(self, model: RoverModel, variables: list[DesignVariable], xs: np.ndarray,
-                 speed: float, limits: Limits):
+                 speed: float, limits: Limits, profile: FreeSpeed | None = None):
         t0 = time.perf_counter()
-        self.model, self.xs, self.speed, self.limits = model, np.asarray(xs, float), speed, limits
+        self.model, self.xs, self.limits = model, np.asarray(xs, float), limits
+        self.profile = profile
         self.space = DesignSpace(model, variables)
+        # The route's length as the NLP integrates it (trapezoid of ρ over the nodes): a
+        # constant speed U then takes exactly length/U, so `mean: U` admits it.
+        self.route_length = self._route_length()
+        self.target_time = profile.target_time(self.route_length) if profile else None
+        if profile is not None:
+            speed = profile.start_speed(self.route_length)
+        self.speed = speed
         self.warm = WarmStart.from_simulator(model, self.space.theta_init, self.xs, speed,
                                              limits)
         self.checks = GeometricChecks(model, self.warm.pose)
-        self.nodes = build_node(model, limits, speed, self.checks)
-        self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free)
-        self.node = NodeTranscription(model, self.space, self.nodes, self.layout, speed,
-                                      len(self.xs))
+        free = profile is not None
+        self.nodes = build_node(model, limits, None if free else speed, self.checks,
+                                profile.accel if free else None)
+        self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free, free)
+        self.node = NodeTranscription(model, self.space, self.nodes, self.layout,
+                                      None if free else speed, len(self.xs))
         self._build()
         self._solvers: dict[tuple, ca.Function] = {}
         self.build_seconds = time.perf_counter() - t0
@@ -140,12 +162,42 @@ class DesignProblem:
 
     def x0(self) -> np.ndarray:
         """The default starting point: the initial design as the simulator runs it."""
-        return self.warm.vector(self.model, self.space, self.layout)
+        return self.warm.vector(self.model, self.space, self.layout, self.speed)
 
     def parse(self, x: np.ndarray) -> DesignSolution:
         """The solution vector as a :class:`DesignSolution`."""
-        return parse_solution(x, self.model, self.space, self.layout, self.xs)
+        return parse_solution(x, self.model, self.space, self.layout, self.xs, self.speed)
 
+    def quadrature(self) -> np.ndarray:
+        """Trapezoidal weights of the nodes along s (m)."""
+        ds = np.diff(self.xs)
+        w = np.zeros(len(self.xs))
+        w[:-1] += ds / 2
+        w[1:] += ds / 2
+        return w
+
+    def _g_s(self, xs: np.ndarray) -> np.ndarray:
+        """ds/dσ = 1/ρ at abscissas ``xs`` for the initial design (it depends on s and the
+        wheel radius only)."""
+        kin, th = self.model.kin, self.space.theta_init
+        g = kin.closure.map(len(xs))(c=np.array([kin.guess(x) for x in xs]).T, theta=th)["g_s"]
+        return np.asarray(g).ravel()
+
+    def _route_length(self) -> float:
+        """Σ_i w_i·ρ(s_i): the reference wheel-centre path's length over the nodes, m."""
+        return float(np.dot(self.quadrature(), 1.0 / self._g_s(self.xs)))
+
+    def _g_bound(self, per_interval: int = 20) -> np.ndarray:
+        """Per node, the largest ds/dσ on its two intervals (sampled): with it the
+        acceleration rows hold between nodes too (ones at constant speed: unused)."""
+        xs, n = self.xs, len(self.xs)
+        if self.profile is None:
+            return np.ones(n)
+        fine = np.linspace(xs[0], xs[-1], (n - 1) * per_interval + 1)
+        g = self._g_s(fine)
+        per = np.array([g[i * per_interval:(i + 1) * per_interval + 1].max()
+                        for i in range(n - 1)])
+        return np.maximum(np.append(per, per[-1]), np.insert(per, 0, per[0]))
     # ---- transcription ---------------------------------------------------------------------
     def _build(self) -> None:
         m, n, L = self.model, len(self.xs), self.layout
@@ -156,12 +208,11 @@ class DesignProblem:
         Xn = ca.reshape(X[: n * nxn], nxn, n)
         T = X[-1]
         ds = np.diff(self.xs)
-        wts = np.zeros(n)  # trapezoidal quadrature weights of the nodes
-        wts[:-1] += ds / 2
-        wts[1:] += ds / 2
+        wts = self.quadrature()
         S_, W_ = ca.DM(self.xs).T, ca.DM(wts).T
-        v = self.node.val.map(n)(x=Xn, s=S_, w=W_)
-        jb = self.node.jac.map(n)(x=Xn, s=S_, w=W_)
+        self._g_hat = ca.DM(self._g_bound()).T
+        v = self.node.val.map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
+        jb = self.node.jac.map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
         rows = self.rows = RowRegistry()
         ref = m.kin.position_name
         names = self.nodes.eq_names + self.nodes.ineq_names
@@ -221,27 +272,53 @@ class DesignProblem:
         rows.add("continuity", g_cont, J_cont, -tol_c, tol_c,
                  lambda r: f"continuity of {coords[r % k]} between {ref}={xs[r // k]:.3f} and "
                            f"{xs[r // k + 1]:.3f} m")
-        # The objectives as rows: bounded only by ε-constraints.
-        Etot, Ctot = ca.sum2(v["E"]), ca.sum2(v["C"])
+        if L.free_speed:
+            # One profile through the nodes: trapezoid steps of b = u² with slopes b′ = db/ds.
+            b_, bp_ = Xn[L["u2"].start, :], Xn[L["du2"].start, :]
+            g_sp = (b_[1:] - b_[:-1] - 0.5 * (bp_[:-1] + bp_[1:]) * ca.DM(ds).T).T
+            r_, c_, v_ = [], [], []
+            for i in range(n - 1):
+                for col, val in ((i * nxn + L["u2"].start, -1.0),
+                                 ((i + 1) * nxn + L["u2"].start, 1.0),
+                                 (i * nxn + L["du2"].start, -0.5 * ds[i]),
+                                 ((i + 1) * nxn + L["du2"].start, -0.5 * ds[i])):
+                    r_.append(i)
+                    c_.append(col)
+                    v_.append(val)
+            rows.add("speed_profile", g_sp, ca.DM.triplet(r_, c_, ca.DM(v_), n - 1, N), 0.0,
+                     0.0, lambda r: f"speed profile between {ref}={xs[r]:.3f} and "
+                                    f"{xs[r + 1]:.3f} m")
+            # u² between nodes (quadratic there, linear in the node unknowns): its bounds at a
+            # quarter, half and three quarters of every interval, where a slope that changes
+            # sign would otherwise dip below the least speed unseen.
+            J_in = self._interior_jacobian(n, nxn, N)
+            fr = INTERIOR_FRACTIONS
+            rows.add("speed_between", ca.mtimes(J_in, X), J_in, self.profile.min**2,
+                     self.profile.max**2,
+                     lambda r: f"speed at {ref}="
+                               f"{xs[r // len(fr)] + fr[r % len(fr)] * ds[r // len(fr)]:.3f} m")
+        # The objectives as rows: bounded only by ε-constraints (and the time by a profile).
+        Etot, Ctot, Ttot = ca.sum2(v["E"]), ca.sum2(v["C"]), ca.sum2(v["T"])
         J_T = ca.DM.triplet([0], [N - 1], ca.DM([1.0]), 1, N)
         i_mu = L["mu"].start  # node 0's copy (all are equal by consensus)
         MU = X[i_mu]
         J_mu = ca.DM.triplet([0], [i_mu], ca.DM([1.0]), 1, N)
-        rows.add("objectives", ca.vertcat(Etot, T, Ctot, MU),
+        rows.add("objectives", ca.vertcat(Etot, T, Ctot, MU, Ttot),
                  ca.vertcat(ca.horzcat(ca.vec(jb["E"]).T, ca.MX(1, 1)), J_T,
-                            ca.horzcat(ca.vec(jb["C"]).T, ca.MX(1, 1)), J_mu),
+                            ca.horzcat(ca.vec(jb["C"]).T, ca.MX(1, 1)), J_mu,
+                            ca.horzcat(ca.vec(jb["T"]).T, ca.MX(1, 1))),
                  -np.inf, np.inf, lambda r: OBJECTIVES[r])
 
         g, J = rows.g, rows.jacobian
         p = ca.MX.sym("p", len(OBJECTIVES))  # weights, already divided by reference values
-        f = p[0] * Etot + p[1] * T + p[2] * Ctot + p[3] * MU
+        f = p[0] * Etot + p[1] * T + p[2] * Ctot + p[3] * MU + p[4] * Ttot
         jac_g = ca.Function("jac_g", [X, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rows.size)
         hess = ca.Function("hess_lag", [X, p, lam_f, lam_g],
                            [self._hessian(Xn, p, lam_f, lam_g, W_, ds)],
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
         self.functions = {"g": ca.Function("g", [X], [g]),
-                          "objectives": ca.Function("objectives", [X], [Etot, T, Ctot, MU]),
+                          "objectives": ca.Function("objectives", [X], [Etot, T, Ctot, MU, Ttot]),
                           "nodes": ca.Function("node_values", [X], [v["gn"], v["tau_phys"],
                                                                     v["cg"]]),
                           "f": ca.Function("f", [X, p], [f]), "jac_g": jac_g, "hess_lag": hess}
@@ -267,10 +344,28 @@ class DesignProblem:
         WQ = -0.5 * (LCl * ca.repmat(Dl, k, 1) + LCr * ca.repmat(Dr, k, 1))
         WH = (-LCl * ca.repmat(Dl**2 / 12, k, 1) + LCr * ca.repmat(Dr**2 / 12, k, 1))
         mu_obj = lg[rows["objectives"]]
-        Hb = self.node.hess.map(n)(x=Xn, s=ca.DM(self.xs).T, w=W_, lam_g=LN, lam_e=LE,
+        Hb = self.node.hess.map(n)(x=Xn, s=ca.DM(self.xs).T, w=W_, g=self._g_hat,
+                                   lam_g=LN, lam_e=LE,
                                    wE=lam_f * p[0] + mu_obj[0], wC=lam_f * p[2] + mu_obj[2],
-                                   wq=WQ, wh=WH)["hess"]
+                                   wq=WQ, wh=WH, wT=lam_f * p[4] + mu_obj[4])["hess"]
         return ca.diagcat(*ca.horzsplit(Hb, nxn), ca.MX(1, 1))
+
+    def _interior_jacobian(self, n: int, nxn: int, N: int) -> ca.DM:
+        """Rows giving u² at the fractions f of every interval: b_i + b′_i·f·h + ½·(b′_{i+1} −
+        b′_i)·f²·h (the profile of :class:`~rover_opt.speed.SpeedProfile`)."""
+        L, ds, fr = self.layout, np.diff(self.xs), INTERIOR_FRACTIONS
+        r_, c_, v_ = [], [], []
+        for i in range(n - 1):
+            h = ds[i]
+            for k, f in enumerate(fr):
+                row = i * len(fr) + k
+                for col, val in ((i * nxn + L["u2"].start, 1.0),
+                                 (i * nxn + L["du2"].start, f * h - 0.5 * f**2 * h),
+                                 ((i + 1) * nxn + L["du2"].start, 0.5 * f**2 * h)):
+                    r_.append(row)
+                    c_.append(col)
+                    v_.append(val)
+        return ca.DM.triplet(r_, c_, ca.DM(v_), (n - 1) * len(fr), N)
 
     def _consensus_jacobian(self, n: int, nxn: int, zr: list[int]) -> ca.DM:
         N, k = n * nxn + 1, len(zr)
@@ -314,6 +409,12 @@ class DesignProblem:
         for sl in per_node("mu"):  # fixed unless solve() frees it
             lbx[sl], ubx[sl] = self.limits.mu, self.limits.mu
         lbx[-1] = 0.0
+        if self.profile is not None:
+            for sl in per_node("u2"):
+                lbx[sl], ubx[sl] = self.profile.min**2, self.profile.max**2
+            if self.profile.ends == "cruise":  # arrive and leave at the same-time speed
+                for sl in (per_node("u2")[0], per_node("u2")[-1]):
+                    lbx[sl] = ubx[sl] = self.speed**2
         if self.limits.rate_factor is not None:
             # Keep the linkage away from dead points: near one, dc/dσ and d²c/dσ² blow up
             # (a fold of the closure equations), and nodes could straddle a branch switch.
@@ -347,8 +448,9 @@ class DesignProblem:
     def reference_values(self) -> dict[str, float]:
         """Objective values at the initial design (used to normalize the weights)."""
         if not hasattr(self, "_ref"):
-            E, T, C, _ = (float(v) for v in self.functions["objectives"](self.x0()))
+            E, T, C, _, Tt = (float(v) for v in self.functions["objectives"](self.x0()))
             self._ref = {"energy": E, "peak_torque": T, "cg_straightness": math.sqrt(C),
+                         "traversal_time": Tt,
                          # A design that needs no friction at its start (flat ground at rest)
                          # is normalized by the rover's μ instead of by 0.
                          "friction_required": self.warm.mu_required
@@ -416,6 +518,9 @@ class DesignProblem:
         for k, eps in (eps_constraints or {}).items():
             ubg[obj_rows.start + OBJECTIVES.index(k)] = eps**2 if k == "cg_straightness" else eps
         lbg = self.rows.lbg
+        i_time = obj_rows.start + OBJECTIVES.index("traversal_time")
+        if self.target_time is not None:  # a free profile of given mean speed or time
+            lbg[i_time] = ubg[i_time] = self.target_time
         x0 = (self.x0() if x0 is None else np.asarray(x0, float)).copy()
         lbx, ubx = self.lbx.copy(), self.ubx.copy()
         mu_sl = self._mu_entries()
@@ -436,9 +541,10 @@ class DesignProblem:
                lam_x: np.ndarray, p: np.ndarray) -> DesignResult:
         """A :class:`DesignResult` from Ipopt's solution ``x`` (and its bound multipliers)."""
         sl = self.parse(x)
-        E, T, C, MU = (float(v) for v in self.functions["objectives"](x))
+        E, T, C, MU, Tt = (float(v) for v in self.functions["objectives"](x))
         objs = {"energy": E, "peak_torque": sl.peak_torque,
-                "cg_straightness": math.sqrt(max(C, 0.0)), "friction_required": MU}
+                "cg_straightness": math.sqrt(max(C, 0.0)), "friction_required": MU,
+                "traversal_time": Tt}
         success = status == "Solve_Succeeded"
         res = DesignResult(success, status, cost, sl.design, sl.theta, objs, stats,
                            binding_constraints(self, x, sl, success), x, sl)

@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..speed import SpeedProfile
+
 if TYPE_CHECKING:
     from ..dynamics import RoverModel
     from .node import NodeLayout
@@ -38,6 +40,9 @@ class DesignSolution:
     consensus_gap : float
         The largest difference between two nodes' copies of the scaled design (0 at a
         solution).
+    profile : SpeedProfile
+        u² and d(u²)/ds at the nodes (constant at the study's speed unless the profile is
+        free).
     """
 
     theta: np.ndarray
@@ -49,6 +54,12 @@ class DesignSolution:
     T_peak: float
     cg_line: np.ndarray
     consensus_gap: float
+    profile: SpeedProfile
+
+    @property
+    def u(self) -> np.ndarray:
+        """Speed at the nodes, m/s."""
+        return np.sqrt(np.maximum(self.profile.b, 0.0))
 
     @property
     def peak_torque(self) -> float:
@@ -57,8 +68,9 @@ class DesignSolution:
 
 
 def parse_solution(x: np.ndarray, model: RoverModel, space: DesignSpace, layout: NodeLayout,
-                   xs: np.ndarray) -> DesignSolution:
-    """Split the decision vector [x_0 … x_{n−1}, T_peak] (see :mod:`.node`)."""
+                   xs: np.ndarray, speed: float) -> DesignSolution:
+    """Split the decision vector [x_0 … x_{n−1}, T_peak] (see :mod:`.node`); ``speed`` (m/s)
+    is the constant speed of a layout without a free profile."""
     n, L = len(xs), layout
     X = np.asarray(x, dtype=float)[: n * layout.size].reshape(n, layout.size)
     d = X[:, L["d"]]
@@ -67,5 +79,8 @@ def parse_solution(x: np.ndarray, model: RoverModel, space: DesignSpace, layout:
     tau = X[:, L["tau"]]
     ab = np.vstack([X[0, L["a"]], X[0, L["b"]]])
     gap = float(np.abs(d - d[0]).max()) if d.size else 0.0
-    return DesignSolution(theta, space.design(theta), np.asarray(xs, float), C, tau,
-                          tau / model.counts, float(x[-1]), ab, gap)
+    xs = np.asarray(xs, float)
+    prof = (SpeedProfile(xs, X[:, L["u2"]].ravel(), X[:, L["du2"]].ravel()) if layout.free_speed
+            else SpeedProfile.constant(xs, speed))
+    return DesignSolution(theta, space.design(theta), xs, C, tau, tau / model.counts,
+                          float(x[-1]), ab, gap, prof)

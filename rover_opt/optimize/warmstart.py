@@ -67,8 +67,10 @@ class WarmStart:
                    reference_pose(model, C[0], theta), float(limits.mu),
                    need if np.isfinite(need) else float(limits.mu))
 
-    def vector(self, model: RoverModel, space: DesignSpace, layout: NodeLayout) -> np.ndarray:
-        """The decision vector [x_0 … x_{n−1}, T_peak] of this start."""
+    def vector(self, model: RoverModel, space: DesignSpace, layout: NodeLayout,
+               speed: float) -> np.ndarray:
+        """The decision vector [x_0 … x_{n−1}, T_peak] of this start (a free profile starts
+        constant at ``speed``, m/s: the speed the torques were chosen for)."""
         n, L = len(self.C), layout
         unk, nw = model.kin.unknown, model.nw
         cg = np.asarray(model.cg.map(n)(c=self.C.T, theta=space.theta_init)["cg"])
@@ -83,5 +85,8 @@ class WarmStart:
         X[L["a"]] = cg[:, :1]
         X[L["b"]] = cg[:, -1:]
         X[L["mu"]] = self.mu
+        if layout.free_speed:
+            X[L["u2"]] = speed**2
+            X[L["du2"]] = 0.0
         peak = np.abs(X[L["tau"]] / model.counts[:, None]).max()
         return np.concatenate([X.ravel(order="F"), [peak]])
