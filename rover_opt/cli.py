@@ -227,6 +227,18 @@ def cmd_study(args: argparse.Namespace) -> int:
         (k, f"{s['initial'][k]:.4g}", f"{s['optimized'][k]:.4g}") for k in s["initial"]]
     for r in rows:
         print(f"{r[0]:<22}{r[1]:>12}{r[2]:>12}")
+    sp = s.get("speed_profile")
+    if sp and "constant_speed_same_time" in sp:
+        print(f"speed profile: {sp['speed_min_m_s']:.3g}–{sp['speed_max_m_s']:.3g} m/s over "
+              f"{s['traversal_time_s']:.4g} s; at the constant {sp['constant_speed_m_s']:.4g} m/s "
+              f"of the same time this design takes {sp['constant_speed_same_time']['energy_J']:.4g}"
+              f" J")
+        tr = sp.get("tracking", {})
+        if tr.get("events"):
+            ev = "; ".join(f"{e['wheel']} {e['kind']} {e['t0']:.2f}–{e['t1']:.2f} s"
+                           for e in tr["events"][:4])
+            print(f"{PROG}: warning: the forward run tracking the profile (equal PI corrections "
+                  f"on the planned torques) flags {ev}", file=sys.stderr)
     print(f"status: {res.status} (Ipopt: {s['solver_status']}, {s['iterations']} iterations, "
           f"{s['solve_seconds']:.1f} s); wrote {res.folder}/")
     if not res.success:

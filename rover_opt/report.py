@@ -183,6 +183,62 @@ def study_figures(model: RoverModel, initial: tuple, optimized: tuple, folder: P
     plt.close(fig)
 
 
+def speed_profile_figure(model: RoverModel, theta: np.ndarray, C: np.ndarray,
+                         series: pd.DataFrame, baseline: tuple[float, pd.DataFrame] | None,
+                         forward: pd.DataFrame | None, path: Path, title: str) -> None:
+    """A free speed profile: u and u̇ along the route (with the constant speed of the same
+    time, and the forward run's tracked speed), above the rover drawn where it goes slowest
+    and fastest (and at the ends).
+
+    ``series``: the re-run's per-state table (``x_ref``, ``u``, ``udot``, ``power``);
+    ``baseline``: (constant speed m/s, its per-state table); ``forward``: the forward run's
+    series (``x_ref``, ``u``)."""
+    x, u = series["x_ref"].to_numpy(), series["u"].to_numpy()
+    slow, fast = int(np.argmin(u)), int(np.argmax(u))
+    fig, ax = plt.subplots(3, 1, figsize=(11, 8.5), sharex=False,
+                           gridspec_kw={"height_ratios": [1.2, 0.8, 1.3]})
+    ax[0].plot(x, u, "-", color="C0", lw=2, label="optimized profile (re-run)")
+    if forward is not None:
+        ax[0].plot(forward["x_ref"], forward["u"], ":", color="C1", lw=1.5,
+                   label="forward run tracking it")
+    if baseline is not None:
+        ax[0].axhline(baseline[0], color="0.4", ls="--",
+                      label=f"constant {baseline[0]:.3f} m/s (same time)")
+    ax[0].plot(x[[slow, fast]], u[[slow, fast]], "o", color="C3")
+    ax[0].set_ylabel("u [m/s]")
+    ax[0].legend(fontsize=8, loc="best")
+    ax[1].plot(x, series["udot"], "-", color="C2", label="u̇")
+    ax[1].set_ylabel("u̇ [m/s²]")
+    p2 = ax[1].twinx()
+    p2.plot(x, series["power"], "-", color="C4", lw=1, alpha=0.7, label="lost power (profile)")
+    if baseline is not None:
+        p2.plot(baseline[1]["x_ref"], baseline[1]["power"], "--", color="C4", lw=1, alpha=0.7,
+                label="lost power (constant)")
+    p2.set_ylabel("lost power [W]")
+    p2.legend(fontsize=8, loc="upper right")
+    ref = model.kin.position_name
+    for a in ax[:2]:
+        a.grid(alpha=0.3)
+        a.set_xlabel(f"{ref} [m]")
+    lo, hi = _x_span(model, C, theta)
+    draw_ground(ax[2], model.terrain, lo - 0.3, hi + 0.3)
+    picks = [(0, "start", "0.6"), (slow, "slowest", "C3"), (fast, "fastest", "C0"),
+             (len(C) - 1, "end", "0.6")]
+    for i, lab, col in picks:
+        draw_rover(ax[2], model.kin, C[i], theta, color=col, alpha=0.9)
+        P = model.kin.positions(C[i], theta)
+        top = max(p[1] for p in P.values())
+        ax[2].annotate(f"{lab}\n{u[i]:.3f} m/s", (float(np.mean([p[0] for p in P.values()])),
+                                                     top + 0.05), ha="center", fontsize=8,
+                       color=col)
+    ax[2].set_aspect("equal")
+    ax[2].set_xlabel("x [m]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _silhouette(ax, rover: RoverDescription, theta: np.ndarray) -> bool:
     """The rover at rest on flat ground, drawn small; False if it cannot be assembled."""
     from .errors import RoverOptError

@@ -118,8 +118,10 @@ def parse_speed(src: str, raw: Any, default: float, top_speed: float, lo: float,
     if not isinstance(raw, dict):
         return number(src, "speed", raw, lo=lo, hi=hi, unit="m/s"), None
     d = mapping(src, "speed", raw)
-    keys(src, "speed", d, {"profile", "mean", "time", "max", "min", "accel", "ends"},
-         ("profile",))
+    if "profile" not in d:
+        raise ConfigError(src, "speed.profile", "missing: a speed is a number (m/s) or "
+                          "{profile: free, mean: U | time: T | max: U, min, accel, ends}")
+    keys(src, "speed", d, {"profile", "mean", "time", "max", "min", "accel", "ends"})
     prof = d["profile"]
     if prof not in PROFILES:
         raise ConfigError(src, "speed.profile", f"{str(prof)[:40]!r} is not a profile; allowed: "

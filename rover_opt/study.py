@@ -30,7 +30,7 @@ from .speed import FreeSpeed, parse_speed
 from .terrain import REFERENCE_TERRAIN, Terrain, load_terrain
 from .util import Progress
 from .validate import choice, keys, mapping, number, read_yaml
-from .verify import METRIC_NAMES, Metrics, evaluate_design
+from .verify import METRIC_NAMES, TRACKING_TOL, Metrics, evaluate_design, track_profile
 
 log = logging.getLogger("rover_opt")
 CONSTRAINTS = {
@@ -204,9 +204,11 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
             raise ConfigError(src, key + ".lower", f"{why} and must stay > 0; give a lower "
                               f"bound > 0, got {lo:g}")
         variables.append(DesignVariable(vname, init, lo, hi, free))
-    if not any(v.free for v in variables):
+    free_profile = isinstance(d.get("speed"), dict) and d["speed"].get("profile") == "free"
+    if not any(v.free for v in variables) and not free_profile:
         raise ConfigError(src, "design", "needs at least one free parameter (a mapping of "
-                          "parameter names to {lower, upper}); nothing to optimize")
+                          "parameter names to {lower, upper}) or a free speed profile; nothing "
+                          "to optimize")
     initial = dict(rover.parameters)
     initial.update({v.name: v.initial for v in variables})
     check_parameter_values(rover, initial, src, param_key=lambda n: f"design.{n}.initial",
@@ -430,6 +432,11 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain) -> Prepared
     xs = np.linspace(span[0], span[1], study.nodes)
     weight = float(model.cg(c=model.kin.assemble(xs[0], th0), theta=th0)["mass"]) * GRAVITY
     nlp_limits = study.limits.tightened(study.backoff, weight / model.nw)
+    if study.profile is not None:
+        # A profile is followed by the speed loop, which needs torque to correct with: planned
+        # at the motors' braking limit on a descent, a small overspeed lowers that limit and
+        # the rover runs away (seen on the reference CEDRA without this margin).
+        nlp_limits = dataclasses.replace(nlp_limits, motor_share=1 - MOTOR_MARGIN)
     problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits,
                             study.profile.tightened(study.backoff) if study.profile else None)
     return Prepared(study, model, th0, span, xs, problem)
@@ -474,9 +481,18 @@ def verify(prep: Prepared, res: DesignResult, progress: bool = False):
                                     checks=prep.problem.checks, c0=res.solution.C[0],
                                     progress=progress,
                                     profile=res.solution.profile if st.profile else None)
-        if st.profile is not None:  # the profile's own limits, between the nodes too
+        if st.profile is not None:
+            # The profile's own limits, between the nodes too; and can the rover follow it?
             bad = st.profile.violations(df["x_ref"].to_numpy(), df["u"].to_numpy(),
                                         df["udot"].to_numpy(), model.kin.position_name)
+            log.info("[%s] forward run: the speed loop tracking the profile", st.name)
+            m.tracking = track_profile(model, res.theta, res.solution.profile, df,
+                                       progress=progress)
+            if not m.tracking["within_tolerance"]:
+                bad.append(f"forward run: the speed loop does not follow the profile (largest "
+                           f"error {m.tracking['max_speed_error_m_s'] * 1e3:.3g} mm/s > "
+                           f"{TRACKING_TOL * 1e3:g} mm/s"
+                           + ("" if m.tracking["reached_end"] else "; stopped short") + ")")
             m.violations += bad
             m.feasible = m.feasible and not bad
         return m, df, rt
@@ -623,19 +639,16 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
     return StudyResult(status, status == "optimal", res, m_init, m_opt, summary, runs=runs)
 
 
-#: Bound of the forward run's speed error that a free-profile study reports as tracked, m/s.
-TRACKING_TOL = 0.01
-#: The tracking run's RK4 step, s: the 1-DOF motion and the PI loop are slow beside it (the
-#: speed error of the shipped study is the same to 0.1 mm/s at 2 ms).
-FORWARD_DT = 1e-2
+#: The share of the motors' torque–speed limit a free profile leaves to the speed loop.
+MOTOR_MARGIN = 0.1
 
 
 def _free_speed_summary(prep: Prepared, res: DesignResult, m_opt: Metrics,
                         df_opt: pd.DataFrame | None, runs: StudyRuns, progress: bool) -> dict:
     """A free profile's extras: the optimized design at the constant speed of the same
     traversal time (the baseline the profile must beat), and a forward run in which the
-    rover's speed loop tracks the profile (fed forward with the re-run's QP torques)."""
-    from .simulate import forward_dynamics
+    rover's speed loop tracks the profile (fed forward with the re-run's QP torques), as the
+    re-run measured it."""
 
     st, model = prep.study, prep.model
     out: dict[str, Any] = {"settings": st.profile.resolved(),
@@ -657,26 +670,9 @@ def _free_speed_summary(prep: Prepared, res: DesignResult, m_opt: Metrics,
     out["speed_min_m_s"], out["speed_max_m_s"] = float(df_opt["u"].min()), float(df_opt["u"].max())
     out["accel_max_m_s2"] = float(np.abs(df_opt["udot"]).max())
     runs.baseline = (u_c, df_c)
-    # Forward run: the description's speed loop tracks u(s), the planned torques fed forward.
-    xs = df_opt["x_ref"].to_numpy()
-    taus = df_opt[[f"tau_{w}" for w in model.rover.wheel_names]].to_numpy()
-    prof = res.solution.profile
-    log.info("[%s] forward run tracking the profile", st.name)
-    fw = forward_dynamics(model, res.theta, speed=lambda x: float(prof.at(x, 1.0)[0]),
-                          span=(xs[0], xs[-1]), u0=float(df_opt["u"].iloc[0]),
-                          t_max=2 * T + 5.0, dt=FORWARD_DT, progress=progress,
-                          feedforward=lambda x: np.array([np.interp(x, xs, taus[:, j])
-                                                          for j in range(taus.shape[1])]))
-    err = (fw.data["u"] - fw.data["u_ref"]).to_numpy()
-    out["tracking"] = {"reached_end": fw.reached_end,
-                       "max_speed_error_m_s": float(np.abs(err).max()),
-                       "rms_speed_error_m_s": float(np.sqrt(np.mean(err**2))),
-                       "tolerance_m_s": TRACKING_TOL,
-                       "within_tolerance": bool(np.abs(err).max() <= TRACKING_TOL),
-                       "time_s": float(fw.data["t"].iloc[-1]),
-                       "events": [{"t0": a, "t1": b, "wheel": w, "kind": k}
-                                  for a, b, w, k in fw.events[:20]]}
-    runs.forward = fw.data
+    if m_opt.tracking is not None:
+        out["tracking"] = {k: v for k, v in m_opt.tracking.items() if k != "series"}
+        runs.forward = m_opt.tracking["series"]
     return out
 
 
@@ -797,6 +793,17 @@ def write_study_folder(folder: Path, study: Study, rover: RoverDescription,
         df_opt.to_csv(folder / "series_optimized.csv", index=False)
         study_figures(model, (th0, rt_init.C, df_init), (res.theta, rt_opt.C, df_opt), folder,
                       study.name)
+        if study.profile is not None:
+            from .report import speed_profile_figure
+
+            if runs.baseline is not None:
+                runs.baseline[1].to_csv(folder / "series_constant_speed.csv", index=False)
+            if runs.forward is not None:
+                runs.forward.to_csv(folder / "series_forward.csv", index=False)
+            speed_profile_figure(model, res.theta, rt_opt.C, df_opt, runs.baseline, runs.forward,
+                                 folder / "speed_profile.png",
+                                 f"{study.name}: speed along the route "
+                                 f"({summary['traversal_time_s']:.2f} s)")
     sensitivity_figure(summary["design_sensitivity"], folder / "sensitivity.png",
                        f"{study.name}: design sensitivities at the optimum")
     (folder / "summary.json").write_text(json.dumps(strict_json(summary), indent=2,

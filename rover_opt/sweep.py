@@ -36,7 +36,8 @@ from .verify import METRIC_NAMES
 
 log = logging.getLogger("rover_opt")
 METRIC_OF = {"energy": "energy_J", "peak_torque": "peak_torque_Nm",
-             "cg_straightness": "cg_straightness_m", "friction_required": "mu_required_optimal"}
+             "cg_straightness": "cg_straightness_m", "friction_required": "mu_required_optimal",
+             "traversal_time": "traversal_time_s"}
 _CACHE: dict[tuple, Any] = {}
 
 
@@ -375,6 +376,11 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
     if "friction_required" in (a, b) and study.limits.torques == "equal":
         raise ConfigError(study.source, "torques", "a friction_required sweep is supported with "
                           "torques: optimal (its front reports mu_required_optimal)")
+    if "traversal_time" in (a, b) and (study.profile is None
+                                       or study.profile.target_time(1.0) is not None):
+        raise ConfigError(study.source, "speed", "a traversal_time sweep needs a free speed "
+                          "profile whose time is free: speed: {profile: free, max: U} without "
+                          "mean or time")
     fp = study_fingerprint(study, rover, terrain)
     folder = Path(out) if out else Path("runs") / f"pareto-{study.name}-{a}-{b}"
     h = sweep_hash(fp, a, b, points, quick)

@@ -57,6 +57,8 @@ class Metrics:
     traversal_time_s: float
     feasible: bool
     violations: list[str] = field(default_factory=list)
+    #: A speed profile's forward run (:func:`track_profile`), None at constant speed.
+    tracking: dict | None = field(default=None, repr=False)
 
 
 def cg_straightness(cg: np.ndarray) -> float:
@@ -150,6 +152,47 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     return m, df, route
 
 
+#: Bound of the forward run's speed error for a profile to count as followed, m/s.
+TRACKING_TOL = 0.01
+#: The tracking run's RK4 step, s: the 1-DOF motion and the PI loop are slow beside it (the
+#: shipped study's speed error is the same to 0.1 mm/s at 2 ms).
+FORWARD_DT = 1e-2
+
+
+def track_profile(model: RoverModel, theta: np.ndarray, profile: SpeedProfile,
+                  series: pd.DataFrame, progress: bool = False) -> dict:
+    """A forward run (RK4 of eq. 54, :func:`~rover_opt.simulate.forward_dynamics`) in which the
+    rover's own speed loop (the description's PI, equal torques) tracks ``profile``, with the
+    re-run's QP torques (``series``: its per-state table) fed forward.
+
+    Returns
+    -------
+    dict
+        reached_end, max_speed_error_m_s, rms_speed_error_m_s, tolerance_m_s,
+        within_tolerance (max error ≤ :data:`TRACKING_TOL` and the end reached), time_s, the
+        slip and lift-off intervals (events: t0, t1, wheel, kind; the forward model rolls
+        without slip and only flags them) and its series (a DataFrame).
+    """
+    from .simulate import forward_dynamics
+
+    xs = series["x_ref"].to_numpy()
+    taus = series[[f"tau_{w}" for w in model.rover.wheel_names]].to_numpy()
+    T = float(series["t"].iloc[-1])
+    fw = forward_dynamics(model, theta, speed=lambda x: float(profile.at(x, 1.0)[0]),
+                          span=(xs[0], xs[-1]), u0=float(series["u"].iloc[0]),
+                          t_max=2 * T + 5.0, dt=FORWARD_DT, progress=progress,
+                          feedforward=lambda x: np.array([np.interp(x, xs, taus[:, j])
+                                                          for j in range(taus.shape[1])]))
+    err = np.abs((fw.data["u"] - fw.data["u_ref"]).to_numpy())
+    return {"reached_end": fw.reached_end, "max_speed_error_m_s": float(err.max()),
+            "rms_speed_error_m_s": float(np.sqrt(np.mean(err**2))),
+            "tolerance_m_s": TRACKING_TOL,
+            "within_tolerance": bool(fw.reached_end and err.max() <= TRACKING_TOL),
+            "time_s": float(fw.data["t"].iloc[-1]),
+            "events": [{"t0": a, "t1": b, "wheel": w, "kind": k} for a, b, w, k in fw.events[:20]],
+            "series": fw.data}
+
+
 def route_mu_required(model: RoverModel, theta: np.ndarray, speed: float,
                       span: tuple[float, float], n_points: int, C: np.ndarray,
                       N_min: float, motion: tuple[np.ndarray, np.ndarray] | None = None
@@ -175,4 +218,5 @@ def route_mu_required(model: RoverModel, theta: np.ndarray, speed: float,
     return prof.worst("optimal")[0], prof.worst("equal")[0]
 
 
-__all__ = ["METRIC_NAMES", "Metrics", "cg_straightness", "evaluate_design", "route_mu_required"]
+__all__ = ["METRIC_NAMES", "Metrics", "cg_straightness", "evaluate_design", "route_mu_required",
+           "track_profile"]

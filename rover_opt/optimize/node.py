@@ -141,6 +141,8 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
         for j in range(nw):
             w2 = (E[j] * u) ** 2 if udot is None else E[j] ** 2 * u_sq
             lim = n[j] * mo.stall_torque * (1 - ca.sqrt(w2 + 1e-12) / mo.no_load_speed)
+            if limits.motor_share != 1.0:
+                lim = limits.motor_share * lim
             add(lim - tau[j], f"motor {wn[j]} (+)")
             add(lim + tau[j], f"motor {wn[j]} (-)")
     on = checks.enabled(limits)

@@ -62,6 +62,9 @@ class Limits:
     #: 'optimal': any torques (a traction controller); 'equal': τ_j = n_j·s at every node
     #: (no controller), in the NLP and in the verification.
     torques: str = "optimal"
+    #: The share of the motors' torque–speed limit the NLP may use (a free speed profile
+    #: leaves the speed loop a margin to correct with).
+    motor_share: float = 1.0
 
     @classmethod
     def for_rover(cls, rover: RoverDescription, **overrides: Any) -> Limits:
