@@ -246,7 +246,9 @@ def traction_function(model: RoverModel, theta: np.ndarray | None = None,
 
     # The QP of TractionController.solve, row for row: x = [τ, eom slack pair, 3·nw slacks].
     nx, nrow = 4 * nw + 2, 1 + 3 * nw
-    A = ca.SX.zeros(nrow, nx)
+    # Structurally sparse (the slack columns are unit vectors): qrqp's sparse QR of the KKT
+    # system then costs a fraction of a dense one.
+    A = ca.SX(nrow, nx)
     A[0, :nw] = E.T
     A[0, nw] = 1.0
     A[0, nw + 1] = -1.0
@@ -268,12 +270,12 @@ def traction_function(model: RoverModel, theta: np.ndarray | None = None,
                       [c, resid, A, lba, uba, lbx, ubx, N0, f0, Nt, ft, lim],
                       {"cse": True})
 
-    Hq = ca.DM.zeros(nx, nx)
+    Hq = ca.DM(nx, nx)  # structurally diagonal, as A is sparse
     for j in range(nw):
         Hq[j, j] = 2 * mot.loss_coefficient / n[j]
     gq = ca.DM(np.concatenate([np.zeros(nw), PENALTY * np.ones(3 * nw + 2)]))
     qp = ca.conic(f"{name}_qp", "qrqp",
-                  {"h": Hq.sparsity(), "a": ca.Sparsity.dense(nrow, nx)},
+                  {"h": Hq.sparsity(), "a": A.sparsity()},
                   {"print_iter": False, "print_header": False, "print_info": False,
                    "error_on_fail": True, "max_iter": QP_MAX_ITER})
 
