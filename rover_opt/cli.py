@@ -459,6 +459,44 @@ def _animate(args: argparse.Namespace, out: Path) -> int:
     return n
 
 
+def cmd_codegen_traction(args: argparse.Namespace) -> int:
+    """Generate the traction controller as C into a run folder, build it with cc when there is
+    one, and check its torques and status codes against the Python controller."""
+    from .codegen import build_harness, codegen_traction, compiler, self_check
+    from .runs import RunOwner, staged_folder
+
+    model = _load(args)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise FlagError("--out", f"{out} is a file; give a folder")
+    if out.is_dir() and any(out.iterdir()) and not args.force:
+        raise FlagError("--out", f"{out} exists and is not empty; pass --force to replace it, "
+                        "or another --out")
+    owner = RunOwner("codegen-traction", model.rover.name)
+    cc = compiler()
+    with staged_folder(out, owner, args.force) as tmp:
+        code = codegen_traction(model, tmp)
+        check = None
+        if cc is not None:
+            try:
+                exe, warnings = build_harness(tmp, cc)
+                check = self_check(model, exe)
+            except RuntimeError as e:
+                raise SolverError(str(e)) from None
+            if warnings:
+                print(f"{PROG}: compiler warnings:\n{warnings}", file=sys.stderr)
+    print(f"wrote {out}/ (traction.c, traction.h, harness.c, README.md"
+          f"{', harness' if cc else ''}): {model.rover.name}, {model.nw} wheels, "
+          f"{code.newton_steps} Newton steps per call")
+    if check is None:
+        print(f"{PROG}: no C compiler (cc): not built nor checked; build with "
+              "`cc -O2 -o harness harness.c traction.c -lm`", file=sys.stderr)
+    else:
+        print(f"self-check: {check['states']} states of the route, torques within "
+              f"{check['max_rel_error']:.1e} of the Python controller, same status codes")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, formatter_class=_Formatter, epilog=EPILOG,
                 description="Rover suspension dynamics and design optimization: Kane's "
@@ -627,6 +665,15 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--mu", **mu_flag)
     out_args(sp, "runs/validate-mujoco-<rover>")
     quiet(sp)
+
+    sp = command("codegen-traction", "the traction controller as plain C for a control "
+                 "board (Newton on the closure, eq. 54, the eq. 69 QP), built and checked "
+                 "against Python", cmd_codegen_traction)
+    rover_args(sp)
+    sp.add_argument("--out", metavar="DIR", type=_path, required=True,
+                    help="folder for traction.c, traction.h, harness.c, README.md")
+    sp.add_argument("--force", action="store_true",
+                    help="replace an existing folder that rover-opt made")
 
     sp = command("animate", "a GIF of a crossing: a rover (planar model), a study run "
                  "(its design) or a validate-mujoco run (MuJoCo over planar)", cmd_animate)
