@@ -51,6 +51,7 @@ MAX_WHEELS = 8
 
 # Status bits. Wheel j (0-based, the description's order): lift-off 1 << 3j, slip 1 << 3j+1,
 # motor 1 << 3j+2. Then the global ones:
+WHEEL_MASK = (1 << 24) - 1  # the wheel bits
 BIT_DRIVE = 1 << 24      # eq. 54 not met at the wanted u̇ (its slack pair is non-zero)
 BIT_CLOSURE = 1 << 25    # the Newton steps left a closure residual above CLOSURE_TOL
 BIT_SOLVER = 1 << 26     # the QP solver failed (set by the C caller from the return code)
@@ -632,12 +633,12 @@ def python_reference(model: RoverModel, states: np.ndarray, mu: float | None = N
 
 
 def python_status(result, wheel_names: list[str]) -> int:
-    """A TractionResult's report as the C status bits (without BIT_CLOSURE/BIT_SOLVER)."""
+    """A TractionResult's violations as the C status's wheel bits (:data:`WHEEL_MASK`; the
+    result does not say whether eq. 54 itself was unmet, so :data:`BIT_DRIVE` is left out:
+    compare feasibility separately)."""
     st = 0
     for v in result.violations:
         st |= wheel_bit(wheel_names.index(v.wheel), v.kind)
-    if not result.feasible and not result.violations:
-        st |= BIT_DRIVE
     return st
 
 
@@ -663,7 +664,8 @@ def self_check(model: RoverModel, exe: str | Path, n: int = 40, tol: float = 1e-
     tau_py, res = python_reference(model, states[idx])
     err = compare(tau_c[idx], tau_py)
     st_py = np.array([python_status(r, model.rover.wheel_names) for r in res])
-    bad = int(np.sum(st_py != st_c[idx]))
+    feas = np.array([r.feasible for r in res])
+    bad = int(np.sum((st_py != (st_c[idx] & WHEEL_MASK)) | (feas != (st_c[idx] == 0))))
     if not err <= tol or bad:
         raise RuntimeError(f"the compiled controller differs from Python: torques {err:.2e} "
                            f"relative (tolerance {tol:g}), {bad} status codes differ")

@@ -1,0 +1,176 @@
+"""The traction controller as C (rover_opt.codegen, docs/model.md §14): the compiled harness
+against the Python controller (assemble + evaluate + TractionController.solve)."""
+
+import shutil
+
+import numpy as np
+import pytest
+
+from rover_opt import RoverModel, load_rover, load_terrain
+from rover_opt.cli import main
+from rover_opt.codegen import (
+    BIT_CLOSURE,
+    BIT_DRIVE,
+    BIT_SOLVER,
+    build_harness,
+    codegen_traction,
+    compare,
+    heap_calls,
+    python_reference,
+    python_status,
+    run_harness,
+)
+
+from .conftest import BUMP, CEDRA, ROOT
+
+pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")
+
+TOL = 1e-8  # relative, with the absolute floor codegen.TAU_FLOOR = 1e-3 N·m
+
+
+def _route_states(model, u, udot, step=1e-3, span=None):
+    lo, hi = span if span is not None else model.kin.route(model.theta0)
+    xs = np.linspace(lo, hi, int(round((hi - lo) / step)) + 1)
+    return np.column_stack([xs, np.full(len(xs), u), np.full(len(xs), udot)])
+
+
+@pytest.fixture(scope="module")
+def cedra_model():
+    return RoverModel(load_rover(CEDRA), load_terrain(BUMP))
+
+
+@pytest.fixture(scope="module")
+def cedra_c(cedra_model, tmp_path_factory):
+    out = tmp_path_factory.mktemp("cedra_c")
+    codegen_traction(cedra_model, out)
+    exe, warnings = build_harness(out)
+    return out, exe, warnings
+
+
+def test_generated_code_is_plain_and_builds_cleanly(cedra_c):
+    out, exe, warnings = cedra_c
+    assert heap_calls(out / "traction.c") == []
+    assert "malloc" not in (out / "harness.c").read_text()
+    assert warnings == "", warnings  # -Wall
+    assert "cc -O2 -o harness harness.c traction.c -lm" in (out / "README.md").read_text()
+    assert "TRACTION_C_START" in (out / "traction.h").read_text()
+
+
+def _check_crossing(model, exe, states, mu=None):
+    tau_c, st_c = run_harness(exe, states)
+    tau_py, res = python_reference(model, states, mu=mu)
+    st_py = np.array([python_status(r, model.rover.wheel_names) for r in res])
+    # Feasible in Python exactly where the C status is 0 (states the QP solved).
+    solved = (st_c & BIT_SOLVER) == 0
+    feas = np.array([r.feasible for r in res])
+    np.testing.assert_array_equal(feas[solved], st_c[solved] == 0)
+    return tau_c, st_c & ~BIT_DRIVE, tau_py, st_py, res
+
+
+def test_reference_crossing_matches_python(cedra_model, cedra_c):
+    """CEDRA over the bump at its drive speed, every 1 mm state: torques to 1e-8 relative,
+    every state feasible in both."""
+    states = _route_states(cedra_model, cedra_model.rover.drive.speed, 0.0)
+    tau_c, st_c, tau_py, st_py, res = _check_crossing(cedra_model, cedra_c[1], states)
+    assert len(tau_c) == len(states)
+    assert compare(tau_c, tau_py) <= TOL
+    assert all(r.feasible for r in res)
+    assert np.all(st_c == 0)
+
+
+@pytest.mark.parametrize("udot", [0.5, -1.0])
+def test_acceleration_matches_python(cedra_model, cedra_c, udot):
+    states = _route_states(cedra_model, cedra_model.rover.drive.speed, udot, step=2e-3)
+    tau_c, st_c, tau_py, st_py, _ = _check_crossing(cedra_model, cedra_c[1], states)
+    assert compare(tau_c, tau_py) <= TOL
+    np.testing.assert_array_equal(st_c, st_py)
+
+
+def test_infeasible_states_flagged_as_python(cedra_model, cedra_c):
+    """At 0.5 m/s CEDRA lifts and slips wheels over the bump (Python reports infeasible): the
+    C status names the same wheels and limits; the least-violation torques agree too."""
+    lo, _ = cedra_model.kin.route(cedra_model.theta0)
+    states = _route_states(cedra_model, 0.5, 0.0, step=1e-3, span=(lo, 0.2))
+    tau_c, st_c, tau_py, st_py, res = _check_crossing(cedra_model, cedra_c[1], states)
+    ok = (st_c & (BIT_SOLVER | BIT_CLOSURE)) == 0
+    assert ok.mean() > 0.99  # qrqp fails on a few infeasible states, and says so
+    assert sum(not r.feasible for r in res) > 100
+    np.testing.assert_array_equal(st_c[ok], st_py[ok])
+    assert compare(tau_c[ok], tau_py[ok]) <= TOL
+    assert np.all(np.isnan(tau_c[~ok]))
+
+
+def test_low_friction_override(cedra_model, tmp_path):
+    """μ = 0.2 instead of 0.6: slip is reported where Python reports it."""
+    codegen_traction(cedra_model, tmp_path, mu=0.2)
+    exe, _ = build_harness(tmp_path)
+    lo, _ = cedra_model.kin.route(cedra_model.theta0)
+    states = _route_states(cedra_model, 0.2, 0.0, step=2e-3, span=(lo, 0.3))
+    tau_c, st_c, tau_py, st_py, res = _check_crossing(cedra_model, exe, states, mu=0.2)
+    ok = (st_c & BIT_SOLVER) == 0
+    assert any(v.kind == "slip" for r in res for v in r.violations)
+    assert ok.mean() > 0.99
+    np.testing.assert_array_equal(st_c[ok], st_py[ok])
+    assert compare(tau_c[ok], tau_py[ok]) <= TOL
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rover", ["six_wheeler", "rocker_bogie"])
+def test_other_topologies(rover, tmp_path):
+    """The same machinery for other descriptions: feasible at the drive speed, and at a high
+    speed with acceleration the same flags as Python."""
+    model = RoverModel(load_rover(ROOT / "configs" / f"{rover}.yaml"), load_terrain(BUMP))
+    codegen_traction(model, tmp_path)
+    exe, warnings = build_harness(tmp_path)
+    assert warnings == ""
+    for u, udot in ((model.rover.drive.speed, 0.0), (0.6, 0.8)):
+        states = _route_states(model, u, udot, step=2e-3)
+        tau_c, st_c, tau_py, st_py, _ = _check_crossing(model, exe, states)
+        # After a failed QP the pose is kept, so the next call may also miss the closure.
+        ok = (st_c & (BIT_SOLVER | BIT_CLOSURE)) == 0
+        assert ok.mean() > 0.95  # six_wheeler at 0.6 m/s, 0.8 m/s²: qrqp fails on 3.6%
+        np.testing.assert_array_equal(st_c[ok], st_py[ok])
+        assert compare(tau_c[ok], tau_py[ok]) <= TOL
+
+
+def test_closure_flag_on_a_jump(cedra_model, cedra_c):
+    """A jump of 0.3 m between calls is more than 3 Newton steps close: the status says so
+    instead of pretending."""
+    lo, _ = cedra_model.kin.route(cedra_model.theta0)
+    states = np.array([[lo, 0.2, 0.0], [lo + 0.6, 0.2, 0.0]])
+    _, st = run_harness(cedra_c[1], states)
+    assert st[0] == 0 and st[1] & BIT_CLOSURE
+
+
+def test_cli_writes_builds_and_checks(tmp_path, capsys):
+    out = tmp_path / "cg"
+    assert main(["codegen-traction", str(CEDRA), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "self-check" in text and "wrote" in text
+    assert {p.name for p in out.iterdir()} >= {"traction.c", "traction.h", "harness.c",
+                                                "README.md", "harness"}
+    # An existing folder needs --force; with it, it is replaced.
+    assert main(["codegen-traction", str(CEDRA), "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert main(["codegen-traction", str(CEDRA), "--out", str(out), "--force"]) == 0
+    assert not list(tmp_path.glob(".cg.partial-*"))
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["codegen-traction", "missing.yaml", "--out", "{tmp}/a"], "missing.yaml"),
+    (["codegen-traction", str(CEDRA), "--terrain", str(CEDRA), "--out", "{tmp}/a"],
+     "unknown key"),
+    (["codegen-traction", str(CEDRA)], "--out"),
+    (["codegen-traction", str(CEDRA), "--out", "{tmp}/file"], "--out"),
+    (["codegen-traction", str(CEDRA), "--out", "{tmp}/user"], "--out"),
+])
+def test_cli_errors(argv, match, tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    (tmp_path / "user").mkdir()
+    (tmp_path / "user" / "mine.txt").write_text("keep")
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert match in err and len(err.strip().splitlines()) == 1
+    assert (tmp_path / "user" / "mine.txt").read_text() == "keep"
+    assert not (tmp_path / "a").exists()
