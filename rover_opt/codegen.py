@@ -35,8 +35,8 @@ from .traction import PENALTY, SLACK_TOL
 
 #: Newton steps on the closure per call, chosen by measurement (docs/model.md §14): along
 #: CEDRA's reference crossing of the bump at the route's 1 mm spacing, warm-started from the
-#: previous pose, 2 steps leave at most ~1e-11 m and 3 steps at most ~5e-17 m (Python's
-#: ``assemble`` stops below 1e-12 m); 3 also leaves margin for 5 mm spacing.
+#: previous pose, 1, 2, 3 steps leave at most 1.3e-5, 7.8e-10, 4.4e-16 m (Python's
+#: ``assemble`` stops below 1e-12 m).
 NEWTON_STEPS = 3
 #: Residual (m) above which the status reports that the closure did not converge.
 CLOSURE_TOL = 1e-9
