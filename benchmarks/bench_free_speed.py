@@ -8,7 +8,8 @@ Cases (full study settings, 100 nodes, verified on 1,000 states):
   fixed_free    the same with the linkage fixed at the reference design (only the profile free)
 The reference design at constant speed is every study's `initial`.
 
-Run: ``python benchmarks/bench_free_speed.py [--runs N] [--quick]``
+Run: ``python benchmarks/bench_free_speed.py [--runs N] [--quick] [--keep DIR]`` (``--keep``: the
+last run folders of each case are kept in DIR, e.g. for their speed_profile.png)
 """
 
 from __future__ import annotations
@@ -51,10 +52,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=3, help="runs of the timed pair")
     ap.add_argument("--quick", action="store_true", help="the studies' quick settings")
+    ap.add_argument("--keep", type=Path, help="keep the run folders here")
     args = ap.parse_args()
     print(f"machine: {machine()}")
     with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
+        tmp = args.keep if args.keep is not None else Path(tmp)
+        tmp.mkdir(parents=True, exist_ok=True)
         walls: dict[str, list[float]] = {"constant": [], "free": []}
         last: dict[str, dict] = {}
         for k in range(args.runs):  # interleaved, so drift of the machine hits both alike

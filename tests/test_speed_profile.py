@@ -191,3 +191,34 @@ def test_free_profile_study_is_verified_against_the_lagrange_formulation(tmp_pat
         assert np.allclose(ref.f, df.loc[i, [f"f_{w}" for w in wn]].to_numpy(float),
                            atol=1e-6 * weight)
     assert math.isfinite(s["optimized"]["traversal_time_s"])
+
+
+@pytest.mark.slow
+def test_energy_against_traversal_time_front(tmp_path):
+    """A Pareto sweep may use the traversal time as an axis: energy falls as the time allowed
+    grows (the profile alone free, quick settings, three points)."""
+    from rover_opt.sweep import run_pareto
+
+    d = yaml.safe_load((ROOT / "studies" / "cedra_energy_time.yaml").read_text())
+    d.update({"rover": str(CEDRA), "terrain": str(BUMP), "design": {}, "name": "et"})
+    # 60 nodes: at 30, the crest's N·u² at 0.45 m/s outruns the motors between nodes
+    d["quick"]["nodes"] = 60
+    p = tmp_path / "et.yaml"
+    p.write_text(yaml.safe_dump(d))
+    res = run_pareto(p, ("energy", "traversal_time"), 3, out=tmp_path / "front", quick=True,
+                     progress=False)
+    f = res.front.sort_values("traversal_time_s")
+    assert res.success, f[["status", "energy_J", "traversal_time_s"]]
+    assert f["traversal_time_s"].is_monotonic_increasing
+    assert np.all(np.diff(f["energy_J"].to_numpy()) < 0)
+    assert f["traversal_time_s"].iloc[-1] > 1.2 * f["traversal_time_s"].iloc[0]
+    assert (tmp_path / "front" / "front.png").stat().st_size > 0
+
+
+def test_traversal_time_sweep_needs_a_free_time(tmp_path):
+    from rover_opt.sweep import run_pareto
+
+    with pytest.raises(ConfigError, match=r"speed: a traversal_time sweep needs a free speed "
+                                          r"profile whose time is free"):
+        run_pareto(STUDY, ("energy", "traversal_time"), 3, out=tmp_path / "f", quick=True,
+                   progress=False)
