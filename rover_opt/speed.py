@@ -135,13 +135,16 @@ def parse_speed(src: str, raw: Any, default: float, top_speed: float, lo: float,
     if "mean" in d and "time" in d:
         raise ConfigError(src, "speed.time", "give mean or time (they say the same), not both")
     vmax = number(src, "speed.max", d.get("max", top_speed), lo=lo, hi=hi, unit="m/s")
+    if vmax > top_speed:  # the motors' no-load speed: a profile above it is infeasible
+        raise ConfigError(src, "speed.max", f"{vmax:g} m/s is above the rover's drive.top_speed "
+                          f"({top_speed:g} m/s)")
     mean = number(src, "speed.mean", d["mean"], lo=lo, hi=hi, unit="m/s") if "mean" in d else None
     time = (number(src, "speed.time", d["time"], lo=1e-3, hi=MAX_TIME, unit="s")
             if "time" in d else None)
     if mean is not None and mean > vmax:
         raise ConfigError(src, "speed.mean", f"{mean:g} m/s is above speed.max ({vmax:g} m/s)")
     base = mean if mean is not None else (vmax if time is None else None)
-    vmin_default = DEFAULT_MIN_FRACTION * (base if base is not None else vmax)
+    vmin_default = max(DEFAULT_MIN_FRACTION * (base if base is not None else vmax), lo)
     vmin = number(src, "speed.min", d.get("min", vmin_default), lo=lo, hi=hi, unit="m/s")
     if vmin > vmax:
         raise ConfigError(src, "speed.min", f"{vmin:g} m/s is above speed.max ({vmax:g} m/s)")

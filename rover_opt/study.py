@@ -57,6 +57,7 @@ MAX_VERIFY_FACTOR = 100
 MAX_VERIFY_STATES = 100_000    # nodes x verify_factor
 MAX_SOLVER_ITER = 100_000
 MAX_ROUTE_MARGIN = 10.0        # m
+MAX_PROFILE_TIME = 600.0       # s, the longest crossing a free profile may plan (route/min)
 MAX_WEIGHT = 1e6               # objective weights (they are normalized anyway)
 TOL_RANGE = (1e-12, 1e-1)      # Ipopt's tolerance
 # Constraint values: (lower, upper, unit); beyond them a value is a typo, not a design.
@@ -176,6 +177,9 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     if not any(w > 0 for w in weights.values()):
         raise ConfigError(src, "objective", "needs at least one positive weight")
 
+    # The speed before the design: a study with a free profile needs no free parameter.
+    speed, profile = parse_speed(src, d.get("speed"), rover.drive.speed, rover.drive.top_speed,
+                                 MIN_SPEED, MAX_SPEED)
     des = mapping(src, "design", d["design"])
     physical = rover.physical_parameters
     variables = []
@@ -204,8 +208,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
             raise ConfigError(src, key + ".lower", f"{why} and must stay > 0; give a lower "
                               f"bound > 0, got {lo:g}")
         variables.append(DesignVariable(vname, init, lo, hi, free))
-    free_profile = isinstance(d.get("speed"), dict) and d["speed"].get("profile") == "free"
-    if not any(v.free for v in variables) and not free_profile:
+    if not any(v.free for v in variables) and profile is None:
         raise ConfigError(src, "design", "needs at least one free parameter (a mapping of "
                           "parameter names to {lower, upper}) or a free speed profile; nothing "
                           "to optimize")
@@ -301,8 +304,9 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     q_max_iter = integer(src, "quick.max_iter", q.get("max_iter", max_iter), 1, MAX_SOLVER_ITER)
     if quick:
         backoff, nodes, tol, vf, max_iter = q_backoff, q_nodes, q_tol, q_vf, q_max_iter
-    speed, profile = parse_speed(src, d.get("speed"), rover.drive.speed, rover.drive.top_speed,
-                                 MIN_SPEED, MAX_SPEED)
+    if profile is not None:  # with the back-off used, and with quick's (checked even unused)
+        for f, key in ((backoff, "solver.backoff"), (q_backoff, "quick.backoff")):
+            _check_profile_band(src, profile, f, key=None, backoff_key=key)
     if profile is not None and d.get("terrains") is not None:
         raise ConfigError(src, "speed.profile", "a free speed profile is for one terrain; a "
                           "course (terrains) crosses each at a constant speed")
@@ -341,11 +345,48 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         lo, hi = kin.route(th0)
         check_route(sc_terrain, (lo - margin, hi + margin), th0[
             rover.parameter_names.index(rover.wheel_radius)], str(sc_path))
+        if profile is not None:
+            length = _path_length(kin, th0, (lo - margin, hi + margin))
+            if length / profile.min > MAX_PROFILE_TIME:
+                raise ConfigError(src, "speed.min", f"{profile.min:g} m/s may take up to "
+                                  f"{length / profile.min:.4g} s over the {length:.3g} m route; "
+                                  f"at most {MAX_PROFILE_TIME:g} s (the forward run that verifies "
+                                  "a profile integrates it in time)")
+            if profile.time is not None:
+                # The time says a mean speed over this route: it must fit the backed-off band.
+                _check_profile_band(src, profile, backoff, length / profile.time,
+                                    f"{profile.time:g} s over the {length:.3g} m route is a mean "
+                                    f"of {length / profile.time:.3g} m/s,", "speed.time")
 
     study = Study(name, src, rover_path, Path(terrain_path), weights,
                   speed, nodes, vf, tuple(variables), limits, tol, max_iter, margin, backoff, d,
                   scenarios, aggregate, profile)
     return study, rover, terrain
+
+
+def _check_profile_band(src: str, prof: FreeSpeed, backoff: float, mean: float | None = None,
+                        what: str | None = None, key: str | None = "speed.mean",
+                        backoff_key: str = "solver.backoff") -> None:
+    """Refuse a free profile whose band [min·(1 + f), max·(1 − f)] (the NLP's, with the
+    back-off f) is empty or does not hold its mean speed."""
+    lo, hi = prof.min * (1 + backoff), prof.max * (1 - backoff)
+    band = (f"[{lo:.4g}, {hi:.4g}] m/s (speed.min and speed.max with the {backoff:g} of "
+            f"{backoff_key} the NLP uses)")
+    if lo > hi:
+        raise ConfigError(src, "speed.min", f"{prof.min:g} m/s is within the back-off of "
+                          f"speed.max ({prof.max:g} m/s): the band {band} is empty")
+    mean = prof.mean if key == "speed.mean" or key is None else mean
+    if mean is not None and not lo <= mean <= hi:
+        raise ConfigError(src, key or "speed.mean",
+                          f"{what or f'{mean:g} m/s is'} outside {band}")
+
+
+def _path_length(kin: Any, theta: np.ndarray, span: tuple[float, float], n: int = 401) -> float:
+    """Length of the reference wheel centre's path over ``span``, m: ∫ ρ ds."""
+    xs = np.linspace(span[0], span[1], n)
+    g = np.asarray(kin.closure.map(n)(c=np.array([kin.guess(x) for x in xs]).T,
+                                      theta=theta)["g_s"]).ravel()
+    return float(np.trapezoid(1.0 / g, xs))
 
 
 @dataclass
@@ -657,6 +698,9 @@ def _free_speed_summary(prep: Prepared, res: DesignResult, m_opt: Metrics,
     if df_opt is None:
         return out
     T = m_opt.traversal_time_s
+    if prep.problem.target_time is not None:
+        # The NLP integrates the time at its nodes, the re-run on the fine grid.
+        out["time_error_pct"] = 100 * (T / prep.problem.target_time - 1)
     rt = runs.optimized[0]
     length = float(rt.sigma[-1] - rt.sigma[0])
     u_c = length / T

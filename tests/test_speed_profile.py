@@ -75,6 +75,20 @@ def _study(tmp_path, **change):
                                    r"speed profile"),
     ({"terrain": None, "terrains": [{"file": str(BUMP)}]},
      r"speed\.profile: a free speed profile is for one terrain"),
+    ({"design": {}, "speed": {"profile": "Free", "mean": 0.2}},
+     r"speed\.profile: 'Free' is not a profile"),
+    ({"speed": {"profile": "free", "mean": 0.2, "min": 0.2, "max": 0.2}},
+     r"speed\.min: 0\.2 m/s is within the back-off of speed\.max .* of solver\.backoff"),
+    ({"speed": {"profile": "free", "max": 0.2, "min": 0.19}},
+     r"speed\.min: .* band \[0\.2052, 0\.184\] m/s .* quick\.backoff"),
+    ({"speed": {"profile": "free", "mean": 0.5}}, r"speed\.mean: 0\.5 m/s is outside "
+                                                  r"\[0\.1275, 0\.49\] m/s"),
+    ({"speed": {"profile": "free", "time": 0.5}},
+     r"speed\.time: 0\.5 s over the 3\.55 m route is a mean of 7\.09 m/s, outside"),
+    ({"speed": {"profile": "free", "max": 10}}, r"speed\.max: 10 m/s is above the rover's "
+                                                r"drive\.top_speed \(0\.5 m/s\)"),
+    ({"speed": {"profile": "free", "mean": 0.002}},
+     r"speed\.min: 0\.001 m/s may take up to 3546 s over the 3\.55 m route; at most 600 s"),
 ])
 def test_bad_free_speed_studies(tmp_path, change, match):
     with pytest.raises(ConfigError, match=match):

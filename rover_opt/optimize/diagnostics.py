@@ -35,7 +35,8 @@ def binding_constraints(prob: DesignProblem, x: np.ndarray, sol: DesignSolution,
             if eq[i, j] > 1e-6:
                 out.append(f"{eqn[i]} residual {eq[i, j]:.3g} at {ref}={xs[j]:.3f} m")
         gall = np.asarray(prob.functions["g"](x)).ravel()
-        lbg, ubg = prob.rows.lbg, prob.rows.ubg
+        # The bounds of the solve (a profile's time target and ε-constraints included).
+        lbg, ubg = getattr(prob, "bounds_used", (prob.rows.lbg, prob.rows.ubg))
         worst = np.maximum(lbg - gall, gall - ubg)
         for blk in prob.rows.blocks:
             if blk.name == "nodes":

@@ -535,6 +535,7 @@ class DesignProblem:
             x0[mu_sl] = self.limits.mu
             cr = self.rows["consensus"].start + self._mu_consensus
             lbg[cr], ubg[cr] = -np.inf, np.inf
+        self.bounds_used = (lbg.copy(), ubg.copy())
         return p, x0, lbx, ubx, lbg, ubg
 
     def result(self, x: np.ndarray, cost: float, status: str, stats: dict[str, Any],
