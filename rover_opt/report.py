@@ -224,14 +224,17 @@ def speed_profile_figure(model: RoverModel, theta: np.ndarray, C: np.ndarray,
     draw_ground(ax[2], model.terrain, lo - 0.3, hi + 0.3)
     picks = [(0, "start", "0.6"), (slow, "slowest", "C3"), (fast, "fastest", "C0"),
              (len(C) - 1, "end", "0.6")]
+    tops = []
     for i, lab, col in picks:
         draw_rover(ax[2], model.kin, C[i], theta, color=col, alpha=0.9)
         P = model.kin.positions(C[i], theta)
         top = max(p[1] for p in P.values())
+        tops.append(top)
         ax[2].annotate(f"{lab}\n{u[i]:.3f} m/s", (float(np.mean([p[0] for p in P.values()])),
                                                      top + 0.05), ha="center", fontsize=8,
                        color=col)
     ax[2].set_aspect("equal")
+    ax[2].set_ylim(top=max(tops) + 0.2)  # room for the labels above the highest pose
     ax[2].set_xlabel("x [m]")
     fig.suptitle(title)
     fig.tight_layout()
