@@ -67,6 +67,21 @@ def test_hand_built_jacobian_equals_automatic_differentiation(either):
                            np.asarray(small.functions["g"](x)).ravel(), rtol=0, atol=0)
 
 
+def test_hand_built_objective_gradient_equals_automatic_differentiation(either):
+    """Ipopt gets ∇f from the nodes' own objective gradients; it must be AD's ∇f."""
+    small = either
+    X, f, p = small.nlp["x"], small.nlp["f"], small.nlp["p"]
+    ad = ca.Function("ad", [X, p], [f, ca.gradient(f, X)])
+    hand = small.functions["grad_f"]
+    w = small.weights_vector({"energy": 1.0, "peak_torque": 0.5, "cg_straightness": 2.0,
+                              "friction_required": 0.3, "traversal_time": 0.4})
+    for x in _points(small):
+        fh, gh = (np.asarray(ca.DM(v)).ravel() for v in hand(x, w))
+        fa, ga = (np.asarray(ca.DM(v)).ravel() for v in ad(x, w))
+        assert fh == pytest.approx(fa, rel=1e-14)
+        assert np.abs(gh - ga).max() <= 1e-12 * np.abs(ga).max()
+
+
 def test_hand_built_hessian_equals_automatic_differentiation(either):
     small = either
     X, g, f, p = small.nlp["x"], small.nlp["g"], small.nlp["f"], small.nlp["p"]

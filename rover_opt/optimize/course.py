@@ -23,7 +23,15 @@ import casadi as ca
 import numpy as np
 
 from ..util import quiet_stdout
-from .problem import OBJECTIVES, DesignProblem, DesignResult, Monitor, _IterationCallback, run_ipopt
+from .problem import (
+    IPOPT_OPTIONS,
+    OBJECTIVES,
+    DesignProblem,
+    DesignResult,
+    Monitor,
+    _IterationCallback,
+    run_ipopt,
+)
 
 AGGREGATES = ("sum", "worst")
 
@@ -152,8 +160,7 @@ class CourseProblem:
             f = self.functions
             opts = {"jac_g": f["jac_g"], "hess_lag": f["hess_lag"], "print_time": False,
                     "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol,
-                    "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive",
-                    "ipopt.acceptable_iter": 0}
+                    "ipopt.max_iter": max_iter, **IPOPT_OPTIONS}
             cb = _IterationCallback(self.N, self.n_g) if monitor else None
             if cb is not None:
                 opts["iteration_callback"] = cb

@@ -240,6 +240,11 @@ class NodeTranscription:
                                 ca.gradient(Tt, xi).T],
                                ["x", "s", "w", "g"], ["gn", "e", "E", "C", "q", "h", "T"],
                                model.kin.cse)
+        # The objective's pieces alone: Ipopt asks for ∇f at every iteration, and the full
+        # node Jacobian (every row) would cost twice what AD of f does.
+        self.grad = ca.Function("node_grad", [xi, s, w, gh],
+                                [ca.gradient(E, xi), ca.gradient(C, xi), ca.gradient(Tt, xi)],
+                                ["x", "s", "w", "g"], ["E", "C", "T"], model.kin.cse)
         self.hess = ca.Function("node_hess", [xi, s, w, gh, lam_g, lam_e, wE, wC, wq, wh, wT],
                                 [ca.triu(ca.hessian(lag, xi)[0])],
                                 ["x", "s", "w", "g", "lam_g", "lam_e", "wE", "wC", "wq", "wh",

@@ -43,6 +43,15 @@ from .solution import DesignSolution, parse_solution
 from .space import DesignSpace, DesignVariable, Limits
 from .warmstart import WarmStart
 
+#: Ipopt options beyond tolerance and iteration limit. MUMPS's permuting scaling (MC64, its
+#: default 7) cost more than it saved on these KKT systems: without it the energy study's
+#: linear algebra is about 1.5× faster and takes fewer iterations (benchmarks/bench_nlp.py).
+IPOPT_OPTIONS: dict[str, Any] = {"ipopt.mu_strategy": "adaptive", "ipopt.acceptable_iter": 0,
+                                 "ipopt.mumps_permuting_scaling": 0}
+
+#: ∇f from the nodes' own objective gradients instead of CasADi's AD of the whole f.
+SUPPLY_GRAD_F = True
+
 #: Where within each interval a free profile's speed bounds are imposed besides the nodes.
 INTERIOR_FRACTIONS = (0.25, 0.5, 0.75)
 
@@ -313,6 +322,13 @@ class DesignProblem:
         p = ca.MX.sym("p", len(OBJECTIVES))  # weights, already divided by reference values
         f = p[0] * Etot + p[1] * T + p[2] * Ctot + p[3] * MU + p[4] * Ttot
         jac_g = ca.Function("jac_g", [X, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+        # ∇f from the nodes' objective gradients (f is linear in the objective rows).
+        gb = self.node.grad.map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
+        gf = ca.vec(p[0] * gb["E"] + p[2] * gb["C"] + p[4] * gb["T"])
+        e_T = ca.DM.triplet([N - 1], [0], ca.DM([1.0]), N, 1)
+        e_mu = ca.DM.triplet([i_mu], [0], ca.DM([1.0]), N, 1)
+        grad_f = ca.Function("grad_f", [X, p], [f, ca.vertcat(gf, ca.MX(1, 1)) + p[1] * e_T
+                                                 + p[3] * e_mu], ["x", "p"], ["f", "grad_f_x"])
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rows.size)
         hess = ca.Function("hess_lag", [X, p, lam_f, lam_g],
                            [self._hessian(Xn, p, lam_f, lam_g, W_, ds)],
@@ -321,7 +337,8 @@ class DesignProblem:
                           "objectives": ca.Function("objectives", [X], [Etot, T, Ctot, MU, Ttot]),
                           "nodes": ca.Function("node_values", [X], [v["gn"], v["tau_phys"],
                                                                     v["cg"]]),
-                          "f": ca.Function("f", [X, p], [f]), "jac_g": jac_g, "hess_lag": hess}
+                          "f": ca.Function("f", [X, p], [f]), "jac_g": jac_g, "hess_lag": hess,
+                          "grad_f": grad_f}
         self.nlp = {"x": X, "p": p, "f": f, "g": g}
         self._bounds(N)
 
@@ -436,8 +453,9 @@ class DesignProblem:
             f = self.functions
             opts = {"jac_g": f["jac_g"], "hess_lag": f["hess_lag"], "print_time": False,
                     "ipopt.print_level": print_level, "ipopt.sb": "yes", "ipopt.tol": tol,
-                    "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive",
-                    "ipopt.acceptable_iter": 0}
+                    "ipopt.max_iter": max_iter, **IPOPT_OPTIONS}
+            if SUPPLY_GRAD_F:
+                opts["grad_f"] = f["grad_f"]
             cb = _IterationCallback(self.n_variables, self.rows.size) if monitor else None
             if cb is not None:
                 opts["iteration_callback"] = cb
