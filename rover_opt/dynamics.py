@@ -9,8 +9,9 @@ virtual tangential (slip) speeds u_t,j, for which Kane's equation reads
     Q_r = M_r·u̇ + N_r·u² + g·W_r + kK_r − E_r·τ,   Q_0 = 0, Q_nj = N_j, Q_tj = f_j.
 
 G, H and Gn come from linear solves with the closure Jacobian Φ_p; :attr:`RoverModel.terms`
-does them numerically inside the CasADi graph, and the design NLP instead makes G, H, Gn
-unknowns tied by Φ_p·G = −Φ_s·g_s, etc. (so that its per-node functions stay small).
+does them inside the CasADi graph (symbolic QR, so that the function compiles to C), and
+the design NLP instead makes G, H, Gn unknowns tied by Φ_p·G = −Φ_s·g_s, etc. (so that its
+per-node functions stay small).
 """
 
 from __future__ import annotations
@@ -176,6 +177,10 @@ class RouteTerms:
     def __len__(self) -> int:
         return len(self.M)
 
+    def slice(self, lo: int, hi: int) -> RouteTerms:
+        """The terms of states ``lo`` … ``hi − 1``."""
+        return RouteTerms(**{k: getattr(self, k)[lo:hi] for k in TERM_NAMES})
+
     def at(self, i: int) -> Terms:
         """The terms of state ``i``."""
         return Terms(**{k: (float(getattr(self, k)[i]) if k in _SCALARS
@@ -201,9 +206,11 @@ class RoverModel:
         ``(c, G, H, Gn, theta) -> (Mr, Nr, Wr, kKr, Er)``; see the module docstring.
     terms : casadi.Function
         ``(c, theta) -> M, N, W, kK, E, Nx0, Nx2, Ntau, fx0, fx2, ftau, G, g_s`` at an
-        assembled state (see :class:`Terms`).
+        assembled state (see :class:`Terms`); SX, generatable as C (:meth:`kernel`).
     rates : casadi.Function
-        ``(c, theta) -> G, H, Gn``.
+        ``(c, theta) -> G, H, Gn``; SX, generatable as C.
+    terms_lu, rates_lu : casadi.Function
+        The same with LAPACK LU solves in an MX graph (the original formulation).
     potential : casadi.Function
         ``(c, theta) -> V_gravity, V_spring`` (J).
     cg : casadi.Function
@@ -345,17 +352,52 @@ class RoverModel:
             ["c", "G", "H", "Gn", "theta"], ["Mr", "Nr", "Wr", "kKr", "Er"], self.kin.cse)
 
     def _build_terms(self) -> None:
+        self.terms, self.rates = self._terms_sx()
+        self.terms_lu, self.rates_lu = self._terms_lu()
+
+    def _selection(self) -> tuple[ca.DM, ca.DM]:
+        """P (nc×(nc−1)) and e_ref with G = P·G_p + e_ref·g_s."""
         nc, kin = self.nc, self.kin
-        c = ca.MX.sym("c", nc)
-        theta = ca.MX.sym("theta", len(self.theta0))
-        cl = kin.closure(c=c, theta=theta)
-        Jp, Js, g_s, dg_s = cl["phi_p"], cl["phi_s"], cl["g_s"], cl["dg_s"]
-        # Insert the reference entry: G = P·G_p + e_ref·g_s with constant selection matrices.
         P = ca.DM.zeros(nc, nc - 1)
         for k, i in enumerate(kin.unknown):
             P[i, k] = 1
         e = ca.DM.zeros(nc)
         e[kin.ref] = 1
+        return P, e
+
+    def _terms_sx(self) -> tuple[ca.Function, ca.Function]:
+        """``terms`` and ``rates`` in SX: the solves with Φ_p are CasADi's symbolic QR, so the
+        functions can be generated as C (:mod:`rover_opt.compiled`); they agree with the LAPACK
+        LU formulation (:attr:`terms_lu`) to rounding (≈1e-14 relative on the reference)."""
+        kin = self.kin
+        c = ca.SX.sym("c", self.nc)
+        theta = ca.SX.sym("theta", len(self.theta0))
+        cl = kin.closure(c=c, theta=theta)
+        Jp, Js, g_s, dg_s = cl["phi_p"], cl["phi_s"], cl["g_s"], cl["dg_s"]
+        P, e = self._selection()
+        G = ca.mtimes(P, ca.solve(Jp, -Js * g_s)) + e * g_s
+        Gn = ca.mtimes(P, ca.solve(Jp, -cl["phi_zeta"]))
+        jt = kin.closure_rate(c=c, G=G, theta=theta)["dphi_G"]
+        H = ca.mtimes(P, ca.solve(Jp, -(jt + Js * dg_s))) + e * dg_s
+        rows = self.kane_rows(c=c, G=G, H=H, Gn=Gn, theta=theta)
+        outs = self.eliminate(rows["Mr"], rows["Nr"], rows["Wr"], rows["kKr"], rows["Er"])
+        outs.update(G=G, g_s=g_s)
+        terms = ca.Function("terms", [c, theta], [outs[k] for k in TERM_NAMES],
+                            ["c", "theta"], list(TERM_NAMES), kin.cse)
+        rates = ca.Function("rates", [c, theta], [G, H, Gn], ["c", "theta"],
+                            ["G", "H", "Gn"], kin.cse)
+        return terms, rates
+
+    def _terms_lu(self) -> tuple[ca.Function, ca.Function]:
+        """The original formulation: an MX graph with LAPACK LU solves (not generatable as
+        C); the legacy path of :func:`rover_opt.compiled.use_kernels` and the reference the
+        tests hold the SX functions to."""
+        nc, kin = self.nc, self.kin
+        c = ca.MX.sym("c", nc)
+        theta = ca.MX.sym("theta", len(self.theta0))
+        cl = kin.closure(c=c, theta=theta)
+        Jp, Js, g_s, dg_s = cl["phi_p"], cl["phi_s"], cl["g_s"], cl["dg_s"]
+        P, e = self._selection()
         G = ca.mtimes(P, ca.solve(Jp, -Js * g_s, "lapacklu", {})) + e * g_s
         Gn = ca.mtimes(P, ca.solve(Jp, -cl["phi_zeta"], "lapacklu", {}))
         jt = kin.closure_rate(c=c, G=G, theta=theta)["dphi_G"]
@@ -363,10 +405,25 @@ class RoverModel:
         rows = self.kane_rows(c=c, G=G, H=H, Gn=Gn, theta=theta)
         outs = self.eliminate(rows["Mr"], rows["Nr"], rows["Wr"], rows["kKr"], rows["Er"])
         outs.update(G=G, g_s=g_s)
-        self.terms = ca.Function("terms", [c, theta], [outs[k] for k in TERM_NAMES],
-                                 ["c", "theta"], list(TERM_NAMES))
-        self.rates = ca.Function("rates", [c, theta], [G, H, Gn], ["c", "theta"],
-                                 ["G", "H", "Gn"])
+        terms = ca.Function("terms", [c, theta], [outs[k] for k in TERM_NAMES],
+                            ["c", "theta"], list(TERM_NAMES))
+        rates = ca.Function("rates", [c, theta], [G, H, Gn], ["c", "theta"],
+                            ["G", "H", "Gn"])
+        return terms, rates
+
+    def kernel(self, name: str) -> ca.Function:
+        """The compiled form of :attr:`terms` or :attr:`rates` (``name``), compiled once per
+        rover and terrain (:func:`rover_opt.compiled.compile_function`; CasADi's virtual
+        machine where no compiler is); under ``use_kernels(False)`` the LAPACK LU original."""
+        from .compiled import compile_function, kernels_on
+
+        if not kernels_on():
+            return {"terms": self.terms_lu, "rates": self.rates_lu}[name]
+        cache = self.__dict__.setdefault("_kernels", {})
+        if name not in cache:
+            f = {"terms": self.terms, "rates": self.rates}[name]
+            cache[name] = compile_function(f, f"{name}_{self.rover.name}")
+        return cache[name]
 
     def eliminate(self, Mr: Any, Nr: Any, Wr: Any, kKr: Any, Er: Any) -> dict[str, Any]:
         """Eliminate u̇ with eq. 54 (paper eqs. 63–66).
@@ -399,7 +456,7 @@ class RoverModel:
     def evaluate(self, c: np.ndarray, theta: np.ndarray | None = None) -> Terms:
         """All :attr:`terms` at one assembled state."""
         th = self.theta0 if theta is None else theta
-        out = self.terms(c=c, theta=th)
+        out = self.kernel("terms")(c=c, theta=th)
         vals = {}
         for k in TERM_NAMES:
             a = np.asarray(out[k])
@@ -425,8 +482,12 @@ class RoverModel:
         return RouteTerms(**res)
 
     def route_map(self, n: int) -> ca.Function:
-        """``terms`` mapped over ``n`` states (cached)."""
+        """``terms`` mapped over ``n`` states (cached): the compiled kernel
+        (:meth:`kernel`), or the LAPACK LU original under ``use_kernels(False)``."""
+        from .compiled import kernels_on
+
         cache = self.__dict__.setdefault("_maps", {})
-        if n not in cache:
-            cache[n] = self.terms.map(n)
-        return cache[n]
+        key = (n, kernels_on())
+        if key not in cache:
+            cache[key] = self.kernel("terms").map(n)
+        return cache[key]
