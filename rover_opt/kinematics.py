@@ -24,6 +24,10 @@ from .util import raise_if_interrupted
 
 # Common-subexpression elimination roughly halves the instructions of the SX functions.
 CSE = {"cse": True}
+#: Residual at which Newton's method on the closure stops, m.
+NEWTON_TOL = 1e-12
+#: Newton steps in the compiled march step (the 1 mm route needs 1–2; more go to Python).
+KERNEL_NEWTON = 4
 
 
 def rot(angle: Any) -> Any:
@@ -166,7 +170,7 @@ class Kinematics:
         return np.array(xs + list(R.angles.values()), dtype=float)
 
     def assemble(self, x_ref: float, theta: np.ndarray, guess: np.ndarray | None = None,
-                 tol: float = 1e-12, max_iter: int = 40) -> np.ndarray:
+                 tol: float = NEWTON_TOL, max_iter: int = 40) -> np.ndarray:
         """Solve Φ(c) = 0 for the coordinates at contact abscissa ``x_ref`` by Newton's method.
 
         Parameters
@@ -250,18 +254,86 @@ class Kinematics:
               progress: Any = None) -> np.ndarray:
         """Assemble along a route with warm starts and a first-order predictor.
 
+        Each step is one call of the compiled :meth:`advance_kernel` (predictor and Newton
+        steps in C); a step it does not close the way :meth:`assemble` would is redone by
+        :meth:`assemble` (with its step halving). Under ``use_kernels(False)``, every step is
+        the Python Newton of :meth:`assemble`.
+
         Returns an array of shape (len(xs), nc).
         """
+        from .compiled import kernels_on
+
         out = np.empty((len(xs), self.nc))
         c = self.assemble(float(xs[0]), theta, c0)
         out[0] = c
+        fast = self.advance_kernel() if kernels_on() and len(xs) > 1 else None
+        th = ca.DM(np.asarray(theta, dtype=float))
         for i in range(1, len(xs)):
             raise_if_interrupted()
-            c = self._advance(c, float(xs[i - 1]), float(xs[i]), theta)
+            a, b = float(xs[i - 1]), float(xs[i])
+            if fast is not None:
+                cn, res, bad = fast(c, a, b, th)
+                res = float(res)
+                cn = np.asarray(cn).ravel()
+                # The kernel's answer is the Python Newton's (to rounding) when it closed the
+                # linkage and every step near a solution shrank the residual.
+                c = cn if res < NEWTON_TOL and not float(bad) else self._advance(c, a, b, theta)
+            else:
+                c = self._advance(c, a, b, theta)
             out[i] = c
             if progress is not None:
                 progress(i)
         return out
+
+    def advance_kernel(self) -> ca.Function:
+        """``(c, a, b, theta) -> (c_b, residual, bad)``: the predictor of :meth:`_advance` and
+        :data:`KERNEL_NEWTON` damped Newton steps of :meth:`assemble` from the state ``c`` at
+        reference position ``a`` to ``b`` (steps stop once the residual is below
+        :data:`NEWTON_TOL`), as compiled C (:func:`rover_opt.compiled.compile_function`).
+        ``bad`` is 1 where a step near a solution (residual < 1e-4) did not shrink the
+        residual on a path with corners, where :meth:`assemble` would have halved it."""
+        if "_advance_kernel" not in self.__dict__:
+            from .compiled import compile_function
+
+            self._advance_kernel = compile_function(self._advance_sx(),
+                                                    f"advance_{self.rover.name}")
+        return self._advance_kernel
+
+    def _advance_sx(self) -> ca.Function:
+        nc, ref, idx = self.nc, self.ref, self.unknown
+        c0 = ca.SX.sym("c", nc)
+        a, b = ca.SX.sym("a"), ca.SX.sym("b")
+        theta = ca.SX.sym("theta", len(self.rover.parameters))
+        out = self.closure(c=c0, theta=theta)
+        g_s = out["g_s"]
+        G = ca.SX.zeros(nc)
+        G[ref] = g_s
+        Gp = ca.solve(out["phi_p"], -out["phi_s"] * g_s)  # symbolic QR: generatable
+        for k, i in enumerate(idx):
+            G[i] = Gp[k]
+        c = c0 + G / G[ref] * (b - a)
+        c[ref] = b
+        bad = ca.SX(0)
+        prev = None
+        res = None
+        for k in range(KERNEL_NEWTON + 1):
+            out = self.closure(c=c, theta=theta)
+            res = ca.mmax(ca.fabs(out["phi"]))
+            if prev is not None and not self.on_offset_path:
+                took, res_prev = prev
+                bad = ca.fmax(bad, took * (res_prev < 1e-4) * (res >= res_prev))
+            if k == KERNEL_NEWTON:
+                break
+            dp = ca.solve(out["phi_p"], -out["phi"])
+            scale = ca.fmin(1.0, 0.3 / ca.fmax(ca.mmax(ca.fabs(dp)), 1e-300))
+            done = res < NEWTON_TOL
+            cn = ca.SX(c)
+            for j, i in enumerate(idx):
+                cn[i] = c[i] + scale * dp[j]
+            c = ca.if_else(done, c, cn)
+            prev = (1 - done, res)
+        return ca.Function("advance", [c0, a, b, theta], [c, res, bad],
+                           ["c", "a", "b", "theta"], ["c_b", "residual", "bad"], self.cse)
 
     def _advance(self, c: np.ndarray, a: float, b: float, theta: np.ndarray,
                  depth: int = 0) -> np.ndarray:
