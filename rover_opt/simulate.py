@@ -119,25 +119,22 @@ def inverse_dynamics(model: RoverModel, theta: np.ndarray | None = None, speed: 
     out["gW"] = GRAVITY * T.W
     out["kK"] = T.kK
     bar = Progress(n, "traction QP", enabled=progress)
-    rec: dict[str, list] = {k: [] for k in ("qp", "eq")}
-    for i in range(n):
-        t = rt.state(i)
-        rec["qp"].append(tc.solve(t, u))
-        rec["eq"].append(tc.equal(t, u))
-        bar(i)
+    # All states' QPs in one batched call (TractionController.solve_route).
+    rec = {"qp": tc.solve_route(T, u), "eq": tc.equal_route(T, u)}
+    bar(n)
     bar.close()
     bad: dict[str, list[str]] = {"qp": [], "eq": []}
-    for tag, results in rec.items():
+    for tag, r in rec.items():
         for j, w in enumerate(names):
-            out[f"tau_{tag}_{w}"] = np.array([r.tau[j] for r in results])
-            out[f"N_{tag}_{w}"] = np.array([r.N[j] for r in results])
-            out[f"f_{tag}_{w}"] = np.array([r.f[j] for r in results])
-            out[f"use_{tag}_{w}"] = np.array([r.friction_use[j] for r in results])
-        out[f"feasible_{tag}"] = np.array([r.feasible for r in results])
-        out[f"power_{tag}"] = np.array([r.power for r in results])
-        out[f"violations_{tag}"] = [describe(r.violations) for r in results]
-        bad[tag] = [f"{model.kin.position_name}={rt.xs[i]:.3f} m: {describe(r.violations)}"
-                    for i, r in enumerate(results) if not r.feasible]
+            out[f"tau_{tag}_{w}"] = r.tau[:, j].copy()
+            out[f"N_{tag}_{w}"] = r.N[:, j].copy()
+            out[f"f_{tag}_{w}"] = r.f[:, j].copy()
+            out[f"use_{tag}_{w}"] = r.friction_use[:, j].copy()
+        out[f"feasible_{tag}"] = r.feasible.copy()
+        out[f"power_{tag}"] = r.power.copy()
+        out[f"violations_{tag}"] = [describe(v) for v in r.violations]
+        bad[tag] = [f"{model.kin.position_name}={rt.xs[i]:.3f} m: {describe(r.violations[i])}"
+                    for i in np.flatnonzero(~r.feasible)]
     return InverseResult(pd.DataFrame(out), rt, u, bad["qp"], bad["eq"])
 
 
@@ -281,13 +278,21 @@ class SpeedLimit:
     qp_mu_needed: float | None
 
 
+#: States per batched QP call in the speed-limit study: most failing speeds fail early on the
+#: route, so chunks keep the per-state loop's early exit.
+ROUTE_CHUNK = 512
+
+
 def _route_ok(tc: TractionController, rt: Route, u: float, mode: str) -> tuple[bool, str]:
-    for i in range(len(rt.xs)):
-        t = rt.state(i)
-        r = tc.equal(t, u) if mode == "equal" else tc.solve(t, u)
-        if not r.feasible:
-            return False, f"{tc.model.kin.position_name}={rt.xs[i]:.3f} m: " \
-                f"{describe(r.violations)}"
+    if mode == "equal":
+        r = tc.equal_route(rt.terms, u)
+    else:
+        r = tc.solve_route(rt.terms, u, chunk=ROUTE_CHUNK, stop_at_infeasible=True)
+    bad = np.flatnonzero(~r.feasible)
+    if len(bad):
+        i = int(bad[0])
+        return False, f"{tc.model.kin.position_name}={rt.xs[i]:.3f} m: " \
+            f"{describe(r.violations[i])}"
     return True, ""
 
 

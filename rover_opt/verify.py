@@ -107,24 +107,22 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     peak = TractionController(model, mu=limits.mu, N_min=limits.N_min, objective="peak")
     n = model.counts
     ref = model.kin.position_name
-    rows, viol = [], []
     bar = Progress(n_points, "re-run (traction QPs)", enabled=progress)
     equal = limits.torques == "equal"  # no traction controller: equal torques everywhere
-    for i in range(n_points):
-        t = route.state(i)
-        a = loss.equal(t, u[i], udot[i]) if equal else loss.solve(t, u[i], udot[i])
-        b = a if equal else peak.solve(t, u[i], udot[i])
-        if not a.feasible:
-            viol.append(f"{ref}={xs[i]:.3f} m: {describe(a.violations)}")
-        row = {"x_ref": xs[i], "t": times[i], "u": u[i], "udot": udot[i], "power": a.power,
-               "peak_phys": float(np.abs(b.tau / n).max())}
-        for j, w in enumerate(R.wheel_names):
-            row.update({f"tau_{w}": a.tau[j], f"N_{w}": a.N[j], f"f_{w}": a.f[j],
-                        f"use_{w}": a.friction_use[j]})
-        rows.append(row)
-        bar(i + 1)
+    # Every state's QPs in one batched call each (TractionController.solve_route).
+    T = route.terms
+    a = loss.equal_route(T, u, udot) if equal else loss.solve_route(T, u, udot)
+    b = a if equal else peak.solve_route(T, u, udot)
+    bar(n_points)
     bar.close()
-    df = pd.DataFrame(rows)
+    viol = [f"{ref}={xs[i]:.3f} m: {describe(a.violations[i])}"
+            for i in np.flatnonzero(~a.feasible)]
+    cols: dict[str, np.ndarray] = {"x_ref": xs, "t": times, "u": u, "udot": udot,
+                                   "power": a.power, "peak_phys": np.abs(b.tau / n).max(axis=1)}
+    for j, w in enumerate(R.wheel_names):
+        cols.update({f"tau_{w}": a.tau[:, j], f"N_{w}": a.N[:, j], f"f_{w}": a.f[:, j],
+                     f"use_{w}": a.friction_use[:, j]})
+    df = pd.DataFrame(cols)
     cg = np.asarray(model.cg.map(n_points)(c=C.T, theta=theta)["cg"]).T
     df["cg_x"], df["cg_y"] = cg[:, 0], cg[:, 1]
     _, measure = checks.evaluate(C, theta, limits)
