@@ -1,0 +1,213 @@
+"""Compiled kernels (rover_opt.compiled) against CasADi's virtual machine, and the batched
+traction QPs against the per-state ones."""
+
+import logging
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rover_opt import RoverModel, load_rover, load_terrain
+from rover_opt import compiled as comp
+from rover_opt.compiled import compile_function, use_kernels
+from rover_opt.dynamics import TERM_NAMES
+from rover_opt.simulate import _route_ok, build_route, inverse_dynamics
+from rover_opt.traction import TractionController
+
+from .conftest import BUMP, ROOT
+
+HAVE_CC = comp.compiler() is not None
+needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
+REL = 1e-12      # compiled vs VM, relative to each output's largest entry on the route
+QP_TOL = 1e-9    # batched vs per-state QP: N·m for torques, N for forces and violations
+
+
+def rel_err(a: np.ndarray, b: np.ndarray) -> float:
+    """max |a − b| over max |b| (0 when both vanish)."""
+    a, b = np.asarray(a), np.asarray(b)
+    scale = np.abs(b).max()
+    d = np.abs(a - b).max()
+    return 0.0 if d == 0 else float(d / scale)
+
+
+@pytest.fixture(scope="module")
+def rocker_model():
+    return RoverModel(load_rover(ROOT / "configs" / "rocker_bogie.yaml"), load_terrain(BUMP))
+
+
+@pytest.fixture
+def fresh_warning(monkeypatch):
+    """A process that has not warned yet, with the loaded-library memo cleared."""
+    monkeypatch.setattr(comp, "_warned", False)
+    monkeypatch.setattr(comp, "_loaded", {})
+
+
+@needs_cc
+@pytest.mark.parametrize("which", ["cedra", "rocker"])
+def test_compiled_terms_agree_with_the_vm_along_the_route(request, which, bump_route):
+    model = request.getfixturevalue("bump_model" if which == "cedra" else "rocker_model")
+    route = bump_route if which == "cedra" else build_route(model, step=5e-3)
+    C, th = route.C, model.theta0
+    ker = model.kernel("terms")
+    assert ker.is_a("External")  # really compiled, not the fallback
+    n = len(C)
+    out_c = ker.map(n)(C.T, th)
+    out_vm = model.terms.map(n)(C.T, th)    # the same SX function in the VM
+    out_lu = model.terms_lu.map(n)(C.T, th)  # the original LAPACK LU formulation
+    for k, a, b, c in zip(TERM_NAMES, out_c, out_vm, out_lu, strict=True):
+        assert rel_err(a, b) <= REL, k
+        assert rel_err(a, c) <= REL, k
+    # RouteTerms through the public path, with and without kernels.
+    T = model.evaluate_route(C, th)
+    with use_kernels(False):
+        T0 = model.evaluate_route(C, th)
+    for k in TERM_NAMES:
+        assert rel_err(getattr(T, k), getattr(T0, k)) <= REL, k
+
+
+@needs_cc
+def test_compiled_march_matches_the_python_newton(bump_model):
+    th = bump_model.theta0
+    lo, hi = bump_model.kin.route(th)
+    xs = np.linspace(lo, hi, 400)
+    assert bump_model.kin.advance_kernel().is_a("External")
+    C = bump_model.kin.march(xs, th)
+    with use_kernels(False):
+        C0 = bump_model.kin.march(xs, th)
+    assert np.abs(C - C0).max() < 1e-11  # both closed to 1e-12 m
+    phi = np.asarray(bump_model.kin.closure.map(len(C))(C.T, th)[0])
+    assert np.abs(phi).max() < 1e-12
+
+
+@needs_cc
+def test_second_compile_is_a_cache_hit(tmp_path, monkeypatch, fresh_warning, bump_model):
+    monkeypatch.setenv("ROVER_OPT_CACHE", str(tmp_path))
+    f = bump_model.rates
+    n0 = dict(comp.STATS)
+    g = compile_function(f, "rates_test")
+    assert comp.STATS["compiled"] == n0["compiled"] + 1
+    libs = list(tmp_path.glob("rates_test_*.so"))
+    assert len(libs) == 1 and comp.digest(f) in libs[0].name
+    mtime = libs[0].stat().st_mtime_ns
+    monkeypatch.setattr(comp, "_loaded", {})  # as a new process would: load from the folder
+    g2 = compile_function(f, "rates_test")
+    assert comp.STATS["compiled"] == n0["compiled"] + 1
+    assert comp.STATS["cached"] == n0["cached"] + 1
+    assert libs[0].stat().st_mtime_ns == mtime
+    assert list(tmp_path.glob("*.so")) == libs  # no second library, no temporary left over
+    assert not [p for p in tmp_path.iterdir() if p.is_dir()]
+    c = bump_model.kin.guess(-0.3)
+    c = bump_model.kin.assemble(-0.3, bump_model.theta0, c)
+    for a, b, v in zip(g(c, bump_model.theta0), g2(c, bump_model.theta0),
+                       f(c, bump_model.theta0), strict=True):
+        assert rel_err(a, v) <= REL and rel_err(b, v) <= REL
+
+
+def test_a_different_rover_is_a_different_library(bump_model, rocker_model):
+    assert comp.digest(bump_model.terms) != comp.digest(rocker_model.terms)
+    # The terrain is part of the function: CEDRA on flat ground is another key.
+    flat = RoverModel(bump_model.rover, load_terrain(ROOT / "configs" / "flat.yaml"))
+    assert comp.digest(flat.terms) != comp.digest(bump_model.terms)
+
+
+@pytest.mark.parametrize("how", ["disabled", "no compiler", "not generatable"])
+def test_fallback_warns_once_and_gives_the_same_numbers(how, monkeypatch, caplog,
+                                                        fresh_warning, bump_model, bump_route):
+    if how == "disabled":
+        monkeypatch.setenv("ROVER_OPT_COMPILE", "0")
+    elif how == "no compiler":
+        monkeypatch.setenv("ROVER_OPT_CC", "no-such-c-compiler-rover-opt")
+        monkeypatch.setenv("PATH", "/nonexistent")
+    C, th = bump_route.C, bump_model.theta0
+    with caplog.at_level(logging.WARNING, logger="rover_opt"):
+        if how == "not generatable":  # LAPACK LU cannot be generated as C
+            f = bump_model.terms_lu
+            assert compile_function(f) is f
+            assert compile_function(f) is f
+        else:
+            model = RoverModel(bump_model.rover, bump_model.terrain)
+            assert model.kernel("terms") is model.terms  # the VM
+            assert model.kin.advance_kernel() is not None
+            T = model.evaluate_route(C, th)
+            with use_kernels(False):  # the reference, without touching bump_model's kernels
+                T_ref = bump_model.evaluate_route(C, th)
+            for k in TERM_NAMES:
+                assert rel_err(getattr(T, k), getattr(T_ref, k)) <= REL, k
+            # the VM march kernel closes the linkage like the compiled one
+            xs = bump_route.xs[:50]
+            with use_kernels(False):
+                C0 = bump_model.kin.march(xs, th)
+            assert np.abs(model.kin.march(xs, th) - C0).max() < 1e-11
+    warnings = [r for r in caplog.records if r.name == "rover_opt" and "virtual machine"
+                in r.getMessage()]
+    assert len(warnings) == 1
+
+
+def _same(batch, results):
+    """Batched and per-state results agree: torques, forces, flags and violations."""
+    assert len(batch) == len(results)
+    for i, r in enumerate(results):
+        b = batch.at(i)
+        assert np.abs(b.tau - r.tau).max() <= QP_TOL
+        assert np.abs(b.N - r.N).max() <= QP_TOL and np.abs(b.f - r.f).max() <= QP_TOL
+        assert abs(b.power - r.power) <= QP_TOL * max(1.0, r.power)
+        assert b.feasible == r.feasible
+        assert [(v.wheel, v.kind) for v in b.violations] == [(v.wheel, v.kind)
+                                                             for v in r.violations]
+        for v, w in zip(b.violations, r.violations, strict=True):
+            assert v.amount == w.amount or abs(v.amount - w.amount) <= QP_TOL
+
+
+@pytest.mark.parametrize("objective", ["loss", "peak"])
+@pytest.mark.parametrize("case", ["0.2 m/s", "0.5 m/s", "udot"])
+def test_batched_qp_equals_per_state_qp(bump_model, bump_route, objective, case):
+    T = bump_route.terms
+    n = len(T)
+    tc = TractionController(bump_model, objective=objective)
+    u = {"0.2 m/s": 0.2, "0.5 m/s": 0.5, "udot": 0.2}[case]
+    udot = 0.4 * np.sin(np.arange(n) / 20.0) if case == "udot" else np.zeros(n)
+    batch = tc.solve_route(T, u, udot)
+    per_state = [tc.solve(T.at(i), u, float(udot[i])) for i in range(n)]
+    _same(batch, per_state)
+    if case == "0.5 m/s":  # the reference cannot cross at 0.5 m/s: the flags are exercised
+        assert (~batch.feasible).sum() > 10
+    if case == "0.2 m/s":
+        assert batch.feasible.all()
+    if objective == "loss":
+        eq = tc.equal_route(T, u, udot)
+        _same(eq, [tc.equal(T.at(i), u, float(udot[i])) for i in range(n)])
+    # in chunks, stopping at the first infeasible chunk
+    part = tc.solve_route(T, u, udot, chunk=100, stop_at_infeasible=True)
+    k = len(part)
+    _same(part, per_state[:k])
+    assert k == n or not part.feasible[-100:].all()
+
+
+def test_batched_qp_is_the_per_state_loop_under_legacy(bump_model, bump_route):
+    tc = TractionController(bump_model)
+    T = bump_route.terms.slice(0, 40)
+    with use_kernels(False):
+        legacy = tc.solve_route(T, 0.5)
+    _same(legacy, [tc.solve(T.at(i), 0.5) for i in range(len(T))])
+
+
+@pytest.mark.parametrize("u", [0.2, 0.5])
+def test_inverse_run_and_speed_check_equal_the_legacy_path(bump_model, bump_route, u):
+    new = inverse_dynamics(bump_model, speed=u, route=bump_route)
+    with use_kernels(False):
+        old = inverse_dynamics(bump_model, speed=u, route=bump_route)
+    assert list(new.data.columns) == list(old.data.columns)
+    for col in new.data.columns:
+        a, b = new.data[col], old.data[col]
+        if pd.api.types.is_bool_dtype(a) or not pd.api.types.is_numeric_dtype(a):
+            assert a.dtype == b.dtype and (a == b).all(), col
+        else:
+            np.testing.assert_allclose(a, b, rtol=0, atol=QP_TOL, err_msg=col)
+    assert new.infeasible_qp == old.infeasible_qp
+    assert new.infeasible_equal == old.infeasible_equal
+    assert new.success == (u == 0.2)
+    tc = TractionController(bump_model)
+    for mode in ("qp", "equal"):
+        got = _route_ok(tc, bump_route, u, mode)
+        with use_kernels(False):
+            assert got == _route_ok(tc, bump_route, u, mode)
