@@ -119,6 +119,8 @@ def test_fallback_warns_once_and_gives_the_same_numbers(how, monkeypatch, caplog
         monkeypatch.setenv("ROVER_OPT_CC", "no-such-c-compiler-rover-opt")
         monkeypatch.setenv("PATH", "/nonexistent")
     C, th = bump_route.C, bump_model.theta0
+    # The CLI's logging setup (other tests) may stop propagation to caplog's root handler.
+    monkeypatch.setattr(logging.getLogger("rover_opt"), "propagate", True)
     with caplog.at_level(logging.WARNING, logger="rover_opt"):
         if how == "not generatable":  # LAPACK LU cannot be generated as C
             f = bump_model.terms_lu
