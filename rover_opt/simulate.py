@@ -157,7 +157,8 @@ def forward_dynamics(model: RoverModel, theta: np.ndarray | None = None,
                      t_max: float = 60.0, controller: str = "pi", u0: float = 0.0,
                      span: tuple[float, float] | None = None, stop_at_first: bool = False,
                      progress: bool = False,
-                     feedforward: Callable[[float], np.ndarray] | None = None) -> ForwardResult:
+                     feedforward: Callable[[float], np.ndarray] | None = None,
+                     c0: np.ndarray | None = None) -> ForwardResult:
     """Integrate eq. 54 with RK4 over the route (paper §V.2).
 
     Parameters
@@ -169,6 +170,8 @@ def forward_dynamics(model: RoverModel, theta: np.ndarray | None = None,
     feedforward : callable, optional
         Planar wheel torques (N·m) as a function of the reference abscissa, added to the PI's
         equal torques (e.g. the torques a profile was planned with).
+    c0 : ndarray, optional
+        Warm start of the first assembly (selects the branch, e.g. a re-run's first pose).
     dt : float
         Time step, s.
     controller : {'pi', 'coast'}
@@ -192,7 +195,7 @@ def forward_dynamics(model: RoverModel, theta: np.ndarray | None = None,
     kin, ref, nw = model.kin, model.kin.ref, model.nw
     n_phys = model.counts
     tc = TractionController(model)
-    cache = {"c": kin.assemble(lo, th)}
+    cache = {"c": kin.assemble(lo, th, c0)}
 
     def state_at(s: float) -> tuple[np.ndarray, Terms]:
         c = cache["c"]

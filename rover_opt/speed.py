@@ -88,10 +88,12 @@ class FreeSpeed:
             return length / self.mean
         return None
 
-    def start_speed(self, length: float) -> float:
-        """The constant speed a solve starts from: the one of the same time (m/s)."""
+    def start_speed(self, length: float, default: float) -> float:
+        """The constant speed a solve starts from (m/s): the one of the same time, or with the
+        time free ``default`` (the rover's drive speed) within the bounds; not the top of the
+        band, where the motors' limits vanish."""
         t = self.target_time(length)
-        return float(np.clip(length / t if t is not None else self.max, self.min, self.max))
+        return float(np.clip(length / t if t is not None else default, self.min, self.max))
 
     def resolved(self) -> dict[str, Any]:
         out: dict[str, Any] = {"profile": "free"}
@@ -160,7 +162,8 @@ def parse_speed(src: str, raw: Any, default: float, top_speed: float, lo: float,
     if ends == "cruise" and not timed:
         raise ConfigError(src, "speed.ends", "cruise (the constant speed of the same time) "
                           "needs mean or time; with the time free the ends are free")
-    return (mean if mean is not None else vmax), FreeSpeed(mean, time, vmax, vmin, accel, ends)
+    start = mean if mean is not None else float(np.clip(default, vmin, vmax))
+    return start, FreeSpeed(mean, time, vmax, vmin, accel, ends)
 
 
 @dataclass(frozen=True)

@@ -335,6 +335,11 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         kin = Kinematics(sc_rover, sc_terrain)
         listed_r = [v for v in variables if v.name == rover.wheel_radius
                     and (v.free or v.initial != sc_rover.parameters[rover.wheel_radius])]
+        if profile is not None and any(v.free for v in listed_r):
+            raise ConfigError(src, f"design.{rover.wheel_radius}", "the wheel radius cannot be "
+                              "free with a free speed profile: the profile's acceleration bound "
+                              "and its mean speed use the wheel-centre path of the initial "
+                              "radius; fix the radius or the speed")
         if listed_r and not kin.on_offset_path:
             raise ConfigError(src, f"design.{rover.wheel_radius}", "the wheel radius cannot be "
                               f"free (or other than the rover's) on {sc_terrain.name}: a wheel "
@@ -522,25 +527,28 @@ def verify(prep: Prepared, res: DesignResult, progress: bool = False):
                                     checks=prep.problem.checks, c0=res.solution.C[0],
                                     progress=progress,
                                     profile=res.solution.profile if st.profile else None)
-        if st.profile is not None:
-            # The profile's own limits, between the nodes too; and can the rover follow it?
-            bad = st.profile.violations(df["x_ref"].to_numpy(), df["u"].to_numpy(),
-                                        df["udot"].to_numpy(), model.kin.position_name)
-            log.info("[%s] forward run: the speed loop tracking the profile", st.name)
-            m.tracking = track_profile(model, res.theta, res.solution.profile, df,
+    except RoverOptError as e:
+        return Metrics(*([math.nan] * len(METRIC_NAMES)), feasible=False,
+                       violations=[f"re-run failed: {e}"]), None, None
+    if st.profile is not None:
+        # The profile's own limits, between the nodes too; and can the rover follow it?
+        bad = st.profile.violations(df["x_ref"].to_numpy(), df["u"].to_numpy(),
+                                    df["udot"].to_numpy(), model.kin.position_name)
+        log.info("[%s] forward run: the speed loop tracking the profile", st.name)
+        try:
+            m.tracking = track_profile(model, res.theta, res.solution.profile, df, rt.C[0],
                                        progress=progress)
+        except RoverOptError as e:  # the re-run stands; the profile is not shown drivable
+            bad.append(f"forward run failed: {e}")
+        else:
             if not m.tracking["within_tolerance"]:
                 bad.append(f"forward run: the speed loop does not follow the profile (largest "
                            f"error {m.tracking['max_speed_error_m_s'] * 1e3:.3g} mm/s > "
                            f"{TRACKING_TOL * 1e3:g} mm/s"
                            + ("" if m.tracking["reached_end"] else "; stopped short") + ")")
-            m.violations += bad
-            m.feasible = m.feasible and not bad
-        return m, df, rt
-    except RoverOptError as e:
-        return Metrics(*([math.nan] * len(METRIC_NAMES)), feasible=False,
-                       violations=[f"re-run failed: {e}"]), \
-            None, None
+        m.violations += bad
+        m.feasible = m.feasible and not bad
+    return m, df, rt
 
 
 def classify(res: Any, verified: bool) -> str:
@@ -796,7 +804,8 @@ def sensitivity_table(study: Study, res: DesignResult) -> dict:
     single = len([w for w in study.weights.values() if w > 0]) == 1
     obj = next(k for k, w in study.weights.items() if w > 0) if single else None
     J = res.objectives[obj] if single else res.cost
-    unit = {"energy": "J", "peak_torque": "N·m", "cg_straightness": "m"}.get(obj, "1")
+    unit = {"energy": "J", "peak_torque": "N·m", "cg_straightness": "m",
+            "traversal_time": "s"}.get(obj, "1")
     out = {"objective": obj or "weighted sum (normalized)", "unit": f"{unit} per unit of the "
            "parameter", "parameters": {}}
     for v in study.variables:

@@ -158,10 +158,12 @@ FORWARD_DT = 1e-2
 
 
 def track_profile(model: RoverModel, theta: np.ndarray, profile: SpeedProfile,
-                  series: pd.DataFrame, progress: bool = False) -> dict:
+                  series: pd.DataFrame, c0: np.ndarray | None = None,
+                  progress: bool = False) -> dict:
     """A forward run (RK4 of eq. 54, :func:`~rover_opt.simulate.forward_dynamics`) in which the
     rover's own speed loop (the description's PI, equal torques) tracks ``profile``, with the
-    re-run's QP torques (``series``: its per-state table) fed forward.
+    re-run's QP torques (``series``: its per-state table) fed forward, from the re-run's first
+    pose ``c0`` (its branch).
 
     Returns
     -------
@@ -178,7 +180,7 @@ def track_profile(model: RoverModel, theta: np.ndarray, profile: SpeedProfile,
     T = float(series["t"].iloc[-1])
     fw = forward_dynamics(model, theta, speed=lambda x: float(profile.at(x, 1.0)[0]),
                           span=(xs[0], xs[-1]), u0=float(series["u"].iloc[0]),
-                          t_max=2 * T + 5.0, dt=FORWARD_DT, progress=progress,
+                          t_max=2 * T + 5.0, dt=FORWARD_DT, progress=progress, c0=c0,
                           feedforward=lambda x: np.array([np.interp(x, xs, taus[:, j])
                                                           for j in range(taus.shape[1])]))
     err = np.abs((fw.data["u"] - fw.data["u_ref"]).to_numpy())

@@ -468,6 +468,8 @@ def mutate_study(rng: random.Random, base: str, valid: bool, cid: str
     elif kind == "design":
         path = ("design",)
         sub = rng.choice(["empty", "fixed", "unknown", "swap", "outside", "spec_type"])
+        if sub in ("empty", "fixed") and isinstance(d.get("speed"), dict):
+            d["speed"] = 0.2  # a free speed profile alone is something to optimize
         if sub == "empty":
             d["design"] = rng.choice([{}, None, [], "l1"])
         elif sub == "fixed":

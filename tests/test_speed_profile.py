@@ -51,8 +51,10 @@ def test_speed_settings_defaults():
     u, p = parse_speed("s.yaml", {"profile": "free", "mean": 0.2}, 0.2, 0.5, 1e-3, 100.0)
     assert u == 0.2 and p == FreeSpeed(0.2, None, 0.5, 0.05, 0.2, "cruise")
     assert p.target_time(3.0) == pytest.approx(15.0)
-    _, p = parse_speed("s.yaml", {"profile": "free"}, 0.2, 0.5, 1e-3, 100.0)
+    u, p = parse_speed("s.yaml", {"profile": "free"}, 0.2, 0.5, 1e-3, 100.0)
     assert p.target_time(3.0) is None and p.ends == "free"
+    # with the time free a solve starts at the drive speed, not at the top of the band
+    assert u == 0.2 and p.start_speed(3.0, u) == 0.2
     assert parse_speed("s.yaml", 0.3, 0.2, 0.5, 1e-3, 100.0) == (0.3, None)
     assert parse_speed("s.yaml", {"profile": "constant", "mean": 0.25}, 0.2, 0.5, 1e-3,
                        100.0) == (0.25, None)
@@ -75,6 +77,8 @@ def _study(tmp_path, **change):
                                    r"speed profile"),
     ({"terrain": None, "terrains": [{"file": str(BUMP)}]},
      r"speed\.profile: a free speed profile is for one terrain"),
+    ({"design": {"r": {"lower": 0.09, "upper": 0.11}}},
+     r"design\.r: the wheel radius cannot be free with a free speed profile"),
     ({"design": {}, "speed": {"profile": "Free", "mean": 0.2}},
      r"speed\.profile: 'Free' is not a profile"),
     ({"speed": {"profile": "free", "mean": 0.2, "min": 0.2, "max": 0.2}},

@@ -46,7 +46,13 @@ def _points(prob, n=3, seed=0):
     """The starting point and perturbations of it (off the constraint manifold)."""
     rng = np.random.default_rng(seed)
     x0 = prob.x0()
-    return [x0] + [x0 * (1 + 1e-2 * rng.standard_normal(x0.size)) for _ in range(n - 1)]
+    pts = [x0 * (1 + 1e-2 * rng.standard_normal(x0.size)) for _ in range(n - 1)]
+    if prob.layout.free_speed:  # d(u²)/ds starts at 0: move it so that u̇ ≠ 0 is exercised
+        L, k = prob.layout, len(prob.xs)
+        for x in pts:
+            X = x[:-1].reshape(k, L.size)
+            X[:, L["du2"]] = 0.05 * rng.standard_normal((k, 1))
+    return [x0] + pts
 
 
 def test_hand_built_jacobian_equals_automatic_differentiation(either):

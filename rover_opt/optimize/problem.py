@@ -145,7 +145,7 @@ class DesignProblem:
         self.route_length = self._route_length()
         self.target_time = profile.target_time(self.route_length) if profile else None
         if profile is not None:
-            speed = profile.start_speed(self.route_length)
+            speed = profile.start_speed(self.route_length, speed)
         self.speed = speed
         self.warm = WarmStart.from_simulator(model, self.space.theta_init, self.xs, speed,
                                              limits)
