@@ -2,8 +2,8 @@
 the energy study build + solve with the previous solver settings against the current ones,
 side by side in one run (interleaved, median of N).
 
-Old: MUMPS with its default permuting scaling (MC64) and ∇f by CasADi's AD of the whole
-objective. New: no permuting scaling, ∇f from the nodes' own objective gradients.
+Old: MUMPS with its default permuting scaling (MC64) and scaling, ∇f by CasADi's AD of the
+whole objective. New: neither MUMPS scaling, ∇f from the nodes' own objective gradients.
 
 Run: ``python benchmarks/bench_nlp.py [--runs N] [--study studies/cedra_energy.yaml]``
 """

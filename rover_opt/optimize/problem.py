@@ -44,10 +44,12 @@ from .space import DesignSpace, DesignVariable, Limits
 from .warmstart import WarmStart
 
 #: Ipopt options beyond tolerance and iteration limit. MUMPS's permuting scaling (MC64, its
-#: default 7) cost more than it saved on these KKT systems: without it the energy study's
-#: linear algebra is about 1.5× faster and takes fewer iterations (benchmarks/bench_nlp.py).
+#: default 7) and its own row/column scaling (default 77) cost more than they saved on these
+#: KKT systems (the NLP's rows are scaled by construction): without them the energy study
+#: takes 33 iterations instead of 39 and its linear algebra about half the time
+#: (benchmarks/bench_nlp.py).
 IPOPT_OPTIONS: dict[str, Any] = {"ipopt.mu_strategy": "adaptive", "ipopt.acceptable_iter": 0,
-                                 "ipopt.mumps_permuting_scaling": 0}
+                                 "ipopt.mumps_permuting_scaling": 0, "ipopt.mumps_scaling": 0}
 
 #: ∇f from the nodes' own objective gradients instead of CasADi's AD of the whole f.
 SUPPLY_GRAD_F = True
