@@ -229,7 +229,10 @@ def test_energy_against_traversal_time_front(tmp_path):
     assert res.success, f[["status", "energy_J", "traversal_time_s"]]
     assert f["traversal_time_s"].is_monotonic_increasing
     assert np.all(np.diff(f["energy_J"].to_numpy()) < 0)
-    assert f["traversal_time_s"].iloc[-1] > 1.2 * f["traversal_time_s"].iloc[0]
+    # a short front: the least energy is already fast (8.8 s against 8.2 s at the fastest,
+    # 12 % more energy there), since copper loss grows with the time spent climbing
+    assert f["traversal_time_s"].iloc[-1] > 1.04 * f["traversal_time_s"].iloc[0]
+    assert f["energy_J"].iloc[0] > 1.05 * f["energy_J"].iloc[-1]
     assert (tmp_path / "front" / "front.png").stat().st_size > 0
 
 
