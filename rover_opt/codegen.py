@@ -114,6 +114,39 @@ def _terms(model: RoverModel, c: ca.SX, theta: np.ndarray) -> dict[str, ca.SX]:
     return model.eliminate(rows["Mr"], rows["Nr"], rows["Wr"], rows["kKr"], rows["Er"])
 
 
+def _fast_path(nw: int, nx: int, nrow: int, h: np.ndarray, name: str) -> ca.Function:
+    """``(A, lba, lbx, ubx) -> ok, x, lam``: the eq. 69 QP's solution in closed form where
+    only eq. 54 binds, verified by the KKT conditions (docs: NOTES_qp.md).
+
+    With every slack at zero and no torque or row bound active, the QP's optimum is the
+    least-loss split of eq. 54: τ = κ·H⁻¹E with κ = b / (EᵀH⁻¹E) (H = diag(h) the copper
+    loss). It is *the* optimum of the convex QP exactly when it is primal feasible (every
+    row a_i·τ ≥ lo_i with zero slack, |τ_j| ≤ lim_j) and dual feasible (the eq. 54 slack
+    pair's reduced costs PENALTY ∓ κ ≥ 0; the row slacks' are PENALTY > 0, the τ bounds'
+    zero). Both are checked without a tolerance, so an ``ok`` answer is the QP's unique τ to
+    rounding, and anything else goes to qrqp. The multipliers are those qrqp reports at that
+    active set (its warm start for the next call): λ_a = (−κ, 0, …), λ_x = (0, …, 0,
+    −(PENALTY − κ), −(PENALTY + κ), −PENALTY, …)."""
+    A = ca.SX.sym("A", nrow, nx)
+    lba, lbx, ubx = ca.SX.sym("lba", nrow), ca.SX.sym("lbx", nx), ca.SX.sym("ubx", nx)
+    E, b = A[0, :nw].T, lba[0]
+    hinv = ca.DM(1.0 / h)
+    den = ca.dot(E * hinv, E)
+    kappa = b / ca.fmax(den, 1e-300)
+    tau = kappa * hinv * E
+    rows = ca.mtimes(A[1:, :nw], tau) - lba[1:]
+    ok = den > 0
+    ok = ca.logic_and(ok, ca.mmin(rows) >= 0)
+    ok = ca.logic_and(ok, ca.mmin(ca.vertcat(ubx[:nw] - tau, tau - lbx[:nw])) >= 0)
+    ok = ca.logic_and(ok, PENALTY - ca.fabs(kappa) >= 0)
+    x = ca.vertcat(tau, ca.DM.zeros(nx - nw))
+    lam_x = ca.vertcat(ca.DM.zeros(nw), -(PENALTY - kappa), -(PENALTY + kappa),
+                       -PENALTY * ca.DM.ones(nx - nw - 2))
+    lam_a = ca.vertcat(-kappa, ca.DM.zeros(nrow - 1))
+    return ca.Function(f"{name}_fast", [A, lba, lbx, ubx], [ok, x, ca.vertcat(lam_x, lam_a)],
+                       {"cse": True})
+
+
 @dataclass(frozen=True)
 class TractionCode:
     """The controller as a CasADi function, with what its C caller needs.
@@ -301,17 +334,32 @@ def traction_function(model: RoverModel, theta: np.ndarray | None = None,
     status += ca.if_else(eom, BIT_DRIVE, 0) + ca.if_else(r_ > CLOSURE_TOL, BIT_CLOSURE, 0)
     post = ca.Function(f"{name}_post", [x, r_, N0s, f0s, Nts, fts, lims], [tau, status])
 
+    fast = _fast_path(nw, nx, nrow, np.asarray(ca.diag(Hq)).ravel()[:nw], name)
+
     # The MX graph that ties them: CasADi generates each piece and the qrqp solver.
     sm, um, udm = ca.MX.sym("s"), ca.MX.sym("u"), ca.MX.sym("udot")
     cm = ca.MX.sym("c_prev", nc)
     lm = ca.MX.sym("lam_prev", nx + nrow)
     (c_out, res_m, Am, lbam, ubam, lbxm, ubxm, N0m, f0m, Ntm, ftm, limm) = pre(sm, um, udm, cm)
-    # The previous call's multipliers give qrqp its starting active set (see NOTES below).
-    sol = qp(h=Hq, g=gq, a=Am, lba=lbam, uba=ubam, lbx=lbxm, ubx=ubxm,
-             lam_x0=lm[:nx], lam_a0=lm[nx:])
-    tau_m, st_m = post(sol["x"], res_m, N0m, f0m, Ntm, ftm, limm)
+    ok_m, x_fast, lam_fast = fast(Am, lbam, lbxm, ubxm)
+    # Only where the verified closed form does not hold is qrqp called at all: a switch in
+    # the generated C (Function.if_else evaluates one branch). The previous call's
+    # multipliers give qrqp its starting active set.
+    a_s, lba_s, uba_s = ca.MX.sym("a", Am.sparsity()), ca.MX.sym("lba", nrow), \
+        ca.MX.sym("uba", nrow)
+    lbx_s, ubx_s, l0_s = ca.MX.sym("lbx", nx), ca.MX.sym("ubx", nx), ca.MX.sym("lam0", nx + nrow)
+    xf_s, lf_s = ca.MX.sym("x_fast", nx), ca.MX.sym("lam_fast", nx + nrow)
+    sol = qp(h=Hq, g=gq, a=a_s, lba=lba_s, uba=uba_s, lbx=lbx_s, ubx=ubx_s,
+             lam_x0=l0_s[:nx], lam_a0=l0_s[nx:])
+    br_in = [a_s, lba_s, uba_s, lbx_s, ubx_s, l0_s, xf_s, lf_s]
+    br_qp = ca.Function(f"{name}_qrqp", br_in,
+                        [sol["x"], ca.vertcat(sol["lam_x"], sol["lam_a"])])
+    br_fast = ca.Function(f"{name}_closed", br_in, [xf_s, lf_s])
+    branch = ca.Function.if_else(f"{name}_qp_switch", br_fast, br_qp)
+    x_m, lam_m = branch(ok_m, Am, lbam, ubam, lbxm, ubxm, lm, x_fast, lam_fast)
+    tau_m, st_m = post(x_m, res_m, N0m, f0m, Ntm, ftm, limm)
     fun = ca.Function(name, [sm, um, udm, cm, lm],
-                      [tau_m, st_m, c_out, ca.vertcat(sol["lam_x"], sol["lam_a"])],
+                      [tau_m, st_m, c_out, lam_m],
                       ["s", "u", "udot", "c_prev", "lam_prev"], ["tau", "status", "c", "lam"])
     lo, hi = model.kin.route(th)
     c_start = model.kin.assemble(lo, th)
