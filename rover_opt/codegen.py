@@ -114,37 +114,72 @@ def _terms(model: RoverModel, c: ca.SX, theta: np.ndarray) -> dict[str, ca.SX]:
     return model.eliminate(rows["Mr"], rows["Nr"], rows["Wr"], rows["kKr"], rows["Er"])
 
 
-def _fast_path(nw: int, nx: int, nrow: int, h: np.ndarray, name: str) -> ca.Function:
-    """``(A, lba, lbx, ubx) -> ok, x, lam``: the eq. 69 QP's solution in closed form where
-    only eq. 54 binds, verified by the KKT conditions (docs: NOTES_qp.md).
+def _closed_form(nw: int, nx: int, nrow: int, h: np.ndarray, name: str, extra: bool
+                 ) -> ca.Function:
+    """``(A, lba, lbx, ubx) -> ok, x, lam``: the eq. 69 QP's solution in closed form at a
+    guessed active set, verified by the KKT conditions (NOTES_qp.md).
 
-    With every slack at zero and no torque or row bound active, the QP's optimum is the
-    least-loss split of eq. 54: τ = κ·H⁻¹E with κ = b / (EᵀH⁻¹E) (H = diag(h) the copper
-    loss). It is *the* optimum of the convex QP exactly when it is primal feasible (every
-    row a_i·τ ≥ lo_i with zero slack, |τ_j| ≤ lim_j) and dual feasible (the eq. 54 slack
-    pair's reduced costs PENALTY ∓ κ ≥ 0; the row slacks' are PENALTY > 0, the τ bounds'
-    zero). Both are checked without a tolerance, so an ``ok`` answer is the QP's unique τ to
-    rounding, and anything else goes to qrqp. The multipliers are those qrqp reports at that
-    active set (its warm start for the next call): λ_a = (−κ, 0, …), λ_x = (0, …, 0,
-    −(PENALTY − κ), −(PENALTY + κ), −PENALTY, …)."""
+    The guesses keep every slack at zero (a feasible state) and hold eq. 54 (E·τ = b) plus,
+    with ``extra``, one more constraint k: a row a_k·τ ≥ lo_k or a motor bound ±τ_j ≤ lim_j
+    (``extra`` False: eq. 54 alone). With C the held constraints' τ-rows and r their
+    right-hand sides, the equality-constrained QP gives τ = H⁻¹Cᵀy with (C·H⁻¹·Cᵀ)·y = r
+    (H = diag(h), the copper loss). That τ is *the* optimum of the convex QP exactly when it
+    is primal feasible (every other row with zero slack, every other bound) and dual
+    feasible (|y_54| ≤ PENALTY: the eq. 54 slack pair's reduced costs PENALTY ∓ y_54 ≥ 0;
+    a row's 0 ≤ y_k ≤ PENALTY; a bound's y_k ≥ 0); both are checked without a tolerance, so
+    an ``ok`` answer is the QP's unique τ to rounding, and anything else goes further. The
+    first guess that passes is taken. The multipliers are returned in qrqp's convention
+    (∇f + Aᵀλ_a + λ_x = 0), qrqp's warm start for the next call."""
     A = ca.SX.sym("A", nrow, nx)
     lba, lbx, ubx = ca.SX.sym("lba", nrow), ca.SX.sym("lbx", nx), ca.SX.sym("ubx", nx)
-    E, b = A[0, :nw].T, lba[0]
     hinv = ca.DM(1.0 / h)
-    den = ca.dot(E * hinv, E)
-    kappa = b / ca.fmax(den, 1e-300)
-    tau = kappa * hinv * E
-    rows = ca.mtimes(A[1:, :nw], tau) - lba[1:]
-    ok = den > 0
-    ok = ca.logic_and(ok, ca.mmin(rows) >= 0)
-    ok = ca.logic_and(ok, ca.mmin(ca.vertcat(ubx[:nw] - tau, tau - lbx[:nw])) >= 0)
-    ok = ca.logic_and(ok, PENALTY - ca.fabs(kappa) >= 0)
-    x = ca.vertcat(tau, ca.DM.zeros(nx - nw))
-    lam_x = ca.vertcat(ca.DM.zeros(nw), -(PENALTY - kappa), -(PENALTY + kappa),
-                       -PENALTY * ca.DM.ones(nx - nw - 2))
-    lam_a = ca.vertcat(-kappa, ca.DM.zeros(nrow - 1))
-    return ca.Function(f"{name}_fast", [A, lba, lbx, ubx], [ok, x, ca.vertcat(lam_x, lam_a)],
-                       {"cse": True})
+    At = A[:, :nw]
+    # Every constraint in τ-space, as a ≥ r: rows 0 (eq. 54, held always) .. nrow-1, then
+    # the lower bounds τ_j ≥ −lim_j and the upper ones −τ_j ≥ −lim_j.
+    eye = ca.DM.eye(nw)
+    cons = ([(At[i, :].T, lba[i]) for i in range(nrow)]
+            + [(eye[:, j], lbx[j]) for j in range(nw)]
+            + [(-eye[:, j], -ubx[j]) for j in range(nw)])
+    sets = [(k,) for k in range(1, len(cons))] if extra else [()]
+    ok_out, x_out, lam_out = ca.SX(0), ca.SX.zeros(nx), ca.SX.zeros(nx + nrow)
+    for extra_k in reversed(sets):  # the first that passes wins: build from the last
+        act = (0,) + extra_k
+        C = ca.horzcat(*[cons[k][0] for k in act])  # nw × |act|
+        r = ca.vertcat(*[cons[k][1] for k in act])
+        M = ca.mtimes(C.T, hinv * C) if len(act) > 1 else ca.dot(C, hinv * C)
+        if len(act) == 1:
+            ok = M > 0
+            y = r / ca.fmax(M, 1e-300)
+        else:  # 2×2: Cramer's rule
+            det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+            ok = ca.fabs(det) > 1e-12 * ca.fabs(M[0, 0] * M[1, 1])
+            dd = ca.if_else(ok, det, 1.0)
+            y = ca.vertcat((M[1, 1] * r[0] - M[0, 1] * r[1]) / dd,
+                           (M[0, 0] * r[1] - M[1, 0] * r[0]) / dd)
+        tau = hinv * ca.mtimes(C, y)
+        slack = [ca.dot(cons[k][0], tau) - cons[k][1] for k in range(1, len(cons))
+                 if k not in act]
+        ok = ca.logic_and(ok, ca.mmin(ca.vertcat(*slack)) >= 0)
+        ok = ca.logic_and(ok, PENALTY - ca.fabs(y[0]) >= 0)
+        lam_a = ca.SX.zeros(nrow)
+        lam_a[0] = -y[0]
+        lam_x = ca.vertcat(ca.SX.zeros(nw), -(PENALTY - y[0]), -(PENALTY + y[0]),
+                           -PENALTY * ca.SX.ones(nx - nw - 2))
+        for m, k in enumerate(act[1:], start=1):
+            ok = ca.logic_and(ok, y[m] >= 0)
+            if k < nrow:  # a row: its slack's reduced cost PENALTY − y_k ≥ 0 too
+                ok = ca.logic_and(ok, PENALTY - y[m] >= 0)
+                lam_a[k] = -y[m]
+                lam_x[nw + 2 + (k - 1)] = -(PENALTY - y[m])
+            elif k < nrow + nw:
+                lam_x[k - nrow] = -y[m]
+            else:
+                lam_x[k - nrow - nw] = y[m]
+        x = ca.vertcat(tau, ca.SX.zeros(nx - nw))
+        ok_out = ca.if_else(ok, 1, ok_out)
+        x_out = ca.if_else(ok, x, x_out)
+        lam_out = ca.if_else(ok, ca.vertcat(lam_x, lam_a), lam_out)
+    return ca.Function(name, [A, lba, lbx, ubx], [ok_out, x_out, lam_out], {"cse": True})
 
 
 @dataclass(frozen=True)
@@ -334,29 +369,35 @@ def traction_function(model: RoverModel, theta: np.ndarray | None = None,
     status += ca.if_else(eom, BIT_DRIVE, 0) + ca.if_else(r_ > CLOSURE_TOL, BIT_CLOSURE, 0)
     post = ca.Function(f"{name}_post", [x, r_, N0s, f0s, Nts, fts, lims], [tau, status])
 
-    fast = _fast_path(nw, nx, nrow, np.asarray(ca.diag(Hq)).ravel()[:nw], name)
+    h = np.asarray(ca.diag(Hq)).ravel()[:nw]
+    fast = _closed_form(nw, nx, nrow, h, f"{name}_closed1", False)
+    fast2 = _closed_form(nw, nx, nrow, h, f"{name}_closed2", True)
 
-    # The MX graph that ties them: CasADi generates each piece and the qrqp solver.
+    # The MX graph that ties them: CasADi generates each piece and the qrqp solver. Two
+    # switches in the generated C (Function.if_else evaluates one branch): eq. 54 alone in
+    # closed form; else eq. 54 and one more constraint; only if neither verifies, qrqp,
+    # started from the previous call's multipliers (its starting active set).
     sm, um, udm = ca.MX.sym("s"), ca.MX.sym("u"), ca.MX.sym("udot")
     cm = ca.MX.sym("c_prev", nc)
     lm = ca.MX.sym("lam_prev", nx + nrow)
     (c_out, res_m, Am, lbam, ubam, lbxm, ubxm, N0m, f0m, Ntm, ftm, limm) = pre(sm, um, udm, cm)
-    ok_m, x_fast, lam_fast = fast(Am, lbam, lbxm, ubxm)
-    # Only where the verified closed form does not hold is qrqp called at all: a switch in
-    # the generated C (Function.if_else evaluates one branch). The previous call's
-    # multipliers give qrqp its starting active set.
     a_s, lba_s, uba_s = ca.MX.sym("a", Am.sparsity()), ca.MX.sym("lba", nrow), \
         ca.MX.sym("uba", nrow)
     lbx_s, ubx_s, l0_s = ca.MX.sym("lbx", nx), ca.MX.sym("ubx", nx), ca.MX.sym("lam0", nx + nrow)
     xf_s, lf_s = ca.MX.sym("x_fast", nx), ca.MX.sym("lam_fast", nx + nrow)
+    br_in = [a_s, lba_s, uba_s, lbx_s, ubx_s, l0_s, xf_s, lf_s]
     sol = qp(h=Hq, g=gq, a=a_s, lba=lba_s, uba=uba_s, lbx=lbx_s, ubx=ubx_s,
              lam_x0=l0_s[:nx], lam_a0=l0_s[nx:])
-    br_in = [a_s, lba_s, uba_s, lbx_s, ubx_s, l0_s, xf_s, lf_s]
     br_qp = ca.Function(f"{name}_qrqp", br_in,
                         [sol["x"], ca.vertcat(sol["lam_x"], sol["lam_a"])])
-    br_fast = ca.Function(f"{name}_closed", br_in, [xf_s, lf_s])
-    branch = ca.Function.if_else(f"{name}_qp_switch", br_fast, br_qp)
-    x_m, lam_m = branch(ok_m, Am, lbam, ubam, lbxm, ubxm, lm, x_fast, lam_fast)
+    br_pass = ca.Function(f"{name}_closed", br_in, [xf_s, lf_s])
+    sw2 = ca.Function.if_else(f"{name}_switch2", br_pass, br_qp)
+    ok2, x2, l2 = fast2(a_s, lba_s, lbx_s, ubx_s)
+    br_2 = ca.Function(f"{name}_second", br_in,
+                       sw2(ok2, a_s, lba_s, uba_s, lbx_s, ubx_s, l0_s, x2, l2))
+    sw1 = ca.Function.if_else(f"{name}_switch1", br_pass, br_2)
+    ok_m, x_fast, lam_fast = fast(Am, lbam, lbxm, ubxm)
+    x_m, lam_m = sw1(ok_m, Am, lbam, ubam, lbxm, ubxm, lm, x_fast, lam_fast)
     tau_m, st_m = post(x_m, res_m, N0m, f0m, Ntm, ftm, limm)
     fun = ca.Function(name, [sm, um, udm, cm, lm],
                       [tau_m, st_m, c_out, lam_m],
