@@ -119,8 +119,8 @@ def _closed_form(nw: int, nx: int, nrow: int, h: np.ndarray, name: str, extra: b
     """``(A, lba, lbx, ubx) -> ok, x, lam``: the eq. 69 QP's solution in closed form at a
     guessed active set, verified by the KKT conditions (NOTES_qp.md).
 
-    The guesses keep every slack at zero (a feasible state) and hold eq. 54 (E·τ = b) plus,
-    with ``extra``, one more constraint k: a row a_k·τ ≥ lo_k or a motor bound ±τ_j ≤ lim_j
+    The first guesses keep every slack at zero (a feasible state) and hold eq. 54 (E·τ = b)
+    plus, with ``extra``, one more constraint k: a row a_k·τ ≥ lo_k or a motor bound ±τ_j ≤ lim_j
     (``extra`` False: eq. 54 alone). With C the held constraints' τ-rows and r their
     right-hand sides, the equality-constrained QP gives τ = H⁻¹Cᵀy with (C·H⁻¹·Cᵀ)·y = r
     (H = diag(h), the copper loss). That τ is *the* optimum of the convex QP exactly when it
@@ -128,7 +128,10 @@ def _closed_form(nw: int, nx: int, nrow: int, h: np.ndarray, name: str, extra: b
     feasible (|y_54| ≤ PENALTY: the eq. 54 slack pair's reduced costs PENALTY ∓ y_54 ≥ 0;
     a row's 0 ≤ y_k ≤ PENALTY; a bound's y_k ≥ 0); both are checked without a tolerance, so
     an ``ok`` answer is the QP's unique τ to rounding, and anything else goes further. The
-    first guess that passes is taken. The multipliers are returned in qrqp's convention
+    first guess that passes is taken. With ``extra`` there are two more guesses, for states
+    where eq. 54 cannot be met: its multiplier at ±PENALTY, τ = clip(±PENALTY·H⁻¹E, ±lim)
+    (the minimiser of the then separable problem over the motor box), accepted when every
+    row holds with zero slack and the gap b − E·τ has the multiplier's sign. The multipliers are returned in qrqp's convention
     (∇f + Aᵀλ_a + λ_x = 0), qrqp's warm start for the next call."""
     A = ca.SX.sym("A", nrow, nx)
     lba, lbx, ubx = ca.SX.sym("lba", nrow), ca.SX.sym("lbx", nx), ca.SX.sym("ubx", nx)
@@ -179,6 +182,24 @@ def _closed_form(nw: int, nx: int, nrow: int, h: np.ndarray, name: str, extra: b
         ok_out = ca.if_else(ok, 1, ok_out)
         x_out = ca.if_else(ok, x, x_out)
         lam_out = ca.if_else(ok, ca.vertcat(lam_x, lam_a), lam_out)
+    if extra:
+        # Eq. 54 unmet (the motors cannot give b): its multiplier at ±PENALTY, the τ problem
+        # then separable, τ = clip(±PENALTY·H⁻¹E, ±lim), its gap in one slack of the pair.
+        E, b = At[0, :].T, lba[0]
+        for sgn in (1.0, -1.0):
+            y0 = sgn * PENALTY
+            tau = ca.fmin(ubx[:nw], ca.fmax(lbx[:nw], y0 * hinv * E))
+            gap = b - ca.dot(E, tau)  # s+ − s−
+            ok = sgn * gap >= 0
+            ok = ca.logic_and(ok, ca.mmin(ca.mtimes(At[1:, :], tau) - lba[1:]) >= 0)
+            x = ca.vertcat(tau, ca.fmax(gap, 0), ca.fmax(-gap, 0), ca.SX.zeros(nx - nw - 2))
+            lam_x = ca.vertcat(y0 * E - tau / hinv, -(PENALTY - y0), -(PENALTY + y0),
+                               -PENALTY * ca.SX.ones(nx - nw - 2))
+            lam_a = ca.vertcat(-y0, ca.SX.zeros(nrow - 1))
+            first = ca.logic_not(ok_out)
+            ok_out = ca.logic_or(ok_out, ok)
+            x_out = ca.if_else(ca.logic_and(first, ok), x, x_out)
+            lam_out = ca.if_else(ca.logic_and(first, ok), ca.vertcat(lam_x, lam_a), lam_out)
     return ca.Function(name, [A, lba, lbx, ubx], [ok_out, x_out, lam_out], {"cse": True})
 
 
