@@ -12,9 +12,11 @@ from rover_opt.codegen import (
     BIT_CLOSURE,
     BIT_DRIVE,
     BIT_SOLVER,
+    _closed_form,
     build_harness,
     codegen_traction,
     compare,
+    traction_function,
     heap_calls,
     python_reference,
     python_status,
@@ -87,17 +89,58 @@ def test_acceleration_matches_python(cedra_model, cedra_c, udot):
 
 
 def test_infeasible_states_flagged_as_python(cedra_model, cedra_c):
-    """At 0.5 m/s CEDRA lifts and slips wheels over the bump (Python reports infeasible): the
-    C status names the same wheels and limits; the least-violation torques agree too."""
-    lo, _ = cedra_model.kin.route(cedra_model.theta0)
-    states = _route_states(cedra_model, 0.5, 0.0, step=1e-3, span=(lo, 0.2))
+    """At 0.5 m/s CEDRA lifts and slips wheels over the bump and, past it, cannot meet eq. 54
+    (Python reports infeasible): the C status names the same wheels and limits; the
+    least-violation torques agree too, and the QP is solved at every state of the crossing
+    (qrqp alone failed on 43 of them, from the saturated states on)."""
+    states = _route_states(cedra_model, 0.5, 0.0, step=1e-3)
     tau_c, st_c, tau_py, st_py, res = _check_crossing(cedra_model, cedra_c[1], states)
-    ok = (st_c & (BIT_SOLVER | BIT_CLOSURE)) == 0
-    assert ok.mean() > 0.99  # qrqp fails on a few infeasible states, and says so
-    assert sum(not r.feasible for r in res) > 100
-    np.testing.assert_array_equal(st_c[ok], st_py[ok])
-    assert compare(tau_c[ok], tau_py[ok]) <= TOL
-    assert np.all(np.isnan(tau_c[~ok]))
+    assert np.all((st_c & (BIT_SOLVER | BIT_CLOSURE)) == 0)
+    assert sum(not r.feasible for r in res) > 800
+    np.testing.assert_array_equal(st_c, st_py)
+    assert compare(tau_c, tau_py) <= TOL
+
+
+@pytest.mark.parametrize("u, extra", [(0.2, False), (0.2, True), (0.5, True)])
+def test_closed_forms_are_the_qp_optimum(cedra_model, u, extra):
+    """Where a closed form accepts a state, its x is qpOASES's (to rounding) and its
+    multipliers satisfy the QP's stationarity in qrqp's convention (∇f + Aᵀλ_a + λ_x = 0,
+    so they are a valid warm start); the second stage covers what the first does not."""
+    import casadi as ca
+
+    code = traction_function(cedra_model)
+    nw = cedra_model.nw
+    nx = code.H.shape[0]
+    nrow = code.n_lam - nx
+    h = np.diag(code.H)[:nw]
+    F = _closed_form(nw, nx, nrow, h, "f", extra)
+    F1 = _closed_form(nw, nx, nrow, h, "f1", False)
+    lo, hi = cedra_model.kin.route(cedra_model.theta0)
+    c = code.c_start
+    A0 = code.pre(lo, u, 0.0, c)[2]
+    qp = ca.conic("q", "qpoases", {"h": ca.Sparsity.dense(nx, nx),
+                                   "a": ca.Sparsity.dense(*A0.shape)},
+                  {"printLevel": "none", "error_on_fail": False})
+    taken = 0
+    for s in np.linspace(lo, hi, 301):
+        c, _, A, lba, uba, lbx, ubx, *_ = code.pre(s, u, 0.0, c)
+        if extra and bool(F1(A, lba, lbx, ubx)[0]):
+            continue  # the first stage takes it
+        ok, x, lam = F(A, lba, lbx, ubx)
+        if not bool(ok):
+            continue
+        taken += 1
+        x, lam = np.ravel(x), np.ravel(lam)
+        sol = qp(h=code.H, g=code.g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        assert qp.stats()["success"]
+        xq = np.ravel(sol["x"])
+        assert compare(x[:nw], xq[:nw]) <= TOL
+        assert np.allclose(x[nw:], xq[nw:], atol=1e-8)
+        Ad = np.asarray(ca.DM(A))
+        kkt = code.H @ x + code.g + Ad.T @ lam[nx:] + lam[:nx]
+        assert np.max(np.abs(kkt)) <= 1e-9 * 1e4
+        assert np.all(lam[nx:][1:] <= 0) and np.all(np.asarray(lbx).ravel()[nw:] == 0)
+    assert taken > (250 if not extra and u == 0.2 else 5)
 
 
 def test_low_friction_override(cedra_model, tmp_path):
@@ -107,11 +150,10 @@ def test_low_friction_override(cedra_model, tmp_path):
     lo, _ = cedra_model.kin.route(cedra_model.theta0)
     states = _route_states(cedra_model, 0.2, 0.0, step=2e-3, span=(lo, 0.3))
     tau_c, st_c, tau_py, st_py, res = _check_crossing(cedra_model, exe, states, mu=0.2)
-    ok = (st_c & BIT_SOLVER) == 0
     assert any(v.kind == "slip" for r in res for v in r.violations)
-    assert ok.mean() > 0.99
-    np.testing.assert_array_equal(st_c[ok], st_py[ok])
-    assert compare(tau_c[ok], tau_py[ok]) <= TOL
+    assert np.all((st_c & BIT_SOLVER) == 0)
+    np.testing.assert_array_equal(st_c, st_py)
+    assert compare(tau_c, tau_py) <= TOL
 
 
 @pytest.mark.slow
@@ -126,11 +168,11 @@ def test_other_topologies(rover, tmp_path):
     for u, udot in ((model.rover.drive.speed, 0.0), (0.6, 0.8)):
         states = _route_states(model, u, udot, step=2e-3)
         tau_c, st_c, tau_py, st_py, _ = _check_crossing(model, exe, states)
-        # After a failed QP the pose is kept, so the next call may also miss the closure.
-        ok = (st_c & (BIT_SOLVER | BIT_CLOSURE)) == 0
-        assert ok.mean() > 0.95  # six_wheeler at 0.6 m/s, 0.8 m/s²: qrqp fails on 3.6%
-        np.testing.assert_array_equal(st_c[ok], st_py[ok])
-        assert compare(tau_c[ok], tau_py[ok]) <= TOL
+        # qrqp alone failed on 3.6 % of the six-wheeler's states at 0.6 m/s, 0.8 m/s²; the
+        # closed forms take the saturated ones.
+        assert np.all((st_c & (BIT_SOLVER | BIT_CLOSURE)) == 0)
+        np.testing.assert_array_equal(st_c, st_py)
+        assert compare(tau_c, tau_py) <= TOL
 
 
 def test_closure_flag_on_a_jump(cedra_model, cedra_c):
