@@ -11,7 +11,10 @@ that does at one state what the Python tool does with ``Kinematics.assemble``,
    coordinates ``c_prev`` (the warm start), with the reference entry set to ``s`` and the same
    0.3 rad step damping as ``assemble``;
 2. eq. 54's terms and the ground-force maps (G, Gn, H by symbolic QR solves with Φ_p);
-3. the eq. 69 QP with the same L1-slack rows as ``traction.py``, solved by CasADi's ``qrqp``
+3. the eq. 69 QP with the same L1-slack rows as ``traction.py``: first in closed form at the
+   active sets that cover most states (eq. 54 alone; eq. 54 and one more row or motor
+   bound; eq. 54 unmet with every torque clipped), each accepted only where the KKT
+   conditions hold (:func:`_closed_form`, NOTES_qp.md); elsewhere by CasADi's ``qrqp``
    (an active-set solver whose C CasADi generates; qpOASES's cannot be generated);
 4. the same infeasibility report as ``TractionController.solve``, as a bit mask.
 
@@ -119,20 +122,24 @@ def _closed_form(nw: int, nx: int, nrow: int, h: np.ndarray, name: str, extra: b
     """``(A, lba, lbx, ubx) -> ok, x, lam``: the eq. 69 QP's solution in closed form at a
     guessed active set, verified by the KKT conditions (NOTES_qp.md).
 
-    The first guesses keep every slack at zero (a feasible state) and hold eq. 54 (E·τ = b)
-    plus, with ``extra``, one more constraint k: a row a_k·τ ≥ lo_k or a motor bound ±τ_j ≤ lim_j
-    (``extra`` False: eq. 54 alone). With C the held constraints' τ-rows and r their
-    right-hand sides, the equality-constrained QP gives τ = H⁻¹Cᵀy with (C·H⁻¹·Cᵀ)·y = r
-    (H = diag(h), the copper loss). That τ is *the* optimum of the convex QP exactly when it
-    is primal feasible (every other row with zero slack, every other bound) and dual
-    feasible (|y_54| ≤ PENALTY: the eq. 54 slack pair's reduced costs PENALTY ∓ y_54 ≥ 0;
-    a row's 0 ≤ y_k ≤ PENALTY; a bound's y_k ≥ 0); both are checked without a tolerance, so
-    an ``ok`` answer is the QP's unique τ to rounding, and anything else goes further. The
-    first guess that passes is taken. With ``extra`` there are two more guesses, for states
-    where eq. 54 cannot be met: its multiplier at ±PENALTY, τ = clip(±PENALTY·H⁻¹E, ±lim)
-    (the minimiser of the then separable problem over the motor box), accepted when every
-    row holds with zero slack and the gap b − E·τ has the multiplier's sign. The multipliers are returned in qrqp's convention
-    (∇f + Aᵀλ_a + λ_x = 0), qrqp's warm start for the next call."""
+    The first guesses keep every slack at zero (a feasible state) and hold eq. 54
+    (E·τ = b) plus, with ``extra``, one more constraint k: a row a_k·τ ≥ lo_k or a motor
+    bound ±τ_j ≤ lim_j (``extra`` False: eq. 54 alone). With C the held constraints'
+    τ-rows and r their right-hand sides, the equality-constrained QP gives τ = H⁻¹Cᵀy with
+    (C·H⁻¹·Cᵀ)·y = r (H = diag(h), the copper loss). That τ is *the* optimum of the convex
+    QP exactly when it is primal feasible (every other row with zero slack, every other
+    bound) and dual feasible (|y_54| ≤ PENALTY: the eq. 54 slack pair's reduced costs
+    PENALTY ∓ y_54 ≥ 0; a row's 0 ≤ y_k ≤ PENALTY; a bound's y_k ≥ 0); both are checked
+    without a tolerance, so an ``ok`` answer is the QP's unique τ to rounding, and anything
+    else goes further. The first guess that passes is taken.
+
+    With ``extra`` there are two more guesses, for states where eq. 54 cannot be met: its
+    multiplier at ±PENALTY, τ = clip(±PENALTY·H⁻¹E, ±lim) (the minimiser of the then
+    separable problem over the motor box), accepted when every row holds with zero slack and
+    the gap b − E·τ has the multiplier's sign.
+
+    The multipliers are returned in qrqp's convention (∇f + Aᵀλ_a + λ_x = 0): they are the
+    next call's warm start should it reach qrqp."""
     A = ca.SX.sym("A", nrow, nx)
     lba, lbx, ubx = ca.SX.sym("lba", nrow), ca.SX.sym("lbx", nx), ca.SX.sym("ubx", nx)
     hinv = ca.DM(1.0 / h)
@@ -215,7 +222,8 @@ class TractionCode:
         (m, rad), lam_prev and lam (n_lam,) the QP's multipliers (its warm start; zeros for a
         cold start), tau (nw,) planar torques (N·m), status the bit mask of
         :func:`wheel_bit`, :data:`BIT_DRIVE`, :data:`BIT_CLOSURE` (an integer held in a
-        double). It raises (the C returns non-zero) when qrqp fails.
+        double). It raises (the C returns non-zero) when qrqp fails (it is called only where
+        no closed form of :func:`_closed_form` holds).
     c_start : ndarray
         The assembled pose at ``s_start``: the first call's ``c_prev``.
     s_start, s_end : float
@@ -491,7 +499,8 @@ HARNESS = r"""/* Hand-written harness of the generated traction controller (rove
  *   ./harness            reads lines "s u udot" from stdin (route order), prints
  *                        "tau_1 ... tau_n status" per line (%.17g)
  *   ./harness --bench [N] [PASSES]  times N calls along the built-in route at the drive
- *                        speed (udot 0), PASSES times; prints median and worst per call, us
+ *                        speed (udot 0), PASSES times; prints the median, p99, p99.9 and
+ *                        worst time per call, and the slowest state's fastest pass, us
  * Build: cc -O2 -o harness harness.c traction.c -lm
  */
 #define _POSIX_C_SOURCE 199309L
@@ -550,6 +559,8 @@ static double t[MAX_TIMED];  /* call times, us: static like everything else */
 static int bench(long n, long passes) {
   double tau[TRACTION_NW];
   long i, p, m = 0;
+  double worst_min = 0;
+  long worst_i = 0;
   int st = 0;
   if (n * passes > MAX_TIMED) {
     fprintf(stderr, "harness: at most %d timed calls\n", MAX_TIMED);
@@ -565,9 +576,18 @@ static int bench(long n, long passes) {
       t[m++] = now_us() - t0;
     }
   }
+  /* Each state's fastest pass, then the slowest state: the worst case of the code itself
+   * (what the OS adds to a call hits one pass, not all of them). */
+  for (i = 0; i < n; ++i) {
+    double lo = t[i];
+    for (p = 1; p < passes; ++p) lo = t[p * n + i] < lo ? t[p * n + i] : lo;
+    if (lo > worst_min) { worst_min = lo; worst_i = i; }
+  }
   qsort(t, m, sizeof(double), cmp);
-  printf("calls %ld median_us %.3f p99_us %.3f worst_us %.3f status_or %d\n", m, t[m / 2],
-         t[(long) (0.99 * (m - 1))], t[m - 1], st);
+  printf("calls %ld median_us %.3f p99_us %.3f p999_us %.3f worst_us %.3f "
+         "worst_state_min_us %.3f worst_state %ld status_or %d\n", m, t[m / 2],
+         t[(long) (0.99 * (m - 1))], t[(long) (0.999 * (m - 1))], t[m - 1], worst_min, worst_i,
+         st);
   return 0;
 }
 
@@ -601,8 +621,9 @@ Build (no other file, no library but libm):
 - `harness.c`: hand-written; keeps the pose and the QP multipliers between calls (warm start).
   `./harness < states` reads lines `s u udot` in route order and prints
   `tau_1 ... tau_{nw} status` per line (%.17g); `./harness --bench [N] [PASSES]` times N calls
-  along the built-in route at the drive speed, PASSES times, and prints the median and worst
-  time per call in microseconds.
+  along the built-in route at the drive speed, PASSES times, and prints the median, p99,
+  p99.9 and worst time per call and the slowest state's fastest pass (`worst_state_min_us`:
+  the code's own worst case, without what the OS adds to single calls), in microseconds.
 
 Inputs: `s` the reference wheel's path position ({pos}, m; the abscissa rover_opt's route and
 `Kinematics.assemble` use), `u` the reference wheel centre's speed along its path (m/s), `udot`

@@ -16,11 +16,11 @@ from rover_opt.codegen import (
     build_harness,
     codegen_traction,
     compare,
-    traction_function,
     heap_calls,
     python_reference,
     python_status,
     run_harness,
+    traction_function,
 )
 
 from .conftest import BUMP, CEDRA, ROOT
