@@ -117,6 +117,32 @@ def _terms(model: RoverModel, c: ca.SX, theta: np.ndarray) -> dict[str, ca.SX]:
     return model.eliminate(rows["Mr"], rows["Nr"], rows["Wr"], rows["kKr"], rows["Er"])
 
 
+def _saturated(At: ca.SX, lba: ca.SX, lbx: ca.SX, ubx: ca.SX, hinv: ca.DM, nx: int,
+               nrow: int, ok_out: ca.SX, x_out: ca.SX, lam_out: ca.SX
+               ) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """The guesses for states where eq. 54 cannot be met (:func:`_closed_form`), taken where
+    ``ok_out`` is not yet set."""
+    nw = At.shape[1]
+    # Eq. 54 unmet (the motors cannot give b): its multiplier at ±PENALTY, the τ problem
+    # then separable, τ = clip(±PENALTY·H⁻¹E, ±lim), its gap in one slack of the pair.
+    E, b = At[0, :].T, lba[0]
+    for sgn in (1.0, -1.0):
+        y0 = sgn * PENALTY
+        tau = ca.fmin(ubx[:nw], ca.fmax(lbx[:nw], y0 * hinv * E))
+        gap = b - ca.dot(E, tau)  # s+ − s−
+        ok = sgn * gap >= 0
+        ok = ca.logic_and(ok, ca.mmin(ca.mtimes(At[1:, :], tau) - lba[1:]) >= 0)
+        x = ca.vertcat(tau, ca.fmax(gap, 0), ca.fmax(-gap, 0), ca.SX.zeros(nx - nw - 2))
+        lam_x = ca.vertcat(y0 * E - tau / hinv, -(PENALTY - y0), -(PENALTY + y0),
+                           -PENALTY * ca.SX.ones(nx - nw - 2))
+        lam_a = ca.vertcat(-y0, ca.SX.zeros(nrow - 1))
+        first = ca.logic_not(ok_out)
+        ok_out = ca.logic_or(ok_out, ok)
+        x_out = ca.if_else(ca.logic_and(first, ok), x, x_out)
+        lam_out = ca.if_else(ca.logic_and(first, ok), ca.vertcat(lam_x, lam_a), lam_out)
+    return ok_out, x_out, lam_out
+
+
 def _closed_form(nw: int, nx: int, nrow: int, h: np.ndarray, name: str, extra: bool
                  ) -> ca.Function:
     """``(A, lba, lbx, ubx) -> ok, x, lam``: the eq. 69 QP's solution in closed form at a
@@ -190,24 +216,66 @@ def _closed_form(nw: int, nx: int, nrow: int, h: np.ndarray, name: str, extra: b
         x_out = ca.if_else(ok, x, x_out)
         lam_out = ca.if_else(ok, ca.vertcat(lam_x, lam_a), lam_out)
     if extra:
-        # Eq. 54 unmet (the motors cannot give b): its multiplier at ±PENALTY, the τ problem
-        # then separable, τ = clip(±PENALTY·H⁻¹E, ±lim), its gap in one slack of the pair.
-        E, b = At[0, :].T, lba[0]
-        for sgn in (1.0, -1.0):
-            y0 = sgn * PENALTY
-            tau = ca.fmin(ubx[:nw], ca.fmax(lbx[:nw], y0 * hinv * E))
-            gap = b - ca.dot(E, tau)  # s+ − s−
-            ok = sgn * gap >= 0
-            ok = ca.logic_and(ok, ca.mmin(ca.mtimes(At[1:, :], tau) - lba[1:]) >= 0)
-            x = ca.vertcat(tau, ca.fmax(gap, 0), ca.fmax(-gap, 0), ca.SX.zeros(nx - nw - 2))
-            lam_x = ca.vertcat(y0 * E - tau / hinv, -(PENALTY - y0), -(PENALTY + y0),
-                               -PENALTY * ca.SX.ones(nx - nw - 2))
-            lam_a = ca.vertcat(-y0, ca.SX.zeros(nrow - 1))
-            first = ca.logic_not(ok_out)
-            ok_out = ca.logic_or(ok_out, ok)
-            x_out = ca.if_else(ca.logic_and(first, ok), x, x_out)
-            lam_out = ca.if_else(ca.logic_and(first, ok), ca.vertcat(lam_x, lam_a), lam_out)
+        ok_out, x_out, lam_out = _saturated(At, lba, lbx, ubx, hinv, nx, nrow,
+                                            ok_out, x_out, lam_out)
     return ca.Function(name, [A, lba, lbx, ubx], [ok_out, x_out, lam_out], {"cse": True})
+
+
+def _closed_pick(nw: int, nx: int, nrow: int, h: np.ndarray, name: str) -> ca.Function:
+    """``(A, lba, lbx, ubx) -> ok, x, lam``: the guess of eq. 54 plus the one constraint that
+    eq. 54's least-loss split τ₁ = κ·H⁻¹E violates most, verified as in
+    :func:`_closed_form` (same KKT checks, no tolerance).
+
+    If the optimum holds eq. 54 and one more constraint k with y_k > 0, τ₁ violates k (were
+    τ₁ feasible for k, it would minimise the loss under eq. 54 and k). So this one guess,
+    a tenth of the code of all of them, finds most such states; where it does not, the
+    full set of :func:`_closed_form` follows. The two guesses for eq. 54 unmet follow
+    here too (:func:`_saturated`)."""
+    A = ca.SX.sym("A", nrow, nx)
+    lba, lbx, ubx = ca.SX.sym("lba", nrow), ca.SX.sym("lbx", nx), ca.SX.sym("ubx", nx)
+    hinv = ca.DM(1.0 / h)
+    At = A[:, :nw]
+    E, b = At[0, :].T, lba[0]
+    eye = ca.DM.eye(nw)
+    cons = ([(At[i, :].T, lba[i]) for i in range(1, nrow)]
+            + [(eye[:, j], lbx[j]) for j in range(nw)]
+            + [(-eye[:, j], -ubx[j]) for j in range(nw)])
+    den = ca.dot(E, hinv * E)
+    tau1 = b / ca.fmax(den, 1e-300) * hinv * E
+    sig = [ca.dot(a, tau1) - r for a, r in cons]
+    # The most violated constraint, as a one-hot vector (straight-line code: no indexing).
+    best = sig[0]
+    for k in range(1, len(cons)):
+        best = ca.fmin(best, sig[k])
+    hot, taken = [], ca.SX(0)
+    for k in range(len(cons)):
+        hk = ca.logic_and(ca.logic_not(taken), sig[k] == best)
+        hot.append(hk)
+        taken = ca.logic_or(taken, hk)
+    a_k = sum((ca.if_else(hot[k], cons[k][0], ca.DM.zeros(nw)) for k in range(len(cons))),
+              ca.SX.zeros(nw))
+    r_k = sum((ca.if_else(hot[k], cons[k][1], 0) for k in range(len(cons))), ca.SX(0))
+    m00, m01, m11 = den, ca.dot(E, hinv * a_k), ca.dot(a_k, hinv * a_k)
+    det = m00 * m11 - m01 * m01
+    ok = ca.logic_and(den > 0, ca.fabs(det) > 1e-12 * ca.fabs(m00 * m11))
+    dd = ca.if_else(ok, det, 1.0)
+    y0 = (m11 * b - m01 * r_k) / dd
+    yk = (m00 * r_k - m01 * b) / dd
+    tau = hinv * (y0 * E + yk * a_k)
+    rest = [ca.if_else(hot[k], 0, ca.dot(a, tau) - r) for k, (a, r) in enumerate(cons)]
+    ok = ca.logic_and(ok, ca.logic_and(best < 0, ca.mmin(ca.vertcat(*rest)) >= 0))
+    ok = ca.logic_and(ok, ca.logic_and(PENALTY - ca.fabs(y0) >= 0, yk >= 0))
+    is_row = sum((ca.if_else(hot[k], 1, 0) for k in range(nrow - 1)), ca.SX(0))
+    ok = ca.logic_and(ok, ca.logic_or(is_row == 0, PENALTY - yk >= 0))
+    lam_a = ca.vertcat(-y0, *[ca.if_else(hot[k], -yk, 0) for k in range(nrow - 1)])
+    lam_slack = [ca.if_else(hot[k], -(PENALTY - yk), -PENALTY) for k in range(nrow - 1)]
+    lam_tau = [ca.if_else(hot[nrow - 1 + j], -yk, 0) + ca.if_else(hot[nrow - 1 + nw + j], yk, 0)
+               for j in range(nw)]
+    lam_x = ca.vertcat(*lam_tau, -(PENALTY - y0), -(PENALTY + y0), *lam_slack)
+    x = ca.vertcat(tau, ca.SX.zeros(nx - nw))
+    ok, x, lam = _saturated(At, lba, lbx, ubx, hinv, nx, nrow, ok, x,
+                            ca.vertcat(lam_x, lam_a))
+    return ca.Function(name, [A, lba, lbx, ubx], [ok, x, lam], {"cse": True})
 
 
 @dataclass(frozen=True)
@@ -401,11 +469,13 @@ def traction_function(model: RoverModel, theta: np.ndarray | None = None,
     h = np.asarray(ca.diag(Hq)).ravel()[:nw]
     fast = _closed_form(nw, nx, nrow, h, f"{name}_closed1", False)
     fast2 = _closed_form(nw, nx, nrow, h, f"{name}_closed2", True)
+    pick = _closed_pick(nw, nx, nrow, h, f"{name}_pick")
 
-    # The MX graph that ties them: CasADi generates each piece and the qrqp solver. Two
+    # The MX graph that ties them: CasADi generates each piece and the qrqp solver. Three
     # switches in the generated C (Function.if_else evaluates one branch): eq. 54 alone in
-    # closed form; else eq. 54 and one more constraint; only if neither verifies, qrqp,
-    # started from the previous call's multipliers (its starting active set).
+    # closed form; else eq. 54 and the constraint that split violates most, or eq. 54 unmet
+    # (_closed_pick); else eq. 54 and any one more constraint (_closed_form); only if none
+    # verifies, qrqp, started from the previous call's multipliers (its starting active set).
     sm, um, udm = ca.MX.sym("s"), ca.MX.sym("u"), ca.MX.sym("udot")
     cm = ca.MX.sym("c_prev", nc)
     lm = ca.MX.sym("lam_prev", nx + nrow)
@@ -422,9 +492,13 @@ def traction_function(model: RoverModel, theta: np.ndarray | None = None,
     br_pass = ca.Function(f"{name}_closed", br_in, [xf_s, lf_s])
     sw2 = ca.Function.if_else(f"{name}_switch2", br_pass, br_qp)
     ok2, x2, l2 = fast2(a_s, lba_s, lbx_s, ubx_s)
-    br_2 = ca.Function(f"{name}_second", br_in,
+    br_2 = ca.Function(f"{name}_third", br_in,
                        sw2(ok2, a_s, lba_s, uba_s, lbx_s, ubx_s, l0_s, x2, l2))
-    sw1 = ca.Function.if_else(f"{name}_switch1", br_pass, br_2)
+    swp = ca.Function.if_else(f"{name}_switch_pick", br_pass, br_2)
+    okp, xp, lp = pick(a_s, lba_s, lbx_s, ubx_s)
+    br_p = ca.Function(f"{name}_second", br_in,
+                       swp(okp, a_s, lba_s, uba_s, lbx_s, ubx_s, l0_s, xp, lp))
+    sw1 = ca.Function.if_else(f"{name}_switch1", br_pass, br_p)
     ok_m, x_fast, lam_fast = fast(Am, lbam, lbxm, ubxm)
     x_m, lam_m = sw1(ok_m, Am, lbam, ubam, lbxm, ubxm, lm, x_fast, lam_fast)
     tau_m, st_m = post(x_m, res_m, N0m, f0m, Ntm, ftm, limm)

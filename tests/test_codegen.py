@@ -13,6 +13,7 @@ from rover_opt.codegen import (
     BIT_DRIVE,
     BIT_SOLVER,
     _closed_form,
+    _closed_pick,
     build_harness,
     codegen_traction,
     compare,
@@ -101,11 +102,12 @@ def test_infeasible_states_flagged_as_python(cedra_model, cedra_c):
     assert compare(tau_c, tau_py) <= TOL
 
 
-@pytest.mark.parametrize("u, extra", [(0.2, False), (0.2, True), (0.5, True)])
-def test_closed_forms_are_the_qp_optimum(cedra_model, u, extra):
+@pytest.mark.parametrize("u, stage", [(0.2, "one"), (0.2, "pick"), (0.2, "all"), (0.5, "pick"),
+                                      (0.5, "all")])
+def test_closed_forms_are_the_qp_optimum(cedra_model, u, stage):
     """Where a closed form accepts a state, its x is qpOASES's (to rounding) and its
     multipliers satisfy the QP's stationarity in qrqp's convention (∇f + Aᵀλ_a + λ_x = 0,
-    so they are a valid warm start); the second stage covers what the first does not."""
+    so they are a valid warm start); the later stages cover what the first does not."""
     import casadi as ca
 
     code = traction_function(cedra_model)
@@ -113,7 +115,9 @@ def test_closed_forms_are_the_qp_optimum(cedra_model, u, extra):
     nx = code.H.shape[0]
     nrow = code.n_lam - nx
     h = np.diag(code.H)[:nw]
-    F = _closed_form(nw, nx, nrow, h, "f", extra)
+    extra = stage != "one"
+    F = (_closed_pick(nw, nx, nrow, h, "f") if stage == "pick"
+         else _closed_form(nw, nx, nrow, h, "f", extra))
     F1 = _closed_form(nw, nx, nrow, h, "f1", False)
     lo, hi = cedra_model.kin.route(cedra_model.theta0)
     c = code.c_start
