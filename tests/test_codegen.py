@@ -134,16 +134,16 @@ def test_closed_forms_are_the_qp_optimum(cedra_model, u, stage):
         if not bool(ok):
             continue
         taken += 1
-        x, lam = np.ravel(x), np.ravel(lam)
+        x, lam = x.full().ravel(), lam.full().ravel()
         sol = qp(h=code.H, g=code.g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         assert qp.stats()["success"]
-        xq = np.ravel(sol["x"])
+        xq = sol["x"].full().ravel()
         assert compare(x[:nw], xq[:nw]) <= TOL
         assert np.allclose(x[nw:], xq[nw:], atol=1e-8)
-        Ad = np.asarray(ca.DM(A))
+        Ad = A.full()
         kkt = code.H @ x + code.g + Ad.T @ lam[nx:] + lam[:nx]
         assert np.max(np.abs(kkt)) <= 1e-9 * 1e4
-        assert np.all(lam[nx:][1:] <= 0) and np.all(np.asarray(lbx).ravel()[nw:] == 0)
+        assert np.all(lam[nx:][1:] <= 0) and np.all(lbx.full().ravel()[nw:] == 0)
     assert taken > (250 if not extra and u == 0.2 else 5)
 
 
