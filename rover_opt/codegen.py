@@ -11,7 +11,10 @@ that does at one state what the Python tool does with ``Kinematics.assemble``,
    coordinates ``c_prev`` (the warm start), with the reference entry set to ``s`` and the same
    0.3 rad step damping as ``assemble``;
 2. eq. 54's terms and the ground-force maps (G, Gn, H by symbolic QR solves with Φ_p);
-3. the eq. 69 QP with the same L1-slack rows as ``traction.py``, solved by CasADi's ``qrqp``
+3. the eq. 69 QP with the same L1-slack rows as ``traction.py``: first in closed form at the
+   active sets that cover most states (eq. 54 alone; eq. 54 and one more row or motor
+   bound; eq. 54 unmet with every torque clipped), each accepted only where the KKT
+   conditions hold (:func:`_closed_form`, NOTES_qp.md); elsewhere by CasADi's ``qrqp``
    (an active-set solver whose C CasADi generates; qpOASES's cannot be generated);
 4. the same infeasibility report as ``TractionController.solve``, as a bit mask.
 
@@ -114,6 +117,167 @@ def _terms(model: RoverModel, c: ca.SX, theta: np.ndarray) -> dict[str, ca.SX]:
     return model.eliminate(rows["Mr"], rows["Nr"], rows["Wr"], rows["kKr"], rows["Er"])
 
 
+def _saturated(At: ca.SX, lba: ca.SX, lbx: ca.SX, ubx: ca.SX, hinv: ca.DM, nx: int,
+               nrow: int, ok_out: ca.SX, x_out: ca.SX, lam_out: ca.SX
+               ) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """The guesses for states where eq. 54 cannot be met (:func:`_closed_form`), taken where
+    ``ok_out`` is not yet set."""
+    nw = At.shape[1]
+    # Eq. 54 unmet (the motors cannot give b): its multiplier at ±PENALTY, the τ problem
+    # then separable, τ = clip(±PENALTY·H⁻¹E, ±lim), its gap in one slack of the pair.
+    E, b = At[0, :].T, lba[0]
+    for sgn in (1.0, -1.0):
+        y0 = sgn * PENALTY
+        tau = ca.fmin(ubx[:nw], ca.fmax(lbx[:nw], y0 * hinv * E))
+        gap = b - ca.dot(E, tau)  # s+ − s−
+        ok = sgn * gap >= 0
+        ok = ca.logic_and(ok, ca.mmin(ca.mtimes(At[1:, :], tau) - lba[1:]) >= 0)
+        x = ca.vertcat(tau, ca.fmax(gap, 0), ca.fmax(-gap, 0), ca.SX.zeros(nx - nw - 2))
+        lam_x = ca.vertcat(y0 * E - tau / hinv, -(PENALTY - y0), -(PENALTY + y0),
+                           -PENALTY * ca.SX.ones(nx - nw - 2))
+        lam_a = ca.vertcat(-y0, ca.SX.zeros(nrow - 1))
+        first = ca.logic_not(ok_out)
+        ok_out = ca.logic_or(ok_out, ok)
+        x_out = ca.if_else(ca.logic_and(first, ok), x, x_out)
+        lam_out = ca.if_else(ca.logic_and(first, ok), ca.vertcat(lam_x, lam_a), lam_out)
+    return ok_out, x_out, lam_out
+
+
+def _closed_form(nw: int, nx: int, nrow: int, h: np.ndarray, name: str, extra: bool
+                 ) -> ca.Function:
+    """``(A, lba, lbx, ubx) -> ok, x, lam``: the eq. 69 QP's solution in closed form at a
+    guessed active set, verified by the KKT conditions (NOTES_qp.md).
+
+    The first guesses keep every slack at zero (a feasible state) and hold eq. 54
+    (E·τ = b) plus, with ``extra``, one more constraint k: a row a_k·τ ≥ lo_k or a motor
+    bound ±τ_j ≤ lim_j (``extra`` False: eq. 54 alone). With C the held constraints'
+    τ-rows and r their right-hand sides, the equality-constrained QP gives τ = H⁻¹Cᵀy with
+    (C·H⁻¹·Cᵀ)·y = r (H = diag(h), the copper loss). That τ is *the* optimum of the convex
+    QP exactly when it is primal feasible (every other row with zero slack, every other
+    bound) and dual feasible (|y_54| ≤ PENALTY: the eq. 54 slack pair's reduced costs
+    PENALTY ∓ y_54 ≥ 0; a row's 0 ≤ y_k ≤ PENALTY; a bound's y_k ≥ 0); both are checked
+    without a tolerance, so an ``ok`` answer is the QP's unique τ to rounding, and anything
+    else goes further. The first guess that passes is taken.
+
+    With ``extra`` there are two more guesses, for states where eq. 54 cannot be met: its
+    multiplier at ±PENALTY, τ = clip(±PENALTY·H⁻¹E, ±lim) (the minimiser of the then
+    separable problem over the motor box), accepted when every row holds with zero slack and
+    the gap b − E·τ has the multiplier's sign.
+
+    The multipliers are returned in qrqp's convention (∇f + Aᵀλ_a + λ_x = 0): they are the
+    next call's warm start should it reach qrqp."""
+    A = ca.SX.sym("A", nrow, nx)
+    lba, lbx, ubx = ca.SX.sym("lba", nrow), ca.SX.sym("lbx", nx), ca.SX.sym("ubx", nx)
+    hinv = ca.DM(1.0 / h)
+    At = A[:, :nw]
+    # Every constraint in τ-space, as a ≥ r: rows 0 (eq. 54, held always) .. nrow-1, then
+    # the lower bounds τ_j ≥ −lim_j and the upper ones −τ_j ≥ −lim_j.
+    eye = ca.DM.eye(nw)
+    cons = ([(At[i, :].T, lba[i]) for i in range(nrow)]
+            + [(eye[:, j], lbx[j]) for j in range(nw)]
+            + [(-eye[:, j], -ubx[j]) for j in range(nw)])
+    sets = [(k,) for k in range(1, len(cons))] if extra else [()]
+    ok_out, x_out, lam_out = ca.SX(0), ca.SX.zeros(nx), ca.SX.zeros(nx + nrow)
+    for extra_k in reversed(sets):  # the first that passes wins: build from the last
+        act = (0,) + extra_k
+        C = ca.horzcat(*[cons[k][0] for k in act])  # nw × |act|
+        r = ca.vertcat(*[cons[k][1] for k in act])
+        M = ca.mtimes(C.T, hinv * C) if len(act) > 1 else ca.dot(C, hinv * C)
+        if len(act) == 1:
+            ok = M > 0
+            y = r / ca.fmax(M, 1e-300)
+        else:  # 2×2: Cramer's rule
+            det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+            ok = ca.fabs(det) > 1e-12 * ca.fabs(M[0, 0] * M[1, 1])
+            dd = ca.if_else(ok, det, 1.0)
+            y = ca.vertcat((M[1, 1] * r[0] - M[0, 1] * r[1]) / dd,
+                           (M[0, 0] * r[1] - M[1, 0] * r[0]) / dd)
+        tau = hinv * ca.mtimes(C, y)
+        slack = [ca.dot(cons[k][0], tau) - cons[k][1] for k in range(1, len(cons))
+                 if k not in act]
+        ok = ca.logic_and(ok, ca.mmin(ca.vertcat(*slack)) >= 0)
+        ok = ca.logic_and(ok, PENALTY - ca.fabs(y[0]) >= 0)
+        lam_a = ca.SX.zeros(nrow)
+        lam_a[0] = -y[0]
+        lam_x = ca.vertcat(ca.SX.zeros(nw), -(PENALTY - y[0]), -(PENALTY + y[0]),
+                           -PENALTY * ca.SX.ones(nx - nw - 2))
+        for m, k in enumerate(act[1:], start=1):
+            ok = ca.logic_and(ok, y[m] >= 0)
+            if k < nrow:  # a row: its slack's reduced cost PENALTY − y_k ≥ 0 too
+                ok = ca.logic_and(ok, PENALTY - y[m] >= 0)
+                lam_a[k] = -y[m]
+                lam_x[nw + 2 + (k - 1)] = -(PENALTY - y[m])
+            elif k < nrow + nw:
+                lam_x[k - nrow] = -y[m]
+            else:
+                lam_x[k - nrow - nw] = y[m]
+        x = ca.vertcat(tau, ca.SX.zeros(nx - nw))
+        ok_out = ca.if_else(ok, 1, ok_out)
+        x_out = ca.if_else(ok, x, x_out)
+        lam_out = ca.if_else(ok, ca.vertcat(lam_x, lam_a), lam_out)
+    if extra:
+        ok_out, x_out, lam_out = _saturated(At, lba, lbx, ubx, hinv, nx, nrow,
+                                            ok_out, x_out, lam_out)
+    return ca.Function(name, [A, lba, lbx, ubx], [ok_out, x_out, lam_out], {"cse": True})
+
+
+def _closed_pick(nw: int, nx: int, nrow: int, h: np.ndarray, name: str) -> ca.Function:
+    """``(A, lba, lbx, ubx) -> ok, x, lam``: the guess of eq. 54 plus the one constraint that
+    eq. 54's least-loss split τ₁ = κ·H⁻¹E violates most, verified as in
+    :func:`_closed_form` (same KKT checks, no tolerance).
+
+    If the optimum holds eq. 54 and one more constraint k with y_k > 0, τ₁ violates k (were
+    τ₁ feasible for k, it would minimise the loss under eq. 54 and k). So this one guess,
+    a tenth of the code of all of them, finds most such states; where it does not, the
+    full set of :func:`_closed_form` follows. The two guesses for eq. 54 unmet follow
+    here too (:func:`_saturated`)."""
+    A = ca.SX.sym("A", nrow, nx)
+    lba, lbx, ubx = ca.SX.sym("lba", nrow), ca.SX.sym("lbx", nx), ca.SX.sym("ubx", nx)
+    hinv = ca.DM(1.0 / h)
+    At = A[:, :nw]
+    E, b = At[0, :].T, lba[0]
+    eye = ca.DM.eye(nw)
+    cons = ([(At[i, :].T, lba[i]) for i in range(1, nrow)]
+            + [(eye[:, j], lbx[j]) for j in range(nw)]
+            + [(-eye[:, j], -ubx[j]) for j in range(nw)])
+    den = ca.dot(E, hinv * E)
+    tau1 = b / ca.fmax(den, 1e-300) * hinv * E
+    sig = [ca.dot(a, tau1) - r for a, r in cons]
+    # The most violated constraint, as a one-hot vector (straight-line code: no indexing).
+    best = sig[0]
+    for k in range(1, len(cons)):
+        best = ca.fmin(best, sig[k])
+    hot, taken = [], ca.SX(0)
+    for k in range(len(cons)):
+        hk = ca.logic_and(ca.logic_not(taken), sig[k] == best)
+        hot.append(hk)
+        taken = ca.logic_or(taken, hk)
+    a_k = sum((ca.if_else(hot[k], cons[k][0], ca.DM.zeros(nw)) for k in range(len(cons))),
+              ca.SX.zeros(nw))
+    r_k = sum((ca.if_else(hot[k], cons[k][1], 0) for k in range(len(cons))), ca.SX(0))
+    m00, m01, m11 = den, ca.dot(E, hinv * a_k), ca.dot(a_k, hinv * a_k)
+    det = m00 * m11 - m01 * m01
+    ok = ca.logic_and(den > 0, ca.fabs(det) > 1e-12 * ca.fabs(m00 * m11))
+    dd = ca.if_else(ok, det, 1.0)
+    y0 = (m11 * b - m01 * r_k) / dd
+    yk = (m00 * r_k - m01 * b) / dd
+    tau = hinv * (y0 * E + yk * a_k)
+    rest = [ca.if_else(hot[k], 0, ca.dot(a, tau) - r) for k, (a, r) in enumerate(cons)]
+    ok = ca.logic_and(ok, ca.logic_and(best < 0, ca.mmin(ca.vertcat(*rest)) >= 0))
+    ok = ca.logic_and(ok, ca.logic_and(PENALTY - ca.fabs(y0) >= 0, yk >= 0))
+    is_row = sum((ca.if_else(hot[k], 1, 0) for k in range(nrow - 1)), ca.SX(0))
+    ok = ca.logic_and(ok, ca.logic_or(is_row == 0, PENALTY - yk >= 0))
+    lam_a = ca.vertcat(-y0, *[ca.if_else(hot[k], -yk, 0) for k in range(nrow - 1)])
+    lam_slack = [ca.if_else(hot[k], -(PENALTY - yk), -PENALTY) for k in range(nrow - 1)]
+    lam_tau = [ca.if_else(hot[nrow - 1 + j], -yk, 0) + ca.if_else(hot[nrow - 1 + nw + j], yk, 0)
+               for j in range(nw)]
+    lam_x = ca.vertcat(*lam_tau, -(PENALTY - y0), -(PENALTY + y0), *lam_slack)
+    x = ca.vertcat(tau, ca.SX.zeros(nx - nw))
+    ok, x, lam = _saturated(At, lba, lbx, ubx, hinv, nx, nrow, ok, x,
+                            ca.vertcat(lam_x, lam_a))
+    return ca.Function(name, [A, lba, lbx, ubx], [ok, x, lam], {"cse": True})
+
+
 @dataclass(frozen=True)
 class TractionCode:
     """The controller as a CasADi function, with what its C caller needs.
@@ -126,7 +290,8 @@ class TractionCode:
         (m, rad), lam_prev and lam (n_lam,) the QP's multipliers (its warm start; zeros for a
         cold start), tau (nw,) planar torques (N·m), status the bit mask of
         :func:`wheel_bit`, :data:`BIT_DRIVE`, :data:`BIT_CLOSURE` (an integer held in a
-        double). It raises (the C returns non-zero) when qrqp fails.
+        double). It raises (the C returns non-zero) when qrqp fails (it is called only where
+        no closed form of :func:`_closed_form` holds).
     c_start : ndarray
         The assembled pose at ``s_start``: the first call's ``c_prev``.
     s_start, s_end : float
@@ -301,17 +466,44 @@ def traction_function(model: RoverModel, theta: np.ndarray | None = None,
     status += ca.if_else(eom, BIT_DRIVE, 0) + ca.if_else(r_ > CLOSURE_TOL, BIT_CLOSURE, 0)
     post = ca.Function(f"{name}_post", [x, r_, N0s, f0s, Nts, fts, lims], [tau, status])
 
-    # The MX graph that ties them: CasADi generates each piece and the qrqp solver.
+    h = np.asarray(ca.diag(Hq)).ravel()[:nw]
+    fast = _closed_form(nw, nx, nrow, h, f"{name}_closed1", False)
+    fast2 = _closed_form(nw, nx, nrow, h, f"{name}_closed2", True)
+    pick = _closed_pick(nw, nx, nrow, h, f"{name}_pick")
+
+    # The MX graph that ties them: CasADi generates each piece and the qrqp solver. Three
+    # switches in the generated C (Function.if_else evaluates one branch): eq. 54 alone in
+    # closed form; else eq. 54 and the constraint that split violates most, or eq. 54 unmet
+    # (_closed_pick); else eq. 54 and any one more constraint (_closed_form); only if none
+    # verifies, qrqp, started from the previous call's multipliers (its starting active set).
     sm, um, udm = ca.MX.sym("s"), ca.MX.sym("u"), ca.MX.sym("udot")
     cm = ca.MX.sym("c_prev", nc)
     lm = ca.MX.sym("lam_prev", nx + nrow)
     (c_out, res_m, Am, lbam, ubam, lbxm, ubxm, N0m, f0m, Ntm, ftm, limm) = pre(sm, um, udm, cm)
-    # The previous call's multipliers give qrqp its starting active set (see NOTES below).
-    sol = qp(h=Hq, g=gq, a=Am, lba=lbam, uba=ubam, lbx=lbxm, ubx=ubxm,
-             lam_x0=lm[:nx], lam_a0=lm[nx:])
-    tau_m, st_m = post(sol["x"], res_m, N0m, f0m, Ntm, ftm, limm)
+    a_s, lba_s, uba_s = ca.MX.sym("a", Am.sparsity()), ca.MX.sym("lba", nrow), \
+        ca.MX.sym("uba", nrow)
+    lbx_s, ubx_s, l0_s = ca.MX.sym("lbx", nx), ca.MX.sym("ubx", nx), ca.MX.sym("lam0", nx + nrow)
+    xf_s, lf_s = ca.MX.sym("x_fast", nx), ca.MX.sym("lam_fast", nx + nrow)
+    br_in = [a_s, lba_s, uba_s, lbx_s, ubx_s, l0_s, xf_s, lf_s]
+    sol = qp(h=Hq, g=gq, a=a_s, lba=lba_s, uba=uba_s, lbx=lbx_s, ubx=ubx_s,
+             lam_x0=l0_s[:nx], lam_a0=l0_s[nx:])
+    br_qp = ca.Function(f"{name}_qrqp", br_in,
+                        [sol["x"], ca.vertcat(sol["lam_x"], sol["lam_a"])])
+    br_pass = ca.Function(f"{name}_closed", br_in, [xf_s, lf_s])
+    sw2 = ca.Function.if_else(f"{name}_switch2", br_pass, br_qp)
+    ok2, x2, l2 = fast2(a_s, lba_s, lbx_s, ubx_s)
+    br_2 = ca.Function(f"{name}_third", br_in,
+                       sw2(ok2, a_s, lba_s, uba_s, lbx_s, ubx_s, l0_s, x2, l2))
+    swp = ca.Function.if_else(f"{name}_switch_pick", br_pass, br_2)
+    okp, xp, lp = pick(a_s, lba_s, lbx_s, ubx_s)
+    br_p = ca.Function(f"{name}_second", br_in,
+                       swp(okp, a_s, lba_s, uba_s, lbx_s, ubx_s, l0_s, xp, lp))
+    sw1 = ca.Function.if_else(f"{name}_switch1", br_pass, br_p)
+    ok_m, x_fast, lam_fast = fast(Am, lbam, lbxm, ubxm)
+    x_m, lam_m = sw1(ok_m, Am, lbam, ubam, lbxm, ubxm, lm, x_fast, lam_fast)
+    tau_m, st_m = post(x_m, res_m, N0m, f0m, Ntm, ftm, limm)
     fun = ca.Function(name, [sm, um, udm, cm, lm],
-                      [tau_m, st_m, c_out, ca.vertcat(sol["lam_x"], sol["lam_a"])],
+                      [tau_m, st_m, c_out, lam_m],
                       ["s", "u", "udot", "c_prev", "lam_prev"], ["tau", "status", "c", "lam"])
     lo, hi = model.kin.route(th)
     c_start = model.kin.assemble(lo, th)
@@ -381,7 +573,8 @@ HARNESS = r"""/* Hand-written harness of the generated traction controller (rove
  *   ./harness            reads lines "s u udot" from stdin (route order), prints
  *                        "tau_1 ... tau_n status" per line (%.17g)
  *   ./harness --bench [N] [PASSES]  times N calls along the built-in route at the drive
- *                        speed (udot 0), PASSES times; prints median and worst per call, us
+ *                        speed (udot 0), PASSES times; prints the median, p99, p99.9 and
+ *                        worst time per call, and the slowest state's fastest pass, us
  * Build: cc -O2 -o harness harness.c traction.c -lm
  */
 #define _POSIX_C_SOURCE 199309L
@@ -440,6 +633,8 @@ static double t[MAX_TIMED];  /* call times, us: static like everything else */
 static int bench(long n, long passes) {
   double tau[TRACTION_NW];
   long i, p, m = 0;
+  double worst_min = 0;
+  long worst_i = 0;
   int st = 0;
   if (n * passes > MAX_TIMED) {
     fprintf(stderr, "harness: at most %d timed calls\n", MAX_TIMED);
@@ -455,9 +650,18 @@ static int bench(long n, long passes) {
       t[m++] = now_us() - t0;
     }
   }
+  /* Each state's fastest pass, then the slowest state: the worst case of the code itself
+   * (what the OS adds to a call hits one pass, not all of them). */
+  for (i = 0; i < n; ++i) {
+    double lo = t[i];
+    for (p = 1; p < passes; ++p) lo = t[p * n + i] < lo ? t[p * n + i] : lo;
+    if (lo > worst_min) { worst_min = lo; worst_i = i; }
+  }
   qsort(t, m, sizeof(double), cmp);
-  printf("calls %ld median_us %.3f p99_us %.3f worst_us %.3f status_or %d\n", m, t[m / 2],
-         t[(long) (0.99 * (m - 1))], t[m - 1], st);
+  printf("calls %ld median_us %.3f p99_us %.3f p999_us %.3f worst_us %.3f "
+         "worst_state_min_us %.3f worst_state %ld status_or %d\n", m, t[m / 2],
+         t[(long) (0.99 * (m - 1))], t[(long) (0.999 * (m - 1))], t[m - 1], worst_min, worst_i,
+         st);
   return 0;
 }
 
@@ -491,8 +695,9 @@ Build (no other file, no library but libm):
 - `harness.c`: hand-written; keeps the pose and the QP multipliers between calls (warm start).
   `./harness < states` reads lines `s u udot` in route order and prints
   `tau_1 ... tau_{nw} status` per line (%.17g); `./harness --bench [N] [PASSES]` times N calls
-  along the built-in route at the drive speed, PASSES times, and prints the median and worst
-  time per call in microseconds.
+  along the built-in route at the drive speed, PASSES times, and prints the median, p99,
+  p99.9 and worst time per call and the slowest state's fastest pass (`worst_state_min_us`:
+  the code's own worst case, without what the OS adds to single calls), in microseconds.
 
 Inputs: `s` the reference wheel's path position ({pos}, m; the abscissa rover_opt's route and
 `Kinematics.assemble` use), `u` the reference wheel centre's speed along its path (m/s), `udot`
