@@ -153,8 +153,8 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
 #: Bound of the forward run's speed error for a profile to count as followed, m/s.
 TRACKING_TOL = 0.01
 #: The tracking run's RK4 step, s: the 1-DOF motion and the PI loop are slow beside it (the
-#: shipped study's speed error is the same to 0.1 mm/s at 2 ms).
-FORWARD_DT = 1e-2
+#: shipped study's largest speed error is 1.28 mm/s at 20 ms, 1.34 mm/s at 10 ms and 2 ms).
+FORWARD_DT = 2e-2
 
 
 def track_profile(model: RoverModel, theta: np.ndarray, profile: SpeedProfile,
