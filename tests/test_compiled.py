@@ -140,9 +140,14 @@ def test_fallback_warns_once_and_gives_the_same_numbers(how, monkeypatch, caplog
             with use_kernels(False):
                 C0 = bump_model.kin.march(xs, th)
             assert np.abs(model.kin.march(xs, th) - C0).max() < 1e-11
-    warnings = [r for r in caplog.records if r.name == "rover_opt" and "virtual machine"
-                in r.getMessage()]
-    assert len(warnings) == 1
+    # The call phase's records, each once: pytest 9.2 hands a record to its handler both on
+    # the named logger and, propagated, on the root (the same object twice).
+    seen = {id(r): r for r in caplog.get_records("call")
+            if r.name == "rover_opt" and "virtual machine" in r.getMessage()}
+    assert len(seen) == 1, [r.getMessage() for r in seen.values()]
+    why = {"disabled": "ROVER_OPT_COMPILE=0", "no compiler": "no C compiler",
+           "not generatable": "failed"}[how]  # the LU solve does not compile as C
+    assert why in next(iter(seen.values())).getMessage()
 
 
 def _same(batch, results):
