@@ -162,6 +162,14 @@ class Kinematics:
         return Symbols(c, zeta, theta, env, pts, ca.vertcat(*rows), names, contact, rho, r)
 
     # ---- numeric assembly ------------------------------------------------------------------
+    def path_g_s(self, xs: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """ds/dσ = 1/ρ of the reference wheel centre's path at abscissas ``xs`` (it depends on
+        the abscissa and the wheel radius only, so no assembly is needed)."""
+        xs = np.asarray(xs, float)
+        g = self.closure.map(len(xs))(c=np.array([self.guess(x) for x in xs]).T,
+                                      theta=theta)["g_s"]
+        return np.asarray(g).ravel()
+
     def guess(self, x_ref: float) -> np.ndarray:
         """Rest-pose guess of ``c`` at a reference abscissa (from the description)."""
         R = self.rover

@@ -11,7 +11,6 @@ re-run and the forward run follow.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -205,21 +204,12 @@ class SpeedProfile:
         slope = (self.bp[i + 1] - self.bp[i]) / h
         return self.b[i] + self.bp[i] * dx + 0.5 * slope * dx**2, self.bp[i] + slope * dx
 
-    @property
-    def is_constant(self) -> bool:
-        return bool(np.ptp(self.b) <= 1e-12 * max(self.b.max(), 1.0)
-                    and np.abs(self.bp).max() <= 1e-12)
-
 
 def traversal_time(sigma: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Time (s) at each state of a route, from arc length σ (m) and speed u (m/s): the
     trapezoid of dσ/u."""
     inv = 1.0 / np.asarray(u, float)
     return np.concatenate([[0.0], np.cumsum(0.5 * (inv[1:] + inv[:-1]) * np.diff(sigma))])
-
-
-def mean_speed(length: float, time: float) -> float:
-    return length / time if time > 0 else math.inf
 
 
 __all__ = ["DEFAULT_ACCEL", "FreeSpeed", "SpeedProfile", "parse_speed", "traversal_time"]

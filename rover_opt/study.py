@@ -389,9 +389,7 @@ def _check_profile_band(src: str, prof: FreeSpeed, backoff: float, mean: float |
 def _path_length(kin: Any, theta: np.ndarray, span: tuple[float, float], n: int = 401) -> float:
     """Length of the reference wheel centre's path over ``span``, m: ∫ ρ ds."""
     xs = np.linspace(span[0], span[1], n)
-    g = np.asarray(kin.closure.map(n)(c=np.array([kin.guess(x) for x in xs]).T,
-                                      theta=theta)["g_s"]).ravel()
-    return float(np.trapezoid(1.0 / g, xs))
+    return float(np.trapezoid(1.0 / kin.path_g_s(xs, theta), xs))
 
 
 @dataclass
@@ -715,7 +713,7 @@ def _free_speed_summary(prep: Prepared, res: DesignResult, m_opt: Metrics,
     log.info("[%s] the optimized design at the constant speed of the same time (%.4g m/s)",
              st.name, u_c)
     m_c, df_c, _ = evaluate_design(model, res.theta, u_c, prep.span, len(df_opt), st.limits,
-                                   checks=prep.problem.checks, c0=rt.C[0], progress=progress)
+                                   checks=prep.problem.checks, route=rt, progress=progress)
     out["constant_speed_m_s"] = u_c
     out["constant_speed_same_time"] = {k: getattr(m_c, k) for k in METRIC_NAMES}
     out["constant_speed_violations"] = m_c.violations[:20]

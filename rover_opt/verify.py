@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from .checks import GeometricChecks, reference_pose
-from .dynamics import RoverModel
+from .dynamics import RouteTerms, RoverModel
 from .optimize import Limits
 from .simulate import Route, build_route
 from .speed import SpeedProfile, traversal_time
@@ -72,7 +72,7 @@ def cg_straightness(cg: np.ndarray) -> float:
 def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tuple[float, float],
                     n_points: int, limits: Limits, *, checks: GeometricChecks | None = None,
                     c0: np.ndarray | None = None, progress: bool = False,
-                    profile: SpeedProfile | None = None
+                    profile: SpeedProfile | None = None, route: Route | None = None
                     ) -> tuple[Metrics, pd.DataFrame, Route]:
     """Simulate ``theta`` at constant ``speed`` (m/s), or following a speed ``profile``, over
     ``span`` (m) with ``n_points`` states and measure it against ``limits``.
@@ -85,8 +85,11 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     c0 : ndarray, optional
         Warm start of the first assembly (selects the branch).
     profile : SpeedProfile, optional
-        The speed along the route (a free profile's optimum, cubic Hermite in u² between its
+        The speed along the route (a free profile's optimum; u² quadratic between its
         nodes): every state gets its u and u̇ = ½·d(u²)/dσ, the traction QPs the wanted u̇.
+    route : Route, optional
+        The same design already assembled over ``span`` with ``n_points`` states (another
+        speed over the same states needs no second assembly).
 
     Returns
     -------
@@ -94,7 +97,9 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
         The metrics, a per-state table and the assembled route.
     """
     R = model.rover
-    route = build_route(model, theta, span=span, n_points=n_points, c0=c0, progress=progress)
+    if route is None:
+        route = build_route(model, theta, span=span, n_points=n_points, c0=c0,
+                            progress=progress)
     xs, C, sigma = route.xs, route.C, route.sigma
     if profile is None:
         u, udot = np.full(n_points, float(speed)), np.zeros(n_points)
@@ -136,7 +141,7 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     Nmat = df[[f"N_{w}" for w in R.wheel_names]].to_numpy()
     use = df[[f"use_{w}" for w in R.wheel_names]].to_numpy()
     mu_opt, mu_eq = route_mu_required(model, theta, speed, span, n_points, C, limits.N_min,
-                                      None if profile is None else (u, udot))
+                                      None if profile is None else (u, udot), route.terms)
     energy = float(np.trapezoid(df["power"], df["t"]))
     m = Metrics(
         energy_J=energy, energy_J_per_m=energy / float(sigma[-1] - sigma[0]),
@@ -195,23 +200,19 @@ def track_profile(model: RoverModel, theta: np.ndarray, profile: SpeedProfile,
 
 def route_mu_required(model: RoverModel, theta: np.ndarray, speed: float,
                       span: tuple[float, float], n_points: int, C: np.ndarray,
-                      N_min: float, motion: tuple[np.ndarray, np.ndarray] | None = None
-                      ) -> tuple[float, float]:
+                      N_min: float, motion: tuple[np.ndarray, np.ndarray] | None = None,
+                      terms: RouteTerms | None = None) -> tuple[float, float]:
     """Route maxima of μ_req (optimal, equal torques) at ``speed``: on the re-run's states
     ``C`` at a speed or where the path has no kinks; quasi-statically on a path with kinks,
     on the exact path with its one-sided kink states. ``motion``: (u, u̇) per state instead
-    of the constant speed (a speed profile)."""
+    of the constant speed (a speed profile); ``terms``: the states' terms if at hand."""
     from .metrics import FrictionSolver, exact_model, friction_profile
 
-    if motion is not None:
-        T = model.evaluate_route(C, theta)
+    if motion is not None or speed > 0 or exact_model(model) is model:
+        T = model.evaluate_route(C, theta) if terms is None else terms
+        u, udot = motion if motion is not None else (np.full(len(C), speed), np.zeros(len(C)))
         solver = FrictionSolver(model, N_min)
-        needs = [solver.at(T.at(i), motion[0][i], motion[1][i]) for i in range(len(C))]
-        return (float(max(n.optimal for n in needs)), float(max(n.equal for n in needs)))
-    if speed > 0 or exact_model(model) is model:
-        T = model.evaluate_route(C, theta)
-        solver = FrictionSolver(model, N_min)
-        needs = [solver.at(T.at(i), speed) for i in range(len(C))]
+        needs = [solver.at(T.at(i), u[i], udot[i]) for i in range(len(C))]
         return (float(max(n.optimal for n in needs)), float(max(n.equal for n in needs)))
     prof = friction_profile(model, theta, speed, route=span, n_points=n_points, c0=C[0],
                             N_min=N_min)

@@ -188,11 +188,8 @@ class DesignProblem:
         return w
 
     def _g_s(self, xs: np.ndarray) -> np.ndarray:
-        """ds/dσ = 1/ρ at abscissas ``xs`` for the initial design (it depends on s and the
-        wheel radius only)."""
-        kin, th = self.model.kin, self.space.theta_init
-        g = kin.closure.map(len(xs))(c=np.array([kin.guess(x) for x in xs]).T, theta=th)["g_s"]
-        return np.asarray(g).ravel()
+        """ds/dσ at abscissas ``xs`` for the initial design."""
+        return self.model.kin.path_g_s(xs, self.space.theta_init)
 
     def _route_length(self) -> float:
         """Σ_i w_i·ρ(s_i): the reference wheel-centre path's length over the nodes, m."""
