@@ -54,6 +54,11 @@ IPOPT_OPTIONS: dict[str, Any] = {"ipopt.mu_strategy": "adaptive", "ipopt.accepta
 #: ∇f from the nodes' own objective gradients instead of CasADi's AD of the whole f.
 SUPPLY_GRAD_F = True
 
+#: How the nodes carry the ground forces (:func:`.node.build_node`): ``multipliers`` (nc−1
+#: closure multipliers per node) or ``rates`` (the (nc−1)·nw virtual-normal rates, the original
+#: transcription: the same optimum, about twice the linear algebra).
+FORMULATION = "multipliers"
+
 #: Where within each interval a free profile's speed bounds are imposed besides the nodes.
 INTERIOR_FRACTIONS = (0.25, 0.5, 0.75)
 
@@ -154,8 +159,9 @@ class DesignProblem:
         self.checks = GeometricChecks(model, self.warm.pose)
         free = profile is not None
         self.nodes = build_node(model, limits, None if free else speed, self.checks,
-                                profile.accel if free else None)
-        self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free, free)
+                                profile.accel if free else None, FORMULATION)
+        self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free, free,
+                                       FORMULATION)
         self.node = NodeTranscription(model, self.space, self.nodes, self.layout,
                                       None if free else speed, len(self.xs))
         self._build()
@@ -173,7 +179,8 @@ class DesignProblem:
 
     def x0(self) -> np.ndarray:
         """The default starting point: the initial design as the simulator runs it."""
-        return self.warm.vector(self.model, self.space, self.layout, self.speed)
+        return self.warm.vector(self.model, self.space, self.layout, self.speed,
+                                self.nodes.multipliers)
 
     def parse(self, x: np.ndarray) -> DesignSolution:
         """The solution vector as a :class:`DesignSolution`."""

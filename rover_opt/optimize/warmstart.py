@@ -12,6 +12,8 @@ from ..checks import ReferencePose, reference_pose
 from ..traction import TractionController, TractionResult
 
 if TYPE_CHECKING:
+    import casadi as ca
+
     from ..dynamics import RoverModel
     from .node import NodeLayout
     from .space import DesignSpace, Limits
@@ -68,9 +70,10 @@ class WarmStart:
                    need if np.isfinite(need) else float(limits.mu))
 
     def vector(self, model: RoverModel, space: DesignSpace, layout: NodeLayout,
-               speed: float) -> np.ndarray:
+               speed: float, multipliers: ca.Function | None = None) -> np.ndarray:
         """The decision vector [x_0 … x_{n−1}, T_peak] of this start (a free profile starts
-        constant at ``speed``, m/s: the speed the torques were chosen for)."""
+        constant at ``speed``, m/s: the speed the torques were chosen for); ``multipliers``
+        (:class:`~.node.NodeModel`'s) gives the nodes' λ."""
         n, L = len(self.C), layout
         unk, nw = model.kin.unknown, model.nw
         cg = np.asarray(model.cg.map(n)(c=self.C.T, theta=space.theta_init)["cg"])
@@ -78,9 +81,14 @@ class WarmStart:
         X[L["cp"]] = self.C[:, unk].T
         X[L["Gp"]] = self.G[unk, :]
         X[L["Hp"]] = self.H[unk, :]
-        for i in range(n):
-            X[L["Gnp"], i] = self.Gn[unk, i * nw:(i + 1) * nw].ravel(order="F")
         X[L["tau"]] = np.array([r.tau for r in self.traction]).T
+        if layout.ground == "Gnp":
+            for i in range(n):
+                X[L["Gnp"], i] = self.Gn[unk, i * nw:(i + 1) * nw].ravel(order="F")
+        else:
+            X[L["lam"]] = np.asarray(multipliers.map(n)(
+                cp=X[L["cp"]], Gp=X[L["Gp"]], Hp=X[L["Hp"]], tau=X[L["tau"]], u2=speed**2,
+                du2=0.0, s=self.C[:, model.kin.ref][None, :], theta=space.theta_init)["lam"])
         X[L["d"]] = space.d_init()[:, None]
         X[L["a"]] = cg[:, :1]
         X[L["b"]] = cg[:, -1:]
