@@ -46,10 +46,13 @@ from .warmstart import WarmStart
 #: Ipopt options beyond tolerance and iteration limit. MUMPS's permuting scaling (MC64, its
 #: default 7) and its own row/column scaling (default 77) cost more than they saved on these
 #: KKT systems (the NLP's rows are scaled by construction): without them the energy study
-#: takes 33 iterations instead of 39 and its linear algebra about half the time
-#: (benchmarks/bench_nlp.py).
+#: takes 33 iterations instead of 39 and its linear algebra about half the time. The AMD
+#: ordering (0) instead of MUMPS's automatic choice factorizes the per-node blocks 20–40 %
+#: faster on every shipped study, with the same iterates or fewer
+#: (benchmarks/bench_nlp.py, docs/model.md §15.5).
 IPOPT_OPTIONS: dict[str, Any] = {"ipopt.mu_strategy": "adaptive", "ipopt.acceptable_iter": 0,
-                                 "ipopt.mumps_permuting_scaling": 0, "ipopt.mumps_scaling": 0}
+                                 "ipopt.mumps_permuting_scaling": 0, "ipopt.mumps_scaling": 0,
+                                 "ipopt.mumps_pivot_order": 0}
 
 #: ∇f from the nodes' own objective gradients instead of CasADi's AD of the whole f.
 SUPPLY_GRAD_F = True
