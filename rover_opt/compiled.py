@@ -46,6 +46,11 @@ log = logging.getLogger("rover_opt")
 #: The compile line; part of the cache key (a change of flags is a new library).
 CFLAGS = ("-O2", "-shared", "-fPIC")
 
+#: The compile line of large generated functions (the NLP's per-node derivatives): -O1
+#: compiles CEDRA's node Hessian (17,000 operations) in 4–6 s against 5–8 s with -O2, and the
+#: code runs as fast.
+CFLAGS_LARGE = ("-O1", "-shared", "-fPIC")
+
 #: What this process did: libraries compiled, loaded from the cache, and fallbacks to the VM.
 STATS = {"compiled": 0, "cached": 0, "fallback": 0}
 
@@ -93,10 +98,10 @@ def compiler() -> str | None:
     return shutil.which(name)
 
 
-def digest(f: ca.Function) -> str:
+def digest(f: ca.Function, flags: tuple[str, ...] = CFLAGS) -> str:
     """Hash of ``f``'s serialized form, the CasADi version and the compile line."""
     h = hashlib.sha256()
-    for part in (ca.__version__, " ".join(CFLAGS), f.name(), f.serialize()):
+    for part in (ca.__version__, " ".join(flags), f.name(), f.serialize()):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()[:20]
@@ -113,7 +118,7 @@ def _warn_once(reason: str) -> None:
                 "(%s); results are the same, only slower", reason)
 
 
-def _build(f: ca.Function, so: Path, cc: str) -> None:
+def _build(f: ca.Function, so: Path, cc: str, flags: tuple[str, ...]) -> None:
     """Generate ``f`` as C and compile it to ``so`` atomically (a temporary name, then a
     rename: another process never loads a half-written library)."""
     so.parent.mkdir(parents=True, exist_ok=True)
@@ -123,14 +128,15 @@ def _build(f: ca.Function, so: Path, cc: str) -> None:
         gen.add(f)
         gen.generate(tmp + os.sep)  # the prefix is the folder: no chdir (threads)
         out = Path(tmp) / so.name
-        cmd = [cc, *CFLAGS, "-o", str(out), str(Path(tmp) / name), "-lm"]
+        cmd = [cc, *flags, "-o", str(out), str(Path(tmp) / name), "-lm"]
         p = subprocess.run(cmd, capture_output=True, text=True)
         if p.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)}: {p.stderr.strip()[:500]}")
         os.replace(out, so)  # atomic within one file system
 
 
-def compile_function(f: ca.Function, key: str | None = None) -> ca.Function:
+def compile_function(f: ca.Function, key: str | None = None, flags: tuple[str, ...] = CFLAGS,
+                     build: bool = True) -> ca.Function:
     """``f`` as compiled C (generated, compiled once and cached), else ``f`` itself.
 
     Parameters
@@ -141,6 +147,10 @@ def compile_function(f: ca.Function, key: str | None = None) -> ca.Function:
     key : str, optional
         A readable prefix of the library's name (default ``f.name()``); the cache key proper
         is :func:`digest`.
+    flags : tuple of str
+        The compiler's options (:data:`CFLAGS`, :data:`CFLAGS_LARGE`); part of the key.
+    build : bool
+        False: only load a library already in the cache, else return ``f`` (no warning).
 
     Returns
     -------
@@ -151,14 +161,16 @@ def compile_function(f: ca.Function, key: str | None = None) -> ca.Function:
         one warning on the ``rover_opt`` logger.
     """
     if not enabled():
-        _warn_once("ROVER_OPT_COMPILE=0")
+        if build:
+            _warn_once("ROVER_OPT_COMPILE=0")
         return f
     cc = compiler()
     if cc is None:
-        _warn_once("no C compiler found")
+        if build:
+            _warn_once("no C compiler found")
         return f
     try:
-        d = digest(f)
+        d = digest(f, flags)
     except Exception as err:  # e.g. a function holding a Python callback cannot serialize
         _warn_once(f"{f.name()} cannot be serialized: {err}")
         return f
@@ -170,8 +182,10 @@ def compile_function(f: ca.Function, key: str | None = None) -> ca.Function:
     try:
         if so.exists():
             STATS["cached"] += 1
+        elif not build:
+            return f
         else:
-            _build(f, so, cc)
+            _build(f, so, cc, flags)
             STATS["compiled"] += 1
         g = ca.external(f.name(), str(so))
     except Exception as err:
@@ -182,5 +196,5 @@ def compile_function(f: ca.Function, key: str | None = None) -> ca.Function:
     return g
 
 
-__all__ = ["CFLAGS", "STATS", "cache_dir", "compile_function", "compiler", "digest", "enabled",
-           "kernels_on", "use_kernels"]
+__all__ = ["CFLAGS", "CFLAGS_LARGE", "STATS", "cache_dir", "compile_function", "compiler",
+           "digest", "enabled", "kernels_on", "use_kernels"]

@@ -93,6 +93,9 @@ class Study:
     aggregate: str = "sum"
     #: A free speed profile (None: the constant ``speed``).
     profile: FreeSpeed | None = None
+    #: ``solver.compile``: the NLP's callbacks as compiled C (True, False or 'auto', see
+    #: :class:`~rover_opt.optimize.DesignProblem`); the numbers are the same either way.
+    compile: bool | str = "auto"
 
     def resolved(self) -> dict:
         out = copy.deepcopy(self.raw)
@@ -102,7 +105,7 @@ class Study:
                     "nodes": self.nodes, "verify_factor": self.verify_factor,
                     "route_margin": self.route_margin,
                     "solver": {"tol": self.tol, "max_iter": self.max_iter,
-                               "backoff": self.backoff}})
+                               "backoff": self.backoff, "compile": self.compile}})
         out["design"] = {v.name: {"initial": v.initial, "lower": v.lower, "upper": v.upper,
                                   "free": v.free} for v in self.variables}
         if self.scenarios:
@@ -287,7 +290,12 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         return n, f
 
     solver = mapping(src, "solver", d.get("solver", {}) or {})
-    keys(src, "solver", solver, {"tol", "max_iter", "backoff"})
+    keys(src, "solver", solver, {"tol", "max_iter", "backoff", "compile"})
+    compile_ = solver.get("compile", "auto")
+    if compile_ not in (True, False, "auto") or isinstance(compile_, int | float) \
+            and not isinstance(compile_, bool):
+        raise ConfigError(src, "solver.compile", f"must be true, false or auto, not "
+                          f"{compile_!r}")
     backoff = number(src, "solver.backoff", solver.get("backoff", 0.02), nonneg=True)
     if backoff >= 0.5:
         raise ConfigError(src, "solver.backoff", "must be below 0.5 (a fraction of each limit)")
@@ -365,7 +373,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
 
     study = Study(name, src, rover_path, Path(terrain_path), weights,
                   speed, nodes, vf, tuple(variables), limits, tol, max_iter, margin, backoff, d,
-                  scenarios, aggregate, profile)
+                  scenarios, aggregate, profile, compile_)
     return study, rover, terrain
 
 
@@ -470,8 +478,10 @@ def study_route(study: Study, rover: RoverDescription, terrain: Terrain
     return model, th0, span
 
 
-def prepare(study: Study, rover: RoverDescription, terrain: Terrain) -> Prepared:
-    """Build the model, the route (:func:`study_route`) and the NLP with back-off limits."""
+def prepare(study: Study, rover: RoverDescription, terrain: Terrain, solves: int = 1
+            ) -> Prepared:
+    """Build the model, the route (:func:`study_route`) and the NLP with back-off limits
+    (``solves``: how many solves the caller expects, for ``solver.compile: auto``)."""
     model, th0, span = study_route(study, rover, terrain)
     xs = np.linspace(span[0], span[1], study.nodes)
     weight = float(model.cg(c=model.kin.assemble(xs[0], th0), theta=th0)["mass"]) * GRAVITY
@@ -482,7 +492,8 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain) -> Prepared
         # the rover runs away (seen on the reference CEDRA without this margin).
         nlp_limits = dataclasses.replace(nlp_limits, motor_share=1 - MOTOR_MARGIN)
     problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits,
-                            study.profile.tightened(study.backoff) if study.profile else None)
+                            study.profile.tightened(study.backoff) if study.profile else None,
+                            compiled=study.compile, solves=solves)
     return Prepared(study, model, th0, span, xs, problem)
 
 
@@ -493,6 +504,7 @@ def study_fingerprint(study: Study, rover: RoverDescription, terrain: Terrain) -
     res = study.resolved()
     for k in ("rover", "terrain", "name", "description", "constraints"):
         res.pop(k, None)
+    res["solver"].pop("compile", None)  # compiled or not, the same numbers
     res["limits"] = dataclasses.asdict(study.limits)  # as resolved, however written
     desc = rover.to_dict()
     for k in ("name", "description"):

@@ -54,6 +54,7 @@ class PointTask:
     kind: str             # 'min_a', 'min_b_raw', 'min_b' or 'eps'
     eps: float | None
     warm: np.ndarray | None
+    solves: int = 1       # how many solves its worker can expect (compiled callbacks pay)
 
 
 def _prepared(task: PointTask):
@@ -64,7 +65,7 @@ def _prepared(task: PointTask):
         if study_fingerprint(st, rover, terrain) != task.fingerprint:
             raise ConfigError(task.study, "<file>", "the study, its rover or its terrain "
                               "changed while the sweep was running; rerun to resume")
-        _CACHE[key] = prepare(st, rover, terrain)
+        _CACHE[key] = prepare(st, rover, terrain, solves=task.solves)
     return _CACHE[key]
 
 
@@ -509,7 +510,8 @@ class _Sweep:
                         _report(bar, done, points)
 
             raw = points  # store index of the helper point that minimizes b alone
-            ends = [PointTask(path, fp, quick, a, b, i, k, None, None)
+            per = -(-(points + 1) // max(self.workers, 1))  # solves per worker
+            ends = [PointTask(path, fp, quick, a, b, i, k, None, None, per)
                     for i, k in ((0, "min_a"), (raw, "min_b_raw")) if i not in done]
             run(ends)
             if not (done[0]["success"] and done[raw]["success"]):
@@ -534,10 +536,10 @@ class _Sweep:
 
             def make(idx: int) -> PointTask:
                 return PointTask(path, fp, quick, a, b, idx, "min_b" if idx == 1 else "eps",
-                                 eps[idx], done[source(idx)]["x"])
+                                 eps[idx], done[source(idx)]["x"], per)
 
-            todo = [PointTask(path, fp, quick, a, b, i, "eps", None, None) for i in order[2:]
-                    if i not in done]
+            todo = [PointTask(path, fp, quick, a, b, i, "eps", None, None, per)
+                    for i in order[2:] if i not in done]
             run(todo, ready, make)
             everything = store.dataframe()
         finally:

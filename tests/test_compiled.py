@@ -218,3 +218,33 @@ def test_inverse_run_and_speed_check_equal_the_legacy_path(bump_model, bump_rout
         got = _route_ok(tc, bump_route, u, mode)
         with use_kernels(False):
             assert got == _route_ok(tc, bump_route, u, mode)
+
+
+@needs_cc
+def test_compiled_nlp_callbacks_equal_the_vm_and_auto_uses_the_cache(tmp_path, monkeypatch,
+                                                                      fresh_warning):
+    """The NLP's Jacobian, ∇f and Hessian through the compiled per-node functions are the
+    VM's to 1e-12, and so is the solve; 'auto' loads them once cached and otherwise (a single
+    small solve, where compiling would not pay) stays in the VM without a warning."""
+    from .test_transcription import _small
+
+    monkeypatch.setenv("ROVER_OPT_CACHE", str(tmp_path))
+    fallbacks = comp.STATS["fallback"]
+    vm = _small()
+    assert vm.compiled_callbacks is False and not list(tmp_path.glob("nlp_*.so"))
+    cc = _small(compiled=True)
+    assert cc.compiled_callbacks is True and len(list(tmp_path.glob("nlp_*.so"))) == 3
+    x, p = vm.x0(), vm.weights_vector({"energy": 1.0, "peak_torque": 0.5})
+    lam = np.random.default_rng(3).standard_normal(vm.rows.size)
+    for name, args in (("jac_g", (x, p)), ("grad_f", (x, p)), ("hess_lag", (x, p, 0.7, lam))):
+        out_c, out_v = cc.functions[name](*args), vm.functions[name](*args)
+        out_c, out_v = (o if isinstance(o, tuple | list) else [o] for o in (out_c, out_v))
+        for a, b in zip(out_c, out_v, strict=True):
+            assert rel_err(np.asarray(a.nonzeros()), np.asarray(b.nonzeros())) <= REL, name
+    ra, rb = (q.solve({"energy": 1.0}, max_iter=30) for q in (cc, vm))
+    assert ra.status == rb.status and ra.stats["iterations"] == rb.stats["iterations"]
+    assert rel_err(ra.x, rb.x) <= 1e-9
+    assert ra.stats["compiled_callbacks"] and not rb.stats["compiled_callbacks"]
+    assert _small().compiled_callbacks is True  # now cached: 'auto' takes them
+    assert _small(compiled=False).compiled_callbacks is False
+    assert comp.STATS["fallback"] == fallbacks

@@ -16,7 +16,7 @@ from .conftest import BUMP, CEDRA
 SPEED = 0.2
 
 
-def _small(profile=None):
+def _small(profile=None, compiled="auto"):
     m = RoverModel(load_rover(CEDRA), load_terrain(BUMP))
     lo, hi = m.kin.route(m.theta0)
     xs = np.linspace(lo, hi, 6)
@@ -24,7 +24,7 @@ def _small(profile=None):
     vs = [DesignVariable(n, m.param(n), 0.8 * m.param(n), 1.2 * m.param(n)) for n in names]
     lim = Limits.for_rover(m.rover, spring_min=0.05, spring_max=0.3, max_length=1.1,
                            max_height=0.6)
-    return DesignProblem(m, vs, xs, SPEED, lim, profile)
+    return DesignProblem(m, vs, xs, SPEED, lim, profile, compiled=compiled)
 
 
 @pytest.fixture(scope="module")

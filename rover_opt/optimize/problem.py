@@ -62,6 +62,11 @@ SUPPLY_GRAD_F = True
 #: transcription: the same optimum, about twice the linear algebra).
 FORMULATION = "multipliers"
 
+#: Node-solves (nodes × expected solves) from which compiling the NLP's per-node derivative
+#: functions pays under ``compiled='auto'``: compiling CEDRA's takes ~8 s and saves ~6 ms per
+#: node and solve (0.6 s of a 100-node energy solve, benchmarks/bench_nlp.py).
+COMPILE_PAYS = 1200
+
 #: Where within each interval a free profile's speed bounds are imposed besides the nodes.
 INTERIOR_FRACTIONS = (0.25, 0.5, 0.75)
 
@@ -133,6 +138,12 @@ class DesignProblem:
     profile : FreeSpeed, optional
         A free speed profile: u² and d(u²)/ds become unknowns of every node (docs/model.md
         §8.7), within the profile's speed and acceleration bounds and for its traversal time.
+    compiled : bool or 'auto'
+        Run the per-node Jacobian, gradient and Hessian behind Ipopt's callbacks as compiled C
+        (:mod:`rover_opt.compiled`; the same numbers). ``'auto'``: when their libraries are
+        already cached, or when nodes × ``solves`` reaches :data:`COMPILE_PAYS`.
+    solves : int
+        How many solves the caller expects (a sweep's points), for ``compiled='auto'``.
 
     Attributes
     ----------
@@ -145,8 +156,13 @@ class DesignProblem:
     """
 
     def __init__(self, model: RoverModel, variables: list[DesignVariable], xs: np.ndarray,
-                 speed: float, limits: Limits, profile: FreeSpeed | None = None):
+                 speed: float, limits: Limits, profile: FreeSpeed | None = None,
+                 compiled: bool | str = "auto", solves: int = 1):
         t0 = time.perf_counter()
+        if compiled not in (True, False, "auto"):
+            raise ValueError(f"compiled must be true, false or 'auto', not {compiled!r}")
+        self._compile = compiled if compiled != "auto" else None
+        self._pays = len(xs) * max(int(solves), 1) >= COMPILE_PAYS
         self.model, self.xs, self.limits = model, np.asarray(xs, float), limits
         self.profile = profile
         self.space = DesignSpace(model, variables)
@@ -229,8 +245,9 @@ class DesignProblem:
         wts = self.quadrature()
         S_, W_ = ca.DM(self.xs).T, ca.DM(wts).T
         self._g_hat = ca.DM(self._g_bound()).T
+        kern = self._kernels()
         v = self.node.val.map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
-        jb = self.node.jac.map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
+        jb = kern["jac"].map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
         rows = self.rows = RowRegistry()
         ref = m.kin.position_name
         names = self.nodes.eq_names + self.nodes.ineq_names
@@ -332,7 +349,7 @@ class DesignProblem:
         f = p[0] * Etot + p[1] * T + p[2] * Ctot + p[3] * MU + p[4] * Ttot
         jac_g = ca.Function("jac_g", [X, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
         # ∇f from the nodes' objective gradients (f is linear in the objective rows).
-        gb = self.node.grad.map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
+        gb = kern["grad"].map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
         gf = ca.vec(p[0] * gb["E"] + p[2] * gb["C"] + p[4] * gb["T"])
         e_T = ca.DM.triplet([N - 1], [0], ca.DM([1.0]), N, 1)
         e_mu = ca.DM.triplet([i_mu], [0], ca.DM([1.0]), N, 1)
@@ -340,7 +357,7 @@ class DesignProblem:
                                                  + p[3] * e_mu], ["x", "p"], ["f", "grad_f_x"])
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rows.size)
         hess = ca.Function("hess_lag", [X, p, lam_f, lam_g],
-                           [self._hessian(Xn, p, lam_f, lam_g, W_, ds)],
+                           [self._hessian(Xn, p, lam_f, lam_g, W_, ds, kern["hess"])],
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
         self.functions = {"g": ca.Function("g", [X], [g]),
                           "objectives": ca.Function("objectives", [X], [Etot, T, Ctot, MU, Ttot]),
@@ -351,8 +368,26 @@ class DesignProblem:
         self.nlp = {"x": X, "p": p, "f": f, "g": g}
         self._bounds(N)
 
+    def _kernels(self) -> dict[str, ca.Function]:
+        """The node's Jacobian, gradient and Hessian functions, compiled or not (``compiled``
+        of the constructor); ``self.compiled_callbacks`` says which."""
+        from ..compiled import CFLAGS_LARGE, compile_function
+
+        base = {k: getattr(self.node, k) for k in ("jac", "grad", "hess")}
+        if self._compile is False:
+            self.compiled_callbacks = False
+            return base
+        build = self._compile is True or self._pays
+        tag = f"nlp_{self.model.rover.name}"
+        out = {k: compile_function(f, f"{tag}_{k}", CFLAGS_LARGE, build=build)
+               for k, f in base.items()}
+        if not build and any(out[k] is base[k] for k in base):
+            out = base  # not all cached: a partly compiled set gains little
+        self.compiled_callbacks = all(out[k] is not base[k] for k in base)
+        return out
+
     def _hessian(self, Xn: ca.MX, p: ca.MX, lam_f: ca.MX, lg: ca.MX, W_: ca.DM,
-                 ds: np.ndarray) -> ca.MX:
+                 ds: np.ndarray, hess: ca.Function) -> ca.MX:
         """The upper triangle of ∇²(λ_f·f + λ_g·g), block-diagonal over nodes: each node's
         part of the Lagrangian gets its own rows' multipliers (linear rows contribute
         nothing)."""
@@ -370,7 +405,7 @@ class DesignProblem:
         WQ = -0.5 * (LCl * ca.repmat(Dl, k, 1) + LCr * ca.repmat(Dr, k, 1))
         WH = (-LCl * ca.repmat(Dl**2 / 12, k, 1) + LCr * ca.repmat(Dr**2 / 12, k, 1))
         mu_obj = lg[rows["objectives"]]
-        Hb = self.node.hess.map(n)(x=Xn, s=ca.DM(self.xs).T, w=W_, g=self._g_hat,
+        Hb = hess.map(n)(x=Xn, s=ca.DM(self.xs).T, w=W_, g=self._g_hat,
                                    lam_g=LN, lam_e=LE,
                                    wE=lam_f * p[0] + mu_obj[0], wC=lam_f * p[2] + mu_obj[2],
                                    wq=WQ, wh=WH, wT=lam_f * p[4] + mu_obj[4])["hess"]
@@ -527,7 +562,8 @@ class DesignProblem:
         S, callback = self._solver(tol, max_iter, print_level, monitor is not None)
         sol, status, stats = run_ipopt(S, callback, monitor, x0, p, lbx, ubx, lbg, ubg)
         stats.update({"build_seconds": self.build_seconds, "n_variables": self.n_variables,
-                      "n_constraints": self.rows.size})
+                      "n_constraints": self.rows.size,
+                      "compiled_callbacks": self.compiled_callbacks})
         return self.result(np.asarray(sol["x"]).ravel(), float(sol["f"]), status, stats,
                            np.asarray(sol["lam_x"]).ravel(), p)
 
