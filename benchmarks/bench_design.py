@@ -4,7 +4,8 @@ black-box baseline, CMA-ES (``pip install .[baseline]``) through the simulator o
 objective, which the NLP must match or beat at least 20× faster.
 
 Both designs are scored by one function: the simulator's energy over the same 100 states
-(assembly by Newton, traction QP torques), with any violated limit a penalty.
+(assembly by Newton, traction QP torques), with any violated limit a penalty (the
+friction-needed metric, which no score uses, is skipped).
 
 Run: ``python benchmarks/bench_design.py [--budget SECONDS] [--runs N]``
 """
@@ -59,8 +60,11 @@ def main() -> None:
     def score(values: np.ndarray) -> float:
         th = model.theta(**dict(zip(names, values, strict=True)))
         try:
+            # μ_req is only reported, never scored: skipping it keeps the baseline as fast
+            # as the simulator allows (it was 85 % of an evaluation).
             m, _, _ = evaluate_design(model, th, study.speed, span, study.nodes, study.limits,
-                                      checks=prep.problem.checks, c0=c_start)
+                                      checks=prep.problem.checks, c0=c_start,
+                                      friction_needed=False)
         except (RoverOptError, np.linalg.LinAlgError):
             return penalty_base * 2
         return m.energy_J + (penalty_base + len(m.violations) if not m.feasible else 0.0)
@@ -98,7 +102,8 @@ def main() -> None:
     print(f"CMA-ES: {n_eval} simulator evaluations in {t_cma:.0f} s, best {best:.4f} J "
           f"({'reached' if t_reach else 'did not reach'} the NLP's {f_nlp:.4f} J)")
     ratio = (t_reach if t_reach else t_cma) / t_nlp
-    print(f"speed-up of the NLP: {'' if t_reach else '> '}{ratio:.0f}x (target >= 20x)")
+    print(f"speed-up of the NLP: {'' if t_reach else '> '}{ratio:.0f}x (issue 3's target >= 20x, "
+          f"issue 12's >= 100x)")
 
 
 if __name__ == "__main__":

@@ -72,8 +72,8 @@ def cg_straightness(cg: np.ndarray) -> float:
 def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tuple[float, float],
                     n_points: int, limits: Limits, *, checks: GeometricChecks | None = None,
                     c0: np.ndarray | None = None, progress: bool = False,
-                    profile: SpeedProfile | None = None, route: Route | None = None
-                    ) -> tuple[Metrics, pd.DataFrame, Route]:
+                    profile: SpeedProfile | None = None, route: Route | None = None,
+                    friction_needed: bool = True) -> tuple[Metrics, pd.DataFrame, Route]:
     """Simulate ``theta`` at constant ``speed`` (m/s), or following a speed ``profile``, over
     ``span`` (m) with ``n_points`` states and measure it against ``limits``.
 
@@ -90,6 +90,9 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     route : Route, optional
         The same design already assembled over ``span`` with ``n_points`` states (another
         speed over the same states needs no second assembly).
+    friction_needed : bool
+        False: skip the route's μ_req (one LP sequence per state, most of the cost; the
+        metrics then hold NaN). Feasibility does not depend on it.
 
     Returns
     -------
@@ -140,8 +143,9 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     clear = [measure[:, i] for i, rw in enumerate(checks.rows) if rw.kind == "clearance"]
     Nmat = df[[f"N_{w}" for w in R.wheel_names]].to_numpy()
     use = df[[f"use_{w}" for w in R.wheel_names]].to_numpy()
-    mu_opt, mu_eq = route_mu_required(model, theta, speed, span, n_points, C, limits.N_min,
-                                      None if profile is None else (u, udot), route.terms)
+    mu_opt, mu_eq = (route_mu_required(model, theta, speed, span, n_points, C, limits.N_min,
+                                       None if profile is None else (u, udot), route.terms)
+                     if friction_needed else (math.nan, math.nan))
     energy = float(np.trapezoid(df["power"], df["t"]))
     m = Metrics(
         energy_J=energy, energy_J_per_m=energy / float(sigma[-1] - sigma[0]),

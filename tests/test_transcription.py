@@ -151,6 +151,22 @@ def test_nlp_node_rows_equal_the_simulator_and_the_verifier(small):
     assert len(on) == len(names) - first  # every geometric row of the NLP is a check
 
 
+def test_verifier_without_friction_needed_measures_the_rest_the_same(small):
+    """The black-box baseline's fast score: every metric but μ_req (NaN) as in the full one."""
+    import dataclasses
+    import math
+
+    m, th, xs, lim = small.model, small.space.theta_init, small.xs, small.limits
+    full, df, _ = evaluate_design(m, th, SPEED, (xs[0], xs[-1]), len(xs), lim, checks=small.checks)
+    fast, df2, _ = evaluate_design(m, th, SPEED, (xs[0], xs[-1]), len(xs), lim,
+                                   checks=small.checks, friction_needed=False)
+    a, b = dataclasses.asdict(full), dataclasses.asdict(fast)
+    assert full.mu_required_optimal > 0 and math.isnan(fast.mu_required_optimal)
+    for k in ("mu_required_optimal", "mu_required_equal"):
+        a.pop(k), b.pop(k)
+    assert a == b and df.equals(df2)
+
+
 def test_solution_parser_returns_typed_pieces(small):
     x0 = small.x0()
     sol = small.parse(x0)
