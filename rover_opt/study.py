@@ -478,10 +478,10 @@ def study_route(study: Study, rover: RoverDescription, terrain: Terrain
     return model, th0, span
 
 
-def prepare(study: Study, rover: RoverDescription, terrain: Terrain, solves: int = 1
-            ) -> Prepared:
+def prepare(study: Study, rover: RoverDescription, terrain: Terrain,
+            compiled: bool | None = None) -> Prepared:
     """Build the model, the route (:func:`study_route`) and the NLP with back-off limits
-    (``solves``: how many solves the caller expects, for ``solver.compile: auto``)."""
+    (``compiled``: the NLP's callbacks compiled or not, instead of ``solver.compile``)."""
     model, th0, span = study_route(study, rover, terrain)
     xs = np.linspace(span[0], span[1], study.nodes)
     weight = float(model.cg(c=model.kin.assemble(xs[0], th0), theta=th0)["mass"]) * GRAVITY
@@ -493,7 +493,7 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain, solves: int
         nlp_limits = dataclasses.replace(nlp_limits, motor_share=1 - MOTOR_MARGIN)
     problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits,
                             study.profile.tightened(study.backoff) if study.profile else None,
-                            compiled=study.compile, solves=solves)
+                            compiled=study.compile if compiled is None else compiled)
     return Prepared(study, model, th0, span, xs, problem)
 
 

@@ -54,18 +54,18 @@ class PointTask:
     kind: str             # 'min_a', 'min_b_raw', 'min_b' or 'eps'
     eps: float | None
     warm: np.ndarray | None
-    solves: int = 1       # how many solves its worker can expect (compiled callbacks pay)
+    compiled: bool = False  # the NLP's callbacks compiled: decided once, by the parent
 
 
 def _prepared(task: PointTask):
     """The study's built problem, once per worker process and study content."""
-    key = (task.fingerprint, task.quick)
+    key = (task.fingerprint, task.quick, task.compiled)
     if key not in _CACHE:
         st, rover, terrain = load_study(task.study, task.quick)
         if study_fingerprint(st, rover, terrain) != task.fingerprint:
             raise ConfigError(task.study, "<file>", "the study, its rover or its terrain "
                               "changed while the sweep was running; rerun to resume")
-        _CACHE[key] = prepare(st, rover, terrain, solves=task.solves)
+        _CACHE[key] = prepare(st, rover, terrain, compiled=task.compiled)
     return _CACHE[key]
 
 
@@ -457,6 +457,19 @@ class _Sweep:
     progress: bool
     resumable: bool = True
 
+    def compiled(self, finished: int) -> bool:
+        """Whether the workers compile the NLP's callbacks: ``solver.compile``, or under
+        ``auto`` whether a worker's share of the points left pays for the compile. One
+        decision for every worker, so that a process pool and a cluster (whatever their
+        caches hold) run the same code."""
+        from .optimize.problem import COMPILE_PAYS
+
+        if self.study.compile != "auto":
+            return bool(self.study.compile)
+        left = self.points + 1 - finished  # the helper point included
+        per = -(-max(left, 0) // max(self.workers, 1))
+        return self.study.nodes * per >= COMPILE_PAYS
+
     def run(self, folder: Path, ex: Any) -> SweepResult:
         study, (a, b), points, quick = self.study, self.objectives, self.points, self.quick
         path, fp = self.path, self.fp
@@ -510,8 +523,8 @@ class _Sweep:
                         _report(bar, done, points)
 
             raw = points  # store index of the helper point that minimizes b alone
-            per = -(-(points + 1) // max(self.workers, 1))  # solves per worker
-            ends = [PointTask(path, fp, quick, a, b, i, k, None, None, per)
+            cc = self.compiled(len(done))
+            ends = [PointTask(path, fp, quick, a, b, i, k, None, None, cc)
                     for i, k in ((0, "min_a"), (raw, "min_b_raw")) if i not in done]
             run(ends)
             if not (done[0]["success"] and done[raw]["success"]):
@@ -536,9 +549,9 @@ class _Sweep:
 
             def make(idx: int) -> PointTask:
                 return PointTask(path, fp, quick, a, b, idx, "min_b" if idx == 1 else "eps",
-                                 eps[idx], done[source(idx)]["x"], per)
+                                 eps[idx], done[source(idx)]["x"], cc)
 
-            todo = [PointTask(path, fp, quick, a, b, i, "eps", None, None, per)
+            todo = [PointTask(path, fp, quick, a, b, i, "eps", None, None, cc)
                     for i in order[2:] if i not in done]
             run(todo, ready, make)
             everything = store.dataframe()

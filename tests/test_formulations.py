@@ -78,6 +78,40 @@ def test_the_two_transcriptions_give_the_same_rows_at_the_start(pair):
     np.testing.assert_allclose(vl["ineq"], vr["ineq"], rtol=0, atol=1e-10 * scale)
 
 
+def test_the_two_transcriptions_agree_with_a_free_speed_profile():
+    """With u̇ ≠ 0 (a free profile's d(u²)/ds moved off zero) the inertia term enters R:
+    the contact rows of both transcriptions, each with its own ground unknowns solved at
+    the state, still agree."""
+    from .test_transcription import FreeSpeed, _small
+
+    rows = {}
+    for form in ("multipliers", "rates"):
+        old, P.FORMULATION = P.FORMULATION, form
+        try:
+            prob = _small(FreeSpeed(mean=SPEED, time=None, max=0.4, min=0.05, accel=0.3))
+        finally:
+            P.FORMULATION = old
+        L, n = prob.layout, len(prob.xs)
+        X = prob.x0()[:-1].reshape(n, L.size).copy()
+        X[:, L["du2"].start] = np.linspace(-0.2, 0.3, n)  # u̇ = ½·du2·g_s ≠ 0
+        X[:, L["u2"].start] = np.linspace(0.03, 0.09, n)
+        # Re-solve this formulation's ground unknowns at the new motion (λ or Gn).
+        if form == "multipliers":
+            sx = np.asarray(prob.xs)[None, :]
+            X[:, L["lam"]] = np.asarray(prob.nodes.multipliers.map(n)(
+                cp=X[:, L["cp"]].T, Gp=X[:, L["Gp"]].T, Hp=X[:, L["Hp"]].T, tau=X[:, L["tau"]].T,
+                u2=X[:, L["u2"]].T, du2=X[:, L["du2"]].T, s=sx,
+                theta=prob.space.theta_init)["lam"]).T
+        x = np.append(X.ravel(), 0.0)
+        v = prob.node_values(x)
+        assert np.abs(v["eq"][:-1]).max() < 1e-9  # every row but eq. 54 (the torques are old)
+        rows[form] = v["ineq"]
+    nf = 3 * prob.model.nw  # the normal-force and friction rows come first
+    a, b = rows["multipliers"], rows["rates"]
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * np.abs(b).max())
+    assert np.abs(a[:nf]).max() > 1.0
+
+
 def test_the_two_transcriptions_reach_the_same_optimum(pair):
     (lam, study), (rates, _) = pair
     a = lam.solve(study.weights, tol=1e-9, max_iter=study.max_iter)

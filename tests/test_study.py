@@ -179,6 +179,9 @@ def test_fingerprint_follows_what_a_study_computes_not_how_it_is_written(tmp_pat
     assert fp(lambda d: d["constraints"].update(rates={"factor": 3.0})) == ref
     assert fp(lambda d: d.update(route_margin=0.15)) == ref
     assert fp(lambda d: None, lambda r: r.update(name="cedra2")) == ref
+    # Compiled callbacks or not: the same numbers.
+    assert fp(lambda d: d.setdefault("solver", {}).update(compile=True)) == ref
+    assert fp(lambda d: d.setdefault("solver", {}).update(compile=False)) == ref
     # A different computation: a different fingerprint.
     assert fp(lambda d: d["constraints"].update(clearance={"min": 0.03})) != ref
     assert fp(lambda d: d.update(route_margin=0.2)) != ref

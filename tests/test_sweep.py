@@ -171,3 +171,23 @@ def test_compare_cg_vs_dynamic(tmp_path):
     assert t["peak_torque_Nm"].idxmin() == "cedra_peak_torque"
     assert t["cg_straightness_m"].idxmin() == "cedra_cg_straightness"
     assert (res.folder / "compare.png").stat().st_size > 0
+
+
+def test_compiling_the_callbacks_is_one_decision_for_every_worker():
+    """Under solver.compile: auto the parent decides from a worker's share of the points
+    left (not from what a worker's cache holds); true and false are kept."""
+    from types import SimpleNamespace
+
+    from rover_opt.optimize.problem import COMPILE_PAYS
+    from rover_opt.sweep import _Sweep
+
+    def decide(compile_, nodes, points, workers, finished=0):
+        sw = _Sweep(SimpleNamespace(compile=compile_, nodes=nodes), "s.yaml", "fp", "h",
+                    ("energy", "peak_torque"), points, workers, False, False)
+        return sw.compiled(finished)
+
+    assert decide("auto", 100, 11, 1) is (100 * 12 >= COMPILE_PAYS)
+    assert decide("auto", 30, 5, 2) is False
+    assert decide("auto", 100, 23, 1) is True
+    assert decide("auto", 100, 23, 1, finished=20) is False  # a resume with 4 left
+    assert decide(True, 30, 3, 2) is True and decide(False, 100, 50, 1) is False

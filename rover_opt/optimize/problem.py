@@ -23,6 +23,7 @@ it minimizes the route-maximum friction the design needs (at the nodes).
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -42,6 +43,8 @@ from .rows import RowRegistry
 from .solution import DesignSolution, parse_solution
 from .space import DesignSpace, DesignVariable, Limits
 from .warmstart import WarmStart
+
+log = logging.getLogger("rover_opt")
 
 #: Ipopt options beyond tolerance and iteration limit. MUMPS's permuting scaling (MC64, its
 #: default 7) and its own row/column scaling (default 77) cost more than they saved on these
@@ -159,8 +162,8 @@ class DesignProblem:
                  speed: float, limits: Limits, profile: FreeSpeed | None = None,
                  compiled: bool | str = "auto", solves: int = 1):
         t0 = time.perf_counter()
-        if compiled not in (True, False, "auto"):
-            raise ValueError(f"compiled must be true, false or 'auto', not {compiled!r}")
+        if not (isinstance(compiled, bool) or compiled == "auto"):
+            raise ValueError(f"compiled must be True, False or 'auto', not {compiled!r}")
         self._compile = compiled if compiled != "auto" else None
         self._pays = len(xs) * max(int(solves), 1) >= COMPILE_PAYS
         self.model, self.xs, self.limits = model, np.asarray(xs, float), limits
@@ -584,6 +587,12 @@ class DesignProblem:
         i_time = obj_rows.start + OBJECTIVES.index("traversal_time")
         if self.target_time is not None:  # a free profile of given mean speed or time
             lbg[i_time] = ubg[i_time] = self.target_time
+        if x0 is not None and np.size(x0) != self.n_variables:
+            # e.g. a sweep store written before the NLP's layout changed: its points' results
+            # stand (the same model), but their vectors cannot start this problem
+            log.info("warm start of %d entries does not fit this NLP's %d; starting from the "
+                     "initial design", np.size(x0), self.n_variables)
+            x0 = None
         x0 = (self.x0() if x0 is None else np.asarray(x0, float)).copy()
         lbx, ubx = self.lbx.copy(), self.ubx.copy()
         mu_sl = self._mu_entries()
