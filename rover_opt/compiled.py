@@ -32,9 +32,11 @@ import hashlib
 import logging
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -114,14 +116,101 @@ def _warn_once(reason: str) -> None:
         if _warned:
             return
         _warned = True
-    log.warning("rover_opt: CasADi functions run in CasADi's virtual machine, not compiled "
-                "(%s); results are the same, only slower", reason)
+    log.warning("CasADi functions run in CasADi's virtual machine, not compiled (%s); results "
+                "are the same, only slower", reason)
+
+
+#: A ``build-*`` folder older than this (s) is a compile that died (a killed worker): removed.
+STALE_BUILD = 3600.0
+
+
+def _sidecar(so: Path) -> Path:
+    return so.with_name(so.name + ".sha256")
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _write_synced(path: Path, data: bytes | None = None) -> None:
+    """Write ``data`` (or keep the file's content) and flush it to disk before a rename."""
+    with open(path, "wb" if data is not None else "rb+") as fh:
+        if data is not None:
+            fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _verified(so: Path) -> bool:
+    """True when ``so`` is the library its compile wrote: its checksum file matches. A library
+    cut short (a crash, a full disk) would kill the process on loading (SIGBUS), not fail."""
+    try:
+        return _sidecar(so).read_text().strip() == _sha256(so)
+    except OSError:
+        return False
+
+
+def _discard(so: Path) -> None:
+    for p in (so, _sidecar(so)):
+        try:
+            p.unlink()
+        except FileNotFoundError:
+            pass
+
+
+def _clean_stale(folder: Path) -> None:
+    now = time.time()
+    for d in folder.glob("build-*"):
+        try:
+            if d.is_dir() and now - d.stat().st_mtime > STALE_BUILD:
+                shutil.rmtree(d, ignore_errors=True)
+        except OSError:
+            pass
+
+
+@contextmanager
+def _terminate_as_exit() -> Iterator[None]:
+    """Inside, SIGTERM raises SystemExit (main thread only), so that a sweep worker stopped
+    while it compiles still kills its compiler and removes its build folder."""
+    if threading.current_thread() is not threading.main_thread() \
+            or signal.getsignal(signal.SIGTERM) != signal.SIG_DFL:
+        yield
+        return
+
+    def stop(signum: int, frame: object) -> None:
+        raise SystemExit(128 + signum)
+
+    old = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _run_compiler(cmd: list[str]) -> subprocess.CompletedProcess:
+    """Run the compiler in its own process group and kill the whole group (the driver and
+    cc1, as, ld) on any exception: Ctrl-C, a worker's SIGTERM."""
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    try:
+        with _terminate_as_exit():
+            out, err = p.communicate()
+    except BaseException:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        p.wait()
+        raise
+    return subprocess.CompletedProcess(cmd, p.returncode, out, err)
 
 
 def _build(f: ca.Function, so: Path, cc: str, flags: tuple[str, ...]) -> None:
-    """Generate ``f`` as C and compile it to ``so`` atomically (a temporary name, then a
-    rename: another process never loads a half-written library)."""
+    """Generate ``f`` as C and compile it to ``so`` atomically: in a temporary folder, the
+    library and its checksum flushed to disk, then renamed (another process never loads a
+    half-written library, and a power loss cannot leave one that looks whole)."""
     so.parent.mkdir(parents=True, exist_ok=True)
+    _clean_stale(so.parent)
     with tempfile.TemporaryDirectory(prefix="build-", dir=so.parent) as tmp:
         name = f"{so.stem}.c"
         gen = ca.CodeGenerator(name, {"with_header": False, "verbose": False})
@@ -129,10 +218,15 @@ def _build(f: ca.Function, so: Path, cc: str, flags: tuple[str, ...]) -> None:
         gen.generate(tmp + os.sep)  # the prefix is the folder: no chdir (threads)
         out = Path(tmp) / so.name
         cmd = [cc, *flags, "-o", str(out), str(Path(tmp) / name), "-lm"]
-        p = subprocess.run(cmd, capture_output=True, text=True)
-        if p.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)}: {p.stderr.strip()[:500]}")
+        p = _run_compiler(cmd)
+        if p.returncode != 0 or not out.is_file():
+            detail = (p.stderr or p.stdout or "").strip()[:500] or f"exit {p.returncode}"
+            raise RuntimeError(f"{' '.join(cmd)}: {detail}")
+        _write_synced(out)
+        side = Path(tmp) / _sidecar(so).name
+        _write_synced(side, _sha256(out).encode())
         os.replace(out, so)  # atomic within one file system
+        os.replace(side, _sidecar(so))
 
 
 def compile_function(f: ca.Function, key: str | None = None, flags: tuple[str, ...] = CFLAGS,
@@ -157,8 +251,9 @@ def compile_function(f: ca.Function, key: str | None = None, flags: tuple[str, .
     casadi.Function
         The compiled function (same name, inputs and outputs, loaded by ``casadi.external``),
         or ``f`` (CasADi's virtual machine) when compiling is disabled, no compiler exists or
-        the code cannot be generated or compiled; the first such fallback in a process logs
-        one warning on the ``rover_opt`` logger.
+        the code cannot be generated, compiled or loaded; the first such fallback in a process
+        logs one warning on the ``rover_opt`` logger. A cached library whose checksum does not
+        match (cut short), or that does not load, is compiled again once.
     """
     if not enabled():
         if build:
@@ -179,17 +274,26 @@ def compile_function(f: ca.Function, key: str | None = None, flags: tuple[str, .
             return _loaded[d]
     prefix = "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in (key or f.name()))
     so = cache_dir() / f"{prefix}_{d}.so"
+    step = "loading"
     try:
-        if so.exists():
-            STATS["cached"] += 1
-        elif not build:
-            return f
-        else:
+        g = None
+        if so.exists() and _verified(so):
+            try:
+                g = ca.external(f.name(), str(so))
+                STATS["cached"] += 1
+            except Exception:  # whole but unloadable (another compiler's output): rebuild
+                g = None
+        if g is None:
+            if not build:
+                return f
+            _discard(so)
+            step = "compiling"
             _build(f, so, cc, flags)
             STATS["compiled"] += 1
-        g = ca.external(f.name(), str(so))
+            step = "loading"
+            g = ca.external(f.name(), str(so))
     except Exception as err:
-        _warn_once(f"compiling {f.name()} failed: {str(err).splitlines()[0][:200]}")
+        _warn_once(f"{step} {f.name()} failed: {str(err).splitlines()[0][:200]}")
         return f
     with _lock:
         _loaded[d] = g

@@ -248,3 +248,125 @@ def test_compiled_nlp_callbacks_equal_the_vm_and_auto_uses_the_cache(tmp_path, m
     assert _small().compiled_callbacks is True  # now cached: 'auto' takes them
     assert _small(compiled=False).compiled_callbacks is False
     assert comp.STATS["fallback"] == fallbacks
+
+
+@needs_cc
+@pytest.mark.parametrize("damage", ["truncated", "no checksum", "garbage, checksum matching"])
+def test_a_damaged_cached_library_is_compiled_again(damage, tmp_path, monkeypatch,
+                                                    fresh_warning, bump_model):
+    """A library cut short would kill the process on loading (SIGBUS): its checksum file
+    catches it, as it does a cache from before checksums; a whole file that does not load is
+    compiled again once. The numbers stay those of the VM."""
+    import hashlib
+    import os
+
+    monkeypatch.setenv("ROVER_OPT_CACHE", str(tmp_path))
+    f = bump_model.rates
+    compile_function(f, "rates_dmg")
+    (lib,) = tmp_path.glob("rates_dmg_*.so")
+    side = lib.with_name(lib.name + ".sha256")
+    assert side.read_text() == hashlib.sha256(lib.read_bytes()).hexdigest()
+    data = lib.read_bytes()
+    # A new file, as another process would leave it: this process has the old one mapped,
+    # and cutting that short in place would crash it, not test the loader.
+    if damage == "truncated":
+        lib.unlink()
+        lib.write_bytes(data[:20000])
+    elif damage == "no checksum":
+        side.unlink()
+    else:
+        lib.unlink()
+        lib.write_bytes(b"garbage")
+        side.write_text(hashlib.sha256(b"garbage").hexdigest())
+    # A new process loads it (one that had it loaded would be handed its old copy).
+    import json
+    import subprocess
+    import sys
+
+    code = f"""
+import json, numpy as np
+from rover_opt import RoverModel, load_rover, load_terrain, compiled as comp
+m = RoverModel(load_rover({str(ROOT / "configs" / "cedra.yaml")!r}), load_terrain({str(BUMP)!r}))
+g = comp.compile_function(m.rates, "rates_dmg")
+c = m.kin.assemble(-0.3, m.theta0, m.kin.guess(-0.3))
+err = max(float(np.abs(np.asarray(a) - np.asarray(v)).max() / np.abs(np.asarray(v)).max())
+          for a, v in zip(g(c, m.theta0), m.rates(c, m.theta0)))
+print(json.dumps({{"stats": comp.STATS, "err": err, "vm": g is m.rates}}))
+"""
+    env = {**os.environ, "ROVER_OPT_CACHE": str(tmp_path)}
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr[-800:]
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    # terms/advance are not in this cache folder's way: only rates_dmg is compiled again
+    assert not out["vm"] and out["stats"]["fallback"] == 0 and out["stats"]["compiled"] >= 1
+    assert out["err"] <= REL
+    assert side.read_text() == hashlib.sha256(lib.read_bytes()).hexdigest()
+
+
+@needs_cc
+def test_stale_build_folders_are_removed_and_fresh_ones_kept(tmp_path, monkeypatch,
+                                                             fresh_warning, bump_model):
+    import os
+    import time
+
+    monkeypatch.setenv("ROVER_OPT_CACHE", str(tmp_path))
+    old, new = tmp_path / "build-dead", tmp_path / "build-busy"
+    for d in (old, new):
+        d.mkdir()
+        (d / "x.c").write_text("int x;")
+    t = time.time() - 2 * comp.STALE_BUILD
+    os.utime(old, (t, t))
+    compile_function(bump_model.rates, "rates_stale")
+    assert not old.exists() and new.exists()
+
+
+_FAKE_CC = """#!/bin/sh
+sleep 300 &
+echo $! > "{pidfile}"
+wait
+"""
+
+
+@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM to a worker"])
+def test_a_stopped_compile_kills_the_compiler_and_leaves_no_build_folder(how, tmp_path):
+    """Ctrl-C (or a sweep worker's SIGTERM, SIGINT being ignored there) during a compile:
+    the compiler's whole process group dies with it and its build folder is removed."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pidfile = tmp_path / "grandchild.pid"
+    cc = tmp_path / "fakecc.sh"
+    cc.write_text(_FAKE_CC.format(pidfile=pidfile))
+    cc.chmod(0o755)
+    cache = tmp_path / "cache"
+    ignore = "signal.signal(signal.SIGINT, signal.SIG_IGN); " if how != "SIGINT" else ""
+    code = ("import signal, casadi as ca; " + ignore
+            + "from rover_opt.compiled import compile_function; x = ca.SX.sym('x'); "
+            + "compile_function(ca.Function('f', [x], [x * x]))")
+    env = {**os.environ, "ROVER_OPT_CACHE": str(cache), "ROVER_OPT_CC": str(cc),
+           "ROVER_OPT_COMPILE": "1"}
+    p = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE)
+    t0 = time.monotonic()
+    while not pidfile.exists() or not pidfile.read_text().strip():
+        assert time.monotonic() - t0 < 30 and p.poll() is None
+        time.sleep(0.05)
+    grandchild = int(pidfile.read_text())
+    p.send_signal(signal.SIGINT if how == "SIGINT" else signal.SIGTERM)
+    p.communicate(timeout=10)
+    assert p.returncode != 0
+    def alive(pid: int) -> bool:  # a zombie (killed, not yet reaped by init) counts as dead
+        try:
+            status = open(f"/proc/{pid}/status").read()
+        except FileNotFoundError:
+            return False
+        return "\nState:\tZ" not in status
+
+    t0 = time.monotonic()
+    while alive(grandchild) and time.monotonic() - t0 < 5:
+        time.sleep(0.05)
+    assert not alive(grandchild)
+    assert not list(cache.glob("build-*")) and not list(cache.glob("*.so"))

@@ -196,7 +196,9 @@ class CourseProblem:
         x = np.asarray(sol["x"]).ravel()
         lam_x = np.asarray(sol["lam_x"]).ravel()
         stats.update({"build_seconds": sum(pr.build_seconds for pr in self.problems.values()),
-                      "n_variables": self.N, "n_constraints": self.n_g})
+                      "n_variables": self.N, "n_constraints": self.n_g,
+                      "compiled_callbacks": all(pr.compiled_callbacks
+                                                for pr in self.problems.values())})
         results: dict[str, DesignResult] = {}
         costs = np.asarray(self.functions["costs"](x, p)).ravel()
         k = len(OBJECTIVES)
