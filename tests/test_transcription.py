@@ -167,16 +167,26 @@ def test_verifier_without_friction_needed_measures_the_rest_the_same(small):
     assert a == b and df.equals(df2)
 
 
-def test_a_warm_start_of_another_layout_starts_from_the_initial_design(small, caplog):
+def test_a_warm_start_of_another_layout_starts_from_the_initial_design(small):
     """A sweep store's vector from before the NLP's layout changed cannot start it: the solve
     starts as without one (and says so), rather than crashing or reading the wrong entries."""
     import logging
 
     a = small.solve({"energy": 1.0}, tol=1e-4, max_iter=3)
-    with caplog.at_level(logging.INFO, logger="rover_opt"):
+    records: list[logging.LogRecord] = []
+    h = logging.Handler()
+    h.emit = records.append  # the CLI's logging setup (other tests) stops propagation: caplog
+    lg = logging.getLogger("rover_opt")  # would see nothing after it
+    level = lg.level
+    lg.addHandler(h)
+    lg.setLevel(logging.INFO)
+    try:
         b = small.solve({"energy": 1.0}, tol=1e-4, max_iter=3, x0=np.ones(small.n_variables + 2400))
+    finally:
+        lg.removeHandler(h)
+        lg.setLevel(level)
     assert np.array_equal(a.x, b.x)
-    assert any("does not fit this NLP" in r.getMessage() for r in caplog.records)
+    assert any("does not fit this NLP" in r.getMessage() for r in records)
 
 
 def test_compiled_must_be_a_bool_or_auto():
