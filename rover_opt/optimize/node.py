@@ -78,7 +78,6 @@ class NodeModel:
     node: ca.Function
     eq_names: list[str]
     ineq_names: list[str]
-    formulation: str
     multipliers: ca.Function | None
 
 
@@ -218,7 +217,7 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
                           [ca.solve(Jp.T, R_p)],
                           ["cp", "Gp", "Hp", "tau", "u2", "du2", "s", "theta"], ["lam"])
               if multipliers else None)
-    return NodeModel(node, eq_names, names, formulation, lam_of)
+    return NodeModel(node, eq_names, names, lam_of)
 
 
 class NodeTranscription:

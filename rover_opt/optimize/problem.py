@@ -65,9 +65,9 @@ SUPPLY_GRAD_F = True
 #: transcription: the same optimum, about twice the linear algebra).
 FORMULATION = "multipliers"
 
-#: Node-solves (nodes × expected solves) from which compiling the NLP's per-node derivative
-#: functions pays under ``compiled='auto'``: compiling CEDRA's takes ~8 s and saves ~6 ms per
-#: node and solve (0.6 s of a 100-node energy solve, benchmarks/bench_nlp.py).
+#: Node-solves (nodes × a worker's solves) from which a sweep under ``solver.compile: auto``
+#: compiles the NLP's per-node derivative functions: compiling CEDRA's takes ~8 s and saves
+#: ~6 ms per node and solve (0.6 s of a 100-node energy solve, benchmarks/bench_nlp.py).
 COMPILE_PAYS = 1200
 
 #: Where within each interval a free profile's speed bounds are imposed besides the nodes.
@@ -143,10 +143,9 @@ class DesignProblem:
         §8.7), within the profile's speed and acceleration bounds and for its traversal time.
     compiled : bool or 'auto'
         Run the per-node Jacobian, gradient and Hessian behind Ipopt's callbacks as compiled C
-        (:mod:`rover_opt.compiled`; the same numbers). ``'auto'``: when their libraries are
-        already cached, or when nodes × ``solves`` reaches :data:`COMPILE_PAYS`.
-    solves : int
-        How many solves the caller expects (a sweep's points), for ``compiled='auto'``.
+        (:mod:`rover_opt.compiled`; the same numbers to rounding). ``'auto'``: when their
+        libraries are already cached (a sweep decides for its workers with
+        :data:`COMPILE_PAYS`).
 
     Attributes
     ----------
@@ -160,12 +159,11 @@ class DesignProblem:
 
     def __init__(self, model: RoverModel, variables: list[DesignVariable], xs: np.ndarray,
                  speed: float, limits: Limits, profile: FreeSpeed | None = None,
-                 compiled: bool | str = "auto", solves: int = 1):
+                 compiled: bool | str = "auto"):
         t0 = time.perf_counter()
         if not (isinstance(compiled, bool) or compiled == "auto"):
             raise ValueError(f"compiled must be True, False or 'auto', not {compiled!r}")
         self._compile = compiled if compiled != "auto" else None
-        self._pays = len(xs) * max(int(solves), 1) >= COMPILE_PAYS
         self.model, self.xs, self.limits = model, np.asarray(xs, float), limits
         self.profile = profile
         self.space = DesignSpace(model, variables)
@@ -380,7 +378,7 @@ class DesignProblem:
         if self._compile is False:
             self.compiled_callbacks = False
             return base
-        build = self._compile is True or self._pays
+        build = self._compile is True
         tag = f"nlp_{self.model.rover.name}"
         out = {k: compile_function(f, f"{tag}_{k}", CFLAGS_LARGE, build=build)
                for k, f in base.items()}
