@@ -13,7 +13,9 @@ returned unchanged (CasADi's virtual machine) and one warning per process says s
 Environment
 -----------
 ROVER_OPT_COMPILE
-    ``0`` (or ``false``/``no``/``off``): never compile.
+    ``0`` (or ``false``/``no``/``off``): never compile (any value but those and
+    ``1``/``true``/``yes``/``on`` is taken as on, with one warning; so for
+    ``ROVER_OPT_KERNELS``).
 ROVER_OPT_CACHE
     Folder of the compiled libraries (default ``$XDG_CACHE_HOME/rover_opt``, else
     ``~/.cache/rover_opt``).
@@ -60,7 +62,22 @@ _lock = threading.Lock()
 _loaded: dict[str, ca.Function] = {}   # digest -> loaded function (one dlopen per process)
 _warned = False
 _OFF = ("0", "false", "no", "off")
-_kernels = [os.environ.get("ROVER_OPT_KERNELS", "1").strip().lower() not in _OFF]
+_ON = ("1", "true", "yes", "on", "")
+_odd_env: set[str] = set()
+
+
+def _switch(name: str) -> bool:
+    """An on/off environment variable (default on); any other value is taken as on, with one
+    warning naming the variable and what is allowed (a typo must not pass unnoticed)."""
+    value = os.environ.get(name, "1").strip().lower()
+    if value not in _OFF + _ON and name not in _odd_env:
+        _odd_env.add(name)
+        log.warning("%s=%r is not one of 1, true, yes, on, 0, false, no, off: taken as on",
+                    name, os.environ[name][:40])
+    return value not in _OFF
+
+
+_kernels = [_switch("ROVER_OPT_KERNELS")]
 
 
 def kernels_on() -> bool:
@@ -82,7 +99,7 @@ def use_kernels(on: bool) -> Iterator[None]:
 
 def enabled() -> bool:
     """False when ``ROVER_OPT_COMPILE`` says not to compile."""
-    return os.environ.get("ROVER_OPT_COMPILE", "1").strip().lower() not in _OFF
+    return _switch("ROVER_OPT_COMPILE")
 
 
 def cache_dir() -> Path:

@@ -370,3 +370,25 @@ def test_a_stopped_compile_kills_the_compiler_and_leaves_no_build_folder(how, tm
         time.sleep(0.05)
     assert not alive(grandchild)
     assert not list(cache.glob("build-*")) and not list(cache.glob("*.so"))
+
+
+def test_an_unknown_switch_value_is_taken_as_on_with_one_warning(monkeypatch):
+    import logging
+
+    records: list[logging.LogRecord] = []
+    h = logging.Handler()
+    h.emit = records.append
+    lg = logging.getLogger("rover_opt")
+    lg.addHandler(h)
+    monkeypatch.setattr(comp, "_odd_env", set())
+    try:
+        monkeypatch.setenv("ROVER_OPT_COMPILE", "garbage")
+        assert comp.enabled() and comp.enabled()
+        for v, on in (("OFF", False), (" no ", False), ("Yes", True), ("", True)):
+            monkeypatch.setenv("ROVER_OPT_COMPILE", v)
+            assert comp.enabled() is on
+    finally:
+        lg.removeHandler(h)
+    msgs = [r.getMessage() for r in records]
+    assert msgs == ["ROVER_OPT_COMPILE='garbage' is not one of 1, true, yes, on, 0, false, no, "
+                    "off: taken as on"]
