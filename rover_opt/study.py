@@ -292,8 +292,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     solver = mapping(src, "solver", d.get("solver", {}) or {})
     keys(src, "solver", solver, {"tol", "max_iter", "backoff", "compile"})
     compile_ = solver.get("compile", "auto")
-    if compile_ not in (True, False, "auto") or isinstance(compile_, int | float) \
-            and not isinstance(compile_, bool):
+    if not (isinstance(compile_, bool) or compile_ == "auto"):  # 1 == True: not a switch
         raise ConfigError(src, "solver.compile", f"must be true, false or auto, not "
                           f"{compile_!r}")
     backoff = number(src, "solver.backoff", solver.get("backoff", 0.02), nonneg=True)

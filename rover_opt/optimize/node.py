@@ -147,16 +147,14 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     kr = model.kane_rows(c=c, G=G, H=H, Gn=Gn, theta=th)
     Q = (kr["Mr"] * udot + kr["Nr"] * u_sq + GRAVITY * kr["Wr"] + kr["kKr"]
          - ca.mtimes(kr["Er"], tau))
-    Nf, ff = Q[1:1 + nw], Q[1 + nw:]
-    weight = GRAVITY * float(model.cg(c=np.zeros(nc), theta=model.theta0)["mass"])
     if multipliers:
+        weight = GRAVITY * float(model.cg(c=np.zeros(nc), theta=model.theta0)["mass"])
         R_p = ca.jacobian(Q[1], Gn[:, 0])[unk].T / weight
-        zero = ca.SX.zeros(nc * nw)
-        Nf = (ca.substitute(Nf, ca.vec(Gn), zero)
-              - weight * ca.mtimes(cl["phi_zeta"].T, ground))
-        ff = ca.substitute(ff, ca.vec(Gn), zero)  # no tangential row has a Gn term
         eq.append(ca.mtimes(Jp.T, ground) - R_p)
-        Q = ca.substitute(Q, ca.vec(Gn), zero)
+        Q = ca.substitute(Q, ca.vec(Gn), ca.SX.zeros(nc * nw))  # Q|_{Gn=0}
+    Nf, ff = Q[1:1 + nw], Q[1 + nw:]  # no tangential row has a Gn term
+    if multipliers:
+        Nf = Nf - weight * ca.mtimes(cl["phi_zeta"].T, ground)
     eq.append(-Q[0])  # eq. 54: τ·E = M·u̇ + N·u² + g·W + kK
     E = kr["Er"][0, :].T
     n = ca.DM(model.counts)

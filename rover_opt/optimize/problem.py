@@ -198,9 +198,12 @@ class DesignProblem:
         return len(self.lbx)
 
     def x0(self) -> np.ndarray:
-        """The default starting point: the initial design as the simulator runs it."""
-        return self.warm.vector(self.model, self.space, self.layout, self.speed,
-                                self.nodes.multipliers)
+        """The default starting point: the initial design as the simulator runs it (built
+        once; a copy each call)."""
+        if not hasattr(self, "_x0"):
+            self._x0 = self.warm.vector(self.model, self.space, self.layout, self.speed,
+                                        self.nodes.multipliers)
+        return self._x0.copy()
 
     def parse(self, x: np.ndarray) -> DesignSolution:
         """The solution vector as a :class:`DesignSolution`."""
