@@ -30,8 +30,8 @@ from common import machine, median_time  # noqa: E402
 
 import rover_opt  # noqa: E402
 from rover_opt import RoverModel, load_rover, load_terrain  # noqa: E402
-from rover_opt import codegen as new_cg  # noqa: E402
-from rover_opt.traction import TractionController  # noqa: E402
+from rover_opt.export import codegen as new_cg  # noqa: E402
+from rover_opt.rover.traction import TractionController  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The last commit before the closed forms (qrqp at every state).

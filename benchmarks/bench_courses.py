@@ -25,11 +25,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine, median_time  # noqa: E402
 
-from rover_opt.features import Profile  # noqa: E402
-from rover_opt.mechanism import load_rover  # noqa: E402
-from rover_opt.metrics import climb_height  # noqa: E402
-from rover_opt.study import run_study  # noqa: E402
-from rover_opt.terrain import Terrain  # noqa: E402
+from rover_opt.analysis.friction import climb_height  # noqa: E402
+from rover_opt.design.study import run_study  # noqa: E402
+from rover_opt.ground.features import Profile  # noqa: E402
+from rover_opt.ground.terrain import Terrain  # noqa: E402
+from rover_opt.rover.description import load_rover  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -22,9 +22,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
 
-from rover_opt.errors import RoverOptError  # noqa: E402
-from rover_opt.study import load_study, prepare  # noqa: E402
-from rover_opt.verify import evaluate_design  # noqa: E402
+from rover_opt.core.errors import RoverOptError  # noqa: E402
+from rover_opt.design.study import load_study, prepare  # noqa: E402
+from rover_opt.design.verify import evaluate_design  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "studies" / "cedra_energy.yaml"

@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine, median_time  # noqa: E402
 
 from rover_opt import RoverModel, load_rover, load_terrain  # noqa: E402
-from rover_opt.simulate import build_route, inverse_dynamics  # noqa: E402
+from rover_opt.analysis.simulate import build_route, inverse_dynamics  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -26,7 +26,7 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
 
-from rover_opt.study import run_study  # noqa: E402
+from rover_opt.design.study import run_study  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ROOT / "studies"

@@ -21,8 +21,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
 
 from rover_opt import RoverModel, load_rover, load_terrain  # noqa: E402
-from rover_opt.mujoco_run import validate_mujoco  # noqa: E402
-from rover_opt.study import run_study  # noqa: E402
+from rover_opt.design.study import run_study  # noqa: E402
+from rover_opt.export.mujoco_run import validate_mujoco  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

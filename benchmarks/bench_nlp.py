@@ -31,8 +31,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
 
-from rover_opt.optimize import problem as P  # noqa: E402
-from rover_opt.study import load_study, prepare  # noqa: E402
+from rover_opt.design.nlp import problem as P  # noqa: E402
+from rover_opt.design.study import load_study, prepare  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 OLD = {"ipopt.mu_strategy": "adaptive", "ipopt.acceptable_iter": 0}

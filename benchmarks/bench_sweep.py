@@ -17,7 +17,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
 
-from rover_opt.sweep import is_monotone, run_pareto  # noqa: E402
+from rover_opt.design.sweep import is_monotone, run_pareto  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -19,7 +19,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
 
-from rover_opt.compare import run_compare  # noqa: E402
+from rover_opt.design.compare import run_compare  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "studies" / "compare_topologies.yaml"

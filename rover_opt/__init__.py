@@ -8,12 +8,12 @@ import os
 # result reproducible and costs nothing at these problem sizes. Set before CasADi loads.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from .dynamics import RoverModel  # noqa: E402
-from .errors import AssemblyError, ConfigError, RoverOptError  # noqa: E402
-from .mechanism import RoverDescription, load_rover, rover_from_dict  # noqa: E402
-from .terrain import Bump, Terrain, load_terrain, terrain_from_dict  # noqa: E402
+from rover_opt.core.errors import AssemblyError, ConfigError, RoverOptError  # noqa: E402
+from rover_opt.core.version import __version__  # noqa: E402
+from rover_opt.ground.terrain import Bump, Terrain, load_terrain, terrain_from_dict  # noqa: E402
+from rover_opt.rover.description import RoverDescription, load_rover, rover_from_dict  # noqa: E402
+from rover_opt.rover.dynamics import RoverModel  # noqa: E402
 
 __all__ = ["AssemblyError", "Bump", "ConfigError", "RoverDescription", "RoverModel",
            "RoverOptError", "Terrain", "load_rover", "load_terrain", "rover_from_dict",
-           "terrain_from_dict"]
-__version__ = "0.1.0"
+           "terrain_from_dict", "__version__"]

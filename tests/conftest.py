@@ -8,7 +8,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from rover_opt import RoverModel, load_rover, load_terrain, rover_from_dict  # noqa: E402
-from rover_opt.terrain import FLAT  # noqa: E402
+from rover_opt.ground.terrain import FLAT  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CEDRA = ROOT / "configs" / "cedra.yaml"
@@ -33,7 +33,7 @@ def flat_model(cedra):
 @pytest.fixture(scope="session")
 def bump_route(bump_model):
     """Coordinates marched over the bump at 5 mm steps."""
-    from rover_opt.simulate import build_route
+    from rover_opt.analysis.simulate import build_route
     return build_route(bump_model, step=5e-3)
 
 
@@ -62,7 +62,7 @@ def cart_dict() -> dict:
 def energy_peak_front(tmp_path_factory):
     """The quick three-point energy / peak-torque front of the shipped energy study, solved once
     for every test that compares a sweep against an uninterrupted one."""
-    from rover_opt.sweep import run_pareto
+    from rover_opt.design.sweep import run_pareto
     out = tmp_path_factory.mktemp("sweep") / "clean"
     return run_pareto(ROOT / "studies" / "cedra_energy.yaml", ("energy", "peak_torque"), 3,
                       out=out, quick=True, progress=False)

@@ -160,8 +160,8 @@ def test_version_and_plain_usage(capsys):
 
 
 def test_a_solver_failure_is_exit_3(monkeypatch, capsys):
-    from rover_opt.errors import SolverError
-    from rover_opt.traction import TractionController
+    from rover_opt.core.errors import SolverError
+    from rover_opt.rover.traction import TractionController
 
     def fail(*a, **k):
         raise SolverError("traction QP solver failed: QP_INFEASIBLE")
@@ -173,7 +173,7 @@ def test_a_solver_failure_is_exit_3(monkeypatch, capsys):
 
 
 def test_an_internal_error_is_one_line_and_exit_4(monkeypatch, capsys):
-    import rover_opt.state as state
+    import rover_opt.analysis.state as state
 
     def bug(*a, **k):
         raise ZeroDivisionError("float division by zero")

@@ -1,4 +1,4 @@
-"""The traction controller as C (rover_opt.codegen, docs/model.md §14): the compiled harness
+"""The traction controller as C (rover_opt.export.codegen, docs/model.md §14): the compiled harness
 against the Python controller (assemble + evaluate + TractionController.solve)."""
 
 import shutil
@@ -8,7 +8,7 @@ import pytest
 
 from rover_opt import RoverModel, load_rover, load_terrain
 from rover_opt.cli import main
-from rover_opt.codegen import (
+from rover_opt.export.codegen import (
     BIT_CLOSURE,
     BIT_DRIVE,
     BIT_SOLVER,

@@ -1,4 +1,4 @@
-"""Compiled kernels (rover_opt.compiled) against CasADi's virtual machine, and the batched
+"""Compiled kernels (rover_opt.core.compiled) against CasADi's virtual machine, and the batched
 traction QPs against the per-state ones."""
 
 import logging
@@ -8,11 +8,11 @@ import pandas as pd
 import pytest
 
 from rover_opt import RoverModel, load_rover, load_terrain
-from rover_opt import compiled as comp
-from rover_opt.compiled import compile_function, use_kernels
-from rover_opt.dynamics import TERM_NAMES
-from rover_opt.simulate import _route_ok, build_route, inverse_dynamics
-from rover_opt.traction import TractionController
+from rover_opt.analysis.simulate import _route_ok, build_route, inverse_dynamics
+from rover_opt.core import compiled as comp
+from rover_opt.core.compiled import compile_function, use_kernels
+from rover_opt.rover.dynamics import TERM_NAMES
+from rover_opt.rover.traction import TractionController
 
 from .conftest import BUMP, ROOT
 
@@ -285,7 +285,8 @@ def test_a_damaged_cached_library_is_compiled_again(damage, tmp_path, monkeypatc
 
     code = f"""
 import json, numpy as np
-from rover_opt import RoverModel, load_rover, load_terrain, compiled as comp
+from rover_opt import RoverModel, load_rover, load_terrain
+from rover_opt.core import compiled as comp
 m = RoverModel(load_rover({str(ROOT / "configs" / "cedra.yaml")!r}), load_terrain({str(BUMP)!r}))
 g = comp.compile_function(m.rates, "rates_dmg")
 c = m.kin.assemble(-0.3, m.theta0, m.kin.guess(-0.3))
@@ -345,7 +346,7 @@ def test_a_stopped_compile_kills_the_compiler_and_leaves_no_build_folder(how, tm
     cache = tmp_path / "cache"
     ignore = "signal.signal(signal.SIGINT, signal.SIG_IGN); " if how != "SIGINT" else ""
     code = ("import signal, casadi as ca; " + ignore
-            + "from rover_opt.compiled import compile_function; x = ca.SX.sym('x'); "
+            + "from rover_opt.core.compiled import compile_function; x = ca.SX.sym('x'); "
             + "compile_function(ca.Function('f', [x], [x * x]))")
     env = {**os.environ, "ROVER_OPT_CACHE": str(cache), "ROVER_OPT_CC": str(cc),
            "ROVER_OPT_COMPILE": "1"}

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from rover_opt.contact import LagrangeContact
-from rover_opt.dynamics import GRAVITY
+from rover_opt.rover.contact import LagrangeContact
+from rover_opt.rover.dynamics import GRAVITY
 
 from .conftest import assemble_at
 
@@ -66,7 +66,7 @@ def test_rocker_bogie_rest_pose_and_statics_follow_design():
     """The rocker-bogie's flat pose (docs/model.md §3.5), and the weight carried by its three
     planar wheels."""
     from rover_opt import RoverModel, load_rover
-    from rover_opt.terrain import FLAT
+    from rover_opt.ground.terrain import FLAT
 
     from .conftest import ROOT
     m = RoverModel(load_rover(ROOT / "configs" / "rocker_bogie.yaml"), FLAT)
@@ -97,7 +97,7 @@ def test_reference_rover_shares_weight_almost_equally(flat_model):
 @pytest.fixture(scope="module")
 def flat_cart():
     from rover_opt import RoverModel, rover_from_dict
-    from rover_opt.terrain import FLAT
+    from rover_opt.ground.terrain import FLAT
 
     from .conftest import cart_dict
     return RoverModel(rover_from_dict(cart_dict()), FLAT)
@@ -106,7 +106,7 @@ def flat_cart():
 @pytest.fixture(scope="module")
 def flat_six_wheeler():
     from rover_opt import RoverModel, load_rover
-    from rover_opt.terrain import FLAT
+    from rover_opt.ground.terrain import FLAT
 
     from .conftest import ROOT
     return RoverModel(load_rover(ROOT / "configs" / "six_wheeler.yaml"), FLAT)

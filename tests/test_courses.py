@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rover_opt.dynamics import RoverModel
-from rover_opt.envelope import Envelope
-from rover_opt.errors import ConfigError
-from rover_opt.features import Bump, Step
-from rover_opt.mechanism import load_rover
-from rover_opt.metrics import FrictionSolver, climb_height, friction_profile
-from rover_opt.terrain import Terrain, load_terrain, terrain_from_dict
+from rover_opt.analysis.friction import FrictionSolver, climb_height, friction_profile
+from rover_opt.core.errors import ConfigError
+from rover_opt.ground.envelope import Envelope
+from rover_opt.ground.features import Bump, Step
+from rover_opt.ground.terrain import Terrain, load_terrain, terrain_from_dict
+from rover_opt.rover.description import load_rover
+from rover_opt.rover.dynamics import RoverModel
 
 ROOT = Path(__file__).resolve().parents[1]
 CART = ROOT / "tests" / "data" / "cart.yaml"
@@ -350,7 +350,7 @@ def test_cart_climb_height_matches_the_hand_balance(cart):
 def test_optimal_mu_required_brackets_the_traction_qp(cart):
     """At μ_req + 1e-6 the traction QP (a different solver, slack penalties) finds torques
     that meet every limit; at μ_req − 1e-3 it does not."""
-    from rover_opt.traction import TractionController
+    from rover_opt.rover.traction import TractionController
 
     rover = load_rover(ROOT / "configs" / "cedra.yaml")
     m = RoverModel(rover, load_terrain(ROOT / "configs" / "bump.yaml"))
@@ -390,7 +390,7 @@ def _study(tmp_path, body: str, name: str = "s.yaml") -> Path:
 
 @pytest.mark.slow
 def test_robust_study_is_verified_on_every_route(tmp_path):
-    from rover_opt.study import run_study
+    from rover_opt.design.study import run_study
 
     bump = ROOT / "configs" / "bump.yaml"
     p = _study(tmp_path, f"name: robust\nobjective: energy\naggregate: worst\nterrains:\n"
@@ -420,7 +420,7 @@ def test_robust_study_is_verified_on_every_route(tmp_path):
 
 @pytest.mark.slow
 def test_friction_objective_with_equal_torques_is_verified(tmp_path):
-    from rover_opt.study import run_study
+    from rover_opt.design.study import run_study
 
     p = _study(tmp_path, f"name: eq\nobjective: friction_required\ntorques: equal\n"
                f"terrain: {ROOT / 'configs' / 'bump.yaml'}\n")
@@ -455,7 +455,7 @@ COURSE_ERRORS = [
 
 @pytest.mark.parametrize("body,msg", COURSE_ERRORS)
 def test_bad_courses_are_one_line_errors(tmp_path, body, msg):
-    from rover_opt.study import load_study
+    from rover_opt.design.study import load_study
 
     b = ROOT / "configs" / "bump.yaml"
     p = _study(tmp_path, "name: bad\nobjective: energy\n" + body.format(b=b))
@@ -464,7 +464,7 @@ def test_bad_courses_are_one_line_errors(tmp_path, body, msg):
 
 
 def test_free_wheel_radius_on_a_step_is_refused(tmp_path):
-    from rover_opt.study import load_study
+    from rover_opt.design.study import load_study
 
     p = _study(tmp_path, f"name: r\nobjective: energy\nterrain: {ROOT / 'configs' / 'step.yaml'}\n")
     p.write_text(p.read_text().replace("design:\n", "design:\n  r: {lower: 0.08, upper: 0.12}\n"))
@@ -550,7 +550,7 @@ def test_check_knows_a_profile_only_terrain(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_energy_against_friction_needed_front(tmp_path):
-    from rover_opt.sweep import run_pareto
+    from rover_opt.design.sweep import run_pareto
 
     # The two ends are the front's extremes: what the assertions compare.
     res = run_pareto(ROOT / "studies" / "cedra_energy.yaml", ("energy", "friction_required"),

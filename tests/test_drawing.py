@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rover_opt import load_rover, rover_from_dict
-from rover_opt.drawing import dimension_legs, parameter_figure, rest_pose
+from rover_opt.plots.drawing import dimension_legs, parameter_figure, rest_pose
 
 from .conftest import CEDRA, ROOT, cart_dict
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rover_opt.dynamics import GRAVITY
+from rover_opt.rover.dynamics import GRAVITY
 
 from .conftest import assemble_at
 

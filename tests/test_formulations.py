@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from rover_opt import RoverModel, load_rover, load_terrain
-from rover_opt.optimize import Limits
-from rover_opt.optimize import problem as P
-from rover_opt.optimize.node import build_node
-from rover_opt.study import load_study, prepare
+from rover_opt.design.nlp import Limits
+from rover_opt.design.nlp import problem as P
+from rover_opt.design.nlp.node import build_node
+from rover_opt.design.study import load_study, prepare
 
 from .conftest import BUMP, CEDRA, ROOT
 

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from rover_opt.cli import main
-from rover_opt.errors import FlagError
+from rover_opt.core.errors import FlagError
 
 from .conftest import CEDRA, ROOT
 
@@ -100,7 +100,7 @@ def test_absurd_study_values_are_refused(tmp_path, capsys, change, pattern):
 
 
 def test_a_compare_checks_every_study_before_solving_any(tmp_path, capsys, monkeypatch):
-    import rover_opt.compare as compare
+    import rover_opt.design.compare as compare
 
     bad = _study(tmp_path, lambda d: d.update(nodes=2.5), "bad.yaml")
     spec = tmp_path / "cmp.yaml"
@@ -114,7 +114,7 @@ def test_a_compare_checks_every_study_before_solving_any(tmp_path, capsys, monke
 
 
 def test_an_unwritable_run_folder_is_refused_before_the_work(tmp_path, capsys, monkeypatch):
-    import rover_opt.study as study
+    import rover_opt.design.study as study
 
     monkeypatch.setattr(study, "_solve_and_verify", lambda *a: pytest.fail("solved first"))
     _refused(capsys, ["study", str(ENERGY), "--quick", "--out", "/proc/rover-opt/run"],
@@ -129,7 +129,7 @@ def test_an_unwritable_run_folder_is_refused_before_the_work(tmp_path, capsys, m
     ({"executor": "threads"}, r"--executor: must be pool or dask, got 'threads'"),
 ])
 def test_run_pareto_refuses_bad_arguments_before_writing(tmp_path, kw, pattern):
-    from rover_opt.sweep import run_pareto
+    from rover_opt.design.sweep import run_pareto
 
     args = {"objectives": ("energy", "peak_torque"), "points": 3, **kw}
     with pytest.raises(FlagError, match=pattern):
@@ -139,7 +139,7 @@ def test_run_pareto_refuses_bad_arguments_before_writing(tmp_path, kw, pattern):
 
 
 def test_an_interrupted_forced_sweep_keeps_the_old_folder(tmp_path, monkeypatch):
-    import rover_opt.sweep as sweep
+    import rover_opt.design.sweep as sweep
 
     out = tmp_path / "victim"
     assert main(["simulate", str(CEDRA), "--out", str(out), "--step", "0.05", "--quiet"]) == 0
@@ -164,7 +164,7 @@ def test_a_closed_stdout_is_not_an_internal_error():
 
 
 def test_the_store_gets_the_umask(tmp_path):
-    from rover_opt.sweep import Store
+    from rover_opt.design.sweep import Store
 
     old = os.umask(0o002)
     try:

@@ -17,10 +17,10 @@ import yaml
 
 from rover_opt import load_rover, load_terrain
 from rover_opt.cli import main
-from rover_opt.errors import AssemblyError, ConfigError
-from rover_opt.expr import ExprError, names_in, value
-from rover_opt.study import check_rover, check_study, load_study
-from rover_opt.terrain import Bump, Terrain, check_route
+from rover_opt.core.errors import AssemblyError, ConfigError
+from rover_opt.core.expr import ExprError, names_in, value
+from rover_opt.design.study import check_rover, check_study, load_study
+from rover_opt.ground.terrain import Bump, Terrain, check_route
 
 from .conftest import BUMP, CEDRA, ROOT
 
@@ -381,7 +381,7 @@ def test_integral_floats_are_integers(tmp_path):
 
 
 def test_verification_states_are_limited(tmp_path, monkeypatch):
-    import rover_opt.study as st
+    import rover_opt.design.study as st
 
     # With the shipped limits nodes <= 1000 and verify_factor <= 100 already imply the product
     # limit; it still holds if either is raised.

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from rover_opt.sweep import run_pareto
+from rover_opt.design.sweep import run_pareto
 
 from .conftest import ROOT
 

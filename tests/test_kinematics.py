@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from rover_opt import AssemblyError, RoverModel
-from rover_opt.terrain import FLAT
+from rover_opt.ground.terrain import FLAT
 
 from .conftest import assemble_at
 

@@ -10,8 +10,8 @@ import yaml
 
 from rover_opt import RoverModel, load_rover, load_terrain, rover_from_dict
 from rover_opt.cli import main
-from rover_opt.errors import ConfigError
-from rover_opt.mjcf import FILLER_MASS, export_mujoco
+from rover_opt.core.errors import ConfigError
+from rover_opt.export.mjcf import FILLER_MASS, export_mujoco
 
 from .conftest import ROOT
 
@@ -65,7 +65,7 @@ def test_export_loads_with_every_physical_wheel_and_the_description_mass(name):
 
 @pytest.mark.parametrize("name", ROVERS)
 def test_flat_ground_wheel_loads_are_the_planar_statics(name):
-    from rover_opt.mujoco_run import static_loads
+    from rover_opt.export.mujoco_run import static_loads
 
     N_mj, N_pl, weight, ex = static_loads(_model(name))
     # Each physical wheel within 1 % of the weight (measured: below 0.05 %).
@@ -86,7 +86,7 @@ def test_the_differential_keeps_the_body_at_the_rockers_mean_pitch():
     pitch, gives by less than 1 % of that swing."""
     from dataclasses import replace
 
-    from rover_opt.mujoco_run import Rig
+    from rover_opt.export.mujoco_run import Rig
 
     model = _model("rocker_bogie")
     ex = export_mujoco(model)
@@ -163,7 +163,7 @@ def test_bad_three_d_section_is_a_one_line_error(three_d, msg):
 @pytest.mark.slow
 def test_validation_run_of_the_reference_crossing(tmp_path):
     """CEDRA over the bump at 0.2 m/s with the traction QP's torques (the issue's check)."""
-    from rover_opt.mujoco_run import validate_mujoco, write_validation
+    from rover_opt.export.mujoco_run import validate_mujoco, write_validation
 
     model = _model("cedra", BUMP)
     run = validate_mujoco(model)
@@ -265,8 +265,8 @@ def test_validate_refuses_speeds_it_cannot_drive_or_would_take_hours(tmp_path, c
 
 def _fake_run(folder, model, **change):
     """A validate-mujoco folder with hand-made frames (what animate reads)."""
-    from rover_opt.mujoco_run import planar_frames
-    from rover_opt.simulate import build_route
+    from rover_opt.analysis.simulate import build_route
+    from rover_opt.export.mujoco_run import planar_frames
 
     folder.mkdir()
     th = model.theta0

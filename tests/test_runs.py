@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from rover_opt.cli import main
-from rover_opt.runs import (
+from rover_opt.core.runs import (
     MARKER,
     RunFolderExists,
     RunOwner,
@@ -123,7 +123,7 @@ def test_a_folder_written_meanwhile_by_another_run_is_not_replaced(tmp_path):
 
 
 def test_a_failed_swap_puts_the_old_folder_back(tmp_path, monkeypatch):
-    import rover_opt.runs as runs
+    import rover_opt.core.runs as runs
 
     final, owner = tmp_path / "r", RunOwner("test", "s")
     with staged_folder(final, owner, force=False) as tmp:
@@ -162,7 +162,7 @@ def test_errors_cross_process_boundaries():
     """A worker's ConfigError must reach the parent as itself (exit 2), not as a dead pool."""
     import pickle
 
-    from rover_opt.errors import AssemblyError, ConfigError, FlagError
+    from rover_opt.core.errors import AssemblyError, ConfigError, FlagError
 
     for e in (ConfigError("s.yaml", "nodes", "must be a number"),
               AssemblyError("four_bar", -1.7, "residual 1e-3 m", "c.yaml", "x_w2"),
@@ -211,7 +211,7 @@ def test_resume_only_the_same_sweep(tmp_path):
 
 
 def test_a_failed_compare_keeps_the_old_folder(tmp_path, capsys, monkeypatch):
-    import rover_opt.compare as compare
+    import rover_opt.design.compare as compare
 
     spec = tmp_path / "cmp.yaml"
     peak = ROOT / "studies" / "cedra_peak_torque.yaml"

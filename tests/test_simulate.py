@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from rover_opt.simulate import forward_dynamics, inverse_dynamics, speed_limit
-from rover_opt.traction import TractionController
+from rover_opt.analysis.simulate import forward_dynamics, inverse_dynamics, speed_limit
+from rover_opt.rover.traction import TractionController
 
 
 def test_coasting_over_the_bump_conserves_energy(bump_model):

@@ -11,13 +11,13 @@ import pytest
 import yaml
 
 from rover_opt import RoverModel, load_rover
-from rover_opt.contact import LagrangeContact
-from rover_opt.errors import ConfigError
-from rover_opt.optimize import DesignProblem, DesignVariable, Limits
-from rover_opt.speed import FreeSpeed, SpeedProfile, parse_speed
-from rover_opt.study import load_study, run_study
-from rover_opt.terrain import FLAT, load_terrain
-from rover_opt.verify import TRACKING_TOL
+from rover_opt.core.errors import ConfigError
+from rover_opt.design.nlp import DesignProblem, DesignVariable, Limits
+from rover_opt.design.speed import FreeSpeed, SpeedProfile, parse_speed
+from rover_opt.design.study import load_study, run_study
+from rover_opt.design.verify import TRACKING_TOL
+from rover_opt.ground.terrain import FLAT, load_terrain
+from rover_opt.rover.contact import LagrangeContact
 
 from .conftest import BUMP, CEDRA, ROOT
 
@@ -215,7 +215,7 @@ def test_free_profile_study_is_verified_against_the_lagrange_formulation(tmp_pat
 def test_energy_against_traversal_time_front(tmp_path):
     """A Pareto sweep may use the traversal time as an axis: energy falls as the time allowed
     grows (the profile alone free, quick settings, three points)."""
-    from rover_opt.sweep import run_pareto
+    from rover_opt.design.sweep import run_pareto
 
     d = yaml.safe_load((ROOT / "studies" / "cedra_energy_time.yaml").read_text())
     d.update({"rover": str(CEDRA), "terrain": str(BUMP), "design": {}, "name": "et"})
@@ -237,7 +237,7 @@ def test_energy_against_traversal_time_front(tmp_path):
 
 
 def test_traversal_time_sweep_needs_a_free_time(tmp_path):
-    from rover_opt.sweep import run_pareto
+    from rover_opt.design.sweep import run_pareto
 
     with pytest.raises(ConfigError, match=r"speed: a traversal_time sweep needs a free speed "
                                           r"profile whose time is free"):

@@ -70,7 +70,7 @@ def test_existing_run_folder_is_not_overwritten(quick_run, capsys):
 
 
 def test_interrupted_run_leaves_no_folder(tmp_path, monkeypatch):
-    import rover_opt.report as report
+    import rover_opt.plots.report as report
 
     def boom(*a, **k):
         raise KeyboardInterrupt
@@ -158,7 +158,7 @@ def test_rocker_bogie_study_runs_on_the_same_machinery(tmp_path):
 
 
 def test_fingerprint_follows_what_a_study_computes_not_how_it_is_written(tmp_path):
-    from rover_opt.study import load_study, study_fingerprint
+    from rover_opt.design.study import load_study, study_fingerprint
 
     def fp(change, rover_change=None):
         d = yaml.safe_load(ENERGY.read_text())

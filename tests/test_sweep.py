@@ -3,9 +3,9 @@ import json
 import numpy as np
 import pytest
 
-import rover_opt.sweep as sweep
+import rover_opt.design.sweep as sweep
 from rover_opt.cli import main
-from rover_opt.sweep import is_monotone, run_pareto
+from rover_opt.design.sweep import is_monotone, run_pareto
 
 from .conftest import ROOT
 
@@ -94,7 +94,7 @@ def test_run_pareto_from_python_writes_what_the_cli_writes(tmp_path, clean, caps
     s = json.loads(from_python["summary.json"])
     assert s == clean.summary and s["optimal"] == 3 and s["monotone"] is True
     # The CLI on the finished folder resumes, computes nothing and writes the same files.
-    import rover_opt.sweep as sweep_mod
+    import rover_opt.design.sweep as sweep_mod
 
     def no_solving(task):
         raise AssertionError(f"point {task.index} solved again")
@@ -151,7 +151,7 @@ def test_store_of_another_study_is_refused_and_unchanged(clean, capsys):
 def test_compare_cg_vs_dynamic(tmp_path):
     import yaml
 
-    from rover_opt.compare import run_compare
+    from rover_opt.design.compare import run_compare
     # The shipped file with its climbs off (test_topologies.py checks the climb columns) and
     # two workers.
     spec = yaml.safe_load((ROOT / "studies" / "compare_cg_vs_dynamic.yaml").read_text())
@@ -178,8 +178,8 @@ def test_compiling_the_callbacks_is_one_decision_for_every_worker():
     left (not from what a worker's cache holds); true and false are kept."""
     from types import SimpleNamespace
 
-    from rover_opt.optimize.problem import COMPILE_PAYS
-    from rover_opt.sweep import _Sweep
+    from rover_opt.design.nlp.problem import COMPILE_PAYS
+    from rover_opt.design.sweep import _Sweep
 
     def decide(compile_, nodes, points, workers, finished=0):
         sw = _Sweep(SimpleNamespace(compile=compile_, nodes=nodes), "s.yaml", "fp", "h",

@@ -2,7 +2,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from rover_opt.terrain import Bump, Terrain, reference_bump
+from rover_opt.ground.terrain import Bump, Terrain, reference_bump
 
 
 def test_bump_profile_and_exact_derivatives():

@@ -11,12 +11,12 @@ import pytest
 import yaml
 
 from rover_opt import RoverModel, load_rover
+from rover_opt.analysis.friction import friction_profile, step_need
 from rover_opt.cli import main
-from rover_opt.compare import Normalization, load_compare, normalize_rover, total_mass
-from rover_opt.errors import AssemblyError, ConfigError
-from rover_opt.features import Step
-from rover_opt.metrics import friction_profile, step_need
-from rover_opt.terrain import Terrain
+from rover_opt.core.errors import AssemblyError, ConfigError
+from rover_opt.design.compare import Normalization, load_compare, normalize_rover, total_mass
+from rover_opt.ground.features import Step
+from rover_opt.ground.terrain import Terrain
 
 from .conftest import ROOT
 
@@ -117,8 +117,8 @@ def test_bad_compare_files_are_refused_with_the_key(tmp_path, extra, match):
 
 
 def test_course_energy_is_the_sum_over_the_summed_distance():
-    from rover_opt.compare import ClimbSettings, _row
-    from rover_opt.verify import METRIC_NAMES
+    from rover_opt.design.compare import ClimbSettings, _row
+    from rover_opt.design.verify import METRIC_NAMES
 
     def m(e, per_m):
         return {**{k: 1.0 for k in METRIC_NAMES}, "energy_J": e, "energy_J_per_m": per_m}
@@ -152,7 +152,7 @@ def test_a_study_may_not_undo_the_normalization(tmp_path):
 
 
 def test_reserved_names_and_settings_order(tmp_path):
-    from rover_opt.compare import _set
+    from rover_opt.design.compare import _set
 
     # Setting a terrain drops the study's terrains and aggregate whatever the key order; an
     # aggregate set with it stays (and the study refuses it: one terrain takes none).
@@ -235,7 +235,7 @@ def test_a_dead_point_of_the_reference_wheel_is_marched_through(rocker_bogie):
     # The front wheel went up the wall and over: its centre ends 9 cm higher.
     P = m.kin.positions(prof.states[-1], th)
     assert P["W3"][1] == pytest.approx(0.09 + rocker_bogie.parameters["r"], abs=1e-9)
-    from rover_opt.metrics import FrictionSolver, reparameterized
+    from rover_opt.analysis.friction import FrictionSolver, reparameterized
     other = reparameterized(m, "w1")
     marched = np.flatnonzero([k.endswith("marched by w3") for k in prof.kind])
     assert len(marched) >= 10

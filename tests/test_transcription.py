@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from rover_opt import RoverModel, load_rover, load_terrain
-from rover_opt.optimize import OBJECTIVES, DesignProblem, DesignVariable, Limits
-from rover_opt.speed import FreeSpeed
-from rover_opt.verify import evaluate_design
+from rover_opt.design.nlp import OBJECTIVES, DesignProblem, DesignVariable, Limits
+from rover_opt.design.speed import FreeSpeed
+from rover_opt.design.verify import evaluate_design
 
 from .conftest import BUMP, CEDRA
 
@@ -210,8 +210,8 @@ def test_solution_parser_returns_typed_pieces(small):
 
 def test_envelope_length_does_not_depend_on_wheel_order(cedra, tmp_path):
     """Listed front to rear, the rover has the same envelope (the old check always passed)."""
-    from rover_opt.checks import GeometricChecks, reference_pose
-    from rover_opt.mechanism import rover_from_dict
+    from rover_opt.design.checks import GeometricChecks, reference_pose
+    from rover_opt.rover.description import rover_from_dict
 
     d = cedra.to_dict()
     d["wheels"] = list(reversed(d["wheels"]))
@@ -236,7 +236,7 @@ def test_verifier_measures_the_true_envelope_whatever_the_rows_pair(cedra):
     """The NLP's length row is measured between the reference pose's extreme wheels; the
     verifier measures the rover's true length and reports it when another pair is further
     apart than the limit (here a pose that wrongly names w2 as the rearmost wheel)."""
-    from rover_opt.checks import GeometricChecks, ReferencePose, reference_pose
+    from rover_opt.design.checks import GeometricChecks, ReferencePose, reference_pose
 
     m = RoverModel(cedra, load_terrain(BUMP))
     c = m.kin.assemble(-1.0, m.theta0, m.kin.guess(-1.0))[None, :]
@@ -276,7 +276,7 @@ def test_progress_monitors_survive_solvers_built_later(small):
 
 def test_an_old_ctrl_c_does_not_stop_a_later_library_solve(small):
     """In a notebook, a Ctrl-C that interrupted one solve must not stop the next one."""
-    from rover_opt import util
+    from rover_opt.core import util
 
     util._INTERRUPTED.set()  # as left by an interrupted earlier call
     res = small.solve({"energy": 1.0}, tol=1e-4, max_iter=2)

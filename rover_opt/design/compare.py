@@ -1,0 +1,721 @@
+"""Compare designs on every metric: designs optimized for different objectives (how good is a
+straight-CG design, the authors' earlier kinematic criterion, when judged dynamically?), and
+rovers of different topologies, each at its own optimum for the same course (which topology
+should be built for it?).
+
+A compare file lists studies. Without ``objectives`` each study runs as written. With
+``objectives`` each study (one per rover) runs once per objective, every run with the keys of
+``common`` (e.g. the same course) and the objective's own keys set. ``normalize`` gives every
+rover the same total mass and wheel radius first (one parameter, the body mass by default,
+makes up the difference). Every design, the initial ones included, is then scored on every
+metric: the studies' re-run metrics and the highest step each climbs with optimal and with
+equal torques (:func:`~rover_opt.analysis.friction.climb_height`, on the design file it wrote).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import logging
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import yaml
+
+from rover_opt.core.config import brief, keys, label, mapping, number, read_yaml, sequence
+from rover_opt.core.errors import ConfigError, RoverOptError, WorkerFailed
+from rover_opt.core.runs import RunOwner, atomic_write, staged_folder
+from rover_opt.design.study import load_study, run_study
+from rover_opt.design.verify import METRIC_NAMES
+
+log = logging.getLogger("rover_opt")
+
+COMPARE_KEYS = {"name", "description", "studies", "objectives", "common", "normalize", "climb",
+                "draw_on"}
+# Study keys a compare may set for every study (``common``) or per objective. Rover, design
+# and name stay each study's own. Per objective only keys that leave the initial design's
+# re-run as it is (a rover's initial row is scored once).
+SETTABLE_KEYS = {"terrain", "terrains", "aggregate", "speed", "nodes", "verify_factor",
+                 "route_margin", "torques", "constraints", "solver", "quick"}
+OBJECTIVE_KEYS = {"aggregate", "solver", "quick"}
+# The initial rows' label; the compare folder's own files (a study's folder takes its name).
+RESERVED_DESIGNS = {"initial"}
+RESERVED_FOLDERS = {"inputs", "compare.csv", "compare.png", "summary.json",
+                    "worst_states.png", ".rover-opt-run.json"}
+MERGED_KEYS = {"constraints", "solver", "quick"}  # merged one level deep, the rest replaced
+CLIMB_COLUMNS = ("climb_height_over_r_optimal", "climb_height_over_r_equal")
+COURSE_COLUMNS = ("course_energy_J", "course_energy_J_per_m")
+MAX_STUDIES = 20
+CLIMB_TOL = 1e-3         # m, the bisection tolerance of the climb heights
+CLIMB_TOL_QUICK = 5e-3
+CLIMB_STEP = 2e-3        # m, spacing of the states on each step tried (as `rover-opt climb`)
+DRAW_STEP = 2e-3         # m, spacing of the states searched for the worst one
+
+
+@dataclass(frozen=True)
+class Normalization:
+    """Every rover of a comparison brought to one total mass (kg) and wheel radius (m); the
+    parameter ``mass`` (per rover name, or ``"*"`` for all) makes up the mass difference."""
+
+    total_mass: float | None = None
+    wheel_radius: float | None = None
+    mass: dict[str, str] = field(default_factory=lambda: {"*": "m_body"})
+
+    def parameter(self, rover_name: str) -> str:
+        return self.mass.get(rover_name, self.mass.get("*", "m_body"))
+
+
+@dataclass(frozen=True)
+class ClimbSettings:
+    """The climb-height columns: friction coefficient (None: each rover's own), speed (m/s),
+    bisection tolerance (m)."""
+
+    mu: float | None
+    speed: float
+    tol: float
+
+
+@dataclass(frozen=True)
+class Run:
+    """One study of a comparison: the rover (label) and design (label) of its optimized row,
+    the study file it came from, and the derived study file it runs (in ``inputs/``)."""
+
+    rover: str
+    design: str
+    base: Path
+    file: str       # name of the derived study in inputs/
+    folder: str     # its run folder inside the compare folder
+    rover_file: str  # name of the (normalized) rover in inputs/
+
+
+@dataclass(frozen=True)
+class CompareSpec:
+    """A parsed compare file; ``files`` maps names in ``inputs/`` to their YAML text."""
+
+    name: str
+    source: str
+    runs: tuple[Run, ...]
+    files: dict[str, str]
+    rovers: dict[str, dict[str, Any]]  # rover label -> total mass, physical wheels, motors
+    climb: ClimbSettings | None
+    draw_on: str | None
+    topologies: bool  # objectives given: rows labelled by rover and objective
+
+
+@dataclass
+class CompareResult:
+    """The metrics table (per rover its initial design first, then one row per study), the
+    run folder, whether every study is optimal, and each study's status."""
+
+    table: pd.DataFrame
+    folder: Path
+    success: bool
+    statuses: dict[str, str]
+
+
+# ---- mass normalization ------------------------------------------------------------------------
+
+def total_mass(rover: Any, values: dict[str, float] | None = None) -> float:
+    """The rover's total mass, kg: its bodies and every physical wheel (count × wheel mass)."""
+    from rover_opt.core.expr import value
+
+    v = rover.parameters if values is None else values
+    return float(sum(value(b.mass, v) for b in rover.bodies)
+                 + sum(w.count for w in rover.wheels) * value(rover.wheel_mass, v))
+
+
+def normalize_rover(rover: Any, norm: Normalization, src: str, key: str = "normalize") -> Any:
+    """``rover`` with its wheel radius set and its mass parameter solved for the total mass.
+
+    Raises
+    ------
+    ConfigError
+            The mass parameter is not a parameter of the rover, the total mass does not depend
+        on it linearly, or the mass it would need is not > 0.
+    """
+    from rover_opt.rover.description import check_parameter_values
+
+    values = dict(rover.parameters)
+    where = f"rover '{rover.name}' ({rover.source})"
+    if norm.wheel_radius is not None:
+        values[rover.wheel_radius] = norm.wheel_radius  # a description names it by parameter
+    if norm.total_mass is not None:
+        p = norm.parameter(rover.name)
+        if p not in values:
+            raise ConfigError(src, f"{key}.mass", f"{where} has no parameter {p!r}; name the "
+                              "parameter that makes up the mass (e.g. {mass: {" + rover.name +
+                              ": <parameter>}})")
+        m0 = total_mass(rover, values)
+        m1 = total_mass(rover, {**values, p: values[p] + 1.0})
+        slope = m1 - m0
+        if abs(slope) < 1e-12:
+            raise ConfigError(src, f"{key}.mass", f"the total mass of {where} does not depend "
+                              f"on {p}")
+        new = values[p] + (norm.total_mass - m0) / slope
+        values[p] = new
+        if abs(total_mass(rover, values) - norm.total_mass) > 1e-9 * norm.total_mass:
+            raise ConfigError(src, f"{key}.mass", f"the total mass of {where} is not linear in "
+                              f"{p}; name a mass parameter")
+        if new <= 0:
+            raise ConfigError(src, f"{key}.total_mass", f"{where} weighs {m0:g} kg; "
+                              f"{norm.total_mass:g} kg would need {p} = {new:g}")
+    check_parameter_values(rover, values, src, param_key=lambda n: f"{key} ({n} of "
+                           f"{rover.name})", expr_key=lambda k: key)
+    return rover.with_parameters(**{k: v for k, v in values.items()
+                                    if v != rover.parameters[k]})
+
+
+def _normalization(src: str, raw: Any) -> Normalization | None:
+    if raw is None:
+        return None
+    d = mapping(src, "normalize", raw)
+    keys(src, "normalize", d, {"total_mass", "wheel_radius", "mass"})
+    if not d:
+        raise ConfigError(src, "normalize", "give total_mass and/or wheel_radius")
+    m = number(src, "normalize.total_mass", d["total_mass"], positive=True, hi=1e5, unit="kg") \
+        if "total_mass" in d else None
+    r = number(src, "normalize.wheel_radius", d["wheel_radius"], positive=True, hi=1.0,
+               unit="m") if "wheel_radius" in d else None
+    mass = d.get("mass", "m_body")
+    if isinstance(mass, str):
+        mass = {"*": mass}
+    mass = mapping(src, "normalize.mass", mass)
+    for k, v in mass.items():
+        if not isinstance(v, str) or not v.strip():
+            raise ConfigError(src, f"normalize.mass.{k}", f"must be a parameter name, got "
+                              f"{brief(v)}")
+    if "mass" in d and m is None:
+        raise ConfigError(src, "normalize.mass", "goes with total_mass")
+    return Normalization(m, r, {str(k): v.strip() for k, v in mass.items()})
+
+
+# ---- parsing --------------------------------------------------------------------------------
+
+def _absolute(study: dict, base: Path) -> dict:
+    """``study`` with its rover and terrain paths absolute (they were relative to ``base``)."""
+    out = copy.deepcopy(study)
+    for k in ("rover", "terrain"):
+        if isinstance(out.get(k), str):
+            out[k] = str((base / out[k]).resolve())
+    if isinstance(out.get("terrains"), list):
+        for t in out["terrains"]:
+            if isinstance(t, dict) and isinstance(t.get("file"), str):
+                t["file"] = str((base / t["file"]).resolve())
+            # a bare string entry is left for the study's own message
+    return out
+
+
+def _set(study: dict, settings: dict) -> dict:
+    """Apply compare settings: mappings in MERGED_KEYS merged one level, others replaced; a
+    terrain replaces terrains (and aggregate) and the other way round."""
+    out = copy.deepcopy(study)
+    if "terrains" in settings:
+        out.pop("terrain", None)
+    if "terrain" in settings:
+        out.pop("terrains", None)
+        out.pop("aggregate", None)
+    for k, v in settings.items():
+        if k in MERGED_KEYS and isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = {**out[k], **copy.deepcopy(v)}
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _settings(src: str, key: str, raw: Any, base: Path, allowed: set[str] = SETTABLE_KEYS
+              ) -> dict:
+    """Study keys to set, their paths made absolute (relative to the compare file)."""
+    d = mapping(src, key, raw if raw is not None else {})
+    keys(src, key, d, allowed)
+    if "terrain" in d and "terrains" in d:
+        raise ConfigError(src, f"{key}.terrains", "give terrain (one) or terrains (a course), "
+                          "not both")
+    return _absolute(d, base)
+
+
+def _objectives(src: str, raw: Any, base: Path) -> dict[str, dict] | None:
+    from rover_opt.design.nlp.problem import OBJECTIVES
+
+    if raw is None:
+        return None
+    if isinstance(raw, list):
+        for i, o in enumerate(sequence(src, "objectives", raw, len(OBJECTIVES))):
+            if not isinstance(o, str):
+                raise ConfigError(src, f"objectives[{i}]", f"must be an objective name, got "
+                                  f"{brief(o)}; give settings as a mapping "
+                                  "{energy: {aggregate: sum}}")
+            if raw.index(o) != i:
+                raise ConfigError(src, f"objectives[{i}]", f"{o} is listed twice")
+        raw = {o: {} for o in raw}
+    d = mapping(src, "objectives", raw, len(OBJECTIVES))
+    if not d:
+        raise ConfigError(src, "objectives", "lists no objective")
+    out = {}
+    for o, spec in d.items():
+        if o not in OBJECTIVES:
+            raise ConfigError(src, f"objectives.{str(o)[:40]}", "unknown objective; allowed: "
+                              + ", ".join(OBJECTIVES))
+        out[o] = _settings(src, f"objectives.{o}", spec, base, OBJECTIVE_KEYS)
+    return out
+
+
+def load_compare(path: str | Path, quick: bool = False) -> CompareSpec:
+    """Parse a compare file, derive (and normalize) every study it runs and check each one.
+
+    Raises
+    ------
+    ConfigError
+        Naming the compare file and its key; an error inside a derived study names the study
+        it came from and the objective.
+    """
+    from rover_opt.rover.description import load_rover, rover_from_dict
+
+    spec = Path(path)
+    src = str(spec)
+    d = mapping(src, "<top>", read_yaml(spec))
+    keys(src, "", d, COMPARE_KEYS, ("studies",))
+    if "description" in d and not isinstance(d["description"], str):
+        raise ConfigError(src, "description", "must be a text")
+    base = spec.resolve().parent
+    studies = sequence(src, "studies", d["studies"], MAX_STUDIES)
+    objectives = _objectives(src, d.get("objectives"), base)
+    common = _settings(src, "common", d.get("common"), base)
+    norm = _normalization(src, d.get("normalize"))
+    if len(studies) < (1 if objectives else 2):
+        raise ConfigError(src, "studies", "must list at least two study files" if not objectives
+                          else "must list at least one study file")
+    paths: list[Path] = []
+    for i, p in enumerate(studies):
+        if not isinstance(p, str) or not p.strip() or "\0" in p:
+            raise ConfigError(src, f"studies[{i}]", f"must be the path of a study file, got "
+                              f"{brief(p)}")
+        try:
+            sp = (base / p).resolve()
+        except (OSError, RuntimeError) as e:  # RuntimeError: a symlink loop (Python < 3.13)
+            raise ConfigError(src, f"studies[{i}]", f"cannot be resolved ({e})") from None
+        if not sp.is_file():
+            raise ConfigError(src, f"studies[{i}]", f"no such file: {sp}")
+        if sp == spec.resolve():
+            raise ConfigError(src, f"studies[{i}]", "is this compare file itself")
+        paths.append(sp)
+    stems = [p.stem for p in paths]
+    if len(set(stems)) != len(stems):
+        raise ConfigError(src, "studies", "two studies share a file name; their run folders "
+                          "would collide")
+    name = label(src, "name", d.get("name", spec.stem))  # it names the run folder
+
+    files: dict[str, str] = {}
+    runs: list[Run] = []
+    rovers: dict[str, dict[str, Any]] = {}
+    rover_files: dict[Path, tuple[str, str]] = {}  # rover file -> (label, name in inputs/)
+    rover_names: dict[Path, Any] = {}               # rover file -> its description
+    for i, sp in enumerate(paths):
+        head = read_yaml(sp)
+        if isinstance(head, dict) and "objective" not in head and \
+                ("studies" in head or "wheels" in head or "features" in head):
+            kind = "compare" if "studies" in head else "rover" if "wheels" in head \
+                else "terrain"
+            raise ConfigError(src, f"studies[{i}]", f"{sp.name} is a {kind} file, not a study")
+        load_study(sp, quick)  # valid as written, or its own message names it
+        raw = mapping(str(sp), "<top>", read_yaml(sp))
+        study = _absolute(raw, sp.parent)
+        rpath = Path(study["rover"])
+        if rpath in rover_files and objectives:
+            raise ConfigError(src, f"studies[{i}]", f"a second study of rover "
+                              f"'{rover_files[rpath][0]}'; a comparison with objectives takes "
+                              "one study per rover")
+        if rpath not in rover_files:
+            rover = load_rover(rpath)
+            rover_names[rpath] = rover
+            if norm is not None:
+                rover = normalize_rover(rover, norm, src)
+            rlabel = rover.name
+            if objectives and rlabel in rovers:
+                raise ConfigError(src, f"studies[{i}]", f"a second study of rover '{rlabel}'; a "
+                                  "comparison with objectives takes one study per rover")
+            k = 2
+            while rlabel in rovers:  # two rover files of one name (studies as written)
+                rlabel, k = f"{rover.name}_{k}", k + 1
+            rfile = f"rover_{rlabel}.yaml"
+            text = yaml.safe_dump(rover.to_dict(), sort_keys=False, allow_unicode=True)
+            rover_from_dict(yaml.safe_load(text), rfile)  # the copy loads back as it is
+            files[rfile] = _comment(f"{rover.name} from {rpath}" + (
+                f", normalized by {src}" if norm is not None else "")) + text
+            rover_files[rpath] = (rlabel, rfile)
+            rovers[rlabel] = {"file": str(rpath), "total_mass_kg": total_mass(rover),
+                              "wheel_radius_m": rover.parameters[rover.wheel_radius],
+                              "physical_wheels": sum(rover.counts),
+                              "motors": {"stall_torque": rover.motors.stall_torque,
+                                         "no_load_speed": rover.motors.no_load_speed,
+                                         "loss_coefficient": rover.motors.loss_coefficient}}
+        rlabel, rfile = rover_files[rpath]
+        if norm is not None:
+            _keep_normalized(src, i, study, norm, rover_names[rpath])
+        study = _set(study, common)
+        for obj, extra in (objectives or {None: {}}).items():
+            st = _set(study, extra)
+            st["rover"] = rfile
+            if obj is not None:
+                st["objective"] = obj
+                st["name"] = f"{rlabel}_{obj}"
+            folder = st["name"] if obj is not None else sp.stem
+            design = obj if obj is not None else str(raw.get("name", sp.stem))
+            if design in RESERVED_DESIGNS:
+                raise ConfigError(src, f"studies[{i}]", f"a study name may not be {design!r} "
+                                  "(the label of the initial designs' rows)")
+            if folder in RESERVED_FOLDERS:
+                raise ConfigError(src, f"studies[{i}]", f"a study's run folder may not be "
+                                  f"{folder!r} (a file of the compare folder); rename it")
+            fname = f"study_{folder}.yaml"
+            files[fname] = _comment(f"{sp} as run by {src}") + yaml.safe_dump(
+                st, sort_keys=False, allow_unicode=True)
+            runs.append(Run(rlabel, design, sp, fname, folder, rfile))
+    for what, vals in (("file name", [r.folder for r in runs]),
+                       ("name", [(r.rover, r.design) for r in runs])):
+        if len(set(vals)) != len(vals):
+            raise ConfigError(src, "studies", f"two studies share a {what}; their rows or run "
+                              "folders would collide")
+    if norm is not None:
+        unknown = set(norm.mass) - {"*"} - {r.rover for r in runs}
+        if unknown:
+            raise ConfigError(src, "normalize.mass", f"names no rover of the studies: "
+                              f"{', '.join(sorted(unknown))}; rovers: "
+                              + ", ".join(rovers))
+    for k in ("physical_wheels", "motors"):
+        if len({json.dumps(v[k]) for v in rovers.values()}) > 1:
+            log.warning("[%s] the rovers differ in %s: %s", name, k.replace("_", " "),
+                        "; ".join(f"{r}: {v[k]}" for r, v in rovers.items()))
+    with tempfile.TemporaryDirectory() as tmp:  # every derived study checked before any solve
+        write_inputs(Path(tmp), files)
+        terrain_names = []
+        for r in runs:
+            try:
+                st, _, terrain = load_study(Path(tmp) / r.file, quick)
+            except ConfigError as e:
+                if Path(e.source).parent != Path(tmp):
+                    raise  # a rover or terrain file: its own message names it
+                what = f"studies[{paths.index(r.base)}] ({r.base.name}" + (
+                    f", objective {r.design})" if objectives else ")")
+                raise ConfigError(src, what, f"{e.key}: {e.message}") from None
+            terrain_names.append((r, [sc.name for sc in st.scenarios] or [terrain.name]))
+    climb = _climb(src, d.get("climb", {}), quick)
+    draw_on = d.get("draw_on")
+    if draw_on is not None:
+        if not isinstance(draw_on, str):
+            raise ConfigError(src, "draw_on", f"must be the name of a terrain of the studies, "
+                              f"got {brief(draw_on)}")
+        for r, names in terrain_names:
+            if draw_on not in names:
+                raise ConfigError(src, "draw_on", f"{draw_on!r} is not a terrain of "
+                                  f"{r.base.name} as run here; its terrains: {', '.join(names)}")
+    return CompareSpec(name, src, tuple(runs), files, rovers, climb, draw_on, bool(objectives))
+
+
+def _climb(src: str, raw: Any, quick: bool) -> ClimbSettings | None:
+    """The climb columns' settings (None: ``climb: false`` or ``{off: true}``)."""
+    if raw is False:
+        return None
+    d = mapping(src, "climb", {} if raw is None or raw is True else raw)
+    keys(src, "climb", d, {"mu", "speed", "tol", "off"})
+    if "off" in d and not isinstance(d["off"], bool):
+        raise ConfigError(src, "climb.off", "must be true or false")
+    mu = number(src, "climb.mu", d["mu"], positive=True, hi=10.0) if "mu" in d else None
+    speed = number(src, "climb.speed", d.get("speed", 0.0), nonneg=True, hi=10.0, unit="m/s")
+    tol = number(src, "climb.tol", d.get("tol", CLIMB_TOL_QUICK if quick else CLIMB_TOL),
+                 positive=True, lo=1e-5, hi=0.1, unit="m")
+    return None if d.get("off") else ClimbSettings(mu, speed, tol)
+
+
+def _comment(text: str) -> str:
+    """A YAML comment line (a path may hold a line break)."""
+    return "# " + " ".join(text.splitlines()) + "\n"
+
+
+def _keep_normalized(src: str, i: int, study: dict, norm: Normalization, rover: Any) -> None:
+    """A study may not free (or set) what the normalization fixed."""
+    fixed = [p for p, on in ((rover.wheel_radius, norm.wheel_radius is not None),
+                             (norm.parameter(rover.name), norm.total_mass is not None)) if on]
+    design = study.get("design")
+    for p in fixed:
+        if isinstance(design, dict) and p in design:
+            raise ConfigError(src, f"studies[{i}]", f"its design lists {p}, which normalize "
+                              "fixes for every rover; drop it from the study's design")
+
+
+def write_inputs(folder: Path, files: dict[str, str]) -> None:
+    """Write the derived studies and rovers (name → YAML text) into ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for k, text in files.items():
+        atomic_write(folder / k, text)
+
+
+# ---- jobs (run inline or in worker processes) ------------------------------------------------
+
+def _study_job(arg: tuple[str, str, bool, bool]) -> dict:
+    path, out, quick, progress = arg
+    res = run_study(path, out=out, quick=quick, progress=progress)
+    return {"summary": res.summary, "status": res.status}
+
+
+def _score_job(arg: dict) -> dict:
+    """The climb heights of a design file and its worst state (largest μ_req with optimal
+    torques) on a terrain."""
+    from rover_opt.analysis.friction import climb_height, friction_profile
+    from rover_opt.ground.terrain import load_terrain
+    from rover_opt.rover.description import load_rover
+    from rover_opt.rover.dynamics import RoverModel
+
+    rover = load_rover(arg["rover_file"])
+    out: dict[str, Any] = {"errors": []}
+    c = arg.get("climb")
+    if c is not None:
+        try:
+            res = climb_height(rover, mu=c["mu"], speed=c["speed"], tol=c["tol"],
+                               step=CLIMB_STEP)
+            out["climb"] = res.as_dict()
+        except RoverOptError as e:  # the design keeps its row, without climb heights
+            out["errors"].append(f"climb: {e}")
+    w = arg.get("worst")
+    if w is not None:
+        try:
+            if w["overrides"]:
+                rover = rover.with_parameters(**w["overrides"])
+            model = RoverModel(rover, load_terrain(w["terrain"]))
+            prof = friction_profile(model, speed=w["speed"], step=DRAW_STEP, N_min=w["N_min"])
+            mu, s, i = prof.worst("optimal")
+            out["worst"] = {"terrain_name": w["name"], "terrain": w["terrain"],
+                            "overrides": w["overrides"], "speed_m_s": w["speed"],
+                            "mu_required_optimal": mu, "s": s, "state": prof.kind[i],
+                            "c": prof.states[i].tolist(),
+                            "exact_path": model.exact or w["speed"] == 0,
+                            "position": model.kin.position_name}
+        except RoverOptError as e:
+            out["errors"].append(f"worst state on {w['name']}: {e}")
+    return out
+
+
+# ---- the run ----------------------------------------------------------------------------------
+
+def run_compare(spec: str | Path, out: str | Path | None = None, force: bool = False,
+                quick: bool = False, progress: bool = True, workers: int = 1) -> CompareResult:
+    """Run every study a compare file asks for and tabulate every design on every metric.
+
+    Parameters
+    ----------
+    spec : str or Path
+        The compare file (see the module docstring; studies are paths relative to it).
+    out : str or Path, optional
+        The run folder (default ``runs/<name>``).
+    force : bool
+        Replace an existing run folder.
+    quick : bool
+        The studies' quick settings and a coarser climb tolerance (for CI).
+    progress : bool
+        Progress bars (with one worker) and messages.
+    workers : int
+        Processes that run studies and scores side by side (1: in this process).
+
+    Returns
+    -------
+    CompareResult
+        ``success`` only when every study is 'optimal'.
+
+    Notes
+    -----
+    The whole folder (compare.csv, compare.png, worst_states.png when designs are drawn,
+    summary.json, ``inputs/`` with the rovers and studies as run, one folder per study) is
+    staged and renamed into place only when everything has finished, so a failed or
+    interrupted run leaves an older folder as it was.
+    """
+    from rover_opt.core.errors import FlagError
+    from rover_opt.design.sweep import MAX_WORKERS, make_executor
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or \
+            not 1 <= workers <= MAX_WORKERS:
+        raise FlagError("--workers", f"must be an integer in [1, {MAX_WORKERS}], got "
+                        f"{workers!r}")
+    c = load_compare(spec, quick)
+    folder = Path(out) if out else Path("runs") / c.name
+    owner = RunOwner("compare", c.name)
+    ex = make_executor("pool", workers)
+    with staged_folder(folder, owner, force) as tmp:
+        try:
+            table, summary = _run(c, tmp, ex, quick, progress and workers == 1)
+            _write(c, tmp, table, summary)
+        except BaseException:
+            # Ctrl-C or a failure: the workers stop before the partial folder is removed
+            # (a worker still writing into it would make it again).
+            ex.close(kill=True)
+            raise
+    ex.close()
+    statuses = summary["statuses"]
+    return CompareResult(table, folder, all(s == "optimal" for s in statuses.values()), statuses)
+
+
+def _run(c: CompareSpec, tmp: Path, ex: Any, quick: bool, progress: bool
+         ) -> tuple[pd.DataFrame, dict]:
+    inputs = tmp / "inputs"
+    write_inputs(inputs, c.files)
+    pending: dict[Any, tuple[str, Any]] = {}
+    queue: list[tuple[str, Any, Any]] = []
+    for r in c.runs:
+        queue.append(("study", r, (str(inputs / r.file), str(tmp / r.folder), quick, progress)))
+    studies: dict[str, dict] = {}
+    scores: dict[tuple[str, str], dict] = {}
+    loaded = {r.folder: load_study(inputs / r.file, quick)[0] for r in c.runs}
+    scored_initial: set[str] = set()
+    n_jobs = len(c.runs)
+    done = 0
+
+    def score_arg(r: Run, rover_file: Path, summary: dict) -> dict | None:
+        climb = None if c.climb is None else {"mu": c.climb.mu, "speed": c.climb.speed,
+                                              "tol": c.climb.tol}
+        worst = _worst_arg(c, loaded[r.folder], summary)
+        if climb is None and worst is None:
+            return None
+        return {"rover_file": str(rover_file), "climb": climb, "worst": worst}
+
+    while queue or pending:
+        while queue and len(pending) < ex.workers:
+            kind, r, arg = queue.pop(0)
+            fn = _study_job if kind == "study" else _score_job
+            pending[ex.submit(fn, arg)] = (kind, r)
+        for f in ex.wait(set(pending)):
+            kind, r = pending.pop(f)
+            try:
+                res = f.result()  # a worker's error is raised here, as in this process
+            except (KeyboardInterrupt, RoverOptError):
+                raise
+            except Exception as e:  # a killed worker or a crash inside one
+                what = f"study {r.folder}" if kind == "study" else f"scoring {r[0]} {r[1]}"
+                raise WorkerFailed(f"{what} failed in its worker ({type(e).__name__}: {e}); "
+                                   "nothing was written") from None
+            done += 1
+            if kind == "study":
+                s = res["summary"]
+                studies[r.folder] = res
+                log.info("[%s] %d/%d %s %s: %s (%d iterations, %.0f s)", c.name, done, n_jobs,
+                         r.rover, r.design, res["status"], s["iterations"], s["wall_seconds"])
+                jobs = []
+                if r.rover not in scored_initial:
+                    scored_initial.add(r.rover)
+                    jobs.append(((r.rover, "initial"), inputs / r.rover_file))
+                design = tmp / r.folder / "design.yaml"
+                if design.is_file():
+                    jobs.append(((r.rover, r.design), design))
+                for key, file in jobs:
+                    arg = score_arg(r, file, s)
+                    if arg is not None:
+                        n_jobs += 1
+                        queue.append(("score", key, arg))
+            else:
+                scores[r] = res
+                log.info("[%s] %d/%d scored %s %s", c.name, done, n_jobs, *r)
+                for e in res["errors"]:
+                    log.warning("[%s] %s %s: %s", c.name, *r, e)
+    return _table(c, studies, scores)
+
+
+def _worst_arg(c: CompareSpec, study: Any, summary: dict) -> dict | None:
+    """Where a design is drawn: the terrain ``draw_on`` names (a scenario of the course, with
+    its parameter overrides, or the study's one terrain); None if nothing is drawn."""
+    if c.draw_on is None:
+        return None
+    per = summary.get("per_terrain")
+    if per is None:
+        from rover_opt.ground.terrain import load_terrain
+
+        name = load_terrain(study.terrain_path).name
+        per = {name: {"terrain": str(study.terrain_path), "overrides": {}}}
+    if c.draw_on not in per:
+        raise ConfigError(c.source, "draw_on", f"{c.draw_on!r} is not a terrain of study "
+                          f"{study.name}; its terrains: {', '.join(per)}")
+    sc = per[c.draw_on]
+    return {"terrain": sc["terrain"], "overrides": {
+        k: v for k, v in sc["overrides"].items() if k not in ("mu", "N_min")},
+        "N_min": sc["overrides"].get("N_min", study.limits.N_min),
+        "speed": study.speed, "name": c.draw_on}
+
+
+def _table(c: CompareSpec, studies: dict[str, dict], scores: dict) -> tuple[pd.DataFrame, dict]:
+    rows, statuses, worst = [], {}, {}
+    seen: set[str] = set()
+    for r in c.runs:
+        s = studies[r.folder]["summary"]
+        statuses[r.folder] = studies[r.folder]["status"]
+        if r.rover not in seen:
+            seen.add(r.rover)
+            rows.append(_row(c, r.rover, "initial", "-", s, "initial",
+                             scores.get((r.rover, "initial"))))
+            worst[f"{r.rover}/initial"] = scores.get((r.rover, "initial"), {}).get("worst")
+        rows.append(_row(c, r.rover, r.design, statuses[r.folder], s, "optimized",
+                         scores.get((r.rover, r.design))))
+        worst[f"{r.rover}/{r.design}"] = scores.get((r.rover, r.design), {}).get("worst")
+    cols = ["rover", "design", "status", *METRIC_NAMES, *COURSE_COLUMNS] + (
+        list(CLIMB_COLUMNS) if c.climb is not None else [])
+    table = pd.DataFrame(rows)[cols]
+    climbs = {f"{k[0]}/{k[1]}": v["climb"] for k, v in scores.items() if "climb" in v}
+    errors = {f"{k[0]}/{k[1]}": v["errors"] for k, v in scores.items() if v["errors"]}
+    summary = {"name": c.name, "statuses": statuses, "rovers": c.rovers,
+               "score_errors": errors,
+               "climb": None if c.climb is None else {
+                   "mu": c.climb.mu, "speed_m_s": c.climb.speed, "tol_m": c.climb.tol,
+                   "step_m": CLIMB_STEP, "results": climbs},
+               "worst_states": {k: v for k, v in worst.items() if v is not None},
+               "draw_on": c.draw_on, "table": rows}
+    return table, summary
+
+
+def _row(c: CompareSpec, rover: str, design: str, status: str, summary: dict, which: str,
+         score: dict | None) -> dict:
+    """A table row: the study's re-run metrics of one design (``which``: initial or
+    optimized), the course totals and the climb heights."""
+    metrics = summary[which]
+    row: dict[str, Any] = {"rover": rover, "design": design, "status": status,
+                           **{k: _float(metrics[k]) for k in METRIC_NAMES}}
+    # The course driven once: energies summed, and over the summed distances (a single
+    # terrain: its own values).
+    per = [v[which] for v in summary.get("per_terrain", {}).values()] or [metrics]
+    energy = sum(_float(m["energy_J"]) for m in per)
+    rates = [_float(m["energy_J_per_m"]) for m in per]
+    dist = sum(_float(m["energy_J"]) / q if q else math.nan for m, q in zip(per, rates,
+                                                                             strict=True))
+    row["course_energy_J"] = energy
+    row["course_energy_J_per_m"] = energy / dist if dist else math.nan
+    if c.climb is not None:
+        cl = (score or {}).get("climb")
+        for col, mode in zip(CLIMB_COLUMNS, ("optimal", "equal"), strict=True):
+            row[col] = cl[mode]["height_over_r"] if cl else math.nan  # nan: no design to climb
+    return row
+
+
+def _float(v: Any) -> float:
+    """A metric as a float (None, as strict JSON would have a NaN, is NaN)."""
+    return math.nan if v is None else float(v)
+
+
+def _write(c: CompareSpec, tmp: Path, table: pd.DataFrame, summary: dict) -> None:
+    from rover_opt.design.study import strict_json
+    from rover_opt.plots.report import compare_figure, worst_states_figure
+
+    atomic_write(tmp / "compare.csv", table.to_csv(index=False))
+    what = "each topology at its own optimum" if c.topologies else "every design"
+    compare_figure(table, tmp / "compare.png", f"{c.name}: {what} on every metric "
+                   "(simulator re-run; climb quasi-static)")
+    if summary["worst_states"]:
+        files = {f"{r.rover}/initial": tmp / "inputs" / r.rover_file for r in c.runs}
+        files.update({f"{r.rover}/{r.design}": tmp / r.folder / "design.yaml" for r in c.runs})
+        worst_states_figure({k: (files[k], v) for k, v in summary["worst_states"].items()},
+                            tmp / "worst_states.png", f"{c.name}: each design at its largest "
+                            f"friction need (optimal torques) on {c.draw_on}")
+    atomic_write(tmp / "summary.json", json.dumps(strict_json(summary), indent=2,
+                                                  default=float, allow_nan=False))
+
+
+__all__ = ["ClimbSettings", "CompareResult", "CompareSpec", "Normalization", "load_compare",
+           "normalize_rover", "run_compare", "total_mass"]
+

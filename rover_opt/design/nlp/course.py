@@ -1,0 +1,215 @@
+"""One design over several routes at once: a course of terrains and conditions
+(docs/model.md §11).
+
+Each scenario is a :class:`~.problem.DesignProblem` of its own (its model, route, limits and
+normalization); the course NLP stacks them with one shared design:
+
+    X = [X_1, …, X_S, t],   g = [g_1, …, g_S, link, worst],
+    link:  d_s(node 0) − d_1(node 0) = 0 for s ≥ 2 (the design is shared),
+    worst: w_s·f_s(X_s) − t ≤ 0 (only for ``aggregate: worst``),
+    f = Σ_s w_s·f_s(X_s)  (sum)   or   t  (worst: an epigraph, not a non-smooth max),
+
+where f_s is scenario s's weighted objective normalized by its own initial design. The
+Jacobian and the Hessian of the Lagrangian are block-diagonal over scenarios (plus the linear
+link and epigraph rows) and reuse each scenario's exact derivatives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from rover_opt.core.util import quiet_stdout
+from rover_opt.design.nlp.problem import (
+    IPOPT_OPTIONS,
+    OBJECTIVES,
+    DesignProblem,
+    DesignResult,
+    Monitor,
+    _IterationCallback,
+    run_ipopt,
+)
+
+AGGREGATES = ("sum", "worst")
+
+
+@dataclass
+class CourseResult:
+    """Outcome of :meth:`CourseProblem.solve`: the shared design and one
+    :class:`~.problem.DesignResult` per scenario (same solve, same status)."""
+
+    success: bool
+    status: str
+    cost: float
+    design: dict[str, float]
+    results: dict[str, DesignResult]
+    stats: dict[str, Any]
+    scenario_costs: dict[str, float] = field(default_factory=dict)
+
+
+class CourseProblem:
+    """The course NLP over named scenarios.
+
+    Parameters
+    ----------
+    problems : dict
+        Scenario name → DesignProblem, all with the same free parameters (in order).
+    weights : dict
+        Scenario name → weight (≥ 0).
+    aggregate : {'sum', 'worst'}
+    """
+
+    def __init__(self, problems: dict[str, DesignProblem], weights: dict[str, float],
+                 aggregate: str = "sum"):
+        if aggregate not in AGGREGATES:
+            raise ValueError(f"aggregate must be one of {AGGREGATES}, got {aggregate!r}")
+        self.problems, self.weights, self.aggregate = problems, weights, aggregate
+        self.names = list(problems)
+        first = problems[self.names[0]]
+        free = [v.name for v in first.free]
+        for nm, pr in problems.items():
+            if [v.name for v in pr.free] != free:
+                raise ValueError(f"scenario {nm} has other free parameters than {self.names[0]}")
+        self.n_free = len(free)
+        self.sizes = [pr.n_variables for pr in problems.values()]
+        self.offsets = np.concatenate([[0], np.cumsum(self.sizes)]).astype(int)
+        self._build()
+        self._solvers: dict[tuple, Any] = {}
+
+    def _build(self) -> None:
+        S, N = len(self.names), int(self.offsets[-1]) + 1
+        X = ca.MX.sym("X", N)
+        t = X[-1]
+        ps = [ca.MX.sym(f"p_{i}", len(OBJECTIVES)) for i in range(S)]
+        P = ca.vertcat(*ps)
+        gs, Js, fs, gradf = [], [], [], []
+        for i, nm in enumerate(self.names):
+            pr = self.problems[nm]
+            xi = X[self.offsets[i]:self.offsets[i + 1]]
+            out = pr.functions["jac_g"](x=xi, p=ps[i])
+            gs.append(out["g"])
+            Js.append(out["jac_g_x"])
+            fs.append(pr.functions["f"](xi, ps[i]))
+            # f_s is linear in its objective rows: ∇f_s = p_sᵀ·J_s[objectives] (with the
+            # CG rows as they are: the NLP minimizes the mean square).
+            obj = pr.rows["objectives"]
+            gradf.append(ca.mtimes(ps[i].T, out["jac_g_x"][obj.start:obj.stop, :]))
+        J_blocks = ca.diagcat(*Js)
+        J = ca.horzcat(J_blocks, ca.MX(J_blocks.shape[0], 1))
+        g = ca.vertcat(*gs)
+        # The shared design: node 0's copy of d in every scenario equals scenario 1's.
+        link_r, link_c, link_v = [], [], []
+        L0 = self.problems[self.names[0]].layout
+        for i in range(1, S):
+            Li = self.problems[self.names[i]].layout
+            for k in range(self.n_free):
+                r = (i - 1) * self.n_free + k
+                link_r += [r, r]
+                link_c += [self.offsets[i] + Li["d"].start + k, L0["d"].start + k]
+                link_v += [1.0, -1.0]
+        n_link = (S - 1) * self.n_free
+        J_link = ca.DM.triplet(link_r, link_c, ca.DM(link_v), n_link, N)
+        g_link = ca.mtimes(J_link, X)
+        w = [float(self.weights[nm]) for nm in self.names]
+        worst = self.aggregate == "worst"
+        rows_w = []
+        J_w = []
+        for i in range(S):
+            if worst:
+                rows_w.append(w[i] * fs[i] - t)
+                blk = [ca.MX(1, self.sizes[j]) for j in range(S)]
+                blk[i] = w[i] * gradf[i]
+                J_w.append(ca.horzcat(*blk, -ca.DM.ones(1, 1)))
+        self.n_base = g.shape[0]
+        self.n_link = n_link
+        g_all = ca.vertcat(g, g_link, *rows_w)
+        J_all = ca.vertcat(J, J_link, *J_w)
+        f = t if worst else sum(w[i] * fs[i] for i in range(S))
+        self.n_g = g_all.shape[0]
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
+        H = []
+        r0 = 0
+        for i, nm in enumerate(self.names):
+            pr = self.problems[nm]
+            ng_i = pr.rows.size
+            lf = lam_g[self.n_base + n_link + i] * w[i] if worst else lam_f * w[i]
+            H.append(pr.functions["hess_lag"](x=X[self.offsets[i]:self.offsets[i + 1]], p=ps[i],
+                                              lam_f=lf, lam_g=lam_g[r0:r0 + ng_i])
+                     ["hess_gamma_x_x"])
+            r0 += ng_i
+        hess = ca.diagcat(*H, ca.MX(1, 1))
+        self.functions = {
+            "jac_g": ca.Function("jac_g", [X, P], [g_all, J_all], ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": ca.Function("hess_lag", [X, P, lam_f, lam_g], [hess],
+                                    ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]),
+            "costs": ca.Function("costs", [X, P], [ca.vertcat(*fs)]),
+        }
+        self.nlp = {"x": X, "p": P, "f": f, "g": g_all}
+        self.N = N
+
+    @property
+    def n_variables(self) -> int:
+        return self.N
+
+    def _solver(self, tol: float, max_iter: int, monitor: bool) -> tuple[Any, Any]:
+        key = (tol, max_iter, monitor)
+        if key not in self._solvers:
+            f = self.functions
+            opts = {"jac_g": f["jac_g"], "hess_lag": f["hess_lag"], "print_time": False,
+                    "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol,
+                    "ipopt.max_iter": max_iter, **IPOPT_OPTIONS}
+            cb = _IterationCallback(self.N, self.n_g) if monitor else None
+            if cb is not None:
+                opts["iteration_callback"] = cb
+            with quiet_stdout():
+                self._solvers[key] = (ca.nlpsol("course", "ipopt", self.nlp, opts), cb)
+        return self._solvers[key]
+
+    def solve(self, weights: dict[str, float], tol: float = 1e-6, max_iter: int = 500,
+              monitor: Monitor | None = None) -> CourseResult:
+        """Minimize the aggregate of the scenarios' weighted objectives with one design.
+
+        Returns
+        -------
+        CourseResult
+            ``success`` only for Solve_Succeeded.
+        """
+        parts = [self.problems[nm].setup(weights) for nm in self.names]
+        p = np.concatenate([q[0] for q in parts])
+        x0 = np.concatenate([q[1] for q in parts])
+        # The epigraph starts at the worst scenario's cost (every scenario's cost is 1 at the
+        # initial design, times its weight).
+        costs0 = np.asarray(self.functions["costs"](np.append(x0, 0.0), p)).ravel()
+        w = np.array([self.weights[nm] for nm in self.names])
+        t0_ = float(np.max(w * costs0))
+        x0 = np.append(x0, t0_)
+        lbx = np.append(np.concatenate([q[2] for q in parts]), -np.inf)
+        ubx = np.append(np.concatenate([q[3] for q in parts]), np.inf)
+        n_w = len(self.names) if self.aggregate == "worst" else 0
+        lbg = np.concatenate([q[4] for q in parts] + [np.zeros(self.n_link), np.full(n_w, -np.inf)])
+        ubg = np.concatenate([q[5] for q in parts] + [np.zeros(self.n_link), np.zeros(n_w)])
+        S, cb = self._solver(tol, max_iter, monitor is not None)
+        sol, status, stats = run_ipopt(S, cb, monitor, x0, p, lbx, ubx, lbg, ubg)
+        x = np.asarray(sol["x"]).ravel()
+        lam_x = np.asarray(sol["lam_x"]).ravel()
+        stats.update({"build_seconds": sum(pr.build_seconds for pr in self.problems.values()),
+                      "n_variables": self.N, "n_constraints": self.n_g,
+                      "compiled_callbacks": all(pr.compiled_callbacks
+                                                for pr in self.problems.values())})
+        results: dict[str, DesignResult] = {}
+        costs = np.asarray(self.functions["costs"](x, p)).ravel()
+        k = len(OBJECTIVES)
+        for i, nm in enumerate(self.names):
+            sl = slice(self.offsets[i], self.offsets[i + 1])
+            results[nm] = self.problems[nm].result(x[sl], float(costs[i]), status, stats,
+                                                   lam_x[sl], p[i * k:(i + 1) * k])
+        first = results[self.names[0]]
+        return CourseResult(status == "Solve_Succeeded", status, float(sol["f"]), first.design,
+                            results, stats, {nm: float(costs[i]) for i, nm in
+                                             enumerate(self.names)})
+
+
+__all__ = ["AGGREGATES", "CourseProblem", "CourseResult"]

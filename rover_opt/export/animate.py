@@ -1,0 +1,306 @@
+"""Animations of a crossing as GIF (matplotlib and pillow).
+
+- a rover description (or a study's run folder: its optimized ``design.yaml``): the planar
+  model driven over the route at its drive speed;
+- a ``validate-mujoco`` run folder: the MuJoCo run (its recorded poses, left side and middle)
+  drawn over the planar poses at the same arc length; with ``render=True`` the MuJoCo model
+  itself rendered off-screen (needs headless OpenGL, e.g. EGL).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use(os.environ.get("MPLBACKEND", "Agg"))
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from PIL import Image  # noqa: E402
+
+from rover_opt.core.errors import ConfigError, UsageError  # noqa: E402
+from rover_opt.rover.dynamics import RoverModel  # noqa: E402
+
+MAX_FRAMES = 400
+GIF_DPI = 80
+GIF_COLOURS = 64
+MUJOCO_FPS = 12.0  # a validate-mujoco run's frames are thinned to this rate
+
+
+FRAME_KEYS = ("t", "sigma", "qpos", "sites", "site_names", "planar_points", "planar_pos",
+              "radius", "ground_x", "ground_y")
+
+
+def _save_gif(frames: list, path: Path, dt: float) -> None:
+    """Write palette images as a looping GIF, ``dt`` seconds per frame (atomically)."""
+    import io
+
+    from rover_opt.core.runs import atomic_write
+
+    buf = io.BytesIO()
+    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:],
+                   duration=max(20, int(round(1000 * dt))), loop=0)
+    atomic_write(path, buf.getvalue())
+
+
+def load_frames(folder: str | Path) -> dict:
+    """The poses a ``validate-mujoco`` run recorded (``frames.npz``), checked: every array
+    there, of matching lengths, finite, with times increasing.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the array, for a file that is missing, not an archive of arrays,
+        or inconsistent.
+    """
+    path = Path(folder) / "frames.npz"
+    src = str(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            fr = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise ConfigError(src, "<file>", "missing: not a validate-mujoco run folder") from None
+    except Exception as e:  # truncated, not a zip (BadZipFile), pickled objects, empty
+        raise ConfigError(src, "<file>", f"cannot be read as the run's frames "
+                          f"({type(e).__name__}); rerun validate-mujoco") from None
+    for k in FRAME_KEYS:
+        if k not in fr:
+            raise ConfigError(src, k, "missing from the run's frames; rerun validate-mujoco")
+    n = len(fr["t"])
+    if n < 1:
+        raise ConfigError(src, "t", "no frames recorded")
+    for k in ("sigma", "qpos", "sites", "planar_pos"):
+        if len(fr[k]) != n:
+            raise ConfigError(src, k, f"has {len(fr[k])} frames, t has {n}")
+    if fr["qpos"].ndim != 2 or fr["sites"].ndim != 3 or fr["planar_pos"].ndim != 3:
+        raise ConfigError(src, "qpos", "poses are not arrays of frames")
+    if fr["sites"].shape[1:] != (len(fr["site_names"]), 2) or \
+            fr["planar_pos"].shape[1:] != (len(fr["planar_points"]), 2):
+        raise ConfigError(src, "sites", "positions do not match the names recorded")
+    if len(fr["ground_x"]) != len(fr["ground_y"]) or len(fr["ground_x"]) < 2:
+        raise ConfigError(src, "ground_x", "the ground polyline is not two matching arrays")
+    for k in ("t", "sigma", "qpos", "sites", "planar_pos", "radius", "ground_x", "ground_y"):
+        a = fr[k]
+        if not np.issubdtype(a.dtype, np.number) or not np.all(np.isfinite(a)):
+            raise ConfigError(src, k, "must hold finite numbers")
+    if n > 1 and not np.all(np.diff(fr["t"]) > 0):
+        raise ConfigError(src, "t", "times must increase")
+    if not float(fr["radius"]) > 0:
+        raise ConfigError(src, "radius", "must be > 0")
+    return fr
+
+
+def _thin(times: np.ndarray, fps: float) -> np.ndarray:
+    """Indices of recorded frames about 1/fps apart (at most MAX_FRAMES)."""
+    if len(times) < 2:
+        return np.arange(len(times))
+    every = max(1, int(round(1 / (fps * float(np.median(np.diff(times)))))))
+    keep = np.arange(0, len(times), every)
+    if len(keep) > MAX_FRAMES:
+        keep = np.linspace(0, len(times) - 1, MAX_FRAMES).round().astype(int)
+    return keep
+
+
+def _links(rover, names: list[str]) -> list[list[int]]:
+    idx = {n: i for i, n in enumerate(names)}
+    return [[idx[p] for p in ln if p in idx] for ln in rover.links]
+
+
+def _draw_frames(path: Path, ground: tuple[np.ndarray, np.ndarray], layers: list[dict],
+                 times: np.ndarray, title: str, fps: float) -> int:
+    """Write a GIF: each layer has 'pos' (frames × points × 2), 'names', 'wheels' (indices of
+    wheel centres), 'color', 'label'."""
+    gx, gy = ground
+    allp = np.concatenate([ly["pos"].reshape(-1, 2) for ly in layers])
+    r = layers[0]["radius"]
+    x0, x1 = allp[:, 0].min() - r - 0.05, allp[:, 0].max() + r + 0.05
+    y0 = min(gy.min(), allp[:, 1].min() - r) - 0.03
+    y1 = allp[:, 1].max() + r + 0.05
+    fig, ax = plt.subplots(figsize=(9, min(6.0, 1.2 + 8.4 * (y1 - y0) / (x1 - x0))))
+    ax.fill_between(gx, gy, gy.min() - 0.05, color="0.85")
+    ax.plot(gx, gy, "k-", lw=1)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("height [m]")
+    artists = []
+    for ly in layers:
+        lines = [ax.plot([], [], "-", color=ly["color"], lw=ly.get("lw", 2), alpha=0.9,
+                         label=ly["label"] if k == 0 else None)[0]
+                 for k, _ in enumerate(ly["links"])]
+        circles = [plt.Circle((0, 0), r, fill=False, color=ly["color"], lw=1.2)
+                   for _ in ly["wheels"]]
+        for c in circles:
+            ax.add_patch(c)
+        artists.append((lines, circles))
+    stamp = ax.text(0.01, 0.95, "", transform=ax.transAxes, va="top", fontsize=8)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+
+    try:
+        # Each frame is quantized as it is drawn, so the final write only encodes (and Ctrl-C
+        # is answered between frames instead of after a long quantization of all of them).
+        fig.set_dpi(GIF_DPI)
+        frames = []
+        for k in range(len(times)):
+            for ly, (lines, circles) in zip(layers, artists, strict=True):
+                P = ly["pos"][k]
+                for ln, idx in zip(lines, ly["links"], strict=True):
+                    ln.set_data(P[idx, 0], P[idx, 1])
+                for c, i in zip(circles, ly["wheels"], strict=True):
+                    c.center = (P[i, 0], P[i, 1])
+            stamp.set_text(f"t = {times[k]:.2f} s")
+            fig.canvas.draw()
+            rgb = Image.frombuffer("RGBA", fig.canvas.get_width_height(),
+                                   fig.canvas.buffer_rgba()).convert("RGB")
+            frames.append(rgb.quantize(colors=GIF_COLOURS, method=Image.Quantize.MEDIANCUT))
+        _save_gif(frames, path, 1 / max(fps, 1e-3))
+    finally:
+        plt.close(fig)
+    return len(times)
+
+
+def animate_planar(model: RoverModel, out: str | Path, theta: np.ndarray | None = None,
+                   fps: float = 12.0, speed: float | None = None) -> int:
+    """GIF of the planar model crossing its route at ``speed`` (default: the drive speed).
+
+    Returns
+    -------
+    int
+        Frames written.
+    """
+    from rover_opt.analysis.simulate import build_route
+    from rover_opt.export.mujoco_run import planar_frames
+
+    th = model.theta0 if theta is None else theta
+    u = model.rover.drive.speed if speed is None else speed
+    rt = build_route(model, th, step=5e-3)
+    T = rt.sigma[-1] / u
+    n = int(min(MAX_FRAMES, max(2, T * fps)))
+    times = np.linspace(0, T, n)
+    fr = planar_frames(model, th, rt, times * u)
+    names = list(fr["planar_points"])
+    R = model.rover
+    layer = {"pos": fr["planar_pos"], "links": _links(R, names), "radius": float(fr["radius"]),
+             "wheels": [names.index(w.centre) for w in R.wheels], "color": "C0",
+             "label": "planar model"}
+    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), [layer],
+                        times, f"{R.name} on {model.terrain.name} at {u:g} m/s",
+                        fps=n / T if T > 0 else fps)
+
+
+def _summary(folder: Path) -> dict:
+    import json
+
+    src = folder / "summary.json"
+    try:
+        s = json.loads(src.read_text())
+        return {"rover": str(s["rover"]), "terrain": str(s["terrain"]),
+                "speed_m_s": float(s["speed_m_s"])}
+    except FileNotFoundError:
+        raise ConfigError(str(src), "<file>", "missing: not a validate-mujoco run") from None
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError(str(src), "<file>", f"not the run's summary ({type(e).__name__})"
+                          ) from None
+
+
+def animate_mujoco_run(folder: str | Path, out: str | Path, fps: float = MUJOCO_FPS) -> int:
+    """GIF of a ``validate-mujoco`` run: MuJoCo's poses (left side and middle links) over the
+    planar poses at the same arc length."""
+    from rover_opt.rover.description import load_rover
+
+    folder = Path(folder)
+    fr = load_frames(folder)
+    rover = load_rover(folder / "rover.yaml")
+    summary = _summary(folder)
+    sites = list(fr["site_names"])
+    names = list(fr["planar_points"])
+    for w in rover.wheels:
+        if w.centre not in names:
+            raise ConfigError(str(folder / "frames.npz"), "planar_points", f"has no {w.centre}: "
+                              "the frames are not of the run's rover.yaml")
+    # The MuJoCo layer: each point's site on the left side (or in the middle).
+    col = []
+    for n in names:
+        for cand in (n, f"{n}_left"):
+            if cand in sites:
+                col.append(sites.index(cand))
+                break
+        else:
+            col.append(-1)
+    wc = []
+    for w in rover.wheels:
+        cands = (f"centre_{w.name}", f"centre_{w.name}_left", w.centre, f"{w.centre}_left")
+        found = [sites.index(c) for c in cands if c in sites]
+        if not found:
+            raise ConfigError(str(folder / "frames.npz"), "site_names", f"has no site of "
+                              f"wheel {w.name}: the frames are not of the run's rover.yaml")
+        wc.append(found[0])
+    mpos = fr["sites"][:, [c if c >= 0 else 0 for c in col], :]
+    mpos = np.concatenate([mpos, fr["sites"][:, wc, :]], axis=1)
+    mnames = names + [f"__wheel_{w.name}" for w in rover.wheels]
+    keep = _thin(fr["t"], fps)
+    times, mpos, ppos = fr["t"][keep], mpos[keep], fr["planar_pos"][keep]
+    r = float(fr["radius"])
+    layers = [
+        {"pos": ppos, "links": _links(rover, names), "radius": r, "lw": 4,
+         "wheels": [names.index(w.centre) for w in rover.wheels], "color": "0.6",
+         "label": "planar model"},
+        {"pos": mpos, "links": _links(rover, [n if c >= 0 else "" for n, c in zip(
+            names, col, strict=True)]), "radius": r,
+         "wheels": list(range(len(names), len(mnames))), "color": "C3", "label": "MuJoCo"},
+    ]
+    dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.1
+    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), layers, times,
+                        f"{summary['rover']} on {summary['terrain']} at "
+                        f"{summary['speed_m_s']} m/s: MuJoCo over the planar model",
+                        fps=1 / dt)
+
+
+def render_mujoco_run(folder: str | Path, out: str | Path, width: int = 640,
+                      height: int = 320, fps: float = MUJOCO_FPS) -> int:
+    """GIF of a ``validate-mujoco`` run rendered by MuJoCo off-screen (side view following
+    the rover). Needs headless OpenGL (``MUJOCO_GL=egl``)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from rover_opt.export.mujoco_run import import_mujoco
+
+    mujoco = import_mujoco()
+    folder = Path(folder)
+    fr = load_frames(folder)
+    try:
+        m = mujoco.MjModel.from_xml_path(str(folder / "model.xml"))
+    except ValueError as e:  # missing or broken: MuJoCo's parser says which
+        raise ConfigError(str(folder / "model.xml"), "<file>", "cannot be loaded by MuJoCo ("
+                          f"{str(e).splitlines()[0][:120]})") from None
+    if fr["qpos"].shape[1] != m.nq:
+        raise ConfigError(str(folder / "frames.npz"), "qpos", f"{fr['qpos'].shape[1]} "
+                          f"coordinates per frame; model.xml has {m.nq}")
+    d = mujoco.MjData(m)
+    try:
+        renderer = mujoco.Renderer(m, height, width)
+    except Exception as e:  # no OpenGL context: a clear line instead of a GL traceback
+        raise UsageError(f"MuJoCo cannot render here ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0][:120]}); headless rendering needs EGL "
+                         "(MUJOCO_GL=egl) or OSMesa") from None
+    cam = mujoco.MjvCamera()
+    cam.distance, cam.azimuth, cam.elevation = 2.2, 90.0, -8.0
+    times = fr["t"]
+    keep = _thin(times, fps)
+    images = []
+    for k in keep:
+        d.qpos[:] = fr["qpos"][k]
+        mujoco.mj_forward(m, d)
+        cam.lookat[:] = [d.qpos[0] + m.body_pos[1][0] + 0.3, 0.0, 0.15]
+        renderer.update_scene(d, cam)
+        images.append(Image.fromarray(renderer.render()).quantize(
+            colors=GIF_COLOURS * 2, method=Image.Quantize.MEDIANCUT))
+    renderer.close()
+    dt = float(np.median(np.diff(times[keep]))) if len(keep) > 1 else 0.1
+    _save_gif(images, Path(out), dt)
+    return len(images)
+
+
+__all__ = ["animate_mujoco_run", "animate_planar", "render_mujoco_run"]

@@ -1,0 +1,586 @@
+"""A planar rover description as a 3D MuJoCo model (MJCF), docs/model.md §13.
+
+The planar model lumps the two sides of a rover into one plane. The export undoes that from the
+description alone:
+
+- every body angle of the description is a rigid link; a link is *sided* (one per side, each
+  with half the planar mass, inertia and spring stiffness) when it is not the root and a wheel
+  standing for two physical wheels (``count: 2``) hangs from it or from a link below it, or when
+  it hangs from a sided link; other links are central;
+- a planar wheel with ``count: 2`` becomes a left and a right wheel, each with the description's
+  per-physical-wheel mass, inertia and motor; ``count: 1`` is one wheel in the middle;
+- closure loops are ``connect`` equalities between sites; springs are spatial tendons;
+- ``three_d.differential``: the root body is one rocker per side and the body between them
+  pitches at their mean (a joint equality), the rocker-bogie's differential;
+- the root moves in the vertical plane (slides along x and z, pitch): the terrain is the same
+  across the track, so a symmetric rover has no reason to roll or yaw, and a numerical
+  asymmetry cannot make it drift out of the planar model's plane;
+- the ground is the terrain's profile extruded across the track: one box per straight piece
+  (within 1 µm), a plane when flat;
+  wheels are spheres of the wheel radius that collide with the ground only.
+
+The model is exported at the route's start pose: every joint is zero there. Coordinates: MuJoCo x
+is the planar x, z the planar y, and the left side is +y; a planar angle (counter-clockwise in
+the x–y plane) is a rotation about −y.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rover_opt.core.errors import ConfigError
+from rover_opt.core.expr import value
+from rover_opt.rover.dynamics import GRAVITY, RoverModel
+
+# A link the planar model treats as massless (a bogie, a rocker) gets this mass and inertia:
+# MuJoCo needs some on every moving body. It is taken off the heaviest body, so the total mass
+# is the description's.
+FILLER_MASS = 0.01       # kg
+FILLER_INERTIA = 1e-5    # kg·m²
+GROUND_STEP = 5e-4       # m between samples of the ground profile along x
+GROUND_TOL = 1e-6        # m: the boxes of the ground stay this close to the profile
+GROUND_DEPTH = 0.05      # m: half-thickness of a ground box
+IMPRATIO = 1.0           # MuJoCo's default
+SOLREF = (0.02, 1.0)     # MuJoCo's default contact time constant (s) and damping ratio
+TIMESTEP = 2e-4          # s, stable with implicitfast and an elliptic cone
+SIDES = ("left", "right")
+
+
+@dataclass(frozen=True)
+class PhysicalWheel:
+    """One wheel of the 3D model: its planar wheel and side, and its MJCF names."""
+
+    planar: str
+    index: int          # index of the planar wheel
+    side: str           # 'left', 'right' or '' (a count-1 wheel, in the middle)
+    body: str
+    joint: str
+    actuator: str
+    geom: str
+    count: int          # physical wheels of its planar wheel
+
+
+@dataclass(frozen=True)
+class MujocoExport:
+    """An exported model: the MJCF text and what the validation needs to drive and read it.
+
+    Attributes
+    ----------
+    xml : str
+        The MJCF model.
+    wheels : tuple of PhysicalWheel
+    angle_joints : dict
+        Planar angle name → [(joint name, parent angle name or None)]: the hinge of each
+        instance of that link (its value is the angle relative to the parent's, minus that at
+        the start pose). The root angle maps to the root's pitch joint.
+    ref_angles : dict
+        Planar angle → its value at the start pose, rad.
+    root_point : str
+        Planar point the root body's origin is at (the root wheel centre, or the differential
+        pivot).
+    loops : tuple of (str, str)
+        Site pairs that the connect equalities join (for the closure error).
+    total_mass : float
+        Σ of every MuJoCo body mass, kg (the description's total).
+    filler_mass : float
+        Mass given to links the planar model treats as massless (taken off the heaviest body).
+    track : float
+        Left–right wheel distance, m.
+    c_start : ndarray
+        Planar coordinates of the start pose.
+    """
+
+    xml: str
+    wheels: tuple[PhysicalWheel, ...]
+    angle_joints: dict[str, list[tuple[str, str | None]]]
+    ref_angles: dict[str, float]
+    root_point: str
+    loops: tuple[tuple[str, str], ...]
+    total_mass: float
+    filler_mass: float
+    track: float
+    c_start: np.ndarray
+    differential: tuple[str, str] | None = None
+
+
+@dataclass
+class _Link:
+    angle: str
+    parent: str | None
+    pivot: str
+    points: list
+    wheels: list
+    sided: bool = False
+    children: list | None = None
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return " ".join(_fmt(x) for x in v)
+    return f"{float(v):.10g}"
+
+
+def _quat_y(phi: float) -> list[float]:
+    """Rotation by a planar angle ``phi``: counter-clockwise in the x–z plane seen from −y (the
+    planar view), i.e. about −y."""
+    return [math.cos(phi / 2), 0.0, -math.sin(phi / 2), 0.0]
+
+
+def _rot2(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
+
+
+def _links(model: RoverModel) -> tuple[dict[str, _Link], dict[str, str], dict[str, set]]:
+    """Rigid links of the description: each angle's link, where it pivots on its parent, and
+    the home link of every point."""
+    R = model.rover
+    src = R.source
+    root_w = R.wheels[R.root_index]
+    links: dict[str, _Link] = {root_w.carrier: _Link(root_w.carrier, None, root_w.centre,
+                                                       [root_w.centre], [])}
+    home: dict[str, str] = {root_w.centre: root_w.carrier}
+    owners: dict[str, set] = {root_w.centre: {root_w.carrier}}
+
+    def place(p: str) -> str:
+        if p in home:
+            return home[p]
+        d = R.points[p]
+        if d.mid:
+            a, b = (place(q) for q in d.mid)
+            common = owners[d.mid[0]] & owners[d.mid[1]]
+            if not common:
+                raise ConfigError(src, f"points.{p}", "export-mujoco: the midpoint of points on "
+                                  "two different links has no link to ride on")
+            h = a if a in common else (b if b in common else sorted(common)[0])
+        elif d.angle is None:
+            raise ConfigError(src, f"points.{p}", "export-mujoco: a point without an angle (a "
+                              "world offset) is not rigid with any link")
+        else:
+            place(d.base)
+            same = [o for o in owners[d.base] if links[o].angle == d.angle]
+            if same:
+                h = same[0]
+            else:
+                if d.angle in links:
+                    raise ConfigError(src, f"points.{p}", f"export-mujoco: angle {d.angle} turns "
+                                      f"two links (pivots {links[d.angle].pivot} and {d.base}); "
+                                      "give each link its own angle")
+                links[d.angle] = _Link(d.angle, home[d.base], d.base, [d.base], [])
+                owners[d.base].add(d.angle)
+                h = d.angle
+        home[p] = h
+        owners.setdefault(p, set()).add(h)
+        if p not in links[h].points:
+            links[h].points.append(p)
+        return h
+
+    for p in R.points:
+        place(p)
+    for j, w in enumerate(R.wheels):
+        h = home[w.centre]
+        if links[h].angle != w.carrier:
+            raise ConfigError(src, f"wheels[{j}].carrier", f"export-mujoco: wheel {w.name}'s "
+                              f"centre {w.centre} is on the link of angle {links[h].angle}, not "
+                              f"on its carrier {w.carrier}")
+        links[h].wheels.append(j)
+    for lk in links.values():
+        lk.children = [k for k, o in links.items() if o.parent == lk.angle]
+    return links, home, owners
+
+
+def _mark_sides(model: RoverModel, links: dict[str, _Link], root: str) -> None:
+    R = model.rover
+
+    def has_pair(k: str) -> bool:
+        lk = links[k]
+        return any(R.wheels[j].count == 2 for j in lk.wheels) or any(
+            has_pair(c) for c in lk.children)
+
+    def mark(k: str, parent_sided: bool) -> None:
+        lk = links[k]
+        lk.sided = k != root and (parent_sided or has_pair(k))
+        for c in lk.children:
+            mark(c, lk.sided)
+
+    mark(root, False)
+    for lk in links.values():
+        for j in lk.wheels:
+            w = R.wheels[j]
+            if w.count > 2:
+                raise ConfigError(R.source, f"wheels[{j}].count", f"export-mujoco: {w.name} "
+                                  f"stands for {w.count} physical wheels; a 3D export places "
+                                  "one (middle) or two (left and right)")
+            if lk.sided and w.count != 2:
+                raise ConfigError(R.source, f"wheels[{j}].count", f"export-mujoco: {w.name} "
+                                  f"is one wheel on the link of {lk.angle}, which is one per "
+                                  "side: give it count 2, or hang it from a central link")
+
+
+def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
+                  mu: float | None = None, track: float | None = None,
+                  ground_step: float = GROUND_STEP, timestep: float = TIMESTEP,
+                  span: tuple[float, float] | None = None,
+                  solref: tuple[float, float] = SOLREF, impratio: float = IMPRATIO,
+                  noslip_iterations: int = 0) -> MujocoExport:
+    """Build the MJCF model of a rover on its terrain, at the route's start pose.
+
+    Parameters
+    ----------
+    model : RoverModel
+        The rover on the terrain to extrude (flat ground: a plane).
+    theta : ndarray, optional
+        Parameter values (default: the description's).
+    mu : float, optional
+        Friction coefficient of wheels and ground in MuJoCo (default: the description's μ).
+    track : float, optional
+        Left–right wheel distance, m (default: ``three_d.track``, else 0.8 × the larger of
+        the ``x_guess`` spread and four wheel radii).
+    ground_step : float
+        Spacing of the ground profile's samples along x before it is cut into straight
+        pieces, m.
+    timestep : float
+        MuJoCo time step, s.
+    span : (float, float), optional
+        The reference wheel's route (default: the model's); the ground covers it with room
+        for the whole rover.
+    solref : (float, float)
+        MuJoCo's contact time constant (s) and damping ratio of the tyres.
+    impratio : float
+        Ratio of friction to normal constraint impedance (above 1: less soft-contact creep).
+    noslip_iterations : int
+        Iterations of MuJoCo's no-slip post-solver (0: off).
+
+    Returns
+    -------
+    MujocoExport
+
+    Raises
+    ------
+    ConfigError
+        A description the export cannot place in 3D (named key and why).
+    AssemblyError
+        The start pose cannot be assembled.
+    """
+    R = model.rover
+    th = model.theta0 if theta is None else np.asarray(theta, dtype=float)
+    env = dict(zip(R.parameter_names, th.tolist(), strict=True))
+    radius = env[R.wheel_radius]
+    mu_mj = R.ground.mu if mu is None else float(mu)
+    kin = model.kin
+    lo, hi = span if span is not None else kin.route(th)
+    c0 = kin.assemble(lo, th)
+    P = kin.positions(c0, th)
+    ang = {a: float(c0[model.nw + i]) for i, a in enumerate(R.angles)}
+    xg = [w.x_guess for w in R.wheels]
+    tr = track if track is not None else (R.three_d.track if R.three_d.track is not None
+                                          else 0.8 * max(max(xg) - min(xg), 4 * radius))
+
+    links, home, owners = _links(model)
+    root = R.wheels[R.root_index].carrier
+    _mark_sides(model, links, root)
+    diff = R.three_d.differential
+    if diff is not None:
+        for c in links[root].children:
+            if not links[c].sided:
+                raise ConfigError(R.source, "three_d.differential", f"export-mujoco: link "
+                                  f"{c} hangs from the rockers but is not one per side")
+
+    def lat(side: str) -> float:
+        return {"left": tr / 2, "right": -tr / 2, "": 0.0}[side]
+
+    def sides(lk: _Link) -> tuple[str, ...]:
+        return SIDES if lk.sided else ("",)
+
+    def sfx(side: str) -> str:
+        return f"_{side}" if side else ""
+
+    # Mass elements: planar bodies onto their links (halved on sided links), wheels separately.
+    masses: dict[str, list[tuple[float, float, str]]] = {k: [] for k in links}
+    for b in R.bodies:
+        h = home[b.com]
+        if links[h].angle != b.angle:
+            raise ConfigError(R.source, f"bodies.{b.name}.com", f"export-mujoco: {b.com} is not "
+                              f"on the link of {b.angle}")
+        masses[h].append((value(b.mass, env), value(b.inertia, env), b.com))
+    m_wheel, i_wheel = value(R.wheel_mass, env), value(R.wheel_inertia, env)
+    total_desc = sum(m for v in masses.values() for m, _, _ in v) + m_wheel * sum(model.counts)
+    if diff is not None:
+        for j in links[root].wheels:
+            if R.wheels[j].count != 2:
+                raise ConfigError(R.source, f"wheels[{j}].count", f"export-mujoco: "
+                                  f"{R.wheels[j].name} is on the rockers of the differential, "
+                                  "one per side: give it count 2")
+    # Every massless link instance (and the differential's two rockers) gets a filler mass.
+    n_filler = sum(len(sides(lk)) for k, lk in links.items() if not masses[k])
+    if diff is not None:
+        n_filler += 2
+    filler_total = n_filler * FILLER_MASS
+    bodies_on = [(k, i) for k, v in masses.items() for i in range(len(v))]
+    if not bodies_on:
+        raise ConfigError(R.source, "bodies", "export-mujoco: needs at least one massive body")
+    heaviest = max(bodies_on, key=lambda ki: masses[ki[0]][ki[1]][0])
+    m0, i0, com0 = masses[heaviest[0]][heaviest[1]]
+    if m0 - filler_total <= 0.5 * m0:
+        raise ConfigError(R.source, "bodies", "export-mujoco: the bodies are too light for the "
+                          f"{FILLER_MASS} kg given to each massless link")
+    # The planar mass is the sum of both sides, so the whole filler comes off it.
+    masses[heaviest[0]][heaviest[1]] = (m0 - filler_total, i0, com0)
+    written: list[float] = []
+    mj = ET.Element("mujoco", model=R.name)
+    ET.SubElement(mj, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
+    ET.SubElement(mj, "option", timestep=_fmt(timestep), integrator="implicitfast",
+                  cone="elliptic", gravity=_fmt([0, 0, -GRAVITY]), impratio=_fmt(impratio),
+                  noslip_iterations=str(int(noslip_iterations)))
+    ET.SubElement(mj, "size", memory="20M")
+    default = ET.SubElement(mj, "default")
+    ET.SubElement(default, "geom", contype="0", conaffinity="0", rgba="0.3 0.45 0.7 1")
+    vis = ET.SubElement(mj, "visual")
+    ET.SubElement(vis, "global", offwidth="1280", offheight="720")
+    world = ET.SubElement(mj, "worldbody")
+    ET.SubElement(world, "light", pos="0 -3 4", dir="0 0.6 -0.8", directional="true")
+    # The ground covers the wheels from the route's start pose to its end pose.
+    P1 = kin.positions(kin.assemble(hi, th), th)
+    ends = [Q[w.centre][0] for Q in (P, P1) for w in R.wheels]
+    _ground(model.terrain, (min(ends), max(ends)), world, tr, radius, mu_mj, ground_step)
+
+    # Frames at the start pose: origin at the pivot, rotated by the link's angle (the root and
+    # the differential's body: not rotated, so that the root's slides are along world x and z).
+    root_pt = diff if diff is not None else R.wheels[R.root_index].centre
+    p_root = P[root_pt]
+
+    def frame(k: str, is_root_body: bool) -> tuple[np.ndarray, float]:
+        lk = links[k]
+        if is_root_body:
+            return p_root, 0.0
+        return P[lk.pivot], ang[lk.angle]
+
+    def local(p: np.ndarray, origin: np.ndarray, a: float) -> np.ndarray:
+        return _rot2(a).T @ (np.asarray(p) - origin)
+
+    def pos3(xz: np.ndarray, y: float) -> list[float]:
+        return [float(xz[0]), y, float(xz[1])]
+
+    # A spring or loop between a central link and a sided one is one per side: the central
+    # end then needs a site in each side's plane (not in the middle, which would slant it).
+    def per_side(p: str) -> bool:  # the point exists once per side
+        return links[home[p]].sided or (diff is not None and home[p] == root)
+
+    side_sites: set[tuple[str, str]] = set()
+    pairs = list(R.loops.values()) + [(sp.a, sp.b) for sp in R.springs]
+    for a, b in pairs:
+        sa, sb = per_side(a), per_side(b)
+        for p_, other in ((a, sb), (b, sa)):
+            if other and not per_side(p_):
+                side_sites |= {(p_, sd) for sd in SIDES}
+    angle_joints: dict[str, list[tuple[str, str | None]]] = {a: [] for a in R.angles}
+    wheels: list[PhysicalWheel] = []
+    site_names: set[str] = set()
+
+    def inertial(el: ET.Element, items: list[tuple[float, float, str]], origin, a, y, half):
+        if not items:
+            ET.SubElement(el, "inertial", pos="0 0 0", mass=_fmt(FILLER_MASS),
+                          diaginertia=_fmt([FILLER_INERTIA] * 3))
+            written.append(FILLER_MASS)
+            return
+        # One point mass per planar body on this link: combine (parallel-axis in the plane).
+        ms = np.array([m for m, _, _ in items]) / half
+        cs = np.array([local(P[c], origin, a) for _, _, c in items])
+        mt = float(ms.sum())
+        cg = (ms[:, None] * cs).sum(0) / mt
+        iy = float(sum(i / half for _, i, _ in items)
+                   + sum(m * float(np.sum((c - cg) ** 2)) for m, c in zip(ms, cs, strict=True)))
+        ET.SubElement(el, "inertial", pos=_fmt(pos3(cg, 0.0)), mass=_fmt(mt),
+                      diaginertia=_fmt([iy, iy, iy]))
+        written.append(mt)
+
+    def add_link(k: str, parent_el: ET.Element, parent_frame: tuple, parent_y: float,
+                 side: str, is_root_body: bool = False, rocker: bool = False) -> None:
+        lk = links[k]
+        origin, a = frame(k, is_root_body)
+        if rocker:
+            origin, a = P[diff], ang[lk.angle]
+        y = lat(side)
+        name = ("body" if is_root_body and diff is not None else k) + sfx(side)
+        po, pa = parent_frame
+        rel = local(origin, po, pa)
+        el = ET.SubElement(parent_el, "body", name=name,
+                           pos=_fmt(pos3(rel, y - parent_y)), quat=_fmt(_quat_y(a - pa)))
+        half = 2 if lk.sided else 1  # the root (body or rockers) is never sided
+        if is_root_body:
+            ET.SubElement(el, "joint", name="root_x", type="slide", axis="1 0 0")
+            ET.SubElement(el, "joint", name="root_z", type="slide", axis="0 0 1")
+            ET.SubElement(el, "joint", name="root_pitch", type="hinge", axis="0 -1 0")
+            angle_joints[lk.angle].append(("root_pitch", None))
+            if diff is not None:  # the body of the differential: the root's mass, no wheels
+                inertial(el, masses[k], origin, a, y, 1)
+                ET.SubElement(el, "site", name=f"{diff}", pos="0 0 0", size="0.01")
+                for sd in SIDES:
+                    add_link(k, el, (origin, a), y, sd, rocker=True)
+                return
+        else:
+            jn = f"j_{k}{sfx(side)}"
+            ET.SubElement(el, "joint", name=jn, type="hinge", axis="0 -1 0")
+            parent_angle = links[lk.parent].angle if lk.parent is not None else None
+            if not rocker:  # a rocker's angle is the body's pitch ± the differential's swing
+                angle_joints[lk.angle].append((jn, parent_angle))
+        inertial(el, [] if rocker else masses[k], origin, a, y, half)
+        for p in lk.points:
+            if p + sfx(side) in site_names:  # a pivot: already on the parent link
+                continue
+            # Its site, and on a central link one in each side's plane where needed.
+            extra = [sd for sd in SIDES if not side and (p, sd) in side_sites]
+            for sd, dy in [(side, 0.0)] + [(sd, lat(sd) - y) for sd in extra]:
+                site_names.add(p + sfx(sd))
+                ET.SubElement(el, "site", name=p + sfx(sd),
+                              pos=_fmt(pos3(local(P[p], origin, a), dy)),
+                              size="0.008", rgba="0.9 0.5 0.1 1")
+        for seg in _segments(R, owners, k):
+            a_, b_ = (pos3(local(P[q], origin, a), 0.0) for q in seg)
+            if np.linalg.norm(np.subtract(a_, b_)) > 1e-6:
+                ET.SubElement(el, "geom", type="capsule", size="0.012",
+                              fromto=_fmt(list(a_) + list(b_)), group="1")
+        for j in lk.wheels:
+            w = R.wheels[j]
+            wsides = SIDES if (w.count == 2 and not (lk.sided or rocker)) else (side,)
+            for ws in wsides:
+                wname = f"{w.name}{sfx(ws)}"
+                dy = lat(ws) - y
+                wb = ET.SubElement(el, "body", name=wname,
+                                   pos=_fmt(pos3(local(P[w.centre], origin, a), dy)))
+                ET.SubElement(wb, "inertial", pos="0 0 0", mass=_fmt(m_wheel),
+                              diaginertia=_fmt([i_wheel / 2, i_wheel, i_wheel / 2]))
+                written.append(m_wheel)
+                ET.SubElement(wb, "joint", name=f"spin_{wname}", type="hinge", axis="0 1 0")
+                ET.SubElement(wb, "geom", name=f"tyre_{wname}", type="sphere",
+                              size=_fmt(radius), contype="1", conaffinity="0", condim="3",
+                              solref=_fmt(solref),
+                              friction=_fmt([mu_mj, 0.0, 0.0]), rgba="0.15 0.15 0.15 0.6")
+                ET.SubElement(wb, "site", name=f"centre_{wname}", pos="0 0 0", size="0.01")
+                wheels.append(PhysicalWheel(w.name, j, ws, wname, f"spin_{wname}",
+                                            f"motor_{wname}", f"tyre_{wname}", w.count))
+        for c in lk.children:
+            for cs_ in sides(links[c]):
+                if (lk.sided or rocker) and cs_ != side:
+                    continue
+                add_link(c, el, (origin, a), y, cs_)
+
+    add_link(root, world, (np.zeros(2), 0.0), 0.0, "", is_root_body=True)
+
+    # Loops, springs, the differential, motors.
+    eq = ET.SubElement(mj, "equality")
+    loops = []
+    for lname, (a, b) in R.loops.items():
+        both = per_side(a) or per_side(b)
+        for side in (SIDES if both else ("",)):
+            sa, sb = a + sfx(side), b + sfx(side)
+            ET.SubElement(eq, "connect", name=f"{lname}{sfx(side)}", site1=sa, site2=sb)
+            loops.append((sa, sb))
+    differential = None
+    if diff is not None:
+        jl, jr = f"j_{root}_left", f"j_{root}_right"
+        ET.SubElement(eq, "joint", name="differential", joint1=jl, joint2=jr,
+                      polycoef="0 -1 0 0 0", solref="0.005 1")
+        differential = (jl, jr)
+    tendon = ET.SubElement(mj, "tendon")
+    for sp in R.springs:
+        both = per_side(sp.a) or per_side(sp.b)
+        k_s, l0 = value(sp.stiffness, env), value(sp.free_length, env)
+        for side in (SIDES if both else ("",)):
+            sa, sb = sp.a + sfx(side), sp.b + sfx(side)
+            t = ET.SubElement(tendon, "spatial", name=f"{sp.name}{sfx(side)}",
+                              stiffness=_fmt(k_s / (2 if both else 1)), springlength=_fmt(l0),
+                              width="0.004", rgba="0.8 0.2 0.2 1")
+            ET.SubElement(t, "site", site=sa)
+            ET.SubElement(t, "site", site=sb)
+    act = ET.SubElement(mj, "actuator")
+    mo = R.motors
+    for w in wheels:
+        # A DC motor: τ = τ_stall·(ctrl − ω/ω0), ctrl in [−1, 1]: at full command the torque
+        # falls with speed along the planar model's torque–speed line.
+        ET.SubElement(act, "general", name=w.actuator, joint=w.joint, ctrlrange="-1 1",
+                      gainprm=_fmt(mo.stall_torque),
+                      biastype="affine",
+                      biasprm=_fmt([0.0, 0.0, -mo.stall_torque / mo.no_load_speed]))
+    ET.indent(mj, space="  ")
+    xml = ET.tostring(mj, encoding="unicode")
+    total = float(sum(written))
+    if abs(total - total_desc) > 1e-9 * total_desc:  # the bookkeeping above is wrong: a bug
+        raise RuntimeError(f"export-mujoco: {total} kg written for a {total_desc} kg rover")
+    return MujocoExport(xml, tuple(wheels), angle_joints, ang, root_pt, tuple(loops), total,
+                        filler_total, float(tr), c0, differential)
+
+
+def _segments(R, owners: dict[str, set], k: str) -> list[tuple[str, str]]:
+    """Drawn link segments that lie on link ``k`` (both ends rigid with it)."""
+    out = []
+    for ln in R.links:
+        for a, b in zip(ln[:-1], ln[1:], strict=True):
+            if k in owners.get(a, set()) and k in owners.get(b, set()):
+                out.append((a, b))
+    return out
+
+
+def _ground(terrain, wheels_x: tuple[float, float], world: ET.Element, track: float,
+            radius: float, mu: float, step: float) -> None:
+    """The terrain extruded across the track under wheel centres from ``wheels_x[0]`` to
+    ``wheels_x[1]`` (m): a plane on flat ground, else one box per straight piece of the
+    profile."""
+    x_lo, x_hi = wheels_x[0] - 2 * radius - 0.3, wheels_x[1] + 2 * radius + 0.3
+    width = track + 4 * radius + 0.4
+    n = int(math.ceil((x_hi - x_lo) / step)) + 1
+    xs = np.linspace(x_lo, x_hi, n)
+    h = terrain.heights(xs)
+    friction = _fmt([mu, 0.0, 0.0])
+    if float(h.max() - h.min()) < 1e-9:
+        ET.SubElement(world, "geom", name="ground", type="plane",
+                      size=_fmt([(x_hi - x_lo) / 2 + 1, width / 2 + 1, 0.1]),
+                      pos=_fmt([(x_lo + x_hi) / 2, 0, float(h[0])]), contype="0",
+                      conaffinity="1", condim="3", friction=friction, rgba="0.6 0.6 0.55 1")
+        return
+    # Boxes, one per straight piece of the profile (Douglas–Peucker within GROUND_TOL): a
+    # sphere meets one or a few of them (a height field of the same resolution gave ~10
+    # contacts per wheel and 25× the step time), and a convex corner is a box edge, about
+    # which the wheel turns as on the planar model's envelope.
+    keep = _simplify(xs, h, GROUND_TOL)
+    V = np.column_stack([xs[keep], h[keep]])
+    n_seg = len(V) - 1
+    d = np.diff(V, axis=0)
+    L = np.hypot(d[:, 0], d[:, 1])
+    phi = np.arctan2(d[:, 1], d[:, 0])
+    for i in range(n_seg):
+        a, b = V[i], V[i + 1]
+        seg = float(L[i])
+        nrm = np.array([-math.sin(phi[i]), math.cos(phi[i])])
+        c = 0.5 * (a + b) - nrm * GROUND_DEPTH
+        ET.SubElement(world, "geom", name=f"ground_{i}", type="box",
+                      size=_fmt([seg / 2, width / 2, GROUND_DEPTH]),
+                      pos=_fmt([c[0], 0.0, c[1]]), quat=_fmt(_quat_y(float(phi[i]))),
+                      contype="0", conaffinity="1", condim="3", friction=friction,
+                      rgba="0.6 0.6 0.55 1")
+
+
+def _simplify(x: np.ndarray, y: np.ndarray, tol: float) -> np.ndarray:
+    """Indices of a polyline's vertices that keep every dropped one within ``tol`` (m) of it
+    (Douglas–Peucker)."""
+    keep = np.zeros(len(x), dtype=bool)
+    keep[[0, -1]] = True
+    stack = [(0, len(x) - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j <= i + 1:
+            continue
+        dx, dy = x[j] - x[i], y[j] - y[i]
+        L = math.hypot(dx, dy)
+        dist = np.abs(dy * (x[i + 1:j] - x[i]) - dx * (y[i + 1:j] - y[i])) / L
+        k = int(np.argmax(dist))
+        if dist[k] > tol:
+            m = i + 1 + k
+            keep[m] = True
+            stack += [(i, m), (m, j)]
+    return np.flatnonzero(keep)
