@@ -31,19 +31,20 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
 
-from rover_opt.design.nlp import problem as P  # noqa: E402
+from rover_opt.design.nlp import ipopt as I  # noqa: E402
+from rover_opt.design.nlp import transcription as T  # noqa: E402
 from rover_opt.design.study import load_study, prepare  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 OLD = {"ipopt.mu_strategy": "adaptive", "ipopt.acceptable_iter": 0}
-NEW = dict(P.IPOPT_OPTIONS)
+NEW = dict(I.IPOPT_OPTIONS)
 PATHS = {"old": ("rates", OLD, False, False), "new": ("multipliers", NEW, True, False),
          "new, compiled": ("multipliers", NEW, True, True)}
 
 
 def once(study_path: Path, path: str) -> dict:
     formulation, options, grad_f, compiled = PATHS[path]
-    P.FORMULATION, P.IPOPT_OPTIONS, P.SUPPLY_GRAD_F = formulation, options, grad_f
+    T.FORMULATION, I.IPOPT_OPTIONS, I.SUPPLY_GRAD_F = formulation, options, grad_f
     t0 = time.perf_counter()
     study, rover, terrain = load_study(study_path)
     study = dataclasses.replace(study, compile=compiled)
@@ -65,7 +66,7 @@ def main() -> None:
     ap.add_argument("--study", type=Path, default=ROOT / "studies" / "cedra_energy.yaml")
     args = ap.parse_args()
     print(f"machine: {machine()}")
-    saved = P.FORMULATION, P.IPOPT_OPTIONS, P.SUPPLY_GRAD_F
+    saved = T.FORMULATION, I.IPOPT_OPTIONS, I.SUPPLY_GRAD_F
     out: dict[str, list[dict]] = {k: [] for k in PATHS}
     with tempfile.TemporaryDirectory() as cache:
         os.environ["ROVER_OPT_CACHE"] = cache  # a cold cache: the compile is measured
@@ -75,7 +76,7 @@ def main() -> None:
                 for k in PATHS:
                     out[k].append(once(args.study, k))
         finally:
-            P.FORMULATION, P.IPOPT_OPTIONS, P.SUPPLY_GRAD_F = saved
+            T.FORMULATION, I.IPOPT_OPTIONS, I.SUPPLY_GRAD_F = saved
     for k, rs in out.items():
         med = {m: statistics.median(r[m] for r in rs) for m in ("wall", "solve", "callbacks")}
         walls = ", ".join(f"{r['wall']:.2f}" for r in rs)

@@ -173,12 +173,12 @@ def test_a_solver_failure_is_exit_3(monkeypatch, capsys):
 
 
 def test_an_internal_error_is_one_line_and_exit_4(monkeypatch, capsys):
-    import rover_opt.analysis.state as state
+    import rover_opt.cli.commands as commands
 
     def bug(*a, **k):
         raise ZeroDivisionError("float division by zero")
 
-    monkeypatch.setattr(state, "inspect_state", bug)
+    monkeypatch.setattr(commands, "inspect_state", bug)  # the library call the command makes
     assert main(["inspect", str(CEDRA), "--x2", "0.1"]) == 4
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from rover_opt import RoverModel, load_rover, load_terrain
-from rover_opt.design.nlp import Limits
-from rover_opt.design.nlp import problem as P
+from rover_opt.design.limits import Limits
+from rover_opt.design.nlp import transcription as P
 from rover_opt.design.nlp.node import build_node
 from rover_opt.design.study import load_study, prepare
 

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from rover_opt.cli import main
-from rover_opt.core.errors import FlagError
+from rover_opt.core.errors import ArgumentError
 
 from .conftest import CEDRA, ROOT
 
@@ -100,7 +100,7 @@ def test_absurd_study_values_are_refused(tmp_path, capsys, change, pattern):
 
 
 def test_a_compare_checks_every_study_before_solving_any(tmp_path, capsys, monkeypatch):
-    import rover_opt.design.compare as compare
+    import rover_opt.design.compare.run as compare
 
     bad = _study(tmp_path, lambda d: d.update(nodes=2.5), "bad.yaml")
     spec = tmp_path / "cmp.yaml"
@@ -114,7 +114,7 @@ def test_a_compare_checks_every_study_before_solving_any(tmp_path, capsys, monke
 
 
 def test_an_unwritable_run_folder_is_refused_before_the_work(tmp_path, capsys, monkeypatch):
-    import rover_opt.design.study as study
+    import rover_opt.design.study.pipeline as study
 
     monkeypatch.setattr(study, "_solve_and_verify", lambda *a: pytest.fail("solved first"))
     _refused(capsys, ["study", str(ENERGY), "--quick", "--out", "/proc/rover-opt/run"],
@@ -122,17 +122,18 @@ def test_an_unwritable_run_folder_is_refused_before_the_work(tmp_path, capsys, m
 
 
 @pytest.mark.parametrize("kw,pattern", [
-    ({"objectives": "energy,peak_torque"}, r"--objectives: give two objectives"),
-    ({"points": 2.5}, r"--points: must be a whole number, got '2\.5'"),
-    ({"points": "3"}, r"--points: must be a whole number"),
-    ({"workers": 1.5}, r"--workers: must be a whole number"),
-    ({"executor": "threads"}, r"--executor: must be pool or dask, got 'threads'"),
+    ({"objectives": "energy,peak_torque"}, r"^objectives: give two objectives"),
+    ({"points": 2.5}, r"^points: must be a whole number, got '2\.5'"),
+    ({"points": "3"}, r"^points: must be a whole number"),
+    ({"workers": 1.5}, r"^workers: must be a whole number"),
+    ({"executor": "threads"}, r"^executor: must be pool or dask, got 'threads'"),
 ])
 def test_run_pareto_refuses_bad_arguments_before_writing(tmp_path, kw, pattern):
     from rover_opt.design.sweep import run_pareto
 
     args = {"objectives": ("energy", "peak_torque"), "points": 3, **kw}
-    with pytest.raises(FlagError, match=pattern):
+    # From Python the error names the parameter; the CLI reports it as its flag (--points).
+    with pytest.raises(ArgumentError, match=pattern):
         run_pareto(ENERGY, args.pop("objectives"), args.pop("points"), out=tmp_path / "p",
                    quick=True, progress=False, **args)
     assert not (tmp_path / "p").exists()
@@ -164,7 +165,7 @@ def test_a_closed_stdout_is_not_an_internal_error():
 
 
 def test_the_store_gets_the_umask(tmp_path):
-    from rover_opt.design.sweep import Store
+    from rover_opt.design.store import Store
 
     old = os.umask(0o002)
     try:

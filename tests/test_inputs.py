@@ -381,7 +381,7 @@ def test_integral_floats_are_integers(tmp_path):
 
 
 def test_verification_states_are_limited(tmp_path, monkeypatch):
-    import rover_opt.design.study as st
+    import rover_opt.design.study.spec as st
 
     # With the shipped limits nodes <= 1000 and verify_factor <= 100 already imply the product
     # limit; it still holds if either is raised.

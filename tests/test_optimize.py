@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from rover_opt import RoverModel, load_terrain, rover_from_dict
-from rover_opt.design.nlp import DesignProblem, DesignVariable, Limits
+from rover_opt.design.limits import Limits
+from rover_opt.design.nlp import DesignProblem, DesignVariable
 from rover_opt.rover.traction import TractionController
 
 from .conftest import BUMP, cart_dict

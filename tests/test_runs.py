@@ -162,11 +162,12 @@ def test_errors_cross_process_boundaries():
     """A worker's ConfigError must reach the parent as itself (exit 2), not as a dead pool."""
     import pickle
 
-    from rover_opt.core.errors import AssemblyError, ConfigError, FlagError
+    from rover_opt.core.errors import ArgumentError, AssemblyError, ConfigError, FlagError
 
     for e in (ConfigError("s.yaml", "nodes", "must be a number"),
               AssemblyError("four_bar", -1.7, "residual 1e-3 m", "c.yaml", "x_w2"),
               FlagError("--points", "must be from 2 to 201"),
+              ArgumentError("points", "must be from 2 to 201"),
               RunFolderExists(ROOT, RunOwner("study", "s"), "why")):
         back = pickle.loads(pickle.dumps(e))
         assert type(back) is type(e) and str(back) == str(e)
@@ -211,7 +212,7 @@ def test_resume_only_the_same_sweep(tmp_path):
 
 
 def test_a_failed_compare_keeps_the_old_folder(tmp_path, capsys, monkeypatch):
-    import rover_opt.design.compare as compare
+    import rover_opt.design.compare.run as compare
 
     spec = tmp_path / "cmp.yaml"
     peak = ROOT / "studies" / "cedra_peak_torque.yaml"

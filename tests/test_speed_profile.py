@@ -12,7 +12,8 @@ import yaml
 
 from rover_opt import RoverModel, load_rover
 from rover_opt.core.errors import ConfigError
-from rover_opt.design.nlp import DesignProblem, DesignVariable, Limits
+from rover_opt.design.limits import Limits
+from rover_opt.design.nlp import DesignProblem, DesignVariable
 from rover_opt.design.speed import FreeSpeed, SpeedProfile, parse_speed
 from rover_opt.design.study import load_study, run_study
 from rover_opt.design.verify import TRACKING_TOL

@@ -178,7 +178,7 @@ def test_compiling_the_callbacks_is_one_decision_for_every_worker():
     left (not from what a worker's cache holds); true and false are kept."""
     from types import SimpleNamespace
 
-    from rover_opt.design.nlp.problem import COMPILE_PAYS
+    from rover_opt.design.nlp.transcription import COMPILE_PAYS
     from rover_opt.design.sweep import _Sweep
 
     def decide(compile_, nodes, points, workers, finished=0):

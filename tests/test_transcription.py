@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from rover_opt import RoverModel, load_rover, load_terrain
-from rover_opt.design.nlp import OBJECTIVES, DesignProblem, DesignVariable, Limits
+from rover_opt.design.limits import Limits
+from rover_opt.design.nlp import OBJECTIVES, DesignProblem, DesignVariable
 from rover_opt.design.speed import FreeSpeed
 from rover_opt.design.verify import evaluate_design
 

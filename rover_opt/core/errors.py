@@ -69,6 +69,31 @@ class FlagError(ConfigError):
         return (type(self), (self.key, self.message))
 
 
+class ArgumentError(RoverOptError, ValueError):
+    """An argument of a library call has a value that is not allowed. ``name`` is the
+    parameter's name; the CLI reports it as the flag of the same name (``--name``).
+
+    Parameters
+    ----------
+    name : str
+        The parameter, as the function's signature spells it (e.g. ``workers``).
+    message : str
+        What is wrong and what is allowed.
+    """
+
+    def __init__(self, name: str, message: str):
+        self.name, self.message = name, message
+        super().__init__(f"{name}: {message}")
+
+    def __reduce__(self):
+        return (type(self), (self.name, self.message))
+
+    @property
+    def flag(self) -> str:
+        """The command-line flag of the parameter: ``--`` and its name, ``_`` as ``-``."""
+        return "--" + self.name.replace("_", "-")
+
+
 class UsageError(RoverOptError):
     """The command line cannot be parsed (argparse's complaint, on one line)."""
 

@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 if TYPE_CHECKING:
-    from rover_opt.design.nlp import Limits
+    from rover_opt.design.limits import Limits
     from rover_opt.rover.dynamics import RoverModel
 
 VIOLATION_TOL = 1e-6  # m (or the sine of an angle): what the verifier tolerates
@@ -35,7 +35,7 @@ class CheckRow:
     name : str
         How diagnostics name the row, e.g. ``clearance P_m``.
     kind : str
-        The field of :class:`~rover_opt.design.nlp.Limits` the measure is compared with:
+        The field of :class:`~rover_opt.design.limits.Limits` the measure is compared with:
         clearance, wheel_gap, transmission_deg, spring_min, spring_max, max_length or
         max_height.
     sense : int

@@ -23,7 +23,8 @@ from typing import Any
 
 from rover_opt.core.config import brief, keys, label, mapping, number, sequence
 from rover_opt.core.errors import ConfigError
-from rover_opt.design.nlp import DesignVariable, Limits
+from rover_opt.design.limits import Limits
+from rover_opt.design.nlp import DesignVariable
 from rover_opt.ground.terrain import Terrain, load_terrain
 from rover_opt.rover.description import MAX_MAGNITUDE, RoverDescription, check_parameter_values
 

@@ -11,12 +11,9 @@ never on timing: the same command gives the same front on a process pool and on 
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import os
-import signal
-import sqlite3
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -26,18 +23,18 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from rover_opt.core.errors import ConfigError, FlagError, SweepIncomplete, WorkerFailed
+from rover_opt.core.errors import ArgumentError, ConfigError, SweepIncomplete, WorkerFailed
 from rover_opt.core.runs import (
     RunOwner,
     atomic_write,
     check_writable,
     staged_folder,
-    umask,
     write_owner,
 )
 from rover_opt.core.util import Progress
-from rover_opt.core.version import __version__
 from rover_opt.design.nlp import OBJECTIVES
+from rover_opt.design.parallel import EXECUTORS, MAX_WORKERS, make_executor
+from rover_opt.design.store import Store, sweep_hash
 from rover_opt.design.study import classify, load_study, prepare, study_fingerprint, verify
 from rover_opt.design.verify import METRIC_NAMES
 
@@ -99,201 +96,6 @@ def solve_point(task: PointTask) -> dict:
             "x": res.x}
 
 
-# ---- results store --------------------------------------------------------------------------
-
-class Store:
-    """SQLite store of a sweep: one row per finished point, written as it finishes.
-
-    Parameters
-    ----------
-    path : Path
-        The database file.
-    study_hash : str
-        Hash of the resolved study and sweep settings; a store written by another study is
-        refused (and left unchanged).
-    """
-
-    def __init__(self, path: Path, study_hash: str, meta: dict):
-        self.path = path
-        new = not path.exists()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.db = sqlite3.connect(path)
-        with self.db:
-            self.db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
-            self.db.execute(
-                "CREATE TABLE IF NOT EXISTS points (idx INTEGER PRIMARY KEY, kind TEXT, "
-                "eps REAL, status TEXT, solver_status TEXT, success INTEGER, nlp_a REAL, "
-                "nlp_b REAL, metrics TEXT, violations TEXT, design TEXT, stats TEXT, "
-                "study_hash TEXT, versions TEXT, x BLOB, finished REAL)")
-        if new:  # sqlite creates its file 0644 whatever the umask
-            os.chmod(path, 0o666 & ~umask())
-        row = self.db.execute("SELECT value FROM meta WHERE key='study_hash'").fetchone()
-        if row is None:
-            if not new and self.db.execute("SELECT COUNT(*) FROM points").fetchone()[0]:
-                raise ConfigError(str(path), "study_hash", "store has points but no study hash")
-            with self.db:
-                self.db.executemany("INSERT INTO meta VALUES (?, ?)",
-                                    [("study_hash", study_hash)]
-                                    + [(k, json.dumps(v)) for k, v in meta.items()])
-        elif row[0] != study_hash:
-            self.db.close()
-            raise ConfigError(str(path), "study_hash", f"store was written by a different study "
-                              f"or sweep ({row[0][:12]} ≠ {study_hash[:12]}); use another --out "
-                              "or --force")
-        self.study_hash = study_hash
-
-    def meta(self) -> dict:
-        """The settings the store was created with."""
-        rows = self.db.execute("SELECT key, value FROM meta WHERE key != 'study_hash'")
-        return {k: json.loads(v) for k, v in rows.fetchall()}
-
-    def finished(self) -> dict[int, dict]:
-        cur = self.db.execute("SELECT idx, kind, eps, status, success, nlp_a, nlp_b, x FROM points")
-        out = {}
-        for idx, kind, eps, status, success, a, b, x in cur.fetchall():
-            out[idx] = {"index": idx, "kind": kind, "eps": eps, "status": status,
-                        "success": bool(success), "nlp_a": a, "nlp_b": b,
-                        "x": np.frombuffer(x, dtype=float) if x is not None else None}
-        return out
-
-    def put(self, r: dict) -> None:
-        import casadi
-
-        from rover_opt.core.util import raise_if_interrupted
-        raise_if_interrupted()  # a result that finished as Ctrl-C came is not kept
-        versions = {"rover_opt": __version__, "casadi": casadi.__version__,
-                    "numpy": np.__version__}
-        with self.db:  # one transaction per point: a crash loses only points in flight
-            self.db.execute(
-                "INSERT OR REPLACE INTO points VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
-                (r["index"], r["kind"], r["eps"], r["status"], r["solver_status"],
-                 int(r["success"]), r["nlp_a"], r["nlp_b"], json.dumps(r["metrics"]),
-                 json.dumps(r["violations"]), json.dumps(r["design"]),
-                 json.dumps(r["stats"], default=str), self.study_hash, json.dumps(versions),
-                 None if r["x"] is None else np.asarray(r["x"], float).tobytes(), time.time()))
-
-    def dataframe(self) -> pd.DataFrame:
-        """One row per point: status, ε, NLP objectives, verified metrics, design values."""
-        df = pd.read_sql_query("SELECT idx, kind, eps, status, solver_status, success, nlp_a, "
-                               "nlp_b, metrics, design, stats FROM points ORDER BY idx", self.db)
-        if df.empty:
-            return df
-        met = pd.DataFrame([json.loads(v) for v in df.pop("metrics")])
-        des = pd.DataFrame([json.loads(v) for v in df.pop("design")]).add_prefix("design_")
-        stats = pd.DataFrame([json.loads(v) for v in df.pop("stats")])
-        df["solve_seconds"] = stats.get("solve_seconds")
-        return pd.concat([df, met, des], axis=1)
-
-    def close(self) -> None:
-        self.db.close()
-
-
-def sweep_hash(fingerprint: str, a: str, b: str, points: int, quick: bool) -> str:
-    """What a store's points depend on: the study's content, the sweep's settings and the
-    solver's version. (Not the worker count: it only picks which finished point warm-starts
-    which, and a resumed sweep with another count agrees to the solver's tolerance.)"""
-    import casadi
-
-    blob = json.dumps({"study": fingerprint, "a": a, "b": b, "points": points,
-                       "quick": quick, "version": __version__, "casadi": casadi.__version__},
-                      sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()
-
-
-# ---- executors ------------------------------------------------------------------------------
-
-class _Inline:
-    """One worker: solve in this process (Ctrl-C reaches Ipopt through sigint_flag)."""
-
-    def __init__(self) -> None:
-        self.workers = 1
-
-    def submit(self, fn: Callable, arg: Any):
-        from concurrent.futures import Future
-        f: Future = Future()
-        try:
-            f.set_result(fn(arg))
-        except BaseException as e:
-            if isinstance(e, KeyboardInterrupt):
-                raise
-            f.set_exception(e)
-        return f
-
-    def wait(self, futures: set) -> set:
-        return set(futures)
-
-    def close(self, kill: bool = False) -> None:
-        pass
-
-
-def _ignore_sigint() -> None:
-    """Worker processes leave Ctrl-C to their parent, which stops them: a worker's Ipopt
-    must not turn it into a 'not converged' point that would be stored."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-class _Pool:
-    def __init__(self, workers: int):
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-        self.workers = workers
-        self.ex = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
-                                      initializer=_ignore_sigint)
-
-    def submit(self, fn: Callable, arg: Any):
-        return self.ex.submit(fn, arg)
-
-    def wait(self, futures: set) -> set:
-        from concurrent.futures import FIRST_COMPLETED, wait
-        return wait(futures, return_when=FIRST_COMPLETED).done
-
-    def close(self, kill: bool = False) -> None:
-        if kill:  # interrupted: the points in flight are abandoned, not awaited
-            for p in list(getattr(self.ex, "_processes", {}).values()):
-                p.terminate()
-        self.ex.shutdown(wait=kill, cancel_futures=True)
-
-
-class _Dask:
-    def __init__(self, workers: int, scheduler: str | None):
-        try:
-            from dask.distributed import Client, LocalCluster
-        except ImportError:
-            raise FlagError("--executor", "dask needs dask.distributed: "
-                              "pip install 'rover_opt[dask]'") from None
-        if scheduler:
-            try:
-                self.client = Client(scheduler, timeout="10s")
-            except (OSError, ValueError, TypeError) as e:  # TimeoutError is an OSError
-                raise FlagError("--scheduler", f"cannot connect to {scheduler[:80]!r} "
-                                f"({str(e)[:120]})") from None
-            self.cluster = None
-        else:
-            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=None)
-            self.client = Client(self.cluster)
-        self.workers = workers
-
-    def submit(self, fn: Callable, arg: Any):
-        return self.client.submit(fn, arg, pure=False)
-
-    def wait(self, futures: set) -> set:
-        from dask.distributed import wait
-        return set(wait(list(futures), return_when="FIRST_COMPLETED").done)
-
-    def close(self, kill: bool = False) -> None:
-        self.client.close()  # cancels what is in flight
-        if self.cluster is not None:
-            self.cluster.close()
-
-
-def make_executor(kind: str, workers: int, scheduler: str | None = None):
-    """'pool' (processes; inline when workers == 1) or 'dask'."""
-    if kind == "dask":
-        return _Dask(workers, scheduler)
-    return _Inline() if workers == 1 else _Pool(workers)
-
-
 # ---- the sweep ------------------------------------------------------------------------------
 
 @dataclass
@@ -336,7 +138,6 @@ def dispatch_order(n_eps: int) -> list[int]:
 
 
 MAX_POINTS = 201
-MAX_WORKERS = 64
 
 
 def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
@@ -429,23 +230,23 @@ def _check_arguments(objectives: Any, points: Any, workers: Any, executor: Any
     """Refuse bad sweep arguments (from the CLI or from Python) before anything is written."""
     if isinstance(objectives, str) or not isinstance(objectives, (tuple, list)) \
             or len(objectives) != 2 or not all(isinstance(o, str) for o in objectives):
-        raise FlagError("--objectives", f"give two objectives, e.g. ('energy', 'peak_torque'), "
+        raise ArgumentError("objectives", f"give two objectives, e.g. ('energy', 'peak_torque'), "
                         f"got {str(objectives)[:60]!r}")
     a, b = objectives
     for o in objectives:
         if o not in OBJECTIVES:
-            raise FlagError("--objectives",
+            raise ArgumentError("objectives",
                             f"unknown objective {o[:40]!r}; allowed: {', '.join(OBJECTIVES)}")
     if a == b:
-        raise FlagError("--objectives", "needs two different objectives")
-    for flag, v, lo, hi in (("--points", points, 2, MAX_POINTS),
-                            ("--workers", workers, 1, MAX_WORKERS)):
+        raise ArgumentError("objectives", "needs two different objectives")
+    for name, v, lo, hi in (("points", points, 2, MAX_POINTS),
+                            ("workers", workers, 1, MAX_WORKERS)):
         if isinstance(v, bool) or not isinstance(v, int):
-            raise FlagError(flag, f"must be a whole number, got {str(v)[:40]!r}")
+            raise ArgumentError(name, f"must be a whole number, got {str(v)[:40]!r}")
         if not lo <= v <= hi:
-            raise FlagError(flag, f"must be from {lo} to {hi}, got {v}")
-    if executor not in ("pool", "dask"):
-        raise FlagError("--executor", f"must be pool or dask, got {str(executor)[:40]!r}")
+            raise ArgumentError(name, f"must be from {lo} to {hi}, got {v}")
+    if executor not in EXECUTORS:
+        raise ArgumentError("executor", f"must be pool or dask, got {str(executor)[:40]!r}")
     return a, b
 
 
@@ -469,7 +270,7 @@ class _Sweep:
         ``auto`` whether a worker's share of the points left pays for the compile. One
         decision for every worker, so that a process pool and a cluster (whatever their
         caches hold) run the same code."""
-        from rover_opt.design.nlp.problem import COMPILE_PAYS
+        from rover_opt.design.nlp.transcription import COMPILE_PAYS
 
         if self.study.compile != "auto":
             return bool(self.study.compile)
@@ -571,12 +372,12 @@ class _Sweep:
 
 
 def _check_csv(path: Path) -> None:
-    """Refuse a --csv that cannot be written, before the sweep rather than after it."""
+    """Refuse a ``csv`` that cannot be written, before the sweep rather than after it."""
     if path.is_dir():
-        raise FlagError("--csv", f"{path} is a folder; give a file name")
+        raise ArgumentError("csv", f"{path} is a folder; give a file name")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise FlagError("--csv", f"cannot write into {parent}")
+        raise ArgumentError("csv", f"cannot write into {parent}")
 
 
 def write_sweep_outputs(res: SweepResult, study, rover, objectives: tuple[str, str],
@@ -622,5 +423,5 @@ def is_monotone(front: pd.DataFrame) -> bool:
     return bool(np.all(d >= -1e-6 * max(1.0, float(np.abs(ok["nlp_a"]).max()))))
 
 
-__all__ = ["PointTask", "Store", "SweepResult", "front_table", "is_monotone", "make_executor",
+__all__ = ["PointTask", "SweepResult", "front_table", "is_monotone",
            "run_pareto", "solve_point"]

@@ -18,7 +18,7 @@ import pandas as pd
 from rover_opt.analysis.simulate import Route, build_route
 from rover_opt.core.util import Progress
 from rover_opt.design.checks import GeometricChecks, reference_pose
-from rover_opt.design.nlp import Limits
+from rover_opt.design.limits import Limits
 from rover_opt.design.speed import SpeedProfile, traversal_time
 from rover_opt.rover.dynamics import RouteTerms, RoverModel
 from rover_opt.rover.traction import TractionController, describe

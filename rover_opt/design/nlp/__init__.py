@@ -11,7 +11,7 @@ constraints, sensitivities).
 
 from rover_opt.design.nlp.problem import OBJECTIVES, DesignProblem, DesignResult
 from rover_opt.design.nlp.solution import DesignSolution
-from rover_opt.design.nlp.space import DesignSpace, DesignVariable, Limits
+from rover_opt.design.nlp.space import DesignSpace, DesignVariable
 
 __all__ = ["OBJECTIVES", "DesignProblem", "DesignResult", "DesignSolution", "DesignSpace",
-           "DesignVariable", "Limits"]
+           "DesignVariable"]

@@ -23,15 +23,8 @@ import casadi as ca
 import numpy as np
 
 from rover_opt.core.util import quiet_stdout
-from rover_opt.design.nlp.problem import (
-    IPOPT_OPTIONS,
-    OBJECTIVES,
-    DesignProblem,
-    DesignResult,
-    Monitor,
-    _IterationCallback,
-    run_ipopt,
-)
+from rover_opt.design.nlp.ipopt import IPOPT_OPTIONS, IterationCallback, Monitor, run_ipopt
+from rover_opt.design.nlp.problem import OBJECTIVES, DesignProblem, DesignResult
 
 AGGREGATES = ("sum", "worst")
 
@@ -161,7 +154,7 @@ class CourseProblem:
             opts = {"jac_g": f["jac_g"], "hess_lag": f["hess_lag"], "print_time": False,
                     "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": tol,
                     "ipopt.max_iter": max_iter, **IPOPT_OPTIONS}
-            cb = _IterationCallback(self.N, self.n_g) if monitor else None
+            cb = IterationCallback(self.N, self.n_g) if monitor else None
             if cb is not None:
                 opts["iteration_callback"] = cb
             with quiet_stdout():

@@ -8,11 +8,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from rover_opt.design.nlp.problem import DesignProblem
     from rover_opt.design.nlp.solution import DesignSolution
+    from rover_opt.design.nlp.transcription import DesignTranscription
 
 
-def binding_constraints(prob: DesignProblem, x: np.ndarray, sol: DesignSolution,
+def binding_constraints(prob: DesignTranscription, x: np.ndarray, sol: DesignSolution,
                         feasible: bool, top: int = 8) -> list[str]:
     """The most violated constraints (``feasible`` False) or the active ones (True), by name,
     with where along the route."""
@@ -55,7 +55,7 @@ def binding_constraints(prob: DesignProblem, x: np.ndarray, sol: DesignSolution,
     return out + at_bound
 
 
-def design_sensitivity(prob: DesignProblem, lam_x: np.ndarray, p: np.ndarray,
+def design_sensitivity(prob: DesignTranscription, lam_x: np.ndarray, p: np.ndarray,
                        cg_rms: float) -> dict[str, float]:
     """∂(optimal objective)/∂θ_k of the free parameters, from the bound multipliers.
 

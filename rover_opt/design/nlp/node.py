@@ -26,7 +26,8 @@ from rover_opt.design.checks import GeometricChecks
 from rover_opt.rover.dynamics import GRAVITY
 
 if TYPE_CHECKING:
-    from rover_opt.design.nlp.space import DesignSpace, Limits
+    from rover_opt.design.limits import Limits
+    from rover_opt.design.nlp.space import DesignSpace
     from rover_opt.rover.dynamics import RoverModel
 
 

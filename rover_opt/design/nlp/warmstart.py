@@ -14,8 +14,9 @@ from rover_opt.rover.traction import TractionController, TractionResult
 if TYPE_CHECKING:
     import casadi as ca
 
+    from rover_opt.design.limits import Limits
     from rover_opt.design.nlp.node import NodeLayout
-    from rover_opt.design.nlp.space import DesignSpace, Limits
+    from rover_opt.design.nlp.space import DesignSpace
     from rover_opt.rover.dynamics import RoverModel
 
 

@@ -1,0 +1,60 @@
+"""The limits of a design's constraints (docs/model.md §8): normal force, friction, motors,
+clearance, wheel gap, transmission angle, spring stroke and envelope, with the back-off the
+NLP uses at its nodes. Below both the NLP and the checks, which compare measures with them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from rover_opt.rover.description import RoverDescription
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Constraint settings (None disables a constraint). Units: N, m, degrees.
+
+    ``mu`` and ``N_min`` have no defaults of their own: they belong to the rover's ground
+    (:meth:`for_rover`).
+    """
+
+    N_min: float
+    mu: float
+    motor: bool = True
+    clearance: float | None = 0.02
+    wheel_gap: float | None = 0.005
+    transmission_deg: float | None = 20.0
+    spring_min: float | None = None
+    spring_max: float | None = None
+    max_length: float | None = None
+    max_height: float | None = None
+    rate_factor: float | None = 3.0
+    continuity: float = 2e-3
+    #: 'optimal': any torques (a traction controller); 'equal': τ_j = n_j·s at every node
+    #: (no controller), in the NLP and in the verification.
+    torques: str = "optimal"
+    #: The share of the motors' torque–speed limit the NLP may use (a free speed profile
+    #: leaves the speed loop a margin to correct with).
+    motor_share: float = 1.0
+
+    @classmethod
+    def for_rover(cls, rover: RoverDescription, **overrides: Any) -> Limits:
+        """Limits with μ and N_min from the rover's ``ground`` block, other fields default."""
+        return cls(**{"N_min": rover.ground.N_min, "mu": rover.ground.mu, **overrides})
+
+    def tightened(self, frac: float, load: float) -> Limits:
+        """Limits backed off by a fraction so that a design that meets them at the nodes
+        also meets the originals between nodes (the verification uses the originals).
+        ``load`` (N) scales the back-off of N_min."""
+        def shrink(v: float | None) -> float | None:
+            return None if v is None else v * (1 - frac)
+
+        def grow(v: float | None, floor: float) -> float | None:
+            return None if v is None else v + frac * max(abs(v), floor)
+
+        return replace(self, N_min=self.N_min + frac * load, mu=self.mu * (1 - frac),
+                       clearance=grow(self.clearance, 0.1), wheel_gap=grow(self.wheel_gap, 0.1),
+                       transmission_deg=grow(self.transmission_deg, 10.0),
+                       spring_min=grow(self.spring_min, 0.1), spring_max=shrink(self.spring_max),
+                       max_length=shrink(self.max_length), max_height=shrink(self.max_height))

@@ -1,0 +1,494 @@
+"""The design NLP over the route, built once and solved many times by Ipopt
+(docs/model.md §8).
+
+Decision vector ``X = [x_0 … x_{n−1}, T_peak]``: one block per route node (layout in
+:mod:`.node`) and the epigraph variable of the peak-torque objective. Every node carries its
+own copy of the free design ``d`` and of the CG line's end points ``a``, ``b``, tied by linear
+consensus rows, so the Hessian of the Lagrangian is block-diagonal over nodes: it and the
+constraint Jacobian are assembled from one small symbolic per-node function evaluated with
+``map`` (exact second derivatives at a fraction of the cost of differentiating the whole
+graph).
+
+Constraint rows, in the order of the registry (:mod:`.rows`): ``nodes`` (each node's
+equalities and inequalities), ``consensus``, ``cg_line``, ``peak_torque``, ``continuity``
+(Hermite steps between consecutive nodes: no branch jump, no dead point crossed between two
+nodes), ``speed_profile`` (with a free profile: the trapezoid rows b_{i+1} − b_i =
+½·(b′_i + b′_{i+1})·Δs that make the nodes' u² and d(u²)/ds one profile) and ``objectives``
+(energy, T_peak, CG-straightness sum, the friction coefficient μ of the friction rows, the
+traversal time: bounded only in ε-constraint sweeps, and the time also by a free profile's
+mean speed or time). μ is fixed at the rover's value unless
+``friction_required`` is weighted or ε-bounded: then it is free in [0, μ_rover] and minimizing
+it minimizes the route-maximum friction the design needs (at the nodes).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from rover_opt.core.compiled import CFLAGS_LARGE, compile_function
+from rover_opt.design.checks import GeometricChecks
+from rover_opt.design.limits import Limits
+from rover_opt.design.nlp.node import NodeLayout, NodeTranscription, build_node
+from rover_opt.design.nlp.rows import RowRegistry
+from rover_opt.design.nlp.solution import DesignSolution, parse_solution
+from rover_opt.design.nlp.space import DesignSpace, DesignVariable
+from rover_opt.design.nlp.warmstart import WarmStart
+from rover_opt.design.speed import FreeSpeed
+from rover_opt.rover.dynamics import RoverModel
+
+log = logging.getLogger("rover_opt")
+
+#: How the nodes carry the ground forces (:func:`.node.build_node`): ``multipliers`` (nc−1
+#: closure multipliers per node) or ``rates`` (the (nc−1)·nw virtual-normal rates, the original
+#: transcription: the same optimum, about twice the linear algebra).
+FORMULATION = "multipliers"
+
+#: Node-solves (nodes × a worker's solves) from which a sweep under ``solver.compile: auto``
+#: compiles the NLP's per-node derivative functions: compiling CEDRA's takes ~8 s and saves
+#: ~6 ms per node and solve (0.6 s of a 100-node energy solve, benchmarks/bench_nlp.py).
+COMPILE_PAYS = 1200
+
+#: Where within each interval a free profile's speed bounds are imposed besides the nodes.
+INTERIOR_FRACTIONS = (0.25, 0.5, 0.75)
+
+OBJECTIVES = ("energy", "peak_torque", "cg_straightness", "friction_required",
+              "traversal_time")
+
+class DesignTranscription:
+    """The design NLP for one model, route and set of limits, transcribed: its unknowns,
+    rows, bounds and exact derivatives (:class:`~.problem.DesignProblem` solves it).
+
+    Parameters
+    ----------
+    model : RoverModel
+    variables : list of DesignVariable
+        Parameters the study names; those not listed keep the model's values.
+    xs : ndarray
+        Reference wheel contact abscissas of the nodes, m.
+    speed : float
+        Drive speed, m/s; with a free ``profile`` the constant speed the solve starts from.
+    limits : Limits
+        The limits imposed at the nodes (a study passes backed-off ones).
+    profile : FreeSpeed, optional
+        A free speed profile: u² and d(u²)/ds become unknowns of every node (docs/model.md
+        §8.7), within the profile's speed and acceleration bounds and for its traversal time.
+    compiled : bool or 'auto'
+        Run the per-node Jacobian, gradient and Hessian behind Ipopt's callbacks as compiled C
+        (:mod:`rover_opt.core.compiled`; the same numbers to rounding). ``'auto'``: when their
+        libraries are already cached (a sweep decides for its workers with
+        :data:`COMPILE_PAYS`).
+
+    Attributes
+    ----------
+    space : DesignSpace
+    warm : WarmStart
+        The initial design through the simulator: the default starting point.
+    checks : GeometricChecks
+        The geometric checks (with the reference branch); the verifier uses the same.
+    rows : RowRegistry
+    """
+
+    def __init__(self, model: RoverModel, variables: list[DesignVariable], xs: np.ndarray,
+                 speed: float, limits: Limits, profile: FreeSpeed | None = None,
+                 compiled: bool | str = "auto"):
+        t0 = time.perf_counter()
+        if not (isinstance(compiled, bool) or compiled == "auto"):
+            raise ValueError(f"compiled must be True, False or 'auto', not {compiled!r}")
+        self._compile = compiled if compiled != "auto" else None
+        self.model, self.xs, self.limits = model, np.asarray(xs, float), limits
+        self.profile = profile
+        self.space = DesignSpace(model, variables)
+        # The route's length as the NLP integrates it (trapezoid of ρ over the nodes): a
+        # constant speed U then takes exactly length/U, so `mean: U` admits it.
+        self.route_length = self._route_length()
+        self.target_time = profile.target_time(self.route_length) if profile else None
+        if profile is not None:
+            speed = profile.start_speed(self.route_length, speed)
+        self.speed = speed
+        self.warm = WarmStart.from_simulator(model, self.space.theta_init, self.xs, speed,
+                                             limits)
+        self.checks = GeometricChecks(model, self.warm.pose)
+        free = profile is not None
+        self.nodes = build_node(model, limits, None if free else speed, self.checks,
+                                profile.accel if free else None, FORMULATION)
+        self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free, free,
+                                       FORMULATION)
+        self.node = NodeTranscription(model, self.space, self.nodes, self.layout,
+                                      None if free else speed, len(self.xs))
+        self._build()
+        self._solvers: dict[tuple, ca.Function] = {}
+        self.build_seconds = time.perf_counter() - t0
+
+    # ---- conveniences ----------------------------------------------------------------------
+    @property
+    def free(self) -> list[DesignVariable]:
+        return self.space.free
+
+    @property
+    def n_variables(self) -> int:
+        return len(self.lbx)
+
+    def x0(self) -> np.ndarray:
+        """The default starting point: the initial design as the simulator runs it (built
+        once; a copy each call)."""
+        if not hasattr(self, "_x0"):
+            self._x0 = self.warm.vector(self.model, self.space, self.layout, self.speed,
+                                        self.nodes.multipliers)
+        return self._x0.copy()
+
+    def parse(self, x: np.ndarray) -> DesignSolution:
+        """The solution vector as a :class:`DesignSolution`."""
+        return parse_solution(x, self.model, self.space, self.layout, self.xs, self.speed)
+
+    def quadrature(self) -> np.ndarray:
+        """Trapezoidal weights of the nodes along s (m)."""
+        ds = np.diff(self.xs)
+        w = np.zeros(len(self.xs))
+        w[:-1] += ds / 2
+        w[1:] += ds / 2
+        return w
+
+    def _g_s(self, xs: np.ndarray) -> np.ndarray:
+        """ds/dσ at abscissas ``xs`` for the initial design."""
+        return self.model.kin.path_g_s(xs, self.space.theta_init)
+
+    def _route_length(self) -> float:
+        """Σ_i w_i·ρ(s_i): the reference wheel-centre path's length over the nodes, m."""
+        return float(np.dot(self.quadrature(), 1.0 / self._g_s(self.xs)))
+
+    def _g_bound(self, per_interval: int = 20) -> np.ndarray:
+        """Per node, the largest ds/dσ on its two intervals (sampled): with it the
+        acceleration rows hold between nodes too (ones at constant speed: unused)."""
+        xs, n = self.xs, len(self.xs)
+        if self.profile is None:
+            return np.ones(n)
+        fine = np.linspace(xs[0], xs[-1], (n - 1) * per_interval + 1)
+        g = self._g_s(fine)
+        per = np.array([g[i * per_interval:(i + 1) * per_interval + 1].max()
+                        for i in range(n - 1)])
+        return np.maximum(np.append(per, per[-1]), np.insert(per, 0, per[0]))
+    # ---- transcription ---------------------------------------------------------------------
+    def _build(self) -> None:
+        m, n, L = self.model, len(self.xs), self.layout
+        nw, nc = m.nw, m.nc
+        nxn, ng, k = L.size, self.node.ng, nc - 1
+        N = n * nxn + 1
+        X = ca.MX.sym("X", N)
+        Xn = ca.reshape(X[: n * nxn], nxn, n)
+        T = X[-1]
+        ds = np.diff(self.xs)
+        wts = self.quadrature()
+        S_, W_ = ca.DM(self.xs).T, ca.DM(wts).T
+        self._g_hat = ca.DM(self._g_bound()).T
+        kern = self._kernels()
+        v = self.node.val.map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
+        jb = kern["jac"].map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
+        rows = self.rows = RowRegistry()
+        ref = m.kin.position_name
+        names = self.nodes.eq_names + self.nodes.ineq_names
+        xs = self.xs
+
+        # Each node's equalities (= 0) and inequalities (≥ 0).
+        J_node = ca.horzcat(ca.diagcat(*ca.horzsplit(jb["gn"], nxn)), ca.MX(n * ng, 1))
+        n_eq = self.node.n_eq
+        rows.add("nodes", ca.vec(v["gn"]), J_node,
+                 np.tile(np.zeros(ng), n),
+                 np.tile(np.r_[np.zeros(n_eq), np.full(ng - n_eq, np.inf)], n),
+                 lambda r: f"{names[r % ng]} at {ref}={xs[r // ng]:.3f} m")
+        # Consensus: every node's copy of d, a, b, μ equals the next one's.
+        zr = list(range(L["d"].start, L["mu"].stop))
+        # μ's own consensus rows (one per node pair); with μ fixed they have no free variable
+        # and are switched off in setup(): an equality row without a Jacobian would make the
+        # KKT system singular (and Ipopt's iterates differ).
+        self._mu_consensus = np.arange(n - 1) * len(zr) + zr.index(L["mu"].start)
+        rows.add("consensus", ca.vec(Xn[zr, 1:] - Xn[zr, :-1]),
+                 self._consensus_jacobian(n, nxn, zr), 0.0, 0.0,
+                 lambda r: f"design copy {r % len(zr)} between nodes {r // len(zr)} and "
+                           f"{r // len(zr) + 1}")
+        # The CG line's ends: a at the first node's CG, b at the last's.
+        eb = ca.horzsplit(jb["e"], nxn)
+        zero = ca.MX(2, nxn)
+        rows.add("cg_line", ca.vertcat(v["e"][0:2, 0], v["e"][2:4, n - 1]),
+                 ca.vertcat(ca.horzcat(eb[0][0:2, :], *([zero] * (n - 1)), ca.MX(2, 1)),
+                            ca.horzcat(*([zero] * (n - 1)), eb[n - 1][2:4, :], ca.MX(2, 1))),
+                 0.0, 0.0, lambda r: ("CG line start", "CG line end")[r // 2])
+        # Peak-torque epigraph: ±τ_j/n_j − T ≤ 0.
+        tpv = ca.vec(v["tau_phys"])
+        wn = m.rover.wheel_names
+        rows.add("peak_torque", ca.vertcat(tpv - T, -tpv - T), self._peak_jacobian(n, nxn),
+                 -np.inf, 0.0,
+                 lambda r: f"peak torque {wn[r % nw]} at {ref}={xs[(r % (nw * n)) // nw]:.3f} m")
+        # Hermite (cubic) step between nodes: a jump to another assembly branch, or a path
+        # through a dead point between two nodes, cannot satisfy it.
+        D1, D2 = ca.DM(ds).T, ca.DM(ds**2 / 12).T
+        cpn = Xn[L["cp"], :]
+        g_cont = ca.vec(cpn[:, 1:] - cpn[:, :-1]
+                        - 0.5 * (v["q"][:, :-1] + v["q"][:, 1:]) * ca.repmat(D1, k, 1)
+                        - (v["h"][:, :-1] - v["h"][:, 1:]) * ca.repmat(D2, k, 1))
+        Icp = ca.DM.zeros(k, nxn)
+        for r_ in range(k):
+            Icp[r_, L["cp"].start + r_] = 1.0
+        qb, hb = ca.horzsplit(jb["q"], nxn), ca.horzsplit(jb["h"], nxn)
+        left = [-Icp - 0.5 * ds[i] * qb[i] - ds[i] ** 2 / 12 * hb[i] for i in range(n - 1)]
+        right = [Icp - 0.5 * ds[i] * qb[i + 1] + ds[i] ** 2 / 12 * hb[i + 1]
+                 for i in range(n - 1)]
+        J_cont = (ca.horzcat(ca.diagcat(*left), ca.MX(k * (n - 1), nxn + 1))
+                  + ca.horzcat(ca.MX(k * (n - 1), nxn), ca.diagcat(*right), ca.MX(k * (n - 1), 1)))
+        # Its tolerance per interval: the coarser the nodes, the larger the Hermite defect of
+        # even the initial (truly continuous) path; a branch jump is O(1) rad.
+        c0 = np.asarray(ca.Function("continuity", [X], [g_cont])(self.x0())).ravel()
+        tol_c = np.maximum(self.limits.continuity, 2 * np.abs(c0))
+        coords = [nm for i, nm in enumerate(m.rover.coordinate_names) if i != m.kin.ref]
+        rows.add("continuity", g_cont, J_cont, -tol_c, tol_c,
+                 lambda r: f"continuity of {coords[r % k]} between {ref}={xs[r // k]:.3f} and "
+                           f"{xs[r // k + 1]:.3f} m")
+        if L.free_speed:
+            # One profile through the nodes: trapezoid steps of b = u² with slopes b′ = db/ds.
+            b_, bp_ = Xn[L["u2"].start, :], Xn[L["du2"].start, :]
+            g_sp = (b_[1:] - b_[:-1] - 0.5 * (bp_[:-1] + bp_[1:]) * ca.DM(ds).T).T
+            r_, c_, v_ = [], [], []
+            for i in range(n - 1):
+                for col, val in ((i * nxn + L["u2"].start, -1.0),
+                                 ((i + 1) * nxn + L["u2"].start, 1.0),
+                                 (i * nxn + L["du2"].start, -0.5 * ds[i]),
+                                 ((i + 1) * nxn + L["du2"].start, -0.5 * ds[i])):
+                    r_.append(i)
+                    c_.append(col)
+                    v_.append(val)
+            rows.add("speed_profile", g_sp, ca.DM.triplet(r_, c_, ca.DM(v_), n - 1, N), 0.0,
+                     0.0, lambda r: f"speed profile between {ref}={xs[r]:.3f} and "
+                                    f"{xs[r + 1]:.3f} m")
+            # u² between nodes (quadratic there, linear in the node unknowns): its bounds at a
+            # quarter, half and three quarters of every interval, where a slope that changes
+            # sign would otherwise dip below the least speed unseen.
+            J_in = self._interior_jacobian(n, nxn, N)
+            fr = INTERIOR_FRACTIONS
+            rows.add("speed_between", ca.mtimes(J_in, X), J_in, self.profile.min**2,
+                     self.profile.max**2,
+                     lambda r: f"speed at {ref}="
+                               f"{xs[r // len(fr)] + fr[r % len(fr)] * ds[r // len(fr)]:.3f} m")
+        # The objectives as rows: bounded only by ε-constraints (and the time by a profile).
+        Etot, Ctot, Ttot = ca.sum2(v["E"]), ca.sum2(v["C"]), ca.sum2(v["T"])
+        J_T = ca.DM.triplet([0], [N - 1], ca.DM([1.0]), 1, N)
+        i_mu = L["mu"].start  # node 0's copy (all are equal by consensus)
+        MU = X[i_mu]
+        J_mu = ca.DM.triplet([0], [i_mu], ca.DM([1.0]), 1, N)
+        rows.add("objectives", ca.vertcat(Etot, T, Ctot, MU, Ttot),
+                 ca.vertcat(ca.horzcat(ca.vec(jb["E"]).T, ca.MX(1, 1)), J_T,
+                            ca.horzcat(ca.vec(jb["C"]).T, ca.MX(1, 1)), J_mu,
+                            ca.horzcat(ca.vec(jb["T"]).T, ca.MX(1, 1))),
+                 -np.inf, np.inf, lambda r: OBJECTIVES[r])
+
+        g, J = rows.g, rows.jacobian
+        p = ca.MX.sym("p", len(OBJECTIVES))  # weights, already divided by reference values
+        f = p[0] * Etot + p[1] * T + p[2] * Ctot + p[3] * MU + p[4] * Ttot
+        jac_g = ca.Function("jac_g", [X, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+        # ∇f from the nodes' objective gradients (f is linear in the objective rows).
+        gb = kern["grad"].map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
+        gf = ca.vec(p[0] * gb["E"] + p[2] * gb["C"] + p[4] * gb["T"])
+        e_T = ca.DM.triplet([N - 1], [0], ca.DM([1.0]), N, 1)
+        e_mu = ca.DM.triplet([i_mu], [0], ca.DM([1.0]), N, 1)
+        grad_f = ca.Function("grad_f", [X, p], [f, ca.vertcat(gf, ca.MX(1, 1)) + p[1] * e_T
+                                                 + p[3] * e_mu], ["x", "p"], ["f", "grad_f_x"])
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rows.size)
+        hess = ca.Function("hess_lag", [X, p, lam_f, lam_g],
+                           [self._hessian(Xn, p, lam_f, lam_g, W_, ds, kern["hess"])],
+                           ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+        self.functions = {"g": ca.Function("g", [X], [g]),
+                          "objectives": ca.Function("objectives", [X], [Etot, T, Ctot, MU, Ttot]),
+                          "nodes": ca.Function("node_values", [X], [v["gn"], v["tau_phys"],
+                                                                    v["cg"]]),
+                          "f": ca.Function("f", [X, p], [f]), "jac_g": jac_g, "hess_lag": hess,
+                          "grad_f": grad_f}
+        self.nlp = {"x": X, "p": p, "f": f, "g": g}
+        self._bounds(N)
+
+    def _kernels(self) -> dict[str, ca.Function]:
+        """The node's Jacobian, gradient and Hessian functions, compiled or not (``compiled``
+        of the constructor); ``self.compiled_callbacks`` says which."""
+        base = {k: getattr(self.node, k) for k in ("jac", "grad", "hess")}
+        if self._compile is False:
+            self.compiled_callbacks = False
+            return base
+        build = self._compile is True
+        tag = f"nlp_{self.model.rover.name}"
+        out = {k: compile_function(f, f"{tag}_{k}", CFLAGS_LARGE, build=build)
+               for k, f in base.items()}
+        if not build and any(out[k] is base[k] for k in base):
+            out = base  # not all cached: a partly compiled set gains little
+        self.compiled_callbacks = all(out[k] is not base[k] for k in base)
+        return out
+
+    def _hessian(self, Xn: ca.MX, p: ca.MX, lam_f: ca.MX, lg: ca.MX, W_: ca.DM,
+                 ds: np.ndarray, hess: ca.Function) -> ca.MX:
+        """The upper triangle of ∇²(λ_f·f + λ_g·g), block-diagonal over nodes: each node's
+        part of the Lagrangian gets its own rows' multipliers (linear rows contribute
+        nothing)."""
+        n, rows = len(self.xs), self.rows
+        nxn, ng, k = self.layout.size, self.node.ng, self.model.nc - 1
+        LN = ca.reshape(lg[rows["nodes"]], ng, n)
+        le = lg[rows["cg_line"]]
+        LE = ca.horzcat(ca.vertcat(le[0:2], ca.MX(2, 1)), ca.MX(4, max(n - 2, 0)),
+                        ca.vertcat(ca.MX(2, 1), le[2:4]))
+        LC = ca.reshape(lg[rows["continuity"]], k, n - 1)
+        zc = ca.MX(k, 1)
+        # Node i appears in continuity rows i (as the left end) and i−1 (as the right end).
+        LCl, LCr = ca.horzcat(LC, zc), ca.horzcat(zc, LC)
+        Dl, Dr = ca.DM(np.append(ds, 0.0)).T, ca.DM(np.insert(ds, 0, 0.0)).T
+        WQ = -0.5 * (LCl * ca.repmat(Dl, k, 1) + LCr * ca.repmat(Dr, k, 1))
+        WH = (-LCl * ca.repmat(Dl**2 / 12, k, 1) + LCr * ca.repmat(Dr**2 / 12, k, 1))
+        mu_obj = lg[rows["objectives"]]
+        Hb = hess.map(n)(x=Xn, s=ca.DM(self.xs).T, w=W_, g=self._g_hat,
+                                   lam_g=LN, lam_e=LE,
+                                   wE=lam_f * p[0] + mu_obj[0], wC=lam_f * p[2] + mu_obj[2],
+                                   wq=WQ, wh=WH, wT=lam_f * p[4] + mu_obj[4])["hess"]
+        return ca.diagcat(*ca.horzsplit(Hb, nxn), ca.MX(1, 1))
+
+    def _interior_jacobian(self, n: int, nxn: int, N: int) -> ca.DM:
+        """Rows giving u² at the fractions f of every interval: b_i + b′_i·f·h + ½·(b′_{i+1} −
+        b′_i)·f²·h (the profile of :class:`~rover_opt.design.speed.SpeedProfile`)."""
+        L, ds, fr = self.layout, np.diff(self.xs), INTERIOR_FRACTIONS
+        r_, c_, v_ = [], [], []
+        for i in range(n - 1):
+            h = ds[i]
+            for k, f in enumerate(fr):
+                row = i * len(fr) + k
+                for col, val in ((i * nxn + L["u2"].start, 1.0),
+                                 (i * nxn + L["du2"].start, f * h - 0.5 * f**2 * h),
+                                 ((i + 1) * nxn + L["du2"].start, 0.5 * f**2 * h)):
+                    r_.append(row)
+                    c_.append(col)
+                    v_.append(val)
+        return ca.DM.triplet(r_, c_, ca.DM(v_), (n - 1) * len(fr), N)
+
+    def _consensus_jacobian(self, n: int, nxn: int, zr: list[int]) -> ca.DM:
+        N, k = n * nxn + 1, len(zr)
+        rows, cols, vals = [], [], []
+        for i in range(n - 1):
+            for r, row in enumerate(zr):
+                rows += [i * k + r] * 2
+                cols += [(i + 1) * nxn + row, i * nxn + row]
+                vals += [1.0, -1.0]
+        return ca.DM.triplet(rows, cols, ca.DM(vals), k * (n - 1), N)
+
+    def _peak_jacobian(self, n: int, nxn: int) -> ca.DM:
+        m, N = self.model, n * nxn + 1
+        nw, t0 = m.nw, self.layout["tau"].start
+        rows, cols, vals = [], [], []
+        for i in range(n):
+            for j in range(nw):
+                r = i * nw + j
+                for sgn, off in ((1.0, 0), (-1.0, nw * n)):
+                    rows += [off + r, off + r]
+                    cols += [i * nxn + t0 + j, N - 1]
+                    vals += [sgn / m.counts[j], -1.0]
+        return ca.DM.triplet(rows, cols, ca.DM(vals), 2 * nw * n, N)
+
+    def _mu_entries(self) -> np.ndarray:
+        """Indices of every node's copy of μ in the decision vector."""
+        L = self.layout
+        return np.arange(len(self.xs)) * L.size + L["mu"].start
+
+    def _bounds(self, N: int) -> None:
+        n, L = len(self.xs), self.layout
+        lbx, ubx = np.full(N, -np.inf), np.full(N, np.inf)
+        lo, hi = self.space.bounds()
+
+        def per_node(name: str) -> list[slice]:
+            return [slice(i * L.size + L[name].start, i * L.size + L[name].stop)
+                    for i in range(n)]
+
+        for sl in per_node("d"):
+            lbx[sl], ubx[sl] = lo, hi
+        for sl in per_node("mu"):  # fixed unless solve() frees it
+            lbx[sl], ubx[sl] = self.limits.mu, self.limits.mu
+        lbx[-1] = 0.0
+        if self.profile is not None:
+            for sl in per_node("u2"):
+                lbx[sl], ubx[sl] = self.profile.min**2, self.profile.max**2
+            if self.profile.ends == "cruise":  # arrive and leave at the same-time speed
+                for sl in (per_node("u2")[0], per_node("u2")[-1]):
+                    lbx[sl] = ubx[sl] = self.speed**2
+        if self.limits.rate_factor is not None:
+            # Keep the linkage away from dead points: near one, dc/dσ and d²c/dσ² blow up
+            # (a fold of the closure equations), and nodes could straddle a branch switch.
+            unk = self.model.kin.unknown
+            f = self.limits.rate_factor
+            for name, R in (("Gp", self.warm.G), ("Hp", self.warm.H)):
+                bound = f * np.maximum(np.abs(R[unk]).max(axis=1), 1.0)
+                for sl in per_node(name):
+                    lbx[sl], ubx[sl] = -bound, bound
+        self.lbx, self.ubx = lbx, ubx
+
+    def reference_values(self) -> dict[str, float]:
+        """Objective values at the initial design (used to normalize the weights)."""
+        if not hasattr(self, "_ref"):
+            E, T, C, _, Tt = (float(v) for v in self.functions["objectives"](self.x0()))
+            self._ref = {"energy": E, "peak_torque": T, "cg_straightness": math.sqrt(C),
+                         "traversal_time": Tt,
+                         # A design that needs no friction at its start (flat ground at rest)
+                         # is normalized by the rover's μ instead of by 0.
+                         "friction_required": self.warm.mu_required
+                         if self.warm.mu_required > 1e-9 else self.limits.mu}
+        return self._ref
+
+    def weights_vector(self, weights: dict[str, float]) -> np.ndarray:
+        """The parameter ``p`` of the NLP: each weight over its objective's initial value."""
+        for k in weights:
+            if k not in OBJECTIVES:
+                raise ValueError(f"unknown objective {k!r}; allowed: {', '.join(OBJECTIVES)}")
+        ref = self.reference_values()
+        return np.array([weights.get(k, 0.0)
+                         / max(ref[k] ** (2 if k == "cg_straightness" else 1), 1e-12)
+                         for k in OBJECTIVES])
+
+    def setup(self, weights: dict[str, float], eps_constraints: dict[str, float] | None = None,
+              x0: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+        """``(p, x0, lbx, ubx, lbg, ubg)`` of a solve: the weights vector, the start and the
+        bounds (the friction coefficient freed when ``friction_required`` is weighted or
+        ε-bounded)."""
+        for k in eps_constraints or {}:
+            if k not in OBJECTIVES:
+                raise ValueError(f"unknown objective {k!r}; allowed: {', '.join(OBJECTIVES)}")
+        p = self.weights_vector(weights)
+        ubg = self.rows.ubg
+        obj_rows = self.rows["objectives"]
+        for k, eps in (eps_constraints or {}).items():
+            ubg[obj_rows.start + OBJECTIVES.index(k)] = eps**2 if k == "cg_straightness" else eps
+        lbg = self.rows.lbg
+        i_time = obj_rows.start + OBJECTIVES.index("traversal_time")
+        if self.target_time is not None:  # a free profile of given mean speed or time
+            lbg[i_time] = ubg[i_time] = self.target_time
+        if x0 is not None and np.size(x0) != self.n_variables:
+            # e.g. a sweep store written before the NLP's layout changed: its points' results
+            # stand (the same model), but their vectors cannot start this problem
+            log.info("warm start of %d entries does not fit this NLP's %d; starting from the "
+                     "initial design", np.size(x0), self.n_variables)
+            x0 = None
+        x0 = (self.x0() if x0 is None else np.asarray(x0, float)).copy()
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        mu_sl = self._mu_entries()
+        if weights.get("friction_required", 0) > 0 or "friction_required" in (eps_constraints
+                                                                              or {}):
+            # The friction coefficient is free: the least a design needs, up to the rover's.
+            lbx[mu_sl] = 0.0
+            x0[mu_sl] = np.clip(x0[mu_sl], 0.0, self.limits.mu)
+            if np.all(x0[mu_sl] == self.limits.mu):
+                x0[mu_sl] = min(self.warm.mu_required, self.limits.mu)
+        else:
+            x0[mu_sl] = self.limits.mu
+            cr = self.rows["consensus"].start + self._mu_consensus
+            lbg[cr], ubg[cr] = -np.inf, np.inf
+        self.bounds_used = (lbg.copy(), ubg.copy())
+        return p, x0, lbx, ubx, lbg, ubg
+
+    def node_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-node rows (eq (n_eq, n), ineq (n_in, n)), physical-wheel torques and CG."""
+        gv, tp, cgv = (np.asarray(v) for v in self.functions["nodes"](x))
+        n_eq = self.node.n_eq
+        return {"eq": gv[:n_eq], "ineq": gv[n_eq:], "tau_phys": tp, "cg": cgv}
