@@ -33,6 +33,7 @@ from rover_opt.core.runs import (
 )
 from rover_opt.core.util import Progress
 from rover_opt.design.nlp import OBJECTIVES
+from rover_opt.design.nlp.transcription import COMPILE_PAYS
 from rover_opt.design.parallel import EXECUTORS, MAX_WORKERS, make_executor
 from rover_opt.design.store import Store, sweep_hash
 from rover_opt.design.study import classify, load_study, prepare, study_fingerprint, verify
@@ -270,8 +271,6 @@ class _Sweep:
         ``auto`` whether a worker's share of the points left pays for the compile. One
         decision for every worker, so that a process pool and a cluster (whatever their
         caches hold) run the same code."""
-        from rover_opt.design.nlp.transcription import COMPILE_PAYS
-
         if self.study.compile != "auto":
             return bool(self.study.compile)
         left = self.points + 1 - finished  # the helper point included
@@ -384,7 +383,7 @@ def write_sweep_outputs(res: SweepResult, study, rover, objectives: tuple[str, s
                         points: int) -> dict:
     """front.csv, front.png and summary.json (last: it says the folder is complete) in the
     run folder; also sets ``res.summary``."""
-    from rover_opt.plots.report import pareto_figure
+    from rover_opt.plots.report import pareto_figure  # matplotlib: only when drawn
 
     a, b = objectives
     table = front_table(res.front, a, b)

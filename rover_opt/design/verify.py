@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from rover_opt.analysis.simulate import Route, build_route
+from rover_opt.analysis.friction import FrictionSolver, exact_model, friction_profile
+from rover_opt.analysis.simulate import Route, build_route, forward_dynamics
 from rover_opt.core.util import Progress
 from rover_opt.design.checks import GeometricChecks, reference_pose
 from rover_opt.design.limits import Limits
@@ -182,8 +183,6 @@ def track_profile(model: RoverModel, theta: np.ndarray, profile: SpeedProfile,
         slip and lift-off intervals (events: t0, t1, wheel, kind; the forward model rolls
         without slip and only flags them) and its series (a DataFrame).
     """
-    from rover_opt.analysis.simulate import forward_dynamics
-
     xs = series["x_ref"].to_numpy()
     taus = series[[f"tau_{w}" for w in model.rover.wheel_names]].to_numpy()
     T = float(series["t"].iloc[-1])
@@ -210,8 +209,6 @@ def route_mu_required(model: RoverModel, theta: np.ndarray, speed: float,
     ``C`` at a speed or where the path has no kinks; quasi-statically on a path with kinks,
     on the exact path with its one-sided kink states. ``motion``: (u, u̇) per state instead
     of the constant speed (a speed profile); ``terms``: the states' terms if at hand."""
-    from rover_opt.analysis.friction import FrictionSolver, exact_model, friction_profile
-
     if motion is not None or speed > 0 or exact_model(model) is model:
         T = model.evaluate_route(C, theta) if terms is None else terms
         u, udot = motion if motion is not None else (np.full(len(C), speed), np.zeros(len(C)))

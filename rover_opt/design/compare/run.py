@@ -14,6 +14,7 @@ from typing import Any
 
 import pandas as pd
 
+from rover_opt.analysis.friction import climb_height, friction_profile
 from rover_opt.core.errors import ArgumentError, ConfigError, RoverOptError, WorkerFailed
 from rover_opt.core.runs import RunOwner, atomic_write, staged_folder
 from rover_opt.design.compare.spec import (
@@ -28,7 +29,11 @@ from rover_opt.design.compare.spec import (
 )
 from rover_opt.design.parallel import MAX_WORKERS, make_executor
 from rover_opt.design.study import StudySummary, load_study, run_study
+from rover_opt.design.study.result import strict_json
 from rover_opt.design.verify import METRIC_NAMES
+from rover_opt.ground.terrain import load_terrain
+from rover_opt.rover.description import load_rover
+from rover_opt.rover.dynamics import RoverModel
 
 log = logging.getLogger("rover_opt")
 
@@ -56,11 +61,6 @@ def _study_job(arg: tuple[str, str, bool, bool]) -> dict:
 def _score_job(arg: dict) -> dict:
     """The climb heights of a design file and its worst state (largest μ_req with optimal
     torques) on a terrain."""
-    from rover_opt.analysis.friction import climb_height, friction_profile
-    from rover_opt.ground.terrain import load_terrain
-    from rover_opt.rover.description import load_rover
-    from rover_opt.rover.dynamics import RoverModel
-
     rover = load_rover(arg["rover_file"])
     out: dict[str, Any] = {"errors": []}
     c = arg.get("climb")
@@ -217,8 +217,6 @@ def _worst_arg(c: CompareSpec, study: Any, summary: StudySummary) -> dict | None
         return None
     per = summary.per_terrain
     if per is None:
-        from rover_opt.ground.terrain import load_terrain
-
         name = load_terrain(study.terrain_path).name
         per = {name: {"terrain": str(study.terrain_path), "overrides": {}}}
     if c.draw_on not in per:
@@ -290,7 +288,7 @@ def _float(v: Any) -> float:
 
 
 def _write(c: CompareSpec, tmp: Path, table: pd.DataFrame, summary: dict) -> None:
-    from rover_opt.design.study.result import strict_json
+    # plots load matplotlib: only when the figures are drawn
     from rover_opt.plots.report import compare_figure, worst_states_figure
 
     atomic_write(tmp / "compare.csv", table.to_csv(index=False))

@@ -26,8 +26,11 @@ import yaml
 
 from rover_opt.core.config import brief, keys, label, mapping, number, read_yaml, sequence
 from rover_opt.core.errors import ConfigError
+from rover_opt.core.expr import value
 from rover_opt.core.runs import atomic_write
+from rover_opt.design.nlp.problem import OBJECTIVES
 from rover_opt.design.study import load_study
+from rover_opt.rover.description import check_parameter_values, load_rover, rover_from_dict
 
 log = logging.getLogger("rover_opt")
 
@@ -107,8 +110,6 @@ class CompareSpec:
 
 def total_mass(rover: Any, values: dict[str, float] | None = None) -> float:
     """The rover's total mass, kg: its bodies and every physical wheel (count × wheel mass)."""
-    from rover_opt.core.expr import value
-
     v = rover.parameters if values is None else values
     return float(sum(value(b.mass, v) for b in rover.bodies)
                  + sum(w.count for w in rover.wheels) * value(rover.wheel_mass, v))
@@ -123,8 +124,6 @@ def normalize_rover(rover: Any, norm: Normalization, src: str, key: str = "norma
             The mass parameter is not a parameter of the rover, the total mass does not depend
         on it linearly, or the mass it would need is not > 0.
     """
-    from rover_opt.rover.description import check_parameter_values
-
     values = dict(rover.parameters)
     where = f"rover '{rover.name}' ({rover.source})"
     if norm.wheel_radius is not None:
@@ -224,8 +223,6 @@ def _settings(src: str, key: str, raw: Any, base: Path, allowed: set[str] = SETT
 
 
 def _objectives(src: str, raw: Any, base: Path) -> dict[str, dict] | None:
-    from rover_opt.design.nlp.problem import OBJECTIVES
-
     if raw is None:
         return None
     if isinstance(raw, list):
@@ -258,8 +255,6 @@ def load_compare(path: str | Path, quick: bool = False) -> CompareSpec:
         Naming the compare file and its key; an error inside a derived study names the study
         it came from and the objective.
     """
-    from rover_opt.rover.description import load_rover, rover_from_dict
-
     spec = Path(path)
     src = str(spec)
     d = mapping(src, "<top>", read_yaml(spec))

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rover_opt.analysis.friction import FrictionSolver
 from rover_opt.design.checks import ReferencePose, reference_pose
 from rover_opt.rover.traction import TractionController, TractionResult
 
@@ -58,7 +59,6 @@ class WarmStart:
         C = model.kin.march(xs, theta)
         r = model.rates.map(len(C))(c=C.T, theta=theta)
         T = model.evaluate_route(C, theta)
-        from rover_opt.analysis.friction import FrictionSolver
 
         tc = TractionController(model, mu=limits.mu, N_min=limits.N_min)
         pick = tc.equal if limits.torques == "equal" else tc.solve

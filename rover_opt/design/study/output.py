@@ -59,7 +59,7 @@ def write_study_folder(folder: Path, study: Study, rover: RoverDescription,
         study_figures(model, (th0, rt_init.C, df_init), (res.theta, rt_opt.C, df_opt), folder,
                       study.name)
         if study.profile is not None:
-            from rover_opt.plots.report import speed_profile_figure
+            from rover_opt.plots.report import speed_profile_figure  # matplotlib
 
             if runs.baseline is not None:
                 runs.baseline[1].to_csv(folder / "series_constant_speed.csv", index=False)
