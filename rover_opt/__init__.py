@@ -8,12 +8,26 @@ import os
 # result reproducible and costs nothing at these problem sizes. Set before CasADi loads.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+# What a user imports from Python; everything else is reached by its module
+# (docs/model.md, "Architecture").
 from rover_opt.core.errors import AssemblyError, ConfigError, RoverOptError  # noqa: E402
 from rover_opt.core.version import __version__  # noqa: E402
+from rover_opt.design.compare import CompareResult, run_compare  # noqa: E402
+from rover_opt.design.nlp import DesignProblem, DesignResult  # noqa: E402
+from rover_opt.design.study import (  # noqa: E402
+    Study,
+    StudyResult,
+    StudySummary,
+    load_study,
+    run_study,
+)
+from rover_opt.design.sweep import SweepResult, run_pareto  # noqa: E402
 from rover_opt.ground.terrain import Bump, Terrain, load_terrain, terrain_from_dict  # noqa: E402
 from rover_opt.rover.description import RoverDescription, load_rover, rover_from_dict  # noqa: E402
 from rover_opt.rover.dynamics import RoverModel  # noqa: E402
 
-__all__ = ["AssemblyError", "Bump", "ConfigError", "RoverDescription", "RoverModel",
-           "RoverOptError", "Terrain", "load_rover", "load_terrain", "rover_from_dict",
-           "terrain_from_dict", "__version__"]
+__all__ = ["AssemblyError", "Bump", "CompareResult", "ConfigError", "DesignProblem",
+           "DesignResult", "RoverDescription", "RoverModel", "RoverOptError", "Study",
+           "StudyResult", "StudySummary", "SweepResult", "Terrain", "__version__",
+           "load_rover", "load_study", "load_terrain", "rover_from_dict", "run_compare",
+           "run_pareto", "run_study", "terrain_from_dict"]
