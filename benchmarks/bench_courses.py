@@ -25,11 +25,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine, median_time  # noqa: E402
 
-from rover_opt.analysis.friction import climb_height  # noqa: E402
+from rover_opt.analysis.climb import climb_height  # noqa: E402
 from rover_opt.design.study import run_study  # noqa: E402
 from rover_opt.ground.features import Profile  # noqa: E402
 from rover_opt.ground.terrain import Terrain  # noqa: E402
-from rover_opt.rover.description import load_rover  # noqa: E402
+from rover_opt.rover.rover_file import load_rover  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -112,9 +112,9 @@ def main() -> None:
               f"({', '.join(f'{t:.1f}' for t in courses)})")
         print(f"ratio {mc / ms:.2f} (target <= 2: {'met' if mc <= 2 * ms else 'MISSED'}); "
               f"statuses {statuses[-1]}; course energy (worst) "
-              f"{rc.summary['optimized']['energy_J']:.4f} J, singles "
-              f"{ra.summary['optimized']['energy_J']:.4f} / "
-              f"{rb.summary['optimized']['energy_J']:.4f} J")
+              f"{rc.summary.optimized['energy_J']:.4f} J, singles "
+              f"{ra.summary.optimized['energy_J']:.4f} / "
+              f"{rb.summary.optimized['energy_J']:.4f} J")
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ def fixed_linkage_study(folder: Path) -> Path:
 
 def run(path: Path, out: Path, quick: bool) -> dict:
     res = run_study(path, out=out, force=True, quick=quick, progress=False)
-    return res.summary
+    return res.summary.to_dict()
 
 
 def main() -> None:

@@ -28,7 +28,7 @@ from rover_opt import RoverModel, load_rover, load_terrain  # noqa: E402
 from rover_opt.analysis.simulate import build_route, inverse_dynamics  # noqa: E402
 from rover_opt.core import compiled as comp  # noqa: E402
 from rover_opt.core.compiled import use_kernels  # noqa: E402
-from rover_opt.design.nlp import Limits  # noqa: E402
+from rover_opt.design.limits import Limits  # noqa: E402
 from rover_opt.design.verify import evaluate_design  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -22,9 +22,11 @@ from rover_opt.design.study import (  # noqa: E402
     run_study,
 )
 from rover_opt.design.sweep import SweepResult, run_pareto  # noqa: E402
-from rover_opt.ground.terrain import Bump, Terrain, load_terrain, terrain_from_dict  # noqa: E402
-from rover_opt.rover.description import RoverDescription, load_rover, rover_from_dict  # noqa: E402
+from rover_opt.ground.terrain import Bump, Terrain  # noqa: E402
+from rover_opt.ground.terrain_file import load_terrain, terrain_from_dict  # noqa: E402
+from rover_opt.rover.description import RoverDescription  # noqa: E402
 from rover_opt.rover.dynamics import RoverModel  # noqa: E402
+from rover_opt.rover.rover_file import load_rover, rover_from_dict  # noqa: E402
 
 __all__ = ["AssemblyError", "Bump", "CompareResult", "ConfigError", "DesignProblem",
            "DesignResult", "RoverDescription", "RoverModel", "RoverOptError", "Study",

@@ -9,13 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rover_opt.analysis.friction import FrictionSolver, climb_height, friction_profile
+from rover_opt.analysis.climb import climb_height
+from rover_opt.analysis.friction import FrictionSolver, friction_profile
 from rover_opt.core.errors import ConfigError
 from rover_opt.ground.envelope import Envelope
 from rover_opt.ground.features import Bump, Step
-from rover_opt.ground.terrain import Terrain, load_terrain, terrain_from_dict
-from rover_opt.rover.description import load_rover
+from rover_opt.ground.terrain import Terrain
+from rover_opt.ground.terrain_file import load_terrain, terrain_from_dict
 from rover_opt.rover.dynamics import RoverModel
+from rover_opt.rover.rover_file import load_rover
 
 ROOT = Path(__file__).resolve().parents[1]
 CART = ROOT / "tests" / "data" / "cart.yaml"
@@ -397,7 +399,7 @@ def test_robust_study_is_verified_on_every_route(tmp_path):
                f"  - {{file: {bump}, weight: 1}}\n"
                f"  - {{file: {bump}, weight: 1, name: loaded, overrides: {{m_body: 26.0}}}}\n")
     res = run_study(p, out=tmp_path / "run", progress=False)
-    s = res.summary
+    s = res.summary.to_dict()
     assert res.status == "optimal", s["verification_violations"]
     assert set(s["per_terrain"]) == {"bump", "loaded"}
     for name, v in s["per_terrain"].items():
@@ -425,7 +427,7 @@ def test_friction_objective_with_equal_torques_is_verified(tmp_path):
     p = _study(tmp_path, f"name: eq\nobjective: friction_required\ntorques: equal\n"
                f"terrain: {ROOT / 'configs' / 'bump.yaml'}\n")
     res = run_study(p, out=tmp_path / "run", progress=False)
-    s = res.summary
+    s = res.summary.to_dict()
     assert res.status == "optimal", s["verification_violations"]
     nlp = s["nlp_objectives_at_nodes"]["friction_required"]
     got = s["optimized"]["mu_required_equal"]

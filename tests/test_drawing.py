@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from rover_opt import load_rover, rover_from_dict
-from rover_opt.plots.drawing import dimension_legs, parameter_figure, rest_pose
+from rover_opt.plots.dimensions import dimension_legs, rest_pose
+from rover_opt.plots.drawing import parameter_figure
 
 from .conftest import CEDRA, ROOT, cart_dict
 

@@ -17,7 +17,8 @@ from rover_opt.design.nlp import DesignProblem, DesignVariable
 from rover_opt.design.speed import FreeSpeed, SpeedProfile, parse_speed
 from rover_opt.design.study import load_study, run_study
 from rover_opt.design.verify import TRACKING_TOL
-from rover_opt.ground.terrain import FLAT, load_terrain
+from rover_opt.ground.terrain import FLAT
+from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.contact import LagrangeContact
 
 from .conftest import BUMP, CEDRA, ROOT

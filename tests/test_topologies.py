@@ -11,7 +11,8 @@ import pytest
 import yaml
 
 from rover_opt import RoverModel, load_rover
-from rover_opt.analysis.friction import friction_profile, step_need
+from rover_opt.analysis.climb import step_need
+from rover_opt.analysis.friction import friction_profile
 from rover_opt.cli import main
 from rover_opt.core.errors import AssemblyError, ConfigError
 from rover_opt.design.compare import Normalization, load_compare, normalize_rover, total_mass
@@ -117,15 +118,18 @@ def test_bad_compare_files_are_refused_with_the_key(tmp_path, extra, match):
 
 
 def test_course_energy_is_the_sum_over_the_summed_distance():
-    from rover_opt.design.compare import ClimbSettings, _row
+    from types import SimpleNamespace
+
+    from rover_opt.design.compare import ClimbSettings
+    from rover_opt.design.compare.run import _row
     from rover_opt.design.verify import METRIC_NAMES
 
     def m(e, per_m):
         return {**{k: 1.0 for k in METRIC_NAMES}, "energy_J": e, "energy_J_per_m": per_m}
 
     # 2 J over 2 m and 3 J over 6 m: 5 J over 8 m; the top level is the worst terrain's.
-    summary = {"optimized": m(3.0, 1.0), "per_terrain": {"a": {"optimized": m(2.0, 1.0)},
-                                                         "b": {"optimized": m(3.0, 0.5)}}}
+    summary = SimpleNamespace(optimized=m(3.0, 1.0), per_terrain={
+        "a": {"optimized": m(2.0, 1.0)}, "b": {"optimized": m(3.0, 0.5)}})  # a StudySummary's
     c = type("C", (), {"climb": ClimbSettings(0.6, 0.0, 1e-3)})()
     row = _row(c, "r", "energy", "optimal", summary, "optimized", None)
     assert row["course_energy_J"] == 5.0 and row["course_energy_J_per_m"] == 0.625
@@ -152,7 +156,7 @@ def test_a_study_may_not_undo_the_normalization(tmp_path):
 
 
 def test_reserved_names_and_settings_order(tmp_path):
-    from rover_opt.design.compare import _set
+    from rover_opt.design.compare.spec import _set
 
     # Setting a terrain drops the study's terrains and aggregate whatever the key order; an
     # aggregate set with it stays (and the study refuses it: one terrain takes none).
@@ -235,7 +239,8 @@ def test_a_dead_point_of_the_reference_wheel_is_marched_through(rocker_bogie):
     # The front wheel went up the wall and over: its centre ends 9 cm higher.
     P = m.kin.positions(prof.states[-1], th)
     assert P["W3"][1] == pytest.approx(0.09 + rocker_bogie.parameters["r"], abs=1e-9)
-    from rover_opt.analysis.friction import FrictionSolver, reparameterized
+    from rover_opt.analysis.crossing import reparameterized
+    from rover_opt.analysis.friction import FrictionSolver
     other = reparameterized(m, "w1")
     marched = np.flatnonzero([k.endswith("marched by w3") for k in prof.kind])
     assert len(marched) >= 10

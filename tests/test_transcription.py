@@ -212,7 +212,7 @@ def test_solution_parser_returns_typed_pieces(small):
 def test_envelope_length_does_not_depend_on_wheel_order(cedra, tmp_path):
     """Listed front to rear, the rover has the same envelope (the old check always passed)."""
     from rover_opt.design.checks import GeometricChecks, reference_pose
-    from rover_opt.rover.description import rover_from_dict
+    from rover_opt.rover.rover_file import rover_from_dict
 
     d = cedra.to_dict()
     d["wheels"] = list(reversed(d["wheels"]))

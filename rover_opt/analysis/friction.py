@@ -1,5 +1,4 @@
-"""The field's metrics (docs/model.md §11): the friction a rover needs and the highest step
-it climbs.
+"""μ_req, the friction a rover needs (docs/model.md §11.3), at one state and along a route.
 
 μ_req at a state (Thüer et al., J. Field Robotics 2007) is the least friction coefficient at
 which wheel torques exist that satisfy the equation of motion (eq. 54) with N_j ≥ N_min and the
@@ -15,13 +14,14 @@ Where no torques meet the floor and the motor limits, μ_req is infinite (no fri
 
 Quasi-static (u = 0, u̇ = 0) unless a speed is given. Quasi-static metrics on the envelope
 path use the exact path, and at every kink the one-contact limit on each side is evaluated as
-its own state, so the route maximum is exact rather than sampled. At a speed the smoothed path
-is used (at a sharp corner the exact path would be an impact).
+its own state, so the route maximum is exact rather than sampled (the states of a crossing:
+:mod:`rover_opt.analysis.crossing`). At a speed the smoothed path is used (at a sharp corner
+the exact path would be an impact). The highest step a rover climbs with a given μ is in
+:mod:`rover_opt.analysis.climb`.
 """
 
 from __future__ import annotations
 
-import logging
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -29,14 +29,18 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from rover_opt.analysis.crossing import (
+    march_through_dead_points,
+    reparameterized,
+    with_kink_states,
+)
 from rover_opt.core.errors import AssemblyError, SolverError
 from rover_opt.core.util import quiet_stdout, raise_if_interrupted
+from rover_opt.ground.path import EnvelopePath
 from rover_opt.rover.dynamics import RoverModel, Terms
 from rover_opt.rover.traction import motor_limits
 
 MODES = ("optimal", "equal")
-log = logging.getLogger("rover_opt")
-KINK_EPS = 1e-9      # m: a one-sided state sits this far from its kink along the wheel's path
 _LP_TOL = 1e-10
 
 
@@ -274,8 +278,6 @@ class FrictionProfile:
 def exact_model(model: RoverModel) -> RoverModel:
     """The model on the exact path (kinks with one-sided tangents), for quasi-static metrics:
     ``model`` itself when its path has no kinks (bumps), else built once and kept on it."""
-    from rover_opt.ground.path import EnvelopePath
-
     path = model.kin.path
     if model.exact or not isinstance(path, EnvelopePath) or not path.kinks:
         return model
@@ -338,26 +340,41 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
         # linkage moves on): at rest neither the states nor μ_req depend on which wheel's
         # position parameterizes the crossing, so it goes on through them by another wheel's.
         return _profile_through_dead_points(m, th, xs, c0, N_min)
-    S, CC, kinds, skipped = _with_kink_states(m, th, xs, C)
+    S, CC, kinds, skipped = with_kink_states(m, th, xs, C)
     opt, eq, to, te = _needs(m, th, CC, speed, N_min)
     return FrictionProfile(S, opt, eq, CC, tuple(kinds), float(speed), to, te, tuple(skipped))
 
 
-def _with_kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray,
-                      first: int = 0) -> tuple[np.ndarray, np.ndarray, list[str], list[str]]:
-    """States ``C[first:]`` (reference positions ``xs``) with the one-sided states of every
-    kink crossed along ``C`` merged in, in route order: positions, states, kinds, skipped."""
-    extra_s, extra_c, extra_k, skipped = _kink_states(m, th, xs, C)
-    S, CC = xs[first:], C[first:]
-    kinds = ["sample"] * len(S)
-    if extra_s:
-        S = np.concatenate([S, extra_s])
-        CC = np.vstack([CC, np.array(extra_c)])
-        kinds += extra_k
-        order = np.argsort(S, kind="stable")
-        S, CC, kinds = S[order], CC[order], [kinds[i] for i in order]
-    return S, CC, kinds, skipped
+def _profile_through_dead_points(m: RoverModel, th: np.ndarray, xs: np.ndarray,
+                                 c0: np.ndarray | None, N_min: float | None
+                                 ) -> FrictionProfile:
+    """The quasi-static profile of a crossing whose reference wheel has dead points.
 
+    The states are those of :func:`~rover_opt.analysis.crossing.march_through_dead_points`,
+    in march order. Each state is evaluated with the model of the wheel that marched it (the
+    equation of motion at rest is the balance E·τ = b scaled by a non-zero factor, so μ_req is
+    the same), and every kink a wheel crosses gets its one-sided states as in
+    :func:`friction_profile`. The reference positions ``s`` of the profile then run backwards
+    where the reference wheel backs up.
+    """
+    names = m.rover.wheel_names
+    ref0 = m.rover.ref_index
+    segments = march_through_dead_points(m, th, xs, c0)
+    S, CC, kinds, parts, skipped = [], [], [], [], []
+    for k, (p, states) in enumerate(segments):
+        mp = reparameterized(m, names[p])
+        # A segment starts at the last state of the one before: there for the kinks crossed
+        # in between, evaluated once.
+        full = np.array(states)
+        _, allc, kind, sk = with_kink_states(mp, th, full[:, p], full, first=1 if k else 0)
+        skipped += sk
+        parts.append(_needs(mp, th, allc, 0.0, N_min))
+        S += list(allc[:, ref0])
+        CC.append(allc)
+        kinds += [kd if p == ref0 else f"{kd}, marched by {names[p]}" for kd in kind]
+    opt, eq, to, te = (np.concatenate(a) for a in zip(*parts, strict=True))
+    return FrictionProfile(np.array(S), opt, eq, np.vstack(CC),
+                           tuple(kinds), 0.0, np.array(to), np.array(te), tuple(skipped))
 
 def _needs(m: RoverModel, th: np.ndarray, C: np.ndarray, speed: float, N_min: float | None
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -373,306 +390,5 @@ def _needs(m: RoverModel, th: np.ndarray, C: np.ndarray, speed: float, N_min: fl
     return opt, eq, to, te
 
 
-def reparameterized(model: RoverModel, wheel: str) -> RoverModel:
-    """``model`` with ``wheel``'s path position as the coordinate that parameterizes the
-    crossing (the same states; at rest the same μ_req), built once and kept on the model."""
-    import dataclasses
-
-    if wheel == model.rover.reference_wheel:
-        return model
-    cache = model.__dict__.setdefault("_by_wheel", {})
-    if wheel not in cache:
-        cache[wheel] = RoverModel(dataclasses.replace(model.rover, reference_wheel=wheel),
-                                  model.terrain, exact=model.exact)
-    return cache[wheel]
-
-
-def _profile_through_dead_points(m: RoverModel, th: np.ndarray, xs: np.ndarray,
-                                 c0: np.ndarray | None, N_min: float | None
-                                 ) -> FrictionProfile:
-    """The quasi-static profile of a crossing whose reference wheel has dead points.
-
-    The linkage is marched by one wheel's path position at a time, in steps of the route's
-    spacing: the reference wheel's first; where the wheel marching it cannot advance (a
-    dead point), a wheel that moves forward there takes over (the fastest that can take a
-    step). The
-    crossing ends when the reference wheel reaches the end of its route; it takes over again
-    wherever it moves forward and can step. Each state is evaluated with the model of the
-    wheel that marched it (the equation of motion at rest is the balance E·τ = b scaled by a
-    non-zero factor, so μ_req is the same), and every kink a wheel crosses gets its one-sided
-    states as in :func:`friction_profile`. The reference positions ``s`` of the profile then
-    run backwards where the reference wheel backs up: the states are in march order.
-    """
-    names = m.rover.wheel_names
-    ref0 = m.rover.ref_index
-    h = float(xs[1] - xs[0])
-    end = float(xs[-1])
-    p = ref0
-    c = m.kin.assemble(float(xs[0]), th, c0)
-    segments: list[tuple[int, list[np.ndarray]]] = [(p, [c])]
-    max_states = 20 * len(xs)
-    count = 1
-    while c[ref0] < end:
-        raise_if_interrupted()
-        G = reparameterized(m, names[p]).kin.rates(c, th) if p != ref0 else None
-        if G is not None and G[ref0] > 0.2 * G[p]:
-            # The reference wheel moves forward again, well clear of its dead point (at a
-            # fifth of the marching wheel's pace or more): it takes over when it can step.
-            try:
-                nxt = m.kin._advance(c, float(c[ref0]), min(float(c[ref0]) + h, end), th)
-            except AssemblyError:
-                pass
-            else:
-                p = ref0
-                segments.append((p, [c]))
-                c = nxt
-                segments[-1][1].append(c)
-                count += 1
-                continue
-        mp = reparameterized(m, names[p])
-        target = c[p] + h
-        if p == ref0:
-            target = min(target, end)
-        try:
-            c = mp.kin._advance(c, float(c[p]), float(target), th)
-        except AssemblyError:
-            # The others, fastest first by the rates on this side (past a kink of a path the
-            # order may change: each is tried for one step).
-            G = mp.kin.rates(c, th)[: m.nw]
-            # Only wheels moving forward: marching one that moves back would turn round.
-            for q in sorted((j for j in range(m.nw) if j != p and G[j] > 0),
-                            key=lambda j: -G[j]):
-                mq = reparameterized(m, names[q])
-                try:
-                    nxt = mq.kin._advance(c, float(c[q]), float(c[q] + h), th)
-                except AssemblyError:
-                    continue
-                p = q
-                segments.append((p, [c]))
-                c = nxt
-                break
-            else:
-                raise  # no wheel can move on: the linkage is stuck here
-        segments[-1][1].append(c)
-        count += 1
-        if count > max_states:
-            raise AssemblyError("march", float(c[ref0]), f"{max_states} states without the "
-                                "reference wheel reaching the end of its route",
-                                source=m.rover.source, ref_name=m.kin.position_name)
-    S, CC, kinds, parts, skipped = [], [], [], [], []
-    for k, (p, states) in enumerate(segments):
-        mp = reparameterized(m, names[p])
-        # A segment starts at the last state of the one before: there for the kinks crossed
-        # in between, evaluated once.
-        full = np.array(states)
-        _, allc, kind, sk = _with_kink_states(mp, th, full[:, p], full, first=1 if k else 0)
-        skipped += sk
-        parts.append(_needs(mp, th, allc, 0.0, N_min))
-        S += list(allc[:, ref0])
-        CC.append(allc)
-        kinds += [kd if p == ref0 else f"{kd}, marched by {names[p]}" for kd in kind]
-    opt, eq, to, te = (np.concatenate(a) for a in zip(*parts, strict=True))
-    return FrictionProfile(np.array(S), opt, eq, np.vstack(CC),
-                           tuple(kinds), 0.0, np.array(to), np.array(te), tuple(skipped))
-
-
-def _kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray
-                 ) -> tuple[list[float], list[np.ndarray], list[str]]:
-    """States with a wheel just before and just after each kink of the path it crosses."""
-    path = m.kin.path
-    kinks = getattr(path, "s_kink", np.empty(0))
-    kin = m.kin
-    out_s: list[float] = []
-    out_c: list[np.ndarray] = []
-    out_k: list[str] = []
-    skipped: list[str] = []
-    names = m.rover.wheel_names
-    for j in range(m.nw):
-        cj = C[:, j]
-        for k, sk in enumerate(kinks):
-            hits = np.flatnonzero((cj[:-1] - sk) * (cj[1:] - sk) <= 0)
-            for i in hits[:1]:
-                for side, tgt in (("before", sk - KINK_EPS), ("after", sk + KINK_EPS)):
-                    try:
-                        s, c = _place(kin, th, xs[i], C[i], j, tgt)
-                    except AssemblyError:
-                        skipped.append(f"{names[j]} {side} kink {k + 1}")
-                        continue
-                    if xs[0] <= s <= xs[-1]:
-                        out_s.append(s)
-                        out_c.append(c)
-                        out_k.append(f"{names[j]} {side} kink {k + 1}")
-    if skipped:
-        log.warning("μ_req: %d one-sided kink state(s) could not be placed (%s); the route "
-                    "maximum there is that of the nearest samples", len(skipped),
-                    ", ".join(skipped[:4]))
-    return out_s, out_c, out_k, skipped
-
-
-def _place(kin: Any, th: np.ndarray, s0: float, c0: np.ndarray, j: int, target: float
-           ) -> tuple[float, np.ndarray]:
-    """The state with wheel j's path parameter at ``target``, by Newton on the reference
-    position (dc_j/ds from the rates)."""
-    s, c = s0, c0.copy()
-    ref = kin.ref
-    for _ in range(30):
-        c = kin.assemble(s, th, c)
-        err = c[j] - target
-        if abs(err) < 1e-13 * max(1.0, abs(target)):
-            return s, c
-        G = kin.rates(c, th)
-        ratio = G[j] / G[ref]
-        if not np.isfinite(ratio) or abs(ratio) < 1e-12:
-            break
-        ds = -err / ratio
-        s += ds
-        c = c + G / G[ref] * ds
-    if abs(c[j] - target) < 1e-10:
-        return s, c
-    raise AssemblyError(f"wheel {j} at its kink", s, "Newton on the reference position")
-
-
-# ---- climbing ------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class ClimbResult:
-    """The highest sharp step up crossed with μ_req ≤ μ, per torque mode.
-
-    Attributes
-    ----------
-    height_m : dict
-        mode → height, m (``upper_bound_m`` when even the tallest tried step is crossed).
-    height_over_r : dict
-        mode → height / wheel radius.
-    mu : float
-    speed : float
-    evaluations : list of (height, μ_req optimal, μ_req equal)
-    notes : dict
-        height → why it was not crossed, where the linkage could not be assembled on it.
-    at_limit : dict
-        mode → True when the highest step tried (``upper_bound_m``) was crossed.
-    """
-
-    height_m: dict[str, float]
-    height_over_r: dict[str, float]
-    mu: float
-    speed: float
-    radius: float
-    upper_bound_m: float
-    evaluations: list[tuple[float, float, float]]
-    at_limit: dict[str, bool]
-    notes: dict[float, str] = field(default_factory=dict)
-
-    def as_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {m: {"height_m": self.height_m[m],
-                                   "height_over_r": self.height_over_r[m],
-                                   "at_upper_bound": self.at_limit[m]} for m in MODES}
-        out.update({"mu": self.mu, "speed_m_s": self.speed, "wheel_radius_m": self.radius,
-                    "upper_bound_m": self.upper_bound_m,
-                    "evaluations": [{"height_m": h, "mu_required_optimal": _num(a),
-                                     "mu_required_equal": _num(b),
-                                     **({"not_assembled": self.notes[h]} if h in self.notes
-                                        else {})}
-                                    for h, a, b in self.evaluations]})
-        return out
-
-
-def _num(v: float) -> float | str:
-    return v if math.isfinite(v) else "inf"
-
-
-def step_need(rover: Any, height: float, speed: float = 0.0, step: float = 2e-3,
-              theta: np.ndarray | None = None, smoothing: float = 1e-3,
-              notes: dict | None = None) -> tuple[float, float]:
-    """Route maxima of μ_req (optimal, equal) over a sharp step up of ``height`` (m) at x = 0:
-    inf where the linkage cannot be assembled on it (then ``notes[height]`` says where: no
-    wheel can move on there, or a wheel cannot reach the ground). At rest a dead point of the
-    reference wheel is marched through by another wheel (:func:`friction_profile`); at a
-    speed it counts as not crossed."""
-    from rover_opt.ground.features import Step
-    from rover_opt.ground.terrain import Terrain
-
-    T = Terrain((Step(float(height), 0.0),), name=f"step {height:g} m", smoothing=smoothing)
-    # At rest friction_profile takes the exact path (exact_model); at a speed the smoothed one.
-    m = RoverModel(rover, T, exact=speed == 0)
-    try:
-        prof = friction_profile(m, theta, speed, step)
-    except AssemblyError as e:
-        if notes is not None:
-            notes[float(height)] = str(e).split(": ", 1)[-1]
-        return math.inf, math.inf
-    return prof.worst("optimal")[0], prof.worst("equal")[0]
-
-
-def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: float = 1e-3,
-                 upper: float | None = None, theta: np.ndarray | None = None,
-                 step: float = 2e-3, progress: Any = None) -> ClimbResult:
-    """The highest sharp step up the rover crosses with μ_req ≤ ``mu``, by bisection, for both
-    torque modes.
-
-    Parameters
-    ----------
-    rover : RoverDescription
-    mu : float, optional
-        Friction coefficient (default: the description's).
-    speed : float
-        m/s (0: quasi-static).
-    tol : float
-        Bisection tolerance on the height, m.
-    upper : float, optional
-        The tallest step tried, m (default 4 wheel radii).
-    theta : ndarray, optional
-        Parameter values (default: the description's).
-    step : float
-        Spacing of the reference position along each crossing, m.
-
-    Returns
-    -------
-    ClimbResult
-        The heights assume μ_req grows with the step height (it does for the rovers shipped:
-        each evaluation is listed in ``evaluations`` to check).
-    """
-    names = list(rover.parameters)
-    th = np.array(list(rover.parameters.values()), float) if theta is None else \
-        np.asarray(theta, float)
-    r = float(th[names.index(rover.wheel_radius)])
-    mu = rover.ground.mu if mu is None else float(mu)
-    hi_lim = 4 * r if upper is None else float(upper)
-    cache: dict[float, tuple[float, float]] = {}
-    notes: dict[float, str] = {}
-
-    def need(h: float) -> tuple[float, float]:
-        if h not in cache:
-            cache[h] = step_need(rover, h, speed, step, th, notes=notes)
-            if progress is not None:
-                progress(h, cache[h])
-        return cache[h]
-
-    heights: dict[str, float] = {}
-    at_limit: dict[str, bool] = {}
-    for k, mode in enumerate(MODES):
-        lo, hi = 0.0, hi_lim
-        if mode == "equal" and heights["optimal"] < hi_lim:
-            # Equal torques are among all torques: they climb no higher.
-            hi = heights["optimal"]
-            if need(hi)[k] <= mu:
-                heights[mode], at_limit[mode] = hi, False
-                continue
-        elif need(hi)[k] <= mu:
-            heights[mode], at_limit[mode] = hi, True
-            continue
-        at_limit[mode] = False
-        while hi - lo > tol:
-            mid = 0.5 * (lo + hi)
-            if need(mid)[k] <= mu:
-                lo = mid
-            else:
-                hi = mid
-        heights[mode] = lo
-    evals = sorted((h, a, b) for h, (a, b) in cache.items())
-    return ClimbResult(heights, {m: heights[m] / r for m in MODES}, mu, float(speed), r,
-                       hi_lim, evals, at_limit, notes)
-
-
-__all__ = ["ClimbResult", "FrictionNeed", "FrictionProfile", "FrictionSolver", "MODES",
-           "climb_height", "exact_model", "friction_profile", "reparameterized", "step_need"]
+__all__ = ["FrictionNeed", "FrictionProfile", "FrictionSolver", "MODES", "exact_model",
+           "friction_profile"]

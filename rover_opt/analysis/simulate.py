@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rover_opt.core.runs import RunOwner, staged_folder
 from rover_opt.core.util import Progress
 from rover_opt.rover.dynamics import GRAVITY, RouteTerms, RoverModel, Terms
 from rover_opt.rover.traction import TractionController, describe
@@ -386,7 +387,7 @@ def run_simulation(model: RoverModel, mode: str = "inverse", out: str | Path | N
     dt : float
         Forward: time step, s.
     """
-    from rover_opt.core.runs import RunOwner, staged_folder
+    # plots load matplotlib: only when a figure is drawn
     from rover_opt.plots.report import fig8, rover_snapshots
 
     R, th = model.rover, model.theta0

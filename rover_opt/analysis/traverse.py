@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,14 +14,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from rover_opt.analysis.friction import (
-    MODES,
-    ClimbResult,
-    FrictionProfile,
-    climb_height,
-    friction_profile,
-)
+from rover_opt.analysis.climb import ClimbResult, climb_height
+from rover_opt.analysis.friction import MODES, FrictionProfile, exact_model, friction_profile
+from rover_opt.core.runs import RunOwner, staged_folder
+from rover_opt.core.util import Progress
+from rover_opt.ground.path import EnvelopePath
 from rover_opt.rover.dynamics import RoverModel
+
+log = logging.getLogger("rover_opt")
 
 
 @dataclass
@@ -36,8 +37,6 @@ def path_summary(model: RoverModel) -> dict[str, Any]:
     """What the wheel-centre path is: ``{"kind": "offset"|"envelope", "kinks", and for an
     envelope the smoothing bound and the largest departure of the smoothed path (m) and where
     (centre abscissa, m)}``."""
-    from rover_opt.ground.path import EnvelopePath
-
     path = model.kin.path
     if not isinstance(path, EnvelopePath):
         return {"kind": "offset", "kinks": 0}
@@ -76,9 +75,6 @@ def run_traverse(model: RoverModel, speed: float = 0.0, step: float = 1e-3,
     step : float
         Spacing of the reference position, m.
     """
-    from rover_opt.core.runs import RunOwner, staged_folder
-    from rover_opt.core.util import Progress
-
     lo, hi = model.kin.route(model.theta0)
     final = Path(out) if out is not None else None
     # Staged from the start: a folder that may not be written is refused before the work.
@@ -109,11 +105,11 @@ def table(prof: FrictionProfile, model: RoverModel) -> pd.DataFrame:
 
 def figure(model: RoverModel, prof: FrictionProfile, path: Path) -> None:
     """μ_req along the route and the rover drawn at the worst state of each mode."""
+    # matplotlib, and the plots that load it: only when a figure is drawn.
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from rover_opt.analysis.friction import exact_model
     from rover_opt.plots.report import _x_span, draw_ground, draw_rover
 
     m = exact_model(model) if prof.speed == 0 else model  # the model the states came from
@@ -151,11 +147,7 @@ def figure(model: RoverModel, prof: FrictionProfile, path: Path) -> None:
 
 def run_climb(rover: Any, mu: float | None = None, speed: float = 0.0, tol: float = 1e-3,
               upper: float | None = None, progress: bool = False) -> ClimbResult:
-    """:func:`~rover_opt.analysis.friction.climb_height` with a progress line per step tried."""
-    import logging
-
-    log = logging.getLogger("rover_opt")
-
+    """:func:`~rover_opt.analysis.climb.climb_height` with a progress line per step tried."""
     def tell(h: float, need: tuple[float, float]) -> None:
         if progress:
             log.info("step %.4f m: μ_req optimal %s, equal %s", h, _fmt(need[0]),

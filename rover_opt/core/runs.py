@@ -14,17 +14,21 @@ one finished point at a time, so that a sweep can resume.)
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import secrets
 import shutil
+import signal
 import tempfile
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from rover_opt.core.errors import RoverOptError
+from rover_opt.core.util import raise_if_interrupted
 
 MARKER = ".rover-opt-run.json"
 
@@ -193,9 +197,6 @@ def remove_stale_partials(final: Path) -> list[Path]:
 @contextlib.contextmanager
 def _no_sigint() -> Iterator[None]:
     """Hold Ctrl-C back for the instant of a folder swap (delivered right after it)."""
-    import signal
-    import threading
-
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -210,10 +211,6 @@ def _commit(tmp: Path, final: Path, owner: RunOwner, force: bool) -> None:
     """Rename the complete ``tmp`` to ``final``: atomically refused if another run put a
     folder there meanwhile (without force); with force, the old folder is moved aside first
     and put back if the swap fails."""
-    import errno
-
-    from rover_opt.core.util import raise_if_interrupted
-
     raise_if_interrupted()  # a Ctrl-C that a solver swallowed: do not commit
     with _no_sigint():
         if not force or not final.exists():

@@ -97,6 +97,7 @@ class Progress:
         self.enabled = enabled
         self._bar = None
         if enabled:  # even a disabled tqdm makes a multiprocessing lock, e.g. in every worker
+            # tqdm takes ~80 ms to import: only where a bar is shown (never in a worker).
             from tqdm import tqdm
 
             self._bar = tqdm(total=total, desc=label, file=sys.stderr, unit=unit,

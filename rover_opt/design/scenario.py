@@ -25,7 +25,8 @@ from rover_opt.core.config import brief, keys, label, mapping, number, sequence
 from rover_opt.core.errors import ConfigError
 from rover_opt.design.limits import Limits
 from rover_opt.design.nlp import DesignVariable
-from rover_opt.ground.terrain import Terrain, load_terrain
+from rover_opt.ground.terrain import Terrain
+from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.description import MAX_MAGNITUDE, RoverDescription, check_parameter_values
 
 MAX_SCENARIOS = 10

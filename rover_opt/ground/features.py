@@ -20,7 +20,7 @@ import numpy as np
 # Bumps are sampled on their own grid: centre ± k·width/SAMPLES_PER_WIDTH over ±4.6 widths,
 # which resolves a Gaussian's curvature for any width.
 SAMPLES_PER_WIDTH = 200
-_HALF_SAMPLES = int(4.6 * SAMPLES_PER_WIDTH)
+BUMP_HALF_SAMPLES = int(4.6 * SAMPLES_PER_WIDTH)  # grid points either side of a centre
 SAMPLES_PER_WAVELENGTH = 200
 ROUGH_SAMPLES_PER_WAVELENGTH = 20  # of the shortest wavelength
 ARC_SAMPLES = 64  # per rounded step corner
@@ -67,7 +67,7 @@ class Bump:
         return []
 
     def grid(self) -> np.ndarray:
-        t = np.arange(-_HALF_SAMPLES, _HALF_SAMPLES + 1) / SAMPLES_PER_WIDTH
+        t = np.arange(-BUMP_HALF_SAMPLES, BUMP_HALF_SAMPLES + 1) / SAMPLES_PER_WIDTH
         return self.centre + self.width * t
 
 

@@ -4,14 +4,15 @@ Every point of a description written as ``[base, angle, [dx, dy]]`` is
 ``base + Λ(angle)·[dx, dy]``. The drawing shows that sum as two legs, in the frame of the
 body that carries the point: first Λ(angle)·[dx, 0] along the body's x-axis, then
 Λ(angle)·[0, dy] along its y-axis, each a thin arrow labelled with the expression text of
-the description (``l2``, ``-l1``, …). Nothing is special-cased: any description that
-:func:`rover_opt.rover.description.load_rover` accepts can be drawn (see docs/model.md).
+the description (``l2``, ``-l1``, …); the legs and the pose are
+:mod:`rover_opt.plots.dimensions`, this module lays out and draws the figure. Nothing is
+special-cased: any description that :func:`rover_opt.rover.rover_file.load_rover` accepts can
+be drawn (see docs/model.md).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -21,11 +22,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
-from rover_opt.core.expr import evaluate, names_in  # noqa: E402
-from rover_opt.ground.terrain import FLAT  # noqa: E402
+from rover_opt.plots.dimensions import Leg, dimension_legs, rest_pose, rotation  # noqa: E402
 from rover_opt.plots.report import draw_rover  # noqa: E402
 from rover_opt.rover.description import RoverDescription  # noqa: E402
-from rover_opt.rover.kinematics import Kinematics  # noqa: E402
 
 # Colours of the body frames the legs are drawn in (C3 is the spring's, grey the rover's).
 FRAME_COLOURS = ("C0", "C2", "C1", "C4", "C9", "C6", "C5", "C8", "C7")
@@ -37,51 +36,6 @@ NAME_FONT = 8     # pt, point names
 STAGGER = 0.028   # m between parallel dimension lines that would overlap
 
 
-@dataclass(frozen=True)
-class Leg:
-    """One leg of a point's offset, in world coordinates at the drawn pose.
-
-    Attributes
-    ----------
-    point : str
-        The point the offset defines.
-    label : str
-        The expression text of the offset component (``"l2"``, ``"-l1"``, ``"0.5*l3"``).
-    start, end : ndarray
-        World positions (m) where the leg starts and ends; ``end - start`` is
-        Λ(angle)·[dx, 0] for the x-leg and Λ(angle)·[0, dy] for the y-leg.
-    base : str
-        The point the offset starts from.
-    frame : str or None
-        The angle (body frame) the offset is written in; None for a world offset.
-    axis : str
-        ``"x"`` or ``"y"``: the body axis the leg runs along.
-    value : float
-        The signed component dx or dy, m.
-    """
-
-    point: str
-    label: str
-    start: np.ndarray
-    end: np.ndarray
-    base: str = ""
-    frame: str | None = None
-    axis: str = "x"
-    value: float = 0.0
-
-    @property
-    def length(self) -> float:
-        """|end − start|, m."""
-        return float(np.linalg.norm(self.end - self.start))
-
-
-# Only the description's fields and Kinematics(...).assemble/.positions are used, so that the
-# drawing does not depend on the internals of the kinematics.
-
-def _theta(rover: RoverDescription) -> np.ndarray:
-    return np.array(list(rover.parameters.values()), dtype=float)
-
-
 def _radius(rover: RoverDescription) -> float:
     return float(rover.parameters[rover.wheel_radius])
 
@@ -89,104 +43,6 @@ def _radius(rover: RoverDescription) -> float:
 def _wheel(rover: RoverDescription, name: str):
     return next(w for w in rover.wheels if w.name == name)
 
-
-def rest_pose(rover: RoverDescription) -> tuple[Kinematics, np.ndarray, np.ndarray]:
-    """The rover assembled at rest on flat ground, its rearmost wheel touching at x = 0.
-
-    The wheels start from the description's ``x_guess`` spacing and the angles from its
-    rest values; Newton assembly (on the branch of that guess) then makes the pose exact.
-
-    Parameters
-    ----------
-    rover : RoverDescription
-
-    Returns
-    -------
-    kin : Kinematics
-        The rover on :data:`rover_opt.ground.terrain.FLAT`.
-    c : ndarray
-        Coordinates ``[x_1 … x_nw (m), angles (rad)]``.
-    theta : ndarray
-        The description's parameter values, in its order.
-
-    Raises
-    ------
-    AssemblyError
-        If the linkage cannot be closed near the rest guess.
-    """
-    kin = Kinematics(rover, FLAT)
-    theta = _theta(rover)
-    nw = len(rover.wheels)
-    ref = [w.name for w in rover.wheels].index(rover.reference_wheel)
-    xg = [w.x_guess for w in rover.wheels]
-    c = kin.assemble(xg[ref] - min(xg), theta)
-    # Flat ground is translation invariant: shift so that the rearmost contact is at x = 0.
-    shift = float(c[:nw].min())
-    guess = c.copy()
-    guess[:nw] -= shift
-    c = kin.assemble(float(c[ref]) - shift, theta, guess)
-    return kin, c, theta
-
-
-def _rot(a: float) -> np.ndarray:
-    ca, sa = math.cos(a), math.sin(a)
-    return np.array([[ca, -sa], [sa, ca]])
-
-
-def _is_parameter(expr: str | float) -> bool:
-    return isinstance(expr, str) and bool(names_in(expr) - {"pi"})
-
-
-def dimension_legs(rover: RoverDescription, kin: Kinematics, c: np.ndarray,
-                   theta: np.ndarray) -> list[Leg]:
-    """The two legs of every point defined by an offset, at the pose ``c``.
-
-    For ``P: [base, angle, [dx, dy]]`` the x-leg runs from ``base`` to
-    ``base + Λ(angle)·[dx, 0]`` and the y-leg from there to the point. A leg whose component
-    is a constant zero is left out; a leg whose expression names a parameter is kept even
-    when its length is zero (CEDRA's ``-l15`` at the reference), so that every geometric
-    parameter appears. ``{mid: [a, b]}`` points have no legs.
-
-    Parameters
-    ----------
-    rover : RoverDescription
-    kin : Kinematics
-        Kinematics of ``rover`` (any terrain).
-    c : ndarray
-        Assembled coordinates ``[x_1 … x_nw (m), angles (rad)]``.
-    theta : ndarray
-        Parameter values in the description's order.
-
-    Returns
-    -------
-    list of Leg
-        In the order of ``rover.points``, x-leg before y-leg.
-    """
-    P = kin.positions(c, theta)
-    env: dict[str, float] = {n: float(theta[i]) for i, n in enumerate(rover.parameters)}
-    nw = len(rover.wheels)
-    angle_of = {a: float(c[nw + i]) for i, a in enumerate(rover.angles)}
-    legs: list[Leg] = []
-    for name, d in rover.points.items():
-        if d.mid:
-            continue
-        Lam = _rot(angle_of[d.angle]) if d.angle else np.eye(2)
-        start = np.asarray(P[d.base], dtype=float)
-        for k, axis in enumerate(("x", "y")):
-            expr = d.offset[k]
-            v = float(evaluate(expr, env))
-            if v == 0.0 and not _is_parameter(expr):
-                continue
-            e = np.zeros(2)
-            e[k] = v
-            end = start + Lam @ e
-            label = expr if isinstance(expr, str) else f"{v:g}"
-            legs.append(Leg(name, label, start, end, d.base, d.angle, axis, v))
-            start = end
-    return legs
-
-
-# ---- drawing -----------------------------------------------------------------------------
 
 def _tex(name: str) -> str:
     """``theta_b`` → ``$\\theta_{b}$`` for Greek angle names; other names unchanged."""
@@ -390,7 +246,8 @@ def parameter_figure(rover: RoverDescription, path: str | Path, title: str | Non
     root = _wheel(rover, rover.root)
     O = P[root.centre]
     a_root = float(c[len(rover.wheels) + frames.index(root.carrier)])
-    axes = [(_rot(a_root) @ np.array([1.0, 0.0]), "x"), (_rot(a_root) @ np.array([0.0, 1.0]), "y")]
+    axes = [(rotation(a_root) @ np.array([1.0, 0.0]), "x"),
+            (rotation(a_root) @ np.array([0.0, 1.0]), "y")]
     ax_len = 0.6 * r
     for e, _ in axes:
         ax.annotate("", O + ax_len * e, O, arrowprops=dict(arrowstyle="-|>", lw=1.6, color="k",
@@ -522,4 +379,4 @@ def parameter_figure(rover: RoverDescription, path: str | Path, title: str | Non
     plt.close(fig)
 
 
-__all__ = ["Leg", "dimension_legs", "parameter_figure", "rest_pose"]
+__all__ = ["parameter_figure"]

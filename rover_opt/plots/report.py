@@ -14,9 +14,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from rover_opt.core.errors import RoverOptError  # noqa: E402
+from rover_opt.ground.terrain import FLAT  # noqa: E402
+from rover_opt.ground.terrain_file import load_terrain  # noqa: E402
 from rover_opt.rover.description import RoverDescription  # noqa: E402
 from rover_opt.rover.dynamics import RoverModel  # noqa: E402
 from rover_opt.rover.kinematics import Kinematics  # noqa: E402
+from rover_opt.rover.rover_file import load_rover  # noqa: E402
 
 
 def fig8(data: pd.DataFrame, model: RoverModel, path: Path, title: str,
@@ -244,9 +248,6 @@ def speed_profile_figure(model: RoverModel, theta: np.ndarray, C: np.ndarray,
 
 def _silhouette(ax, rover: RoverDescription, theta: np.ndarray) -> bool:
     """The rover at rest on flat ground, drawn small; False if it cannot be assembled."""
-    from rover_opt.core.errors import RoverOptError
-    from rover_opt.ground.terrain import FLAT
-
     kin = Kinematics(rover, FLAT)
     try:
         c = kin.assemble(0.0, theta)
@@ -344,9 +345,6 @@ def compare_figure(table, path: Path, title: str) -> None:
 def worst_states_figure(states: dict, path: Path, title: str) -> None:
     """Each design drawn at its worst state: ``states`` maps 'rover/design' to (the rover
     file, the state as the compare's summary.json gives it); a row per rover."""
-    from rover_opt.ground.terrain import load_terrain
-    from rover_opt.rover.description import load_rover
-
     rovers = list(dict.fromkeys(k.split("/")[0] for k in states))
     designs = list(dict.fromkeys(k.split("/", 1)[1] for k in states))
     fig, axes = plt.subplots(len(rovers), len(designs), figsize=(4.6 * len(designs),

@@ -23,10 +23,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from rover_opt.core.compiled import compile_function, kernels_on
 from rover_opt.core.expr import evaluate
-from rover_opt.ground.terrain import Terrain
+from rover_opt.ground.terrain import REFERENCE_TERRAIN, Terrain, check_route
+from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.description import RoverDescription
 from rover_opt.rover.kinematics import Kinematics
+from rover_opt.rover.rover_file import load_rover
 
 GRAVITY = 9.81
 
@@ -236,9 +239,6 @@ class RoverModel:
         """Load a rover and a terrain (default: the paper's reference bump, shipped with the
         package) and build the model, with its default route checked for length and
         followability (:func:`~rover_opt.ground.terrain.check_route`)."""
-        from rover_opt.ground.terrain import REFERENCE_TERRAIN, check_route, load_terrain
-        from rover_opt.rover.description import load_rover
-
         tpath = Path(terrain_path) if terrain_path is not None else REFERENCE_TERRAIN
         model = cls(load_rover(rover_path), load_terrain(tpath))
         check_route(model.terrain, model.kin.route(model.theta0),
@@ -415,8 +415,6 @@ class RoverModel:
         """The compiled form of :attr:`terms` or :attr:`rates` (``name``), compiled once per
         rover and terrain (:func:`rover_opt.core.compiled.compile_function`; CasADi's virtual
         machine where no compiler is); under ``use_kernels(False)`` the LAPACK LU original."""
-        from rover_opt.core.compiled import compile_function, kernels_on
-
         if not kernels_on():
             return {"terms": self.terms_lu, "rates": self.rates_lu}[name]
         cache = self.__dict__.setdefault("_kernels", {})
@@ -484,8 +482,6 @@ class RoverModel:
     def route_map(self, n: int) -> ca.Function:
         """``terms`` mapped over ``n`` states (cached): the compiled kernel
         (:meth:`kernel`), or the LAPACK LU original under ``use_kernels(False)``."""
-        from rover_opt.core.compiled import kernels_on
-
         cache = self.__dict__.setdefault("_maps", {})
         key = (n, kernels_on())
         if key not in cache:

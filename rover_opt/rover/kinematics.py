@@ -16,6 +16,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from rover_opt.core.compiled import compile_function, kernels_on
 from rover_opt.core.errors import AssemblyError
 from rover_opt.core.expr import evaluate
 from rover_opt.core.util import raise_if_interrupted
@@ -270,8 +271,6 @@ class Kinematics:
 
         Returns an array of shape (len(xs), nc).
         """
-        from rover_opt.core.compiled import kernels_on
-
         out = np.empty((len(xs), self.nc))
         c = self.assemble(float(xs[0]), theta, c0)
         out[0] = c
@@ -302,8 +301,6 @@ class Kinematics:
         ``bad`` is 1 where a step near a solution (residual < 1e-4) did not shrink the
         residual on a path with corners, where :meth:`assemble` would have halved it."""
         if "_advance_kernel" not in self.__dict__:
-            from rover_opt.core.compiled import compile_function
-
             self._advance_kernel = compile_function(self._advance_sx(),
                                                     f"advance_{self.rover.name}")
         return self._advance_kernel

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from rover_opt.core.compiled import kernels_on
 from rover_opt.core.errors import SolverError
 from rover_opt.core.util import quiet_stdout
 from rover_opt.rover.description import Motors
@@ -316,8 +317,6 @@ class TractionController:
         result then covers only the states solved). Under ``use_kernels(False)`` this is the
         per-state loop of :meth:`solve`.
         """
-        from rover_opt.core.compiled import kernels_on
-
         n = len(T)
         u = np.broadcast_to(np.asarray(u, dtype=float), (n,)).copy()
         udot = np.broadcast_to(np.asarray(udot, dtype=float), (n,)).copy()
@@ -374,8 +373,6 @@ class TractionController:
                     ) -> RouteTraction:
         """:meth:`equal` at every state of ``T``, vectorized (the per-state loop under
         ``use_kernels(False)``)."""
-        from rover_opt.core.compiled import kernels_on
-
         n = len(T)
         u = np.broadcast_to(np.asarray(u, dtype=float), (n,)).copy()
         udot = np.broadcast_to(np.asarray(udot, dtype=float), (n,)).copy()

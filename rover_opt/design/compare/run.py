@@ -14,7 +14,8 @@ from typing import Any
 
 import pandas as pd
 
-from rover_opt.analysis.friction import climb_height, friction_profile
+from rover_opt.analysis.climb import climb_height
+from rover_opt.analysis.friction import friction_profile
 from rover_opt.core.errors import ArgumentError, ConfigError, RoverOptError, WorkerFailed
 from rover_opt.core.runs import RunOwner, atomic_write, staged_folder
 from rover_opt.design.compare.spec import (
@@ -31,9 +32,9 @@ from rover_opt.design.parallel import MAX_WORKERS, make_executor
 from rover_opt.design.study import StudySummary, load_study, run_study
 from rover_opt.design.study.result import strict_json
 from rover_opt.design.verify import METRIC_NAMES
-from rover_opt.ground.terrain import load_terrain
-from rover_opt.rover.description import load_rover
+from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.dynamics import RoverModel
+from rover_opt.rover.rover_file import load_rover
 
 log = logging.getLogger("rover_opt")
 

@@ -9,7 +9,7 @@ A compare file lists studies. Without ``objectives`` each study runs as written.
 rover the same total mass and wheel radius first (one parameter, the body mass by default,
 makes up the difference). Every design, the initial ones included, is then scored on every
 metric: the studies' re-run metrics and the highest step each climbs with optimal and with
-equal torques (:func:`~rover_opt.analysis.friction.climb_height`, on the design file it wrote).
+equal torques (:func:`~rover_opt.analysis.climb.climb_height`, on the design file it wrote).
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ from rover_opt.core.expr import value
 from rover_opt.core.runs import atomic_write
 from rover_opt.design.nlp.problem import OBJECTIVES
 from rover_opt.design.study import load_study
-from rover_opt.rover.description import check_parameter_values, load_rover, rover_from_dict
+from rover_opt.rover.description import check_parameter_values
+from rover_opt.rover.rover_file import load_rover, rover_from_dict
 
 log = logging.getLogger("rover_opt")
 

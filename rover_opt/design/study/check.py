@@ -10,7 +10,7 @@ from rover_opt.core.config import mapping, read_yaml
 from rover_opt.core.errors import AssemblyError, ConfigError
 from rover_opt.design.study.pipeline import study_route
 from rover_opt.design.study.spec import load_study
-from rover_opt.ground.terrain import load_terrain
+from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.dynamics import RoverModel
 
 

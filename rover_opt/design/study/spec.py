@@ -23,16 +23,17 @@ from rover_opt.design.nlp import OBJECTIVES, DesignVariable
 from rover_opt.design.nlp.course import AGGREGATES
 from rover_opt.design.scenario import parse_scenarios
 from rover_opt.design.speed import FreeSpeed, parse_speed
-from rover_opt.ground.terrain import REFERENCE_TERRAIN, Terrain, check_route, load_terrain
+from rover_opt.ground.terrain import REFERENCE_TERRAIN, Terrain, check_route
+from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.description import (
     MAX_MAGNITUDE,
     MAX_SPEED,
     MIN_SPEED,
     RoverDescription,
     check_parameter_values,
-    load_rover,
 )
 from rover_opt.rover.kinematics import Kinematics
+from rover_opt.rover.rover_file import load_rover
 
 CONSTRAINTS = {
     "normal_force": {"min"},

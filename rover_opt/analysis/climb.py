@@ -1,0 +1,157 @@
+"""The climbable step (docs/model.md §11.4): the highest sharp step up a rover crosses with
+μ_req ≤ μ, by bisection on the step height, for both torque modes
+(:mod:`rover_opt.analysis.friction`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rover_opt.analysis.friction import MODES, friction_profile
+from rover_opt.core.errors import AssemblyError
+from rover_opt.ground.features import Step
+from rover_opt.ground.terrain import Terrain
+from rover_opt.rover.dynamics import RoverModel
+
+
+@dataclass(frozen=True)
+class ClimbResult:
+    """The highest sharp step up crossed with μ_req ≤ μ, per torque mode.
+
+    Attributes
+    ----------
+    height_m : dict
+        mode → height, m (``upper_bound_m`` when even the tallest tried step is crossed).
+    height_over_r : dict
+        mode → height / wheel radius.
+    mu : float
+    speed : float
+    evaluations : list of (height, μ_req optimal, μ_req equal)
+    notes : dict
+        height → why it was not crossed, where the linkage could not be assembled on it.
+    at_limit : dict
+        mode → True when the highest step tried (``upper_bound_m``) was crossed.
+    """
+
+    height_m: dict[str, float]
+    height_over_r: dict[str, float]
+    mu: float
+    speed: float
+    radius: float
+    upper_bound_m: float
+    evaluations: list[tuple[float, float, float]]
+    at_limit: dict[str, bool]
+    notes: dict[float, str] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {m: {"height_m": self.height_m[m],
+                                   "height_over_r": self.height_over_r[m],
+                                   "at_upper_bound": self.at_limit[m]} for m in MODES}
+        out.update({"mu": self.mu, "speed_m_s": self.speed, "wheel_radius_m": self.radius,
+                    "upper_bound_m": self.upper_bound_m,
+                    "evaluations": [{"height_m": h, "mu_required_optimal": _num(a),
+                                     "mu_required_equal": _num(b),
+                                     **({"not_assembled": self.notes[h]} if h in self.notes
+                                        else {})}
+                                    for h, a, b in self.evaluations]})
+        return out
+
+
+def _num(v: float) -> float | str:
+    return v if math.isfinite(v) else "inf"
+
+
+def step_need(rover: Any, height: float, speed: float = 0.0, step: float = 2e-3,
+              theta: np.ndarray | None = None, smoothing: float = 1e-3,
+              notes: dict | None = None) -> tuple[float, float]:
+    """Route maxima of μ_req (optimal, equal) over a sharp step up of ``height`` (m) at x = 0:
+    inf where the linkage cannot be assembled on it (then ``notes[height]`` says where: no
+    wheel can move on there, or a wheel cannot reach the ground). At rest a dead point of the
+    reference wheel is marched through by another wheel (:func:`friction_profile`); at a
+    speed it counts as not crossed."""
+    T = Terrain((Step(float(height), 0.0),), name=f"step {height:g} m", smoothing=smoothing)
+    # At rest friction_profile takes the exact path (exact_model); at a speed the smoothed one.
+    m = RoverModel(rover, T, exact=speed == 0)
+    try:
+        prof = friction_profile(m, theta, speed, step)
+    except AssemblyError as e:
+        if notes is not None:
+            notes[float(height)] = str(e).split(": ", 1)[-1]
+        return math.inf, math.inf
+    return prof.worst("optimal")[0], prof.worst("equal")[0]
+
+
+def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: float = 1e-3,
+                 upper: float | None = None, theta: np.ndarray | None = None,
+                 step: float = 2e-3, progress: Any = None) -> ClimbResult:
+    """The highest sharp step up the rover crosses with μ_req ≤ ``mu``, by bisection, for both
+    torque modes.
+
+    Parameters
+    ----------
+    rover : RoverDescription
+    mu : float, optional
+        Friction coefficient (default: the description's).
+    speed : float
+        m/s (0: quasi-static).
+    tol : float
+        Bisection tolerance on the height, m.
+    upper : float, optional
+        The tallest step tried, m (default 4 wheel radii).
+    theta : ndarray, optional
+        Parameter values (default: the description's).
+    step : float
+        Spacing of the reference position along each crossing, m.
+
+    Returns
+    -------
+    ClimbResult
+        The heights assume μ_req grows with the step height (it does for the rovers shipped:
+        each evaluation is listed in ``evaluations`` to check).
+    """
+    names = list(rover.parameters)
+    th = np.array(list(rover.parameters.values()), float) if theta is None else \
+        np.asarray(theta, float)
+    r = float(th[names.index(rover.wheel_radius)])
+    mu = rover.ground.mu if mu is None else float(mu)
+    hi_lim = 4 * r if upper is None else float(upper)
+    cache: dict[float, tuple[float, float]] = {}
+    notes: dict[float, str] = {}
+
+    def need(h: float) -> tuple[float, float]:
+        if h not in cache:
+            cache[h] = step_need(rover, h, speed, step, th, notes=notes)
+            if progress is not None:
+                progress(h, cache[h])
+        return cache[h]
+
+    heights: dict[str, float] = {}
+    at_limit: dict[str, bool] = {}
+    for k, mode in enumerate(MODES):
+        lo, hi = 0.0, hi_lim
+        if mode == "equal" and heights["optimal"] < hi_lim:
+            # Equal torques are among all torques: they climb no higher.
+            hi = heights["optimal"]
+            if need(hi)[k] <= mu:
+                heights[mode], at_limit[mode] = hi, False
+                continue
+        elif need(hi)[k] <= mu:
+            heights[mode], at_limit[mode] = hi, True
+            continue
+        at_limit[mode] = False
+        while hi - lo > tol:
+            mid = 0.5 * (lo + hi)
+            if need(mid)[k] <= mu:
+                lo = mid
+            else:
+                hi = mid
+        heights[mode] = lo
+    evals = sorted((h, a, b) for h, (a, b) in cache.items())
+    return ClimbResult(heights, {m: heights[m] / r for m in MODES}, mu, float(speed), r,
+                       hi_lim, evals, at_limit, notes)
+
+
+__all__ = ["ClimbResult", "climb_height", "step_need"]

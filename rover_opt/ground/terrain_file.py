@@ -1,0 +1,270 @@
+"""Terrain files: the YAML ``terrain`` document, checked key by key, and the CSV of a measured
+profile it may name, read into a :class:`~rover_opt.ground.terrain.Terrain` (docs/model.md
+§2, §11.1).
+
+Every value is bounded by the limits of a terrain (``MAX_*`` of
+:mod:`rover_opt.ground.terrain`); a bad one is a :class:`~rover_opt.core.errors.ConfigError`
+naming the file and the dotted key (or the CSV row).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from rover_opt.core.config import (
+    brief,
+    integer,
+    keys,
+    label,
+    mapping,
+    number,
+    read_text,
+    read_yaml,
+    sequence,
+)
+from rover_opt.core.errors import ConfigError
+from rover_opt.ground.features import (
+    BUMP_HALF_SAMPLES,
+    ISO_CLASSES,
+    ROUGH_SAMPLES_PER_WAVELENGTH,
+    SAMPLES_PER_WAVELENGTH,
+    Bump,
+    Feature,
+    Profile,
+    Ramp,
+    Rough,
+    Sine,
+    Step,
+)
+from rover_opt.ground.terrain import (
+    DEFAULT_SMOOTHING,
+    MAX_ABS_X,
+    MAX_FEATURE_HEIGHT,
+    MAX_FEATURE_WIDTH,
+    MAX_FEATURES,
+    MAX_GROUND_POINTS,
+    MAX_PROFILE_POINTS,
+    MAX_ROUTE_LENGTH,
+    MIN_FEATURE_WIDTH,
+    MIN_WAVELENGTH,
+    Terrain,
+)
+
+FEATURE_TYPES = ("bump", "step", "ramp", "sine", "rough")
+
+FEATURE_KEYS = {
+    "bump": ({"type", "height", "width", "centre"}, ("height", "width")),
+    "step": ({"type", "height", "at", "corner_radius"}, ("height", "at")),
+    "ramp": ({"type", "from", "to", "height"}, ("from", "to", "height")),
+    "sine": ({"type", "amplitude", "wavelength", "from", "to"},
+             ("amplitude", "wavelength", "from", "to")),
+    "rough": ({"type", "from", "to", "class", "rms", "correlation_length", "seed",
+               "min_wavelength"}, ("from", "to", "seed")),
+}
+
+
+def _feature(source: str, key: str, f: dict) -> Feature:
+    if "type" not in f:
+        raise ConfigError(source, key + ".type", f"missing; allowed: {', '.join(FEATURE_TYPES)}")
+    typ = f.get("type")
+    if not isinstance(typ, str) or typ not in FEATURE_TYPES:
+        raise ConfigError(source, key + ".type",
+                          f"unknown {brief(typ)}; allowed: {', '.join(FEATURE_TYPES)}")
+    allowed, required = FEATURE_KEYS[typ]
+    keys(source, key, f, allowed, required)
+
+    def num(k: str, lo: float, hi: float, default: Any = None, **kw: Any) -> float:
+        return number(source, f"{key}.{k}", f.get(k, default), lo=lo, hi=hi, unit="m", **kw)
+
+    H, X = MAX_FEATURE_HEIGHT, MAX_ABS_X
+    if typ == "bump":
+        w = f["width"]
+        if isinstance(w, (int, float)) and not isinstance(w, bool) and w <= 0:
+            raise ConfigError(source, key + ".width", f"must be > 0, got {w:g}")
+        return Bump(num("height", -H, H), num("width", MIN_FEATURE_WIDTH, MAX_FEATURE_WIDTH),
+                    num("centre", -X, X, 0.0))
+    if typ in ("ramp", "sine", "rough"):
+        a, b = num("from", -X, X), num("to", -X, X)
+        if b <= a:
+            raise ConfigError(source, key + ".to", f"must be greater than from ({a:g} m), "
+                              f"got {b:g}")
+        if b - a > MAX_ROUTE_LENGTH:
+            raise ConfigError(source, key + ".to", f"the feature is {b - a:g} m long; at most "
+                              f"{MAX_ROUTE_LENGTH:g} m")
+    if typ == "step":
+        h = num("height", -H, H)
+        if h == 0:
+            raise ConfigError(source, key + ".height", "must not be 0 (a step up is > 0, "
+                              "down < 0)")
+        rho = num("corner_radius", 0.0, H, 0.0)
+        if rho > abs(h):
+            raise ConfigError(source, key + ".corner_radius", f"must be <= |height| "
+                              f"({abs(h):g} m): a corner cannot be rounder than the step is "
+                              f"high, got {rho:g}")
+        return Step(h, num("at", -X, X), rho)
+    if typ == "ramp":
+        return Ramp(a, b, num("height", -H, H))
+    if typ == "sine":
+        return Sine(num("amplitude", -H, H), num("wavelength", MIN_WAVELENGTH,
+                                                 MAX_FEATURE_WIDTH), a, b)
+    seed = integer(source, key + ".seed", f["seed"], lo=0, hi=2**32 - 1)
+    lmin = num("min_wavelength", MIN_WAVELENGTH, MAX_FEATURE_WIDTH, 0.05)
+    if lmin >= 0.5 * (b - a):
+        raise ConfigError(source, key + ".min_wavelength", f"must be below half the stretch "
+                          f"({0.5 * (b - a):g} m: rough ground needs waves shorter than the "
+                          f"stretch), got {lmin:g}")
+    has_class, has_rms = "class" in f, "rms" in f or "correlation_length" in f
+    if has_class == has_rms:
+        raise ConfigError(source, key, "give either class (ISO 8608: A to H) or rms with "
+                          "correlation_length")
+    if has_class:
+        c = f["class"]
+        if not isinstance(c, str) or c.upper() not in ISO_CLASSES or len(c) != 1:
+            raise ConfigError(source, key + ".class", f"unknown ISO 8608 class {brief(c)}; "
+                              f"allowed: {', '.join(ISO_CLASSES)}")
+        return Rough(a, b, seed, iso_class=c.upper(), min_wavelength=lmin)
+    for k in ("rms", "correlation_length"):
+        if k not in f:
+            raise ConfigError(source, f"{key}.{k}", "missing (rms and correlation_length go "
+                              "together)")
+    rms = num("rms", 0.0, H, positive=False)
+    ell = num("correlation_length", MIN_WAVELENGTH, MAX_FEATURE_WIDTH)
+    return Rough(a, b, seed, rms=rms, correlation_length=ell, min_wavelength=lmin)
+
+
+def _grid_size(f: Feature) -> int:
+    """How many ground vertices a feature adds (its grid), without building it."""
+    if isinstance(f, Sine):
+        return int((f.end - f.start) / f.wavelength * SAMPLES_PER_WAVELENGTH) + 1
+    if isinstance(f, Rough):
+        return int((f.end - f.start) / f.min_wavelength * ROUGH_SAMPLES_PER_WAVELENGTH) + 1
+    return 2 * BUMP_HALF_SAMPLES + 1 if isinstance(f, Bump) else 70
+
+
+def load_profile(path: str | Path) -> Profile:
+    """Read a measured profile: a CSV of x, y in m (an optional header line ``x,y``), x
+    non-decreasing, at most two rows at one x (a vertical wall).
+
+    Raises
+    ------
+    ConfigError
+        Naming the CSV file, and the row (1-based, header included) at fault or ``<file>``
+        when it cannot be read.
+    """
+    p = Path(path)
+    # 20 MB: 200,000 rows of two numbers with room for digits.
+    text = read_text(p, 20_000_000, f"a profile has at most {MAX_PROFILE_POINTS} rows")
+    xs, ys = [], []
+    src = str(p)
+    for i, line in enumerate(text.splitlines(), start=1):
+        cells = [c.strip() for c in line.replace(";", ",").split(",")] if "," in line or ";" \
+            in line else line.split()
+        if not cells or cells == [""] or line.lstrip().startswith("#"):
+            continue
+        if len(cells) != 2:
+            raise ConfigError(src, f"row {i}", f"must have 2 columns (x, y in m), got "
+                              f"{len(cells)}")
+        try:
+            x, y = float(cells[0]), float(cells[1])
+        except ValueError:
+            if not xs and i == 1 or (not xs and all(c.isidentifier() for c in cells)):
+                continue  # a header
+            raise ConfigError(src, f"row {i}", f"not numbers: {brief(line, 40)}") from None
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ConfigError(src, f"row {i}", f"must be finite numbers, got {brief(line, 40)}")
+        if abs(x) > MAX_ABS_X or abs(y) > MAX_FEATURE_HEIGHT:
+            raise ConfigError(src, f"row {i}", f"|x| must be <= {MAX_ABS_X:g} m and |y| <= "
+                              f"{MAX_FEATURE_HEIGHT:g} m, got {x:g}, {y:g}")
+        if xs and x < xs[-1]:
+            raise ConfigError(src, f"row {i}", f"x must not decrease (x = {x:g} m after "
+                              f"{xs[-1]:g} m); the profile is y(x), with walls as two rows at "
+                              "one x")
+        if len(xs) >= 2 and x == xs[-1] == xs[-2]:
+            raise ConfigError(src, f"row {i}", f"three rows at x = {x:g} m; a wall is two rows "
+                              "with the same x")
+        xs.append(x)
+        ys.append(y)
+        if len(xs) > MAX_PROFILE_POINTS:
+            raise ConfigError(src, f"row {i}", f"more than {MAX_PROFILE_POINTS} points")
+    if len(xs) < 2:
+        raise ConfigError(src, "<file>", f"has {len(xs)} point(s); a profile needs at least 2 "
+                          "rows x, y (m)")
+    if xs[-1] - xs[0] > 2 * MAX_ROUTE_LENGTH:
+        raise ConfigError(src, "<file>", f"spans {xs[-1] - xs[0]:g} m; at most "
+                          f"{2 * MAX_ROUTE_LENGTH:g} m")
+    return Profile(tuple(xs), tuple(ys))
+
+
+def terrain_from_dict(data: Any, source: str = "<dict>", base: Path | None = None) -> Terrain:
+    """Build a :class:`Terrain` from a mapping (the YAML ``terrain`` document).
+
+    Keys: ``name`` (str), ``features`` (list of ``{type: bump|step|ramp|sine|rough, ...}``, m;
+    see docs/model.md §11), ``profile`` (``{file: ground.csv}``, relative to ``base``),
+    ``smoothing`` (m, default 1 mm), ``route`` (optional ``{start, end}``: reference wheel
+    position, m).
+
+    Raises
+    ------
+    ConfigError
+        For unknown or missing keys, non-numbers, and values beyond the limits of a terrain
+        (:mod:`rover_opt.ground.terrain`):
+        |height| ≤ ``MAX_FEATURE_HEIGHT``, width in [``MIN_FEATURE_WIDTH``,
+        ``MAX_FEATURE_WIDTH``], |centre|, |route.start|, |route.end| ≤ ``MAX_ABS_X``, at most
+        ``MAX_FEATURES`` features and a route at most ``MAX_ROUTE_LENGTH`` long.
+    """
+    d = mapping(source, "<top>", data)
+    keys(source, "", d, {"name", "features", "route", "profile", "smoothing"})
+    name = label(source, "name", d.get("name", "terrain"))
+    raw = d.get("features", []) or []
+    if not isinstance(raw, list):
+        raise ConfigError(source, "features", "must be a list")
+    sequence(source, "features", raw, MAX_FEATURES)
+    feats = [_feature(source, f"features[{i}]", mapping(source, f"features[{i}]", f))
+             for i, f in enumerate(raw)]
+    total = 0
+    for i, f in enumerate(feats):
+        total += _grid_size(f)
+        if total > MAX_GROUND_POINTS:
+            raise ConfigError(source, f"features[{i}]", f"the ground would have more than "
+                              f"{MAX_GROUND_POINTS} vertices (this feature: {_grid_size(f)}); "
+                              "a sine or rough stretch that long needs a longer (min_)wavelength")
+    profile = None
+    if d.get("profile") is not None:
+        pr = mapping(source, "profile", d["profile"])
+        keys(source, "profile", pr, {"file"}, ("file",))
+        f = pr["file"]
+        if not isinstance(f, str) or not f:
+            raise ConfigError(source, "profile.file", f"must be a file name, got {brief(f)}")
+        path = Path(f)
+        if not path.is_absolute() and base is not None:
+            path = base / path
+        profile = load_profile(path)
+        if total + len(profile.x) > MAX_GROUND_POINTS:
+            raise ConfigError(source, "profile.file", f"the profile's {len(profile.x)} rows and "
+                              f"the features' {total} vertices exceed {MAX_GROUND_POINTS}")
+    smoothing = number(source, "smoothing", d.get("smoothing", DEFAULT_SMOOTHING), lo=1e-6,
+                       hi=0.05, unit="m")
+    route = None
+    if "route" in d:
+        rt = d["route"]
+        if not isinstance(rt, dict) or set(rt) != {"start", "end"}:
+            raise ConfigError(source, "route", "must be a mapping with keys start and end (m)")
+        route = tuple(number(source, f"route.{k}", rt[k], lo=-MAX_ABS_X, hi=MAX_ABS_X, unit="m")
+                      for k in ("start", "end"))
+        if route[1] <= route[0]:
+            raise ConfigError(source, "route.end", "must be greater than route.start")
+        if route[1] - route[0] > MAX_ROUTE_LENGTH:
+            raise ConfigError(source, "route.end", f"the route is {route[1] - route[0]:g} m long; "
+                              f"at most {MAX_ROUTE_LENGTH:g} m")
+    return Terrain(features=tuple(feats), name=name, route=route, profile=profile,
+                   smoothing=smoothing)
+
+
+def load_terrain(path: str | Path) -> Terrain:
+    """Load a terrain YAML file (a profile CSV it names is read relative to it)."""
+    return terrain_from_dict(read_yaml(path), str(path), Path(path).parent)
+
+
+__all__ = ["FEATURE_KEYS", "FEATURE_TYPES", "load_profile", "load_terrain", "terrain_from_dict"]
