@@ -31,6 +31,7 @@ from common import machine, median_time  # noqa: E402
 import rover_opt  # noqa: E402
 from rover_opt import RoverModel, load_rover, load_terrain  # noqa: E402
 from rover_opt.export import codegen as new_cg  # noqa: E402
+from rover_opt.export import controller, harness  # noqa: E402
 from rover_opt.rover.traction import TractionController  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,6 +43,9 @@ def old_codegen():
     """rover_opt/codegen.py at OLD_COMMIT, loaded as a module of this rover_opt package."""
     src = subprocess.run(["git", "show", f"{OLD_COMMIT}:rover_opt/codegen.py"], cwd=ROOT,
                          capture_output=True, text=True, check=True).stdout
+    # Its relative imports name the flat package of its day: today's modules of those names.
+    for old, new in (("dynamics", "rover.dynamics"), ("traction", "rover.traction")):
+        src = src.replace(f"from .{old} import", f"from rover_opt.{new} import")
     spec = importlib.util.spec_from_loader("rover_opt._codegen_old", loader=None)
     mod = importlib.util.module_from_spec(spec)
     mod.__package__ = "rover_opt"
@@ -80,16 +84,16 @@ def main() -> None:
             # One timing harness for both (the old one printed no p99.9); its API, the
             # traction() call and the TRACTION_* names, is unchanged.
             (out / "harness.c").write_text(new_cg.HARNESS)
-            exes[k], _ = cg.build_harness(out)
+            exes[k], _ = harness.build_harness(out)  # the same compile line for both
         runs = {k: [] for k in versions}
         for _ in range(rounds):
             for k in versions:
-                runs[k].append(new_cg.bench_harness(exes[k], n, passes))
+                runs[k].append(harness.bench_harness(exes[k], n, passes))
         # Robustness: the full crossing at 0.5 m/s, every 1 mm state.
         st_fast = np.column_stack([xs, np.full(n, 0.5), np.zeros(n)])
-        fails = {k: int(np.sum((new_cg.run_harness(exes[k], st_fast)[1]
-                                & new_cg.BIT_SOLVER) != 0)) for k in versions}
-    _, res = new_cg.python_reference(model, st_fast)
+        fails = {k: int(np.sum((harness.run_harness(exes[k], st_fast)[1]
+                                & controller.BIT_SOLVER) != 0)) for k in versions}
+    _, res = harness.python_reference(model, st_fast)
     n_inf = sum(not r.feasible for r in res)
 
     def stat(k: str, key: str) -> float:

@@ -8,27 +8,22 @@ import pytest
 
 from rover_opt import RoverModel, load_rover, load_terrain
 from rover_opt.cli import main
-from rover_opt.export.codegen import (
-    BIT_CLOSURE,
-    BIT_DRIVE,
-    BIT_SOLVER,
-    _closed_form,
-    _closed_pick,
+from rover_opt.export.codegen import codegen_traction, heap_calls
+from rover_opt.export.controller import BIT_CLOSURE, BIT_DRIVE, BIT_SOLVER, traction_function
+from rover_opt.export.harness import (
     build_harness,
-    codegen_traction,
     compare,
-    heap_calls,
     python_reference,
     python_status,
     run_harness,
-    traction_function,
 )
+from rover_opt.export.qp_closed import closed_form, closed_pick
 
 from .conftest import BUMP, CEDRA, ROOT
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")
 
-TOL = 1e-8  # relative, with the absolute floor codegen.TAU_FLOOR = 1e-3 N·m
+TOL = 1e-8  # relative, with the absolute floor harness.TAU_FLOOR = 1e-3 N·m
 
 
 def _route_states(model, u, udot, step=1e-3, span=None):
@@ -116,9 +111,9 @@ def test_closed_forms_are_the_qp_optimum(cedra_model, u, stage):
     nrow = code.n_lam - nx
     h = np.diag(code.H)[:nw]
     extra = stage != "one"
-    F = (_closed_pick(nw, nx, nrow, h, "f") if stage == "pick"
-         else _closed_form(nw, nx, nrow, h, "f", extra))
-    F1 = _closed_form(nw, nx, nrow, h, "f1", False)
+    F = (closed_pick(nw, nx, nrow, h, "f") if stage == "pick"
+         else closed_form(nw, nx, nrow, h, "f", extra))
+    F1 = closed_form(nw, nx, nrow, h, "f1", False)
     lo, hi = cedra_model.kin.route(cedra_model.theta0)
     c = code.c_start
     A0 = code.pre(lo, u, 0.0, c)[2]

@@ -20,13 +20,17 @@ from rover_opt.analysis.simulate import run_simulation, speed_limit
 from rover_opt.analysis.state import OutsideRoute, inspect_state
 from rover_opt.analysis.traverse import run_climb, run_traverse
 from rover_opt.cli.flags import FORWARD_T_MAX, MAX_MUJOCO_TIME, MAX_STATES, MAX_STEPS, PROG
-from rover_opt.core.errors import FlagError, SolverError
+from rover_opt.core.errors import ArgumentError, FlagError, SolverError
 from rover_opt.core.runs import RunOwner, atomic_write, check_writable, staged_folder
 from rover_opt.design.compare import load_compare, run_compare
 from rover_opt.design.study import check_rover, check_study, check_terrain, file_kind, run_study
 from rover_opt.design.sweep import METRIC_OF, front_table, run_pareto
-from rover_opt.rover.description import load_rover
+from rover_opt.export.codegen import codegen_traction
+from rover_opt.export.harness import build_harness, compiler, self_check
+from rover_opt.export.mjcf import export_mujoco
+from rover_opt.export.mujoco_run import import_mujoco, validate_mujoco, write_validation
 from rover_opt.rover.dynamics import RoverModel
+from rover_opt.rover.rover_file import load_rover
 
 
 def _load(args: argparse.Namespace):
@@ -254,7 +258,6 @@ def _new_file(out: Path, suffixes: tuple[str, ...], force: bool) -> Path:
 
 
 def cmd_export_mujoco(args: argparse.Namespace) -> int:
-    from rover_opt.export.mjcf import export_mujoco
 
     out = _new_file(Path(args.out), (".xml",), args.force)
     model = _load(args)
@@ -279,7 +282,6 @@ def cmd_export_mujoco(args: argparse.Namespace) -> int:
 
 
 def cmd_validate_mujoco(args: argparse.Namespace) -> int:
-    from rover_opt.export.mujoco_run import import_mujoco, validate_mujoco, write_validation
 
     import_mujoco()
     model = _load(args)
@@ -322,45 +324,19 @@ def cmd_animate(args: argparse.Namespace) -> int:
 
 def _animate(args: argparse.Namespace, out: Path) -> int:
     """The GIF of ``args.source``: the frames written."""
-    from rover_opt.export.animate import animate_mujoco_run, animate_planar, render_mujoco_run
+    # animations load matplotlib: only for this command
+    from rover_opt.export.animate import animate_source
 
-    src = Path(args.source)
-    if src.is_dir():
-        if (src / "frames.npz").is_file():
-            if args.terrain:
-                raise FlagError("--terrain", "a validate-mujoco run has its own terrain")
-            n = (render_mujoco_run(src, out, fps=args.fps) if args.render
-                 else animate_mujoco_run(src, out, fps=args.fps))
-        elif (src / "design.yaml").is_file():
-            if args.render:
-                raise FlagError("--render", "only a validate-mujoco run can be rendered")
-            from rover_opt.rover.dynamics import RoverModel
-            terrain = args.terrain
-            if terrain is None:
-                from rover_opt.core.config import read_yaml
-                st = read_yaml(src / "study.yaml") if (src / "study.yaml").is_file() else {}
-                terrain = st.get("terrain") if isinstance(st, dict) else None
-                if not isinstance(terrain, str):
-                    raise FlagError("--terrain", f"{src} is a study over several terrains (or "
-                                    "names none); give the one to cross")
-                terrain = str(src / terrain)  # as a study's paths: relative to its file
-            n = animate_planar(RoverModel.from_files(src / "design.yaml", terrain), out,
-                               fps=args.fps)
-        else:
-            raise FlagError("source", f"{src} is neither a validate-mujoco run (frames.npz) "
-                            "nor a study run (design.yaml)")
-    else:
-        if args.render:
-            raise FlagError("--render", "only a validate-mujoco run can be rendered")
-        n = animate_planar(_load(argparse.Namespace(rover=str(src), terrain=args.terrain)), out,
-                           fps=args.fps)
-    return n
+    try:
+        return animate_source(args.source, out, terrain=args.terrain, render=args.render,
+                              fps=args.fps)
+    except ArgumentError as e:  # the source is the positional argument, the others flags
+        raise FlagError("source" if e.name == "source" else e.flag, e.message) from None
 
 
 def cmd_codegen_traction(args: argparse.Namespace) -> int:
     """Generate the traction controller as C into a run folder, build it with cc when there is
     one, and check its torques and status codes against the Python controller."""
-    from rover_opt.export.codegen import build_harness, codegen_traction, compiler, self_check
 
     model = _load(args)
     out = Path(args.out)

@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+import io
+import json
 import os
 from pathlib import Path
 
@@ -19,8 +21,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from rover_opt.core.errors import ConfigError, UsageError  # noqa: E402
+from rover_opt.analysis.simulate import build_route  # noqa: E402
+from rover_opt.core.config import read_yaml  # noqa: E402
+from rover_opt.core.errors import ArgumentError, ConfigError, UsageError  # noqa: E402
+from rover_opt.core.runs import atomic_write  # noqa: E402
+from rover_opt.export.mujoco_rig import import_mujoco  # noqa: E402
+from rover_opt.export.mujoco_run import planar_frames  # noqa: E402
+from rover_opt.rover.description import RoverDescription  # noqa: E402
 from rover_opt.rover.dynamics import RoverModel  # noqa: E402
+from rover_opt.rover.rover_file import load_rover  # noqa: E402
 
 MAX_FRAMES = 400
 GIF_DPI = 80
@@ -34,10 +43,6 @@ FRAME_KEYS = ("t", "sigma", "qpos", "sites", "site_names", "planar_points", "pla
 
 def _save_gif(frames: list, path: Path, dt: float) -> None:
     """Write palette images as a looping GIF, ``dt`` seconds per frame (atomically)."""
-    import io
-
-    from rover_opt.core.runs import atomic_write
-
     buf = io.BytesIO()
     frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:],
                    duration=max(20, int(round(1000 * dt))), loop=0)
@@ -47,6 +52,16 @@ def _save_gif(frames: list, path: Path, dt: float) -> None:
 def load_frames(folder: str | Path) -> dict:
     """The poses a ``validate-mujoco`` run recorded (``frames.npz``), checked: every array
     there, of matching lengths, finite, with times increasing.
+
+    Parameters
+    ----------
+    folder : str or Path
+        The run folder.
+
+    Returns
+    -------
+    dict
+        Array name (:data:`FRAME_KEYS`) → array.
 
     Raises
     ------
@@ -102,7 +117,9 @@ def _thin(times: np.ndarray, fps: float) -> np.ndarray:
     return keep
 
 
-def _links(rover, names: list[str]) -> list[list[int]]:
+def _links(rover: RoverDescription, names: list[str]) -> list[list[int]]:
+    """The description's drawn polylines as indices into ``names`` (points not there left
+    out)."""
     idx = {n: i for i, n in enumerate(names)}
     return [[idx[p] for p in ln if p in idx] for ln in rover.links]
 
@@ -167,14 +184,24 @@ def animate_planar(model: RoverModel, out: str | Path, theta: np.ndarray | None 
                    fps: float = 12.0, speed: float | None = None) -> int:
     """GIF of the planar model crossing its route at ``speed`` (default: the drive speed).
 
+    Parameters
+    ----------
+    model : RoverModel
+        The rover on the terrain to cross.
+    out : str or Path
+        The GIF (written atomically).
+    theta : ndarray, optional
+        Parameter values (default: the description's).
+    fps : float
+        Frames per second of the crossing's time (at most MAX_FRAMES frames).
+    speed : float, optional
+        Speed of the reference wheel, m/s (default: the description's drive speed).
+
     Returns
     -------
     int
         Frames written.
     """
-    from rover_opt.analysis.simulate import build_route
-    from rover_opt.export.mujoco_run import planar_frames
-
     th = model.theta0 if theta is None else theta
     u = model.rover.drive.speed if speed is None else speed
     rt = build_route(model, th, step=5e-3)
@@ -193,8 +220,7 @@ def animate_planar(model: RoverModel, out: str | Path, theta: np.ndarray | None 
 
 
 def _summary(folder: Path) -> dict:
-    import json
-
+    """The rover, terrain and speed a validate-mujoco run's summary.json names."""
     src = folder / "summary.json"
     try:
         s = json.loads(src.read_text())
@@ -209,9 +235,27 @@ def _summary(folder: Path) -> dict:
 
 def animate_mujoco_run(folder: str | Path, out: str | Path, fps: float = MUJOCO_FPS) -> int:
     """GIF of a ``validate-mujoco`` run: MuJoCo's poses (left side and middle links) over the
-    planar poses at the same arc length."""
-    from rover_opt.rover.description import load_rover
+    planar poses at the same arc length.
 
+    Parameters
+    ----------
+    folder : str or Path
+        The run folder (frames.npz, rover.yaml, summary.json).
+    out : str or Path
+        The GIF (written atomically).
+    fps : float
+        Frames per second of the run's time (its recorded poses thinned to it).
+
+    Returns
+    -------
+    int
+        Frames written.
+
+    Raises
+    ------
+    ConfigError
+        A run file that is missing, unreadable, or not of the run's rover.
+    """
     folder = Path(folder)
     fr = load_frames(folder)
     rover = load_rover(folder / "rover.yaml")
@@ -263,10 +307,33 @@ def animate_mujoco_run(folder: str | Path, out: str | Path, fps: float = MUJOCO_
 def render_mujoco_run(folder: str | Path, out: str | Path, width: int = 640,
                       height: int = 320, fps: float = MUJOCO_FPS) -> int:
     """GIF of a ``validate-mujoco`` run rendered by MuJoCo off-screen (side view following
-    the rover). Needs headless OpenGL (``MUJOCO_GL=egl``)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    from rover_opt.export.mujoco_run import import_mujoco
+    the rover). Needs headless OpenGL (``MUJOCO_GL=egl``).
 
+    Parameters
+    ----------
+    folder : str or Path
+        The run folder (frames.npz, model.xml).
+    out : str or Path
+        The GIF (written atomically).
+    width, height : int
+        Image size, pixels.
+    fps : float
+        Frames per second of the run's time (its recorded poses thinned to it).
+
+    Returns
+    -------
+    int
+        Frames written.
+
+    Raises
+    ------
+    ConfigError
+        A run file that is missing, unreadable or does not match the model.
+    UsageError
+        MuJoCo is not installed, or cannot render here (no OpenGL context).
+    """
+    # Before MuJoCo is first imported: it picks its OpenGL backend then.
+    os.environ.setdefault("MUJOCO_GL", "egl")
     mujoco = import_mujoco()
     folder = Path(folder)
     fr = load_frames(folder)
@@ -303,4 +370,61 @@ def render_mujoco_run(folder: str | Path, out: str | Path, width: int = 640,
     return len(images)
 
 
-__all__ = ["animate_mujoco_run", "animate_planar", "render_mujoco_run"]
+
+
+def animate_source(source: str | Path, out: str | Path, terrain: str | Path | None = None,
+                   render: bool = False, fps: float = 12.0) -> int:
+    """A GIF of whatever ``source`` is: a validate-mujoco run folder (frames.npz; MuJoCo over
+    the planar model, or MuJoCo's own rendering with ``render``), a study run folder
+    (design.yaml: its design crossing the study's terrain, or ``terrain``) or a rover file
+    (crossing ``terrain``, default the reference bump).
+
+    Parameters
+    ----------
+    source : str or Path
+        The run folder or rover file.
+    out : str or Path
+        The GIF.
+    terrain : str or Path, optional
+        The ground to cross (not for a validate-mujoco run, which has its own).
+    render : bool
+        MuJoCo's rendering of a validate-mujoco run instead of the drawn frames.
+    fps : float
+        Frames per second of the crossing's time.
+
+    Returns
+    -------
+    int
+        The frames written.
+
+    Raises
+    ------
+    ArgumentError
+        Naming ``source``, ``terrain`` or ``render`` when they do not fit the source.
+    """
+    src = Path(source)
+    if not src.is_dir():
+        if render:
+            raise ArgumentError("render", "only a validate-mujoco run can be rendered")
+        return animate_planar(RoverModel.from_files(src, terrain), out, fps=fps)
+    if (src / "frames.npz").is_file():
+        if terrain:
+            raise ArgumentError("terrain", "a validate-mujoco run has its own terrain")
+        return (render_mujoco_run(src, out, fps=fps) if render
+                else animate_mujoco_run(src, out, fps=fps))
+    if not (src / "design.yaml").is_file():
+        raise ArgumentError("source", f"{src} is neither a validate-mujoco run (frames.npz) "
+                            "nor a study run (design.yaml)")
+    if render:
+        raise ArgumentError("render", "only a validate-mujoco run can be rendered")
+    if terrain is None:
+        st = read_yaml(src / "study.yaml") if (src / "study.yaml").is_file() else {}
+        terrain = st.get("terrain") if isinstance(st, dict) else None
+        if not isinstance(terrain, str):
+            raise ArgumentError("terrain", f"{src} is a study over several terrains (or names "
+                                "none); give the one to cross")
+        terrain = str(src / terrain)  # as a study's paths: relative to its file
+    return animate_planar(RoverModel.from_files(src / "design.yaml", terrain), out, fps=fps)
+
+
+__all__ = ["animate_mujoco_run", "animate_planar", "animate_source", "render_mujoco_run"]

@@ -22,6 +22,9 @@ description alone:
 The model is exported at the route's start pose: every joint is zero there. Coordinates: MuJoCo x
 is the planar x, z the planar y, and the left side is +y; a planar angle (counter-clockwise in
 the x–y plane) is a rotation about −y.
+
+The links are found in :mod:`rover_opt.export.mjcf_links`, the ground is built in
+:mod:`rover_opt.export.mjcf_ground`.
 """
 
 from __future__ import annotations
@@ -29,12 +32,13 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from rover_opt.core.errors import ConfigError
 from rover_opt.core.expr import value
+from rover_opt.export.mjcf_ground import GROUND_STEP, add_ground, fmt, quat_y
+from rover_opt.export.mjcf_links import Link, link_segments, mark_sides, rigid_links
 from rover_opt.rover.dynamics import GRAVITY, RoverModel
 
 # A link the planar model treats as massless (a bogie, a rocker) gets this mass and inertia:
@@ -42,9 +46,6 @@ from rover_opt.rover.dynamics import GRAVITY, RoverModel
 # is the description's.
 FILLER_MASS = 0.01       # kg
 FILLER_INERTIA = 1e-5    # kg·m²
-GROUND_STEP = 5e-4       # m between samples of the ground profile along x
-GROUND_TOL = 1e-6        # m: the boxes of the ground stay this close to the profile
-GROUND_DEPTH = 0.05      # m: half-thickness of a ground box
 IMPRATIO = 1.0           # MuJoCo's default
 SOLREF = (0.02, 1.0)     # MuJoCo's default contact time constant (s) and damping ratio
 TIMESTEP = 2e-4          # s, stable with implicitfast and an elliptic cone
@@ -108,118 +109,10 @@ class MujocoExport:
     differential: tuple[str, str] | None = None
 
 
-@dataclass
-class _Link:
-    angle: str
-    parent: str | None
-    pivot: str
-    points: list
-    wheels: list
-    sided: bool = False
-    children: list | None = None
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return " ".join(_fmt(x) for x in v)
-    return f"{float(v):.10g}"
-
-
-def _quat_y(phi: float) -> list[float]:
-    """Rotation by a planar angle ``phi``: counter-clockwise in the x–z plane seen from −y (the
-    planar view), i.e. about −y."""
-    return [math.cos(phi / 2), 0.0, -math.sin(phi / 2), 0.0]
-
-
 def _rot2(a: float) -> np.ndarray:
+    """The 2×2 rotation by ``a`` (rad), counter-clockwise."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s], [s, c]])
-
-
-def _links(model: RoverModel) -> tuple[dict[str, _Link], dict[str, str], dict[str, set]]:
-    """Rigid links of the description: each angle's link, where it pivots on its parent, and
-    the home link of every point."""
-    R = model.rover
-    src = R.source
-    root_w = R.wheels[R.root_index]
-    links: dict[str, _Link] = {root_w.carrier: _Link(root_w.carrier, None, root_w.centre,
-                                                       [root_w.centre], [])}
-    home: dict[str, str] = {root_w.centre: root_w.carrier}
-    owners: dict[str, set] = {root_w.centre: {root_w.carrier}}
-
-    def place(p: str) -> str:
-        if p in home:
-            return home[p]
-        d = R.points[p]
-        if d.mid:
-            a, b = (place(q) for q in d.mid)
-            common = owners[d.mid[0]] & owners[d.mid[1]]
-            if not common:
-                raise ConfigError(src, f"points.{p}", "export-mujoco: the midpoint of points on "
-                                  "two different links has no link to ride on")
-            h = a if a in common else (b if b in common else sorted(common)[0])
-        elif d.angle is None:
-            raise ConfigError(src, f"points.{p}", "export-mujoco: a point without an angle (a "
-                              "world offset) is not rigid with any link")
-        else:
-            place(d.base)
-            same = [o for o in owners[d.base] if links[o].angle == d.angle]
-            if same:
-                h = same[0]
-            else:
-                if d.angle in links:
-                    raise ConfigError(src, f"points.{p}", f"export-mujoco: angle {d.angle} turns "
-                                      f"two links (pivots {links[d.angle].pivot} and {d.base}); "
-                                      "give each link its own angle")
-                links[d.angle] = _Link(d.angle, home[d.base], d.base, [d.base], [])
-                owners[d.base].add(d.angle)
-                h = d.angle
-        home[p] = h
-        owners.setdefault(p, set()).add(h)
-        if p not in links[h].points:
-            links[h].points.append(p)
-        return h
-
-    for p in R.points:
-        place(p)
-    for j, w in enumerate(R.wheels):
-        h = home[w.centre]
-        if links[h].angle != w.carrier:
-            raise ConfigError(src, f"wheels[{j}].carrier", f"export-mujoco: wheel {w.name}'s "
-                              f"centre {w.centre} is on the link of angle {links[h].angle}, not "
-                              f"on its carrier {w.carrier}")
-        links[h].wheels.append(j)
-    for lk in links.values():
-        lk.children = [k for k, o in links.items() if o.parent == lk.angle]
-    return links, home, owners
-
-
-def _mark_sides(model: RoverModel, links: dict[str, _Link], root: str) -> None:
-    R = model.rover
-
-    def has_pair(k: str) -> bool:
-        lk = links[k]
-        return any(R.wheels[j].count == 2 for j in lk.wheels) or any(
-            has_pair(c) for c in lk.children)
-
-    def mark(k: str, parent_sided: bool) -> None:
-        lk = links[k]
-        lk.sided = k != root and (parent_sided or has_pair(k))
-        for c in lk.children:
-            mark(c, lk.sided)
-
-    mark(root, False)
-    for lk in links.values():
-        for j in lk.wheels:
-            w = R.wheels[j]
-            if w.count > 2:
-                raise ConfigError(R.source, f"wheels[{j}].count", f"export-mujoco: {w.name} "
-                                  f"stands for {w.count} physical wheels; a 3D export places "
-                                  "one (middle) or two (left and right)")
-            if lk.sided and w.count != 2:
-                raise ConfigError(R.source, f"wheels[{j}].count", f"export-mujoco: {w.name} "
-                                  f"is one wheel on the link of {lk.angle}, which is one per "
-                                  "side: give it count 2, or hang it from a central link")
 
 
 def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
@@ -281,9 +174,9 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     tr = track if track is not None else (R.three_d.track if R.three_d.track is not None
                                           else 0.8 * max(max(xg) - min(xg), 4 * radius))
 
-    links, home, owners = _links(model)
+    links, home, owners = rigid_links(model)
     root = R.wheels[R.root_index].carrier
-    _mark_sides(model, links, root)
+    mark_sides(model, links, root)
     diff = R.three_d.differential
     if diff is not None:
         for c in links[root].children:
@@ -294,7 +187,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     def lat(side: str) -> float:
         return {"left": tr / 2, "right": -tr / 2, "": 0.0}[side]
 
-    def sides(lk: _Link) -> tuple[str, ...]:
+    def sides(lk: Link) -> tuple[str, ...]:
         return SIDES if lk.sided else ("",)
 
     def sfx(side: str) -> str:
@@ -334,8 +227,8 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     written: list[float] = []
     mj = ET.Element("mujoco", model=R.name)
     ET.SubElement(mj, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
-    ET.SubElement(mj, "option", timestep=_fmt(timestep), integrator="implicitfast",
-                  cone="elliptic", gravity=_fmt([0, 0, -GRAVITY]), impratio=_fmt(impratio),
+    ET.SubElement(mj, "option", timestep=fmt(timestep), integrator="implicitfast",
+                  cone="elliptic", gravity=fmt([0, 0, -GRAVITY]), impratio=fmt(impratio),
                   noslip_iterations=str(int(noslip_iterations)))
     ET.SubElement(mj, "size", memory="20M")
     default = ET.SubElement(mj, "default")
@@ -347,7 +240,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     # The ground covers the wheels from the route's start pose to its end pose.
     P1 = kin.positions(kin.assemble(hi, th), th)
     ends = [Q[w.centre][0] for Q in (P, P1) for w in R.wheels]
-    _ground(model.terrain, (min(ends), max(ends)), world, tr, radius, mu_mj, ground_step)
+    add_ground(model.terrain, (min(ends), max(ends)), world, tr, radius, mu_mj, ground_step)
 
     # Frames at the start pose: origin at the pivot, rotated by the link's angle (the root and
     # the differential's body: not rotated, so that the root's slides are along world x and z).
@@ -382,10 +275,11 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     wheels: list[PhysicalWheel] = []
     site_names: set[str] = set()
 
-    def inertial(el: ET.Element, items: list[tuple[float, float, str]], origin, a, y, half):
+    def inertial(el: ET.Element, items: list[tuple[float, float, str]], origin: np.ndarray,
+                 a: float, y: float, half: int) -> None:
         if not items:
-            ET.SubElement(el, "inertial", pos="0 0 0", mass=_fmt(FILLER_MASS),
-                          diaginertia=_fmt([FILLER_INERTIA] * 3))
+            ET.SubElement(el, "inertial", pos="0 0 0", mass=fmt(FILLER_MASS),
+                          diaginertia=fmt([FILLER_INERTIA] * 3))
             written.append(FILLER_MASS)
             return
         # One point mass per planar body on this link: combine (parallel-axis in the plane).
@@ -395,8 +289,8 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
         cg = (ms[:, None] * cs).sum(0) / mt
         iy = float(sum(i / half for _, i, _ in items)
                    + sum(m * float(np.sum((c - cg) ** 2)) for m, c in zip(ms, cs, strict=True)))
-        ET.SubElement(el, "inertial", pos=_fmt(pos3(cg, 0.0)), mass=_fmt(mt),
-                      diaginertia=_fmt([iy, iy, iy]))
+        ET.SubElement(el, "inertial", pos=fmt(pos3(cg, 0.0)), mass=fmt(mt),
+                      diaginertia=fmt([iy, iy, iy]))
         written.append(mt)
 
     def add_link(k: str, parent_el: ET.Element, parent_frame: tuple, parent_y: float,
@@ -410,7 +304,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
         po, pa = parent_frame
         rel = local(origin, po, pa)
         el = ET.SubElement(parent_el, "body", name=name,
-                           pos=_fmt(pos3(rel, y - parent_y)), quat=_fmt(_quat_y(a - pa)))
+                           pos=fmt(pos3(rel, y - parent_y)), quat=fmt(quat_y(a - pa)))
         half = 2 if lk.sided else 1  # the root (body or rockers) is never sided
         if is_root_body:
             ET.SubElement(el, "joint", name="root_x", type="slide", axis="1 0 0")
@@ -438,13 +332,13 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
             for sd, dy in [(side, 0.0)] + [(sd, lat(sd) - y) for sd in extra]:
                 site_names.add(p + sfx(sd))
                 ET.SubElement(el, "site", name=p + sfx(sd),
-                              pos=_fmt(pos3(local(P[p], origin, a), dy)),
+                              pos=fmt(pos3(local(P[p], origin, a), dy)),
                               size="0.008", rgba="0.9 0.5 0.1 1")
-        for seg in _segments(R, owners, k):
+        for seg in link_segments(R, owners, k):
             a_, b_ = (pos3(local(P[q], origin, a), 0.0) for q in seg)
             if np.linalg.norm(np.subtract(a_, b_)) > 1e-6:
                 ET.SubElement(el, "geom", type="capsule", size="0.012",
-                              fromto=_fmt(list(a_) + list(b_)), group="1")
+                              fromto=fmt(list(a_) + list(b_)), group="1")
         for j in lk.wheels:
             w = R.wheels[j]
             wsides = SIDES if (w.count == 2 and not (lk.sided or rocker)) else (side,)
@@ -452,15 +346,15 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
                 wname = f"{w.name}{sfx(ws)}"
                 dy = lat(ws) - y
                 wb = ET.SubElement(el, "body", name=wname,
-                                   pos=_fmt(pos3(local(P[w.centre], origin, a), dy)))
-                ET.SubElement(wb, "inertial", pos="0 0 0", mass=_fmt(m_wheel),
-                              diaginertia=_fmt([i_wheel / 2, i_wheel, i_wheel / 2]))
+                                   pos=fmt(pos3(local(P[w.centre], origin, a), dy)))
+                ET.SubElement(wb, "inertial", pos="0 0 0", mass=fmt(m_wheel),
+                              diaginertia=fmt([i_wheel / 2, i_wheel, i_wheel / 2]))
                 written.append(m_wheel)
                 ET.SubElement(wb, "joint", name=f"spin_{wname}", type="hinge", axis="0 1 0")
                 ET.SubElement(wb, "geom", name=f"tyre_{wname}", type="sphere",
-                              size=_fmt(radius), contype="1", conaffinity="0", condim="3",
-                              solref=_fmt(solref),
-                              friction=_fmt([mu_mj, 0.0, 0.0]), rgba="0.15 0.15 0.15 0.6")
+                              size=fmt(radius), contype="1", conaffinity="0", condim="3",
+                              solref=fmt(solref),
+                              friction=fmt([mu_mj, 0.0, 0.0]), rgba="0.15 0.15 0.15 0.6")
                 ET.SubElement(wb, "site", name=f"centre_{wname}", pos="0 0 0", size="0.01")
                 wheels.append(PhysicalWheel(w.name, j, ws, wname, f"spin_{wname}",
                                             f"motor_{wname}", f"tyre_{wname}", w.count))
@@ -494,7 +388,7 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
         for side in (SIDES if both else ("",)):
             sa, sb = sp.a + sfx(side), sp.b + sfx(side)
             t = ET.SubElement(tendon, "spatial", name=f"{sp.name}{sfx(side)}",
-                              stiffness=_fmt(k_s / (2 if both else 1)), springlength=_fmt(l0),
+                              stiffness=fmt(k_s / (2 if both else 1)), springlength=fmt(l0),
                               width="0.004", rgba="0.8 0.2 0.2 1")
             ET.SubElement(t, "site", site=sa)
             ET.SubElement(t, "site", site=sb)
@@ -504,9 +398,9 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
         # A DC motor: τ = τ_stall·(ctrl − ω/ω0), ctrl in [−1, 1]: at full command the torque
         # falls with speed along the planar model's torque–speed line.
         ET.SubElement(act, "general", name=w.actuator, joint=w.joint, ctrlrange="-1 1",
-                      gainprm=_fmt(mo.stall_torque),
+                      gainprm=fmt(mo.stall_torque),
                       biastype="affine",
-                      biasprm=_fmt([0.0, 0.0, -mo.stall_torque / mo.no_load_speed]))
+                      biasprm=fmt([0.0, 0.0, -mo.stall_torque / mo.no_load_speed]))
     ET.indent(mj, space="  ")
     xml = ET.tostring(mj, encoding="unicode")
     total = float(sum(written))
@@ -514,73 +408,3 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
         raise RuntimeError(f"export-mujoco: {total} kg written for a {total_desc} kg rover")
     return MujocoExport(xml, tuple(wheels), angle_joints, ang, root_pt, tuple(loops), total,
                         filler_total, float(tr), c0, differential)
-
-
-def _segments(R, owners: dict[str, set], k: str) -> list[tuple[str, str]]:
-    """Drawn link segments that lie on link ``k`` (both ends rigid with it)."""
-    out = []
-    for ln in R.links:
-        for a, b in zip(ln[:-1], ln[1:], strict=True):
-            if k in owners.get(a, set()) and k in owners.get(b, set()):
-                out.append((a, b))
-    return out
-
-
-def _ground(terrain, wheels_x: tuple[float, float], world: ET.Element, track: float,
-            radius: float, mu: float, step: float) -> None:
-    """The terrain extruded across the track under wheel centres from ``wheels_x[0]`` to
-    ``wheels_x[1]`` (m): a plane on flat ground, else one box per straight piece of the
-    profile."""
-    x_lo, x_hi = wheels_x[0] - 2 * radius - 0.3, wheels_x[1] + 2 * radius + 0.3
-    width = track + 4 * radius + 0.4
-    n = int(math.ceil((x_hi - x_lo) / step)) + 1
-    xs = np.linspace(x_lo, x_hi, n)
-    h = terrain.heights(xs)
-    friction = _fmt([mu, 0.0, 0.0])
-    if float(h.max() - h.min()) < 1e-9:
-        ET.SubElement(world, "geom", name="ground", type="plane",
-                      size=_fmt([(x_hi - x_lo) / 2 + 1, width / 2 + 1, 0.1]),
-                      pos=_fmt([(x_lo + x_hi) / 2, 0, float(h[0])]), contype="0",
-                      conaffinity="1", condim="3", friction=friction, rgba="0.6 0.6 0.55 1")
-        return
-    # Boxes, one per straight piece of the profile (Douglas–Peucker within GROUND_TOL): a
-    # sphere meets one or a few of them (a height field of the same resolution gave ~10
-    # contacts per wheel and 25× the step time), and a convex corner is a box edge, about
-    # which the wheel turns as on the planar model's envelope.
-    keep = _simplify(xs, h, GROUND_TOL)
-    V = np.column_stack([xs[keep], h[keep]])
-    n_seg = len(V) - 1
-    d = np.diff(V, axis=0)
-    L = np.hypot(d[:, 0], d[:, 1])
-    phi = np.arctan2(d[:, 1], d[:, 0])
-    for i in range(n_seg):
-        a, b = V[i], V[i + 1]
-        seg = float(L[i])
-        nrm = np.array([-math.sin(phi[i]), math.cos(phi[i])])
-        c = 0.5 * (a + b) - nrm * GROUND_DEPTH
-        ET.SubElement(world, "geom", name=f"ground_{i}", type="box",
-                      size=_fmt([seg / 2, width / 2, GROUND_DEPTH]),
-                      pos=_fmt([c[0], 0.0, c[1]]), quat=_fmt(_quat_y(float(phi[i]))),
-                      contype="0", conaffinity="1", condim="3", friction=friction,
-                      rgba="0.6 0.6 0.55 1")
-
-
-def _simplify(x: np.ndarray, y: np.ndarray, tol: float) -> np.ndarray:
-    """Indices of a polyline's vertices that keep every dropped one within ``tol`` (m) of it
-    (Douglas–Peucker)."""
-    keep = np.zeros(len(x), dtype=bool)
-    keep[[0, -1]] = True
-    stack = [(0, len(x) - 1)]
-    while stack:
-        i, j = stack.pop()
-        if j <= i + 1:
-            continue
-        dx, dy = x[j] - x[i], y[j] - y[i]
-        L = math.hypot(dx, dy)
-        dist = np.abs(dy * (x[i + 1:j] - x[i]) - dx * (y[i + 1:j] - y[i])) / L
-        k = int(np.argmax(dist))
-        if dist[k] > tol:
-            m = i + 1 + k
-            keep[m] = True
-            stack += [(i, m), (m, j)]
-    return np.flatnonzero(keep)

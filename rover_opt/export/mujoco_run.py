@@ -21,28 +21,18 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import yaml
 
-from rover_opt.analysis.simulate import inverse_dynamics
-from rover_opt.core.errors import UsageError
+from rover_opt.analysis.simulate import Route, inverse_dynamics
+from rover_opt.core.runs import RunOwner, staged_folder
 from rover_opt.core.util import Progress
 from rover_opt.export.mjcf import MujocoExport, export_mujoco
+from rover_opt.export.mujoco_rig import Rig, import_mujoco
 from rover_opt.rover.dynamics import GRAVITY, RoverModel
 
 CONTROL_STEPS = 5        # MuJoCo steps per control update (1 kHz at 2e-4 s)
-SETTLE_TIME = 1.0        # s at rest before driving; loads averaged over its last fifth
-BRAKE = 2.0              # N·m·s/rad: wheel damping while settling
 FRAME_DT = 0.04          # s between recorded poses (animation)
 MU_MARGIN = 0.2          # MuJoCo friction above the planar μ (the QP drives a wheel to μ·N)
-
-
-def import_mujoco() -> Any:
-    """The ``mujoco`` package, or a one-line error saying how to install it."""
-    try:
-        import mujoco
-    except ImportError:
-        raise UsageError("this command needs the mujoco package: pip install "
-                         "'rover_opt[mujoco]' (or pip install mujoco)") from None
-    return mujoco
 
 
 @dataclass
@@ -56,103 +46,17 @@ class MujocoRun:
     export: MujocoExport
 
 
-class Rig:
-    """An exported model loaded in MuJoCo with what the validation reads and commands:
-    per physical wheel its normal force and slip, the reference wheel's speed, and motor
-    commands for wanted torques (within the torque–speed limit)."""
-
-    def __init__(self, mujoco: Any, model: RoverModel, ex: MujocoExport):
-        self.mj, self.ex, self.rover = mujoco, ex, model.rover
-        m = self.m = mujoco.MjModel.from_xml_string(ex.xml)
-        self.d = mujoco.MjData(m)
-        J = mujoco.mjtObj.mjOBJ_JOINT
-        names = [mujoco.mj_id2name(m, J, i) for i in range(m.njnt)]
-        self.qadr = {n: int(m.jnt_qposadr[i]) for i, n in enumerate(names)}
-        self.vadr = {n: int(m.jnt_dofadr[i]) for i, n in enumerate(names)}
-        self.body_w = [int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, w.body))
-                       for w in ex.wheels]
-        self.spin_v = np.array([self.vadr[w.joint] for w in ex.wheels])
-        self.ref_k = [k for k, w in enumerate(ex.wheels) if w.planar == self.rover.reference_wheel]
-        self.counts = np.array([w.count for w in ex.wheels], dtype=float)
-        self.windex = np.array([w.index for w in ex.wheels])
-        self.nwp = len(ex.wheels)
-        self.site_ids = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i): i
-                         for i in range(m.nsite)}
-        self.geom_to_wheel = np.full(m.ngeom, -1)
-        for k, w in enumerate(ex.wheels):
-            self.geom_to_wheel[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, w.geom)] = k
-        self._xpos = np.zeros((self.nwp, 3))
-        self._vel = np.zeros((self.nwp, 6))
-        mujoco.mj_forward(m, self.d)
-
-    def _wheel_velocities(self) -> None:
-        for i in range(self.nwp):
-            self.mj.mj_objectVelocity(self.m, self.d, self.mj.mjtObj.mjOBJ_BODY, self.body_w[i],
-                                      self._vel[i], 0)
-            self._xpos[i] = self.d.xpos[self.body_w[i]]
-
-    def wheel_contacts(self, fresh: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """Normal force (N) and the largest contact-point slip speed (m/s) of every wheel
-        (``fresh=False``: with the wheel velocities already read at this state)."""
-        d, nwp = self.d, self.nwp
-        N, slip = np.zeros(nwp), np.zeros(nwp)
-        nc = d.ncon
-        if nc == 0:
-            return N, slip
-        con = d.contact
-        g = con.geom[:nc]
-        k = np.maximum(self.geom_to_wheel[g[:, 0]], self.geom_to_wheel[g[:, 1]])
-        ok = k >= 0
-        k = k[ok]
-        # Elliptic cones: a contact's first constraint row is its normal force.
-        np.add.at(N, k, d.efc_force[con.efc_address[:nc][ok]])
-        if fresh:
-            self._wheel_velocities()
-        r = con.pos[:nc][ok] - self._xpos[k]
-        v = self._vel[k, 3:] + np.cross(self._vel[k, :3], r)
-        n = con.frame[:nc][ok][:, :3]
-        vt = v - np.sum(v * n, axis=1)[:, None] * n
-        np.maximum.at(slip, k, np.linalg.norm(vt, axis=1))
-        return N, slip
-
-    def ref_speed(self) -> float:
-        """Speed of the reference wheel's centre (mean of its physical wheels), m/s; reads
-        every wheel's velocity, which :meth:`wheel_contacts` may then reuse."""
-        self._wheel_velocities()
-        v = self._vel[self.ref_k, 3:]
-        return float(np.mean(np.copysign(np.linalg.norm(v, axis=1), v[:, 0])))
-
-    def command(self, tau_phys: np.ndarray) -> None:
-        """Motor commands for torques per physical wheel (N·m), clipped to the torque–speed
-        limit τ_stall·(1 − |ω|/ω0)."""
-        mo = self.rover.motors
-        om = self.d.qvel[self.spin_v]
-        lim = mo.stall_torque * np.maximum(0.0, 1 - np.abs(om) / mo.no_load_speed)
-        tau_phys = np.clip(tau_phys, -lim, lim)
-        self.d.ctrl[:] = np.clip(tau_phys / mo.stall_torque + om / mo.no_load_speed, -1.0, 1.0)
-
-    def settle(self, duration: float = SETTLE_TIME) -> np.ndarray:
-        """Stand still with the wheels braked; the normal forces per physical wheel (N),
-        averaged over the last fifth."""
-        m, d = self.m, self.d
-        n = int(round(duration / m.opt.timestep))
-        loads = []
-        for k in range(n):
-            self.command(-BRAKE * d.qvel[self.spin_v])
-            self.mj.mj_step(m, d)
-            if k >= 0.8 * n:
-                loads.append(self.wheel_contacts()[0])
-        return np.mean(loads, axis=0)
-
-    def planar_statics(self, model: RoverModel, theta: np.ndarray) -> np.ndarray:
-        """The planar normal forces at the start pose at rest, per physical wheel (a pair's
-        split evenly), N."""
-        return model.evaluate(self.ex.c_start, theta).Nx0[self.windex] / self.counts
-
-
 def static_loads(model: RoverModel, theta: np.ndarray | None = None, **export_options: Any
                  ) -> tuple[np.ndarray, np.ndarray, float, MujocoExport]:
     """Settled MuJoCo wheel loads at the route's start against the planar statics.
+
+    Parameters
+    ----------
+    model : RoverModel
+    theta : ndarray, optional
+        Parameter values (default: the description's).
+    **export_options
+        Passed to :func:`rover_opt.export.mjcf.export_mujoco`.
 
     Returns
     -------
@@ -365,10 +269,27 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
     return MujocoRun(summary, series, fr, pl, ex)
 
 
-def planar_frames(model: RoverModel, th: np.ndarray, route, sigmas: np.ndarray) -> dict:
-    """The planar poses at arc lengths ``sigmas`` (coordinates interpolated along the route)
-    and the ground under them, for drawing: point names, positions (frames × points × 2), wheel
-    radius and the ground polyline."""
+def planar_frames(model: RoverModel, th: np.ndarray, route: Route, sigmas: np.ndarray
+                  ) -> dict[str, np.ndarray]:
+    """The planar poses at arc lengths ``sigmas`` and the ground under them, for drawing.
+
+    Parameters
+    ----------
+    model : RoverModel
+    th : ndarray
+        Parameter values.
+    route : Route
+        The assembled route (``simulate.build_route``); its coordinates are interpolated.
+    sigmas : ndarray (frames,)
+        Arc lengths of the reference wheel's centre, m.
+
+    Returns
+    -------
+    dict
+        ``planar_points`` (point names), ``planar_pos`` (frames × points × 2, m),
+        ``radius`` (the wheel radius, m), ``ground_x`` and ``ground_y`` (the ground
+        polyline under the frames, m).
+    """
     C = np.column_stack([np.interp(sigmas, route.sigma, route.C[:, i])
                          for i in range(route.C.shape[1])])
     kin = model.kin
@@ -391,14 +312,31 @@ def planar_frames(model: RoverModel, th: np.ndarray, route, sigmas: np.ndarray) 
 def write_validation(run: MujocoRun, model: RoverModel, out: str | Path, force: bool = False
                      ) -> Path:
     """Write a run folder: summary.json, series.csv (MuJoCo and planar per sample),
-    planar.csv, model.xml, frames.npz (poses for ``rover-opt animate``) and figures."""
-    from rover_opt.core.runs import RunOwner, staged_folder
+    planar.csv, model.xml, rover.yaml, frames.npz (poses for ``rover-opt animate``) and
+    validation.png.
+
+    Parameters
+    ----------
+    run : MujocoRun
+        Of :func:`validate_mujoco`.
+    model : RoverModel
+        The rover it ran.
+    out : str or Path
+        The run folder (written whole, or not at all).
+    force : bool
+        Replace a run folder that rover-opt made.
+
+    Returns
+    -------
+    Path
+        The folder.
+    """
+    # matplotlib loads only when a run is written, not for the export or a bare run
     from rover_opt.plots.report import mujoco_figures
 
     final = Path(out)
     with staged_folder(final, RunOwner("validate-mujoco", model.rover.name), force) as tmp:
         (tmp / "model.xml").write_text(run.export.xml)
-        import yaml
         (tmp / "rover.yaml").write_text(yaml.safe_dump(model.rover.to_dict(), sort_keys=False))
         run.series.to_csv(tmp / "series.csv", index=False)
         run.planar.to_csv(tmp / "planar.csv", index=False)
@@ -408,5 +346,6 @@ def write_validation(run: MujocoRun, model: RoverModel, out: str | Path, force: 
     return final
 
 
+# Rig and import_mujoco (mujoco_rig) are part of the validation's interface, as before.
 __all__ = ["MujocoRun", "Rig", "import_mujoco", "static_loads", "validate_mujoco",
            "write_validation"]

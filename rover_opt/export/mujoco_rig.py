@@ -1,0 +1,195 @@
+"""An exported rover loaded in MuJoCo: what the validation run reads and commands
+(docs/model.md §13).
+
+:func:`import_mujoco` imports the optional ``mujoco`` package with a one-line error when it is
+missing; :class:`Rig` loads a :class:`~rover_opt.export.mjcf.MujocoExport` and reads every
+physical wheel's normal force and slip, the reference wheel's speed, and sets the motor
+commands for wanted torques.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rover_opt.core.errors import UsageError
+from rover_opt.export.mjcf import MujocoExport
+from rover_opt.rover.dynamics import RoverModel
+
+SETTLE_TIME = 1.0        # s at rest before driving; loads averaged over its last fifth
+BRAKE = 2.0              # N·m·s/rad: wheel damping while settling
+
+
+def import_mujoco() -> Any:
+    """The ``mujoco`` package, imported on first use.
+
+    Returns
+    -------
+    module
+        ``mujoco``.
+
+    Raises
+    ------
+    UsageError
+        One line saying how to install it, when it is not installed.
+    """
+    try:  # MuJoCo (optional, heavy) loads only for the commands that use it
+        import mujoco
+    except ImportError:
+        raise UsageError("this command needs the mujoco package: pip install "
+                         "'rover_opt[mujoco]' (or pip install mujoco)") from None
+    return mujoco
+
+
+class Rig:
+    """An exported model loaded in MuJoCo with what the validation reads and commands:
+    per physical wheel its normal force and slip, the reference wheel's speed, and motor
+    commands for wanted torques (within the torque–speed limit).
+
+    Parameters
+    ----------
+    mujoco : module
+        The ``mujoco`` package (:func:`import_mujoco`).
+    model : RoverModel
+        The rover that was exported.
+    ex : MujocoExport
+        Its export (:func:`rover_opt.export.mjcf.export_mujoco`).
+    """
+
+    def __init__(self, mujoco: Any, model: RoverModel, ex: MujocoExport) -> None:
+        self.mj, self.ex, self.rover = mujoco, ex, model.rover
+        m = self.m = mujoco.MjModel.from_xml_string(ex.xml)
+        self.d = mujoco.MjData(m)
+        J = mujoco.mjtObj.mjOBJ_JOINT
+        names = [mujoco.mj_id2name(m, J, i) for i in range(m.njnt)]
+        self.qadr = {n: int(m.jnt_qposadr[i]) for i, n in enumerate(names)}
+        self.vadr = {n: int(m.jnt_dofadr[i]) for i, n in enumerate(names)}
+        self.body_w = [int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, w.body))
+                       for w in ex.wheels]
+        self.spin_v = np.array([self.vadr[w.joint] for w in ex.wheels])
+        self.ref_k = [k for k, w in enumerate(ex.wheels) if w.planar == self.rover.reference_wheel]
+        self.counts = np.array([w.count for w in ex.wheels], dtype=float)
+        self.windex = np.array([w.index for w in ex.wheels])
+        self.nwp = len(ex.wheels)
+        self.site_ids = {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i): i
+                         for i in range(m.nsite)}
+        self.geom_to_wheel = np.full(m.ngeom, -1)
+        for k, w in enumerate(ex.wheels):
+            self.geom_to_wheel[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, w.geom)] = k
+        self._xpos = np.zeros((self.nwp, 3))
+        self._vel = np.zeros((self.nwp, 6))
+        mujoco.mj_forward(m, self.d)
+
+    def _wheel_velocities(self) -> None:
+        """Read every wheel body's velocity and position (for :meth:`wheel_contacts`)."""
+        for i in range(self.nwp):
+            self.mj.mj_objectVelocity(self.m, self.d, self.mj.mjtObj.mjOBJ_BODY, self.body_w[i],
+                                      self._vel[i], 0)
+            self._xpos[i] = self.d.xpos[self.body_w[i]]
+
+    def wheel_contacts(self, fresh: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """The contact state of every physical wheel.
+
+        Parameters
+        ----------
+        fresh : bool
+            Read the wheel velocities (False: reuse those :meth:`ref_speed` read at this
+            state).
+
+        Returns
+        -------
+        N : ndarray (physical wheels,)
+            Normal force, N.
+        slip : ndarray (physical wheels,)
+            The largest contact-point slip speed, m/s.
+        """
+        d, nwp = self.d, self.nwp
+        N, slip = np.zeros(nwp), np.zeros(nwp)
+        nc = d.ncon
+        if nc == 0:
+            return N, slip
+        con = d.contact
+        g = con.geom[:nc]
+        k = np.maximum(self.geom_to_wheel[g[:, 0]], self.geom_to_wheel[g[:, 1]])
+        ok = k >= 0
+        k = k[ok]
+        # Elliptic cones: a contact's first constraint row is its normal force.
+        np.add.at(N, k, d.efc_force[con.efc_address[:nc][ok]])
+        if fresh:
+            self._wheel_velocities()
+        r = con.pos[:nc][ok] - self._xpos[k]
+        v = self._vel[k, 3:] + np.cross(self._vel[k, :3], r)
+        n = con.frame[:nc][ok][:, :3]
+        vt = v - np.sum(v * n, axis=1)[:, None] * n
+        np.maximum.at(slip, k, np.linalg.norm(vt, axis=1))
+        return N, slip
+
+    def ref_speed(self) -> float:
+        """The speed of the reference wheel's centre (mean of its physical wheels).
+
+        Reads every wheel's velocity, which :meth:`wheel_contacts` may then reuse.
+
+        Returns
+        -------
+        float
+            m/s, signed by the direction along x.
+        """
+        self._wheel_velocities()
+        v = self._vel[self.ref_k, 3:]
+        return float(np.mean(np.copysign(np.linalg.norm(v, axis=1), v[:, 0])))
+
+    def command(self, tau_phys: np.ndarray) -> None:
+        """Set the motor commands for wanted torques, clipped to the torque–speed limit
+        τ_stall·(1 − |ω|/ω0).
+
+        Parameters
+        ----------
+        tau_phys : ndarray (physical wheels,)
+            Torque per physical wheel, N·m.
+        """
+        mo = self.rover.motors
+        om = self.d.qvel[self.spin_v]
+        lim = mo.stall_torque * np.maximum(0.0, 1 - np.abs(om) / mo.no_load_speed)
+        tau_phys = np.clip(tau_phys, -lim, lim)
+        self.d.ctrl[:] = np.clip(tau_phys / mo.stall_torque + om / mo.no_load_speed, -1.0, 1.0)
+
+    def settle(self, duration: float = SETTLE_TIME) -> np.ndarray:
+        """Stand still with the wheels braked.
+
+        Parameters
+        ----------
+        duration : float
+            Simulated time, s.
+
+        Returns
+        -------
+        ndarray (physical wheels,)
+            Normal force per physical wheel averaged over the last fifth, N.
+        """
+        m, d = self.m, self.d
+        n = int(round(duration / m.opt.timestep))
+        loads = []
+        for k in range(n):
+            self.command(-BRAKE * d.qvel[self.spin_v])
+            self.mj.mj_step(m, d)
+            if k >= 0.8 * n:
+                loads.append(self.wheel_contacts()[0])
+        return np.mean(loads, axis=0)
+
+    def planar_statics(self, model: RoverModel, theta: np.ndarray) -> np.ndarray:
+        """The planar normal forces at the start pose at rest.
+
+        Parameters
+        ----------
+        model : RoverModel
+        theta : ndarray
+            Parameter values.
+
+        Returns
+        -------
+        ndarray (physical wheels,)
+            Per physical wheel (a pair's planar load split evenly), N.
+        """
+        return model.evaluate(self.ex.c_start, theta).Nx0[self.windex] / self.counts
+
