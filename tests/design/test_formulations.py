@@ -12,8 +12,7 @@ from rover_opt.design.limits import Limits
 from rover_opt.design.nlp import transcription as P
 from rover_opt.design.nlp.node import build_node
 from rover_opt.design.study import load_study, prepare
-
-from .conftest import BUMP, CEDRA, ROOT
+from tests.common import BUMP, CEDRA, ROOT
 
 SPEED = 0.2
 ROVERS = [CEDRA, ROOT / "configs" / "rocker_bogie.yaml", ROOT / "configs" / "six_wheeler.yaml"]

@@ -6,8 +6,7 @@ import pytest
 from rover_opt import load_rover, rover_from_dict
 from rover_opt.plots.dimensions import dimension_legs, rest_pose
 from rover_opt.plots.drawing import parameter_figure
-
-from .conftest import CEDRA, ROOT, cart_dict
+from tests.common import CEDRA, ROOT, cart_dict
 
 ROVERS = {"cedra": lambda: load_rover(CEDRA),
           "rocker_bogie": lambda: load_rover(ROOT / "configs" / "rocker_bogie.yaml"),

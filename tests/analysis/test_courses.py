@@ -18,8 +18,8 @@ from rover_opt.ground.terrain import Terrain
 from rover_opt.ground.terrain_file import load_terrain, terrain_from_dict
 from rover_opt.rover.dynamics import RoverModel
 from rover_opt.rover.rover_file import load_rover
+from tests.common import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 CART = ROOT / "tests" / "data" / "cart.yaml"
 R = 0.1
 

@@ -13,8 +13,7 @@ from rover_opt.core import compiled as comp
 from rover_opt.core.compiled import compile_function, use_kernels
 from rover_opt.rover.dynamics import TERM_NAMES
 from rover_opt.rover.traction import TractionController
-
-from .conftest import BUMP, ROOT
+from tests.common import BUMP, ROOT
 
 HAVE_CC = comp.compiler() is not None
 needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler")

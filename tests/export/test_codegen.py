@@ -18,8 +18,7 @@ from rover_opt.export.harness import (
     run_harness,
 )
 from rover_opt.export.qp_closed import closed_form, closed_pick
-
-from .conftest import BUMP, CEDRA, ROOT
+from tests.common import BUMP, CEDRA, ROOT
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc)")
 

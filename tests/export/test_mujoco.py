@@ -12,8 +12,7 @@ from rover_opt import RoverModel, load_rover, load_terrain, rover_from_dict
 from rover_opt.cli import main
 from rover_opt.core.errors import ConfigError
 from rover_opt.export.mjcf import FILLER_MASS, export_mujoco
-
-from .conftest import ROOT
+from tests.common import ROOT
 
 mujoco = pytest.importorskip("mujoco")
 

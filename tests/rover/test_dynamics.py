@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from rover_opt.rover.dynamics import GRAVITY
-
-from .conftest import assemble_at
+from tests.common import assemble_at
 
 X2 = [-0.55, -0.3, -0.1, 0.05, 0.2, 0.45]
 

@@ -6,8 +6,7 @@ import yaml
 
 from rover_opt import load_rover
 from rover_opt.cli import main
-
-from .conftest import ROOT
+from tests.common import ROOT
 
 ENERGY = ROOT / "studies" / "cedra_energy.yaml"
 

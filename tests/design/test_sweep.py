@@ -6,8 +6,7 @@ import pytest
 import rover_opt.design.sweep as sweep
 from rover_opt.cli import main
 from rover_opt.design.sweep import is_monotone, run_pareto
-
-from .conftest import ROOT
+from tests.common import ROOT
 
 STUDY = ROOT / "studies" / "cedra_energy.yaml"
 OBJ = ("energy", "peak_torque")

@@ -20,8 +20,7 @@ from rover_opt.design.verify import TRACKING_TOL
 from rover_opt.ground.terrain import FLAT
 from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.contact import LagrangeContact
-
-from .conftest import BUMP, CEDRA, ROOT
+from tests.common import BUMP, CEDRA, ROOT
 
 STUDY = ROOT / "studies" / "cedra_energy_free_speed.yaml"
 

@@ -5,8 +5,7 @@ import pytest
 
 from rover_opt.rover.contact import LagrangeContact
 from rover_opt.rover.dynamics import GRAVITY
-
-from .conftest import assemble_at
+from tests.common import assemble_at
 
 CASES = [(-0.5, 0.2, (1.0, 2.0, 2.0, 1.0)), (-0.15, 0.45, (2.5, -1.0, 3.0, 0.5)),
          (0.1, 0.0, (0.0, 0.0, 0.0, 0.0)), (0.35, 1.2, (-1.0, 4.0, 1.0, 2.0))]
@@ -67,8 +66,7 @@ def test_rocker_bogie_rest_pose_and_statics_follow_design():
     planar wheels."""
     from rover_opt import RoverModel, load_rover
     from rover_opt.ground.terrain import FLAT
-
-    from .conftest import ROOT
+    from tests.common import ROOT
     m = RoverModel(load_rover(ROOT / "configs" / "rocker_bogie.yaml"), FLAT)
     c = m.kin.assemble(0.38, m.theta0)
     P = m.kin.positions(c, m.theta0)
@@ -98,8 +96,7 @@ def test_reference_rover_shares_weight_almost_equally(flat_model):
 def flat_cart():
     from rover_opt import RoverModel, rover_from_dict
     from rover_opt.ground.terrain import FLAT
-
-    from .conftest import cart_dict
+    from tests.common import cart_dict
     return RoverModel(rover_from_dict(cart_dict()), FLAT)
 
 
@@ -107,8 +104,7 @@ def flat_cart():
 def flat_six_wheeler():
     from rover_opt import RoverModel, load_rover
     from rover_opt.ground.terrain import FLAT
-
-    from .conftest import ROOT
+    from tests.common import ROOT
     return RoverModel(load_rover(ROOT / "configs" / "six_wheeler.yaml"), FLAT)
 
 

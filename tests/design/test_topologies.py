@@ -18,8 +18,7 @@ from rover_opt.core.errors import AssemblyError, ConfigError
 from rover_opt.design.compare import Normalization, load_compare, normalize_rover, total_mass
 from rover_opt.ground.features import Step
 from rover_opt.ground.terrain import Terrain
-
-from .conftest import ROOT
+from tests.common import ROOT
 
 ROVERS = {n: ROOT / "configs" / f"{n}.yaml" for n in ("cedra", "rocker_bogie", "six_wheeler")}
 

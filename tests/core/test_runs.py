@@ -18,8 +18,7 @@ from rover_opt.core.runs import (
     remove_stale_partials,
     staged_folder,
 )
-
-from .conftest import CEDRA, ROOT
+from tests.common import CEDRA, ROOT
 
 ENERGY = ROOT / "studies" / "cedra_energy.yaml"
 

@@ -35,8 +35,7 @@ import pytest
 import yaml
 
 from rover_opt.cli import main
-
-from .conftest import ROOT
+from tests.common import ROOT
 
 SEED = 20_445  # the tester's 445 files
 N_ROVER, N_TERRAIN, N_STUDY = 110, 80, 110

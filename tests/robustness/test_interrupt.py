@@ -13,8 +13,7 @@ import time
 import numpy as np
 
 from rover_opt.design.sweep import run_pareto
-
-from .conftest import ROOT
+from tests.common import ROOT
 
 ENERGY = ROOT / "studies" / "cedra_energy.yaml"
 

@@ -4,8 +4,7 @@ import pytest
 import yaml
 
 from rover_opt.cli import main
-
-from .conftest import BUMP, CEDRA, ROOT
+from tests.common import BUMP, CEDRA, ROOT
 
 
 def test_inspect_json_has_the_documented_keys(capsys):
@@ -26,7 +25,7 @@ def test_inspect_json_has_the_documented_keys(capsys):
 
 
 def test_inspect_lists_follow_the_number_of_wheels(tmp_path, capsys):
-    from .conftest import cart_dict
+    from tests.common import cart_dict
     p = tmp_path / "cart.yaml"
     p.write_text(yaml.safe_dump(cart_dict()))
     assert main(["inspect", str(p), "--x2", "0.2", "--json"]) == 0

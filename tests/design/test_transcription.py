@@ -11,8 +11,7 @@ from rover_opt.design.limits import Limits
 from rover_opt.design.nlp import OBJECTIVES, DesignProblem, DesignVariable
 from rover_opt.design.speed import FreeSpeed
 from rover_opt.design.verify import evaluate_design
-
-from .conftest import BUMP, CEDRA
+from tests.common import BUMP, CEDRA
 
 SPEED = 0.2
 

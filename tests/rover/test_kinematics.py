@@ -3,8 +3,7 @@ import pytest
 
 from rover_opt import AssemblyError, RoverModel
 from rover_opt.ground.terrain import FLAT
-
-from .conftest import assemble_at
+from tests.common import assemble_at
 
 DESIGN_POSE = {"W1": (0, .10), "P_m": (.35, .10), "W2": (.20, .10), "W3": (.50, .10),
                "P_a": (.45, .25), "P_b": (.50, .12), "A": (.66, .26), "B": (.68, .13),

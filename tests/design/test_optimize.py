@@ -7,8 +7,7 @@ from rover_opt import RoverModel, load_terrain, rover_from_dict
 from rover_opt.design.limits import Limits
 from rover_opt.design.nlp import DesignProblem, DesignVariable
 from rover_opt.rover.traction import TractionController
-
-from .conftest import BUMP, cart_dict
+from tests.common import BUMP, cart_dict
 
 
 def _node_energy(model, xs, theta, speed, limits):

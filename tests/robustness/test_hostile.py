@@ -12,8 +12,7 @@ import yaml
 
 from rover_opt.cli import main
 from rover_opt.core.errors import ArgumentError
-
-from .conftest import CEDRA, ROOT
+from tests.common import CEDRA, ROOT
 
 ENERGY = ROOT / "studies" / "cedra_energy.yaml"
 

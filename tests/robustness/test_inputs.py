@@ -21,8 +21,7 @@ from rover_opt.core.errors import AssemblyError, ConfigError
 from rover_opt.core.expr import ExprError, names_in, value
 from rover_opt.design.study import check_rover, check_study, load_study
 from rover_opt.ground.terrain import Bump, Terrain, check_route
-
-from .conftest import BUMP, CEDRA, ROOT
+from tests.common import BUMP, CEDRA, ROOT
 
 ENERGY = ROOT / "studies" / "cedra_energy.yaml"
 CEDRA_D = yaml.safe_load(CEDRA.read_text())

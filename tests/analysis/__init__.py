@@ -1,0 +1,1 @@
+"""Tests of simulation, mu_req, climbing and courses."""

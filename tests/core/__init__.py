@@ -1,0 +1,1 @@
+"""Tests of the floor: run folders, compiled kernels."""

@@ -1,0 +1,1 @@
+"""Tests of the design NLP, studies, sweeps and comparisons."""

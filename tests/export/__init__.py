@@ -1,0 +1,1 @@
+"""Tests of C code generation and MuJoCo."""

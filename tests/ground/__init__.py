@@ -1,0 +1,1 @@
+"""Tests of terrains, envelopes and wheel-centre paths."""

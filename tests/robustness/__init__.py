@@ -1,0 +1,1 @@
+"""Tests of fuzzing, hostile input and interrupts."""

@@ -1,0 +1,1 @@
+"""Tests of descriptions, kinematics, dynamics, ground forces and traction."""

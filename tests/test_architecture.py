@@ -1,0 +1,48 @@
+"""The package's layout (docs/model.md, "Architecture"): every module imports on its own in a
+fresh interpreter, modules stay small enough to read, and summary.json's one definition covers
+every field. The layers themselves are import-linter's contract (`lint-imports` in CI)."""
+
+import pkgutil
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import fields
+from pathlib import Path
+
+import rover_opt
+from rover_opt.design.study import StudySummary
+
+PACKAGE = Path(rover_opt.__file__).parent
+MAX_LINES = 500
+
+
+def modules() -> list[str]:
+    return sorted(m.name for m in pkgutil.walk_packages(rover_opt.__path__, "rover_opt.")
+                  if not m.name.endswith("__main__"))
+
+
+def test_every_module_imports_first_in_a_fresh_interpreter():
+    # A module imported first, alone, meets any cycle its imports close (the root package
+    # imports most layers, so this also runs every module's imports in another order).
+    def fresh(name: str) -> tuple[str, str]:
+        p = subprocess.run([sys.executable, "-c", f"import {name}"], capture_output=True,
+                           text=True, timeout=120)
+        return name, p.stderr.strip().splitlines()[-1] if p.returncode else ""
+
+    names = modules()
+    assert len(names) > 60 and "rover_opt.design.study.pipeline" in names
+    with ThreadPoolExecutor(2) as ex:  # the threads only wait on their interpreters
+        failed = {n: err for n, err in ex.map(fresh, names) if err}
+    assert not failed
+
+
+def test_no_module_is_over_500_lines():
+    long = {str(p.relative_to(PACKAGE)): n for p in PACKAGE.rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > MAX_LINES}
+    assert not long
+
+
+def test_summary_json_order_names_every_field_once():
+    names = [f.name for f in fields(StudySummary)]
+    assert sorted(StudySummary.ORDER) == sorted(names)
+    assert len(set(StudySummary.ORDER)) == len(StudySummary.ORDER)
