@@ -8,6 +8,7 @@ commands that use them, so that every other command and ``--help`` start without
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import sys
@@ -222,9 +223,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_draw(args: argparse.Namespace) -> int:
-    import io
-
-    from rover_opt.plots.drawing import parameter_figure
+    from rover_opt.plots.drawing import parameter_figure  # matplotlib: only for this command
 
     rover = load_rover(args.rover)
     out = _new_file(Path(args.out) if args.out else Path(f"{rover.name}_parameters.png"),
