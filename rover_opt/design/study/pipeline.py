@@ -232,13 +232,7 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
     speed_profile = None if study.profile is None else \
         _free_speed_summary(prep, res, m_opt, df_opt, runs, progress)
     summary = StudySummary(
-        study=study.name, status=status, solver_status=res.status,
-        objective=res.cost, objective_weights=study.weights,
-        solve_seconds=res.stats["solve_seconds"], build_seconds=res.stats["build_seconds"],
-        wall_seconds=time.perf_counter() - t0, iterations=res.stats["iterations"],
-        n_variables=res.stats["n_variables"], n_constraints=res.stats["n_constraints"],
-        compiled_callbacks=res.stats.get("compiled_callbacks"),
-        nodes=study.nodes, verification_states=n_fine,
+        **_solve_fields(study, res, status, n_fine, t0),
         path=path_summary(model),
         initial={k: getattr(m_init, k) for k in METRIC_NAMES},
         optimized={k: getattr(m_opt, k) for k in METRIC_NAMES},
@@ -251,6 +245,18 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
         traversal_time_s=m_opt.traversal_time_s,
         speed_profile=speed_profile)
     return StudyResult(status, status == "optimal", res, m_init, m_opt, summary, runs=runs)
+
+
+def _solve_fields(study: Study, res: Any, status: str, n_fine: int, t0: float) -> dict:
+    """The summary's fields every study has, one terrain or a course: the status, the solve's
+    outcome, timings (s) and size, and the grids."""
+    return dict(study=study.name, status=status, solver_status=res.status, objective=res.cost,
+                objective_weights=study.weights, solve_seconds=res.stats["solve_seconds"],
+                build_seconds=res.stats["build_seconds"],
+                wall_seconds=time.perf_counter() - t0, iterations=res.stats["iterations"],
+                n_variables=res.stats["n_variables"], n_constraints=res.stats["n_constraints"],
+                compiled_callbacks=res.stats.get("compiled_callbacks"), nodes=study.nodes,
+                verification_states=n_fine)
 
 
 def _free_speed_summary(prep: Prepared, res: DesignResult, m_opt: Metrics,
@@ -332,14 +338,8 @@ def _solve_and_verify_course(study: Study, rover: RoverDescription,
     status = classify(res, feasible)
     first = res.results[study.scenarios[0].name]
     summary = StudySummary(
-        study=study.name, status=status, solver_status=res.status,
-        objective=res.cost, objective_weights=study.weights,
+        **_solve_fields(study, res, status, n_fine, t0),
         aggregate=study.aggregate, scenario_objectives=res.scenario_costs,
-        solve_seconds=res.stats["solve_seconds"], build_seconds=res.stats["build_seconds"],
-        wall_seconds=time.perf_counter() - t0, iterations=res.stats["iterations"],
-        n_variables=res.stats["n_variables"], n_constraints=res.stats["n_constraints"],
-        compiled_callbacks=res.stats.get("compiled_callbacks"),
-        nodes=study.nodes, verification_states=n_fine,
         # The course's figure of merit per metric: the worst scenario.
         initial=worst_over({k: v["initial"] for k, v in per.items()}),
         optimized=worst_over({k: v["optimized"] for k, v in per.items()}),
