@@ -225,7 +225,7 @@ def test_compiled_nlp_callbacks_equal_the_vm_and_auto_uses_the_cache(tmp_path, m
     """The NLP's Jacobian, ∇f and Hessian through the compiled per-node functions are the
     VM's to 1e-12, and so is the solve; 'auto' loads them once cached and otherwise (a single
     small solve, where compiling would not pay) stays in the VM without a warning."""
-    from .test_transcription import _small
+    from tests.design.test_transcription import _small
 
     monkeypatch.setenv("ROVER_OPT_CACHE", str(tmp_path))
     fallbacks = comp.STATS["fallback"]
