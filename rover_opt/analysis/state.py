@@ -10,6 +10,7 @@ import numpy as np
 from rover_opt.core.errors import AssemblyError
 from rover_opt.core.util import Progress
 from rover_opt.rover.dynamics import RoverModel
+from rover_opt.rover.joints import PinsUndefined, joint_forces
 from rover_opt.rover.traction import TractionController
 
 MARCH_STEP = 2e-3  # m: the assembly walks from the route start to stay on the reference branch
@@ -72,7 +73,10 @@ def inspect_state(model: RoverModel, x_ref: float, u: float | None = None,
         rover, terrain, reference_wheel, x_ref (m), u (m/s); x (contact abscissas, m) and
         angles (rad); M, N, W, K, kK, E (eq. 54; K is None unless there is one spring);
         contact: N_x, N_tau, f_x, f_tau (N = N_x + N_tau·τ at this u); traction: the QP's and
-        the equal torques (N·m), their feasibility and violations.
+        the equal torques (N·m), their feasibility and violations; joints: the force at every
+        pin at the QP's torques, ``{pin: {"x": F_x, "y": F_y}}`` in N, world frame, exerted by
+        the frame nearer the root body on the other (:mod:`rover_opt.rover.joints`); None,
+        with ``joints_undefined`` saying why, when the description leaves them open.
     """
     R, th = model.rover, model.theta0
     u = R.drive.speed if u is None else u
@@ -81,6 +85,13 @@ def inspect_state(model: RoverModel, x_ref: float, u: float | None = None,
     tc = TractionController(model)
     qp, eq = tc.solve(t, u), tc.equal(t, u)
     k = model.spring_stiffness(th)
+    # The pins at the QP's torques, with the u̇ they give (the wanted 0 when eq. 54 is met).
+    try:
+        joints: dict | None = joint_forces(model, c, th, u, t.udot(u, qp.tau), qp.tau, qp.N,
+                                           qp.f).as_dict()
+        why = None
+    except PinsUndefined as e:  # a valid rover whose pins its description leaves open
+        joints, why = None, str(e)
     return {
         "rover": R.name, "terrain": model.terrain.name, "reference_wheel": R.reference_wheel,
         "x_ref": x_ref, "u": u, "x": _lists(c[: model.nw]),
@@ -94,4 +105,6 @@ def inspect_state(model: RoverModel, x_ref: float, u: float | None = None,
                      "tau_equal": _lists(eq.tau), "equal_feasible": eq.feasible,
                      "violations_qp": [v.__dict__ for v in qp.violations],
                      "violations_equal": [v.__dict__ for v in eq.violations]},
+        "joints": joints,
+        **({} if why is None else {"joints_undefined": why}),
     }

@@ -22,6 +22,8 @@ def test_inspect_json_has_the_documented_keys(capsys):
     # Equal torques: the same torque on every physical wheel (n = 1, 2, 2, 1).
     te = tr["tau_equal"]
     assert te[1] == pytest.approx(2 * te[0]) and te[3] == pytest.approx(te[0])
+    assert list(out["joints"]) == ["P_m", "P_a", "P_b", "A", "B", "W1", "W2", "W3", "W4"]
+    assert set(out["joints"]["B"]) == {"x", "y"}
 
 
 def test_inspect_lists_follow_the_number_of_wheels(tmp_path, capsys):
@@ -31,6 +33,7 @@ def test_inspect_lists_follow_the_number_of_wheels(tmp_path, capsys):
     assert main(["inspect", str(p), "--x2", "0.2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert len(out["x"]) == 2 and len(out["traction"]["tau_qp"]) == 2 and out["K"] is None
+    assert list(out["joints"]) == ["R", "F"]
 
 
 def test_simulate_inverse_writes_csv_and_figures(tmp_path, capsys):
