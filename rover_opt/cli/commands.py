@@ -211,6 +211,8 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(f"ok: rover {i['name']} ({i['wheels']} wheels, {i['parameters']} parameters, "
               f"terrain {i['terrain']}, route [{i['route'][0]:.3f}, {i['route'][1]:.3f}] m)")
     else:
+        if args.rover is not None and not Path(args.rover).is_file():
+            raise FlagError("--rover", f"no such file: {args.rover}")  # not the default's fault
         rover = args.rover or Path(__file__).resolve().parents[2] / "configs" / "cedra.yaml"
         if not Path(rover).is_file():
             raise FlagError("--rover", "give the rover to check the terrain with "

@@ -66,8 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     def quiet(sp: argparse.ArgumentParser) -> None:
         sp.add_argument("--quiet", action="store_true", help="no progress bars or messages")
 
-    sp = command("inspect", "kinematics, eq. 54 terms, ground-force maps and torques at one "
-                 "position", C.cmd_inspect)
+    sp = command("inspect", "kinematics, eq. 54 terms, ground-force maps, torques and pin "
+                 "forces at one position", C.cmd_inspect)
     rover_args(sp)
     sp.add_argument("--x-ref", "--x2", dest="x_ref", required=True, metavar="X",
                     type=number(what=" (m)"),
