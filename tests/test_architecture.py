@@ -46,3 +46,16 @@ def test_summary_json_order_names_every_field_once():
     names = [f.name for f in fields(StudySummary)]
     assert sorted(StudySummary.ORDER) == sorted(names)
     assert len(set(StudySummary.ORDER)) == len(StudySummary.ORDER)
+
+
+def test_the_root_exports_resolve_and_the_cli_starts_light():
+    # The design layer loads on first use: the CLI's start (--help, a one-line error) stays at
+    # CasADi's cost, without pandas or matplotlib.
+    code = ("import sys, rover_opt.cli; "
+            "print(*(m in sys.modules for m in ('pandas', 'matplotlib', 'mujoco')))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120)
+    assert p.stdout.split() == ["False", "False", "False"], p.stderr
+    for name in rover_opt.__all__:
+        assert getattr(rover_opt, name) is not None, name
+    assert set(rover_opt.__all__) <= set(dir(rover_opt))

@@ -1,8 +1,10 @@
 """The commands: each turns its flags into a library call, the result into a short
 printout, and a library error about a flag's value into that flag's error.
 
-The library modules that load matplotlib (plots, animations) or MuJoCo are imported by the
-commands that use them, so that every other command and ``--help`` start without them.
+Each command imports the part of the library it calls when it runs: the design layer and the
+runs load pandas, the plots matplotlib, the exports MuJoCo, and with all of them at the top
+every command, ``--help`` and every one-line error would start in 0.9 s instead of 0.3 s.
+What all commands share (the model, the rover file, run folders, the state) is imported here.
 """
 
 from __future__ import annotations
@@ -14,22 +16,12 @@ import os
 import sys
 from pathlib import Path
 
-import pandas as pd
 import yaml
 
-from rover_opt.analysis.simulate import run_simulation, speed_limit
 from rover_opt.analysis.state import OutsideRoute, inspect_state
-from rover_opt.analysis.traverse import run_climb, run_traverse
 from rover_opt.cli.flags import FORWARD_T_MAX, MAX_MUJOCO_TIME, MAX_STATES, MAX_STEPS, PROG
 from rover_opt.core.errors import ArgumentError, FlagError, SolverError
 from rover_opt.core.runs import RunOwner, atomic_write, check_writable, staged_folder
-from rover_opt.design.compare import load_compare, run_compare
-from rover_opt.design.study import check_rover, check_study, check_terrain, file_kind, run_study
-from rover_opt.design.sweep import METRIC_OF, front_table, run_pareto
-from rover_opt.export.codegen import codegen_traction
-from rover_opt.export.harness import build_harness, compiler, self_check
-from rover_opt.export.mjcf import export_mujoco
-from rover_opt.export.mujoco_run import import_mujoco, validate_mujoco, write_validation
 from rover_opt.rover.dynamics import RoverModel
 from rover_opt.rover.rover_file import load_rover
 
@@ -62,6 +54,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from rover_opt.analysis.simulate import run_simulation
+
 
     model = _load(args)
     if args.mode == "inverse":
@@ -78,6 +72,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_speed_limit(args: argparse.Namespace) -> int:
+    from rover_opt.analysis.simulate import speed_limit
+
 
     model = _load(args)
     _route_states(model, args.step, "--step")
@@ -87,6 +83,8 @@ def cmd_speed_limit(args: argparse.Namespace) -> int:
 
 
 def cmd_traverse(args: argparse.Namespace) -> int:
+    from rover_opt.analysis.traverse import run_traverse
+
 
     model = _load(args)
     _route_states(model, args.step, "--step")
@@ -113,6 +111,8 @@ def cmd_traverse(args: argparse.Namespace) -> int:
 
 
 def cmd_climb(args: argparse.Namespace) -> int:
+    from rover_opt.analysis.traverse import run_climb
+
 
     rover = load_rover(args.rover)
     res = run_climb(rover, mu=args.mu, speed=args.speed, tol=args.tol, upper=args.upper,
@@ -130,6 +130,8 @@ def cmd_climb(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
+    from rover_opt.design.study import run_study
+
 
     res = run_study(args.study, out=args.out, force=args.force, quick=args.quick,
                     progress=not args.quiet)
@@ -160,6 +162,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def cmd_pareto(args: argparse.Namespace) -> int:
+    from rover_opt.design.sweep import METRIC_OF, front_table, run_pareto
+
 
     objs = tuple(o.strip() for o in args.objectives.split(","))
     if len(objs) != 2:
@@ -177,6 +181,10 @@ def cmd_pareto(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from rover_opt.design.compare import run_compare
+
 
 
     res = run_compare(args.spec, out=args.out, force=args.force, quick=args.quick,
@@ -192,6 +200,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     """Check a study, rover or terrain file (told apart by its top-level keys) without solving
     anything; one line on success."""
+    from rover_opt.design.compare import load_compare
+    from rover_opt.design.study import check_rover, check_study, check_terrain, file_kind
+
     kind = file_kind(args.file)
     for opt, ok in (("terrain", "rover"), ("rover", "terrain")):
         if getattr(args, opt) is not None and kind != ok:
@@ -259,6 +270,8 @@ def _new_file(out: Path, suffixes: tuple[str, ...], force: bool) -> Path:
 
 
 def cmd_export_mujoco(args: argparse.Namespace) -> int:
+    from rover_opt.export.mjcf import export_mujoco
+
 
     out = _new_file(Path(args.out), (".xml",), args.force)
     model = _load(args)
@@ -283,6 +296,8 @@ def cmd_export_mujoco(args: argparse.Namespace) -> int:
 
 
 def cmd_validate_mujoco(args: argparse.Namespace) -> int:
+    from rover_opt.export.mujoco_run import import_mujoco, validate_mujoco, write_validation
+
 
     import_mujoco()
     model = _load(args)
@@ -338,6 +353,9 @@ def _animate(args: argparse.Namespace, out: Path) -> int:
 def cmd_codegen_traction(args: argparse.Namespace) -> int:
     """Generate the traction controller as C into a run folder, build it with cc when there is
     one, and check its torques and status codes against the Python controller."""
+    from rover_opt.export.codegen import codegen_traction
+    from rover_opt.export.harness import build_harness, compiler, self_check
+
 
     model = _load(args)
     out = Path(args.out)
