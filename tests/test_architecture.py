@@ -2,10 +2,10 @@
 fresh interpreter, modules stay small enough to read, and summary.json's one definition covers
 every field. The layers themselves are import-linter's contract (`lint-imports` in CI)."""
 
+import json
 import pkgutil
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import fields
 from pathlib import Path
 
@@ -21,19 +21,32 @@ def modules() -> list[str]:
                   if not m.name.endswith("__main__"))
 
 
-def test_every_module_imports_first_in_a_fresh_interpreter():
-    # A module imported first, alone, meets any cycle its imports close (the root package
-    # imports most layers, so this also runs every module's imports in another order).
-    def fresh(name: str) -> tuple[str, str]:
-        p = subprocess.run([sys.executable, "-c", f"import {name}"], capture_output=True,
-                           text=True, timeout=120)
-        return name, p.stderr.strip().splitlines()[-1] if p.returncode else ""
+# Run in a fresh interpreter: each module is imported first, after every rover_opt module is
+# dropped from sys.modules (the third-party ones, CasADi, NumPy, stay: they close no cycle of
+# ours, and loading them once keeps this to seconds instead of an interpreter per module).
+FIRST_IMPORTS = """
+import importlib, json, sys
+failed = {}
+for name in sys.argv[1:]:
+    for m in [m for m in sys.modules if m == "rover_opt" or m.startswith("rover_opt.")]:
+        del sys.modules[m]
+    try:
+        importlib.import_module(name)
+    except Exception as e:
+        failed[name] = f"{type(e).__name__}: {e}"
+print(json.dumps(failed))
+"""
 
+
+def test_every_module_imports_first_in_a_fresh_interpreter():
+    # A module imported first meets any cycle its imports close (the root package loads some
+    # layers eagerly, so this also runs every module's imports in another order).
     names = modules()
     assert len(names) > 60 and "rover_opt.design.study.pipeline" in names
-    with ThreadPoolExecutor(2) as ex:  # the threads only wait on their interpreters
-        failed = {n: err for n, err in ex.map(fresh, names) if err}
-    assert not failed
+    p = subprocess.run([sys.executable, "-c", FIRST_IMPORTS, *names], capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert json.loads(p.stdout) == {}
 
 
 def test_no_module_is_over_500_lines():
