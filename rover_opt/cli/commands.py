@@ -346,8 +346,10 @@ def _animate(args: argparse.Namespace, out: Path) -> int:
     try:
         return animate_source(args.source, out, terrain=args.terrain, render=args.render,
                               fps=args.fps)
-    except ArgumentError as e:  # the source is the positional argument, the others flags
-        raise FlagError("source" if e.name == "source" else e.flag, e.message) from None
+    except ArgumentError as e:  # the source is the positional argument, not a --flag
+        if e.name != "source":
+            raise  # main reports it as its flag
+        raise FlagError("source", e.message) from None
 
 
 def cmd_codegen_traction(args: argparse.Namespace) -> int:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -116,12 +116,6 @@ class StudySummary:
         """summary.json's text: strict JSON (non-finite floats as "inf", "-inf" or null)."""
         return json.dumps(strict_json(self.to_dict()), indent=2, default=_json,
                           allow_nan=False)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> StudySummary:
-        """A summary read back from summary.json's mapping."""
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in names})
 
     def reasons(self) -> list[str]:
         """Why the study is not optimal, for a one-line report: the binding constraints of an
