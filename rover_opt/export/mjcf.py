@@ -385,6 +385,9 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     for sp in R.springs:
         both = per_side(sp.a) or per_side(sp.b)
         k_s, l0 = value(sp.stiffness, env), value(sp.free_length, env)
+        # MuJoCo's tendon spring is k·(L − springlength): an initial tension F_i is the same
+        # line with the free length shifted by F_i/k.
+        l0 -= value(sp.initial_tension, env) / k_s
         for side in (SIDES if both else ("",)):
             sa, sb = sp.a + sfx(side), sp.b + sfx(side)
             t = ET.SubElement(tendon, "spatial", name=f"{sp.name}{sfx(side)}",

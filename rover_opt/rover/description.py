@@ -67,24 +67,72 @@ class Body:
 
 
 @dataclass(frozen=True)
+class SpringPart:
+    """What a real coil spring allows (docs/model.md §3.4): None leaves a limit open.
+
+    Attributes
+    ----------
+    max_extension, max_compression : expression or None
+        Largest stretch |R| − l0 and squeeze l0 − |R| from the free length, m.
+    max_force : expression or None
+        Largest |tension|, N.
+    """
+
+    max_extension: str | float | None = None
+    max_compression: str | float | None = None
+    max_force: str | float | None = None
+
+    @property
+    def any(self) -> bool:
+        return any(v is not None for v in (self.max_extension, self.max_compression,
+                                            self.max_force))
+
+
+@dataclass(frozen=True)
 class Spring:
-    """A linear spring between two points: force k·(|R| − l0) along R = b − a."""
+    """A linear spring between two points: tension F_i + k·(|R| − l0) along R = b − a.
+
+    ``initial_tension`` F_i (N) is an extension spring's wound-in preload (0: a plain linear
+    spring, the paper's); ``part`` holds the limits of the real part.
+    """
 
     name: str
     a: str
     b: str
     stiffness: str | float
     free_length: str | float
+    initial_tension: str | float = 0.0
+    part: SpringPart = SpringPart()
 
 
 @dataclass(frozen=True)
 class Motors:
     """Per physical wheel: stall torque (N·m), no-load speed (rad/s), copper-loss coefficient c
-    (W/(N·m)²)."""
+    (W/(N·m)²), and the gearbox's friction at the wheel: a Coulomb torque (N·m) and a viscous
+    coefficient (N·m·s/rad), both 0 by default (the paper's lossless gearbox)."""
 
     stall_torque: float
     no_load_speed: float
     loss_coefficient: float
+    friction_torque: float = 0.0
+    viscous_friction: float = 0.0
+
+
+@dataclass(frozen=True)
+class Battery:
+    """What the battery sees beyond the motors' own power (docs/model.md §8.10).
+
+    Attributes
+    ----------
+    regen_efficiency : float
+        η in [0, 1]: the share of a braking motor's power (P < 0) that returns to the battery
+        (1: all of it, the default; 0: none).
+    housekeeping_power : float
+        P0, W: electronics, computers and heaters, drawn all the time (default 0).
+    """
+
+    regen_efficiency: float = 1.0
+    housekeeping_power: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -171,6 +219,7 @@ class RoverDescription:
     links: tuple[tuple[str, ...], ...] = ()
     checks: Checks = Checks()
     three_d: ThreeD = ThreeD()
+    battery: Battery = Battery()
     source: str = "<dict>"
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -248,6 +297,12 @@ def physical_quantities(rover: RoverDescription) -> list[tuple[str, str | float,
     for i, sp in enumerate(rover.springs):
         out += [(f"springs[{i}].stiffness", sp.stiffness, "a spring stiffness, N/m"),
                 (f"springs[{i}].free_length", sp.free_length, "a spring free length, m")]
+        for k, what in (("max_extension", "a spring's largest extension, m"),
+                        ("max_compression", "a spring's largest compression, m"),
+                        ("max_force", "a spring's largest force, N")):
+            e = getattr(sp.part, k)
+            if e is not None:
+                out.append((f"springs[{i}].part.{k}", e, what))
     return out
 
 
@@ -301,6 +356,11 @@ def check_parameter_values(rover: RoverDescription, values: Mapping[str, float],
         if name is None:
             raise fail(key, f"must be > 0 ({what}), got {v:g}")
         raise fail(key, f"must be > 0 ({what}); '{e}' = {v:g} at the parameter values")
+    for i, sp in enumerate(rover.springs):
+        key = f"springs[{i}].initial_tension"
+        if _value(sp.initial_tension, values, key, fail) < 0:
+            raise fail(key, f"must be >= 0 (an extension spring's preload, N); "
+                       f"'{sp.initial_tension}' < 0 at the parameter values")
     for name in rover.positive:
         if values[name] <= 0:
             raise ConfigError(source, pk(name), f"must be > 0 (listed under positive), got "

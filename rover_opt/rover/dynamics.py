@@ -65,14 +65,16 @@ class MassElement:
 class SpringElement:
     """A linear spring between two points, R = S_to − S_from (symbolic).
 
-    The one definition of the spring's force law: tension k·(|R| − l0), potential
-    ½·k·(|R| − l0)², and its generalized force along any rate dR/dq of R.
+    The one definition of the spring's force law: tension F_i + k·(|R| − l0), potential
+    F_i·(|R| − l0) + ½·k·(|R| − l0)², and its generalized force along any rate dR/dq of R
+    (F_i: an extension spring's initial tension, 0 for the paper's spring).
     """
 
     name: str
     R: Any
     k: Any
     l0: Any
+    F_i: Any = 0.0
 
     @property
     def length(self) -> Any:
@@ -81,13 +83,14 @@ class SpringElement:
 
     @property
     def tension(self) -> Any:
-        """k·(|R| − l0), N (positive when stretched)."""
-        return self.k * (self.length - self.l0)
+        """F_i + k·(|R| − l0), N (positive when it pulls its ends together)."""
+        return self.F_i + self.k * (self.length - self.l0)
 
     @property
     def potential(self) -> Any:
-        """½·k·(|R| − l0)², J."""
-        return 0.5 * self.k * (self.length - self.l0) ** 2
+        """F_i·(|R| − l0) + ½·k·(|R| − l0)², J."""
+        d = self.length - self.l0
+        return self.F_i * d + 0.5 * self.k * d**2
 
     def generalized_force(self, dR: Any) -> Any:
         """∂V/∂q = tension·(R/|R|)·dR for the rates ``dR`` = ∂R/∂q (2×n): the spring's term
@@ -278,7 +281,8 @@ class RoverModel:
     def _springs(self) -> tuple[SpringElement, ...]:
         S = self.kin.sym
         out = tuple(SpringElement(sp.name, S.points[sp.b] - S.points[sp.a],
-                                  evaluate(sp.stiffness, S.env), evaluate(sp.free_length, S.env))
+                                  evaluate(sp.stiffness, S.env), evaluate(sp.free_length, S.env),
+                                  evaluate(sp.initial_tension, S.env))
                     for sp in self.rover.springs)
         self._stiffness = ca.Function("stiffness", [S.theta],
                                       [ca.vertcat(*[s.k for s in out]) if out else ca.SX(0, 1)],

@@ -35,6 +35,7 @@ from rover_opt.rover.description import (
     MAX_WHEELS,
     MAX_X_GUESS,
     MIN_SPEED,
+    Battery,
     Body,
     Checks,
     Drive,
@@ -43,6 +44,7 @@ from rover_opt.rover.description import (
     PointDef,
     RoverDescription,
     Spring,
+    SpringPart,
     ThreeD,
     Wheel,
     check_parameter_values,
@@ -50,7 +52,8 @@ from rover_opt.rover.description import (
 
 TOP_KEYS = {"name", "description", "parameters", "positive", "angles", "root", "reference_wheel",
             "wheel", "wheels", "points", "loops", "bodies", "springs", "motors", "ground",
-            "drive", "links", "checks", "three_d"}
+            "drive", "links", "checks", "three_d", "battery"}
+PART_KEYS = ("max_extension", "max_compression", "max_force")
 REQUIRED = ("parameters", "angles", "root", "reference_wheel", "wheel", "wheels", "points",
             "bodies", "motors", "ground", "drive")
 
@@ -217,18 +220,40 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
     for i, s in enumerate(sequence(src, "springs", d.get("springs", []) or [], MAX_ENTRIES)):
         key = f"springs[{i}]"
         s = mapping(src, key, s)
-        keys(src, key, s, {"name", "from", "to", "stiffness", "free_length"},
-              ("from", "to", "stiffness", "free_length"))
+        keys(src, key, s, {"name", "from", "to", "stiffness", "free_length", "initial_tension",
+                           "part"}, ("from", "to", "stiffness", "free_length"))
+        pt = mapping(src, key + ".part", s.get("part", {}) or {})
+        keys(src, key + ".part", pt, set(PART_KEYS))
+        part = SpringPart(**{k: _expr(src, f"{key}.part.{k}", pt[k], params) if k in pt else None
+                             for k in PART_KEYS})
         springs.append(Spring(str(s.get("name", f"spring{i}")), point_ref(key + ".from", s["from"]),
                               point_ref(key + ".to", s["to"]),
                               _expr(src, key + ".stiffness", s["stiffness"], params),
-                              _expr(src, key + ".free_length", s["free_length"], params)))
+                              _expr(src, key + ".free_length", s["free_length"], params),
+                              _expr(src, key + ".initial_tension", s.get("initial_tension", 0.0),
+                                    params), part))
+    names_sp = [sp.name for sp in springs]
+    if len(set(names_sp)) != len(names_sp):
+        raise ConfigError(src, "springs", "spring names must be unique")
 
     mo = mapping(src, "motors", d["motors"])
-    keys(src, "motors", mo, {"stall_torque", "no_load_speed", "loss_coefficient"},
+    keys(src, "motors", mo, {"stall_torque", "no_load_speed", "loss_coefficient",
+                             "friction_torque", "viscous_friction"},
           ("stall_torque", "no_load_speed", "loss_coefficient"))
     motors = Motors(*(number(src, f"motors.{k}", mo[k], positive=True, hi=MAX_MAGNITUDE)
-                      for k in ("stall_torque", "no_load_speed", "loss_coefficient")))
+                      for k in ("stall_torque", "no_load_speed", "loss_coefficient")),
+                    friction_torque=number(src, "motors.friction_torque",
+                                           mo.get("friction_torque", 0.0), nonneg=True,
+                                           hi=MAX_MAGNITUDE, unit="N·m"),
+                    viscous_friction=number(src, "motors.viscous_friction",
+                                            mo.get("viscous_friction", 0.0), nonneg=True,
+                                            hi=MAX_MAGNITUDE, unit="N·m·s/rad"))
+    ba = mapping(src, "battery", d.get("battery", {}) or {})
+    keys(src, "battery", ba, {"regen_efficiency", "housekeeping_power"})
+    battery = Battery(number(src, "battery.regen_efficiency", ba.get("regen_efficiency", 1.0),
+                             lo=0.0, hi=1.0),
+                      number(src, "battery.housekeeping_power", ba.get("housekeeping_power", 0.0),
+                             nonneg=True, hi=MAX_MAGNITUDE, unit="W"))
     gr = mapping(src, "ground", d["ground"])
     keys(src, "ground", gr, {"mu", "N_min"}, ("mu",))
     ground = Ground(number(src, "ground.mu", gr["mu"], positive=True, hi=MAX_MAGNITUDE),
@@ -294,7 +319,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         wheel_radius=wheel["radius"], wheel_mass=wmass, wheel_inertia=winertia,
         wheels=tuple(wheels), points=points, loops=loops, bodies=tuple(bodies),
         springs=tuple(springs), motors=motors, ground=ground, drive=drive, links=tuple(links),
-        checks=checks, three_d=three_d, source=src, raw=copy.deepcopy(d))
+        checks=checks, three_d=three_d, battery=battery, source=src, raw=copy.deepcopy(d))
     check_parameter_values(rover, params, src)
     return rover
 
