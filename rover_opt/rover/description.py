@@ -73,7 +73,8 @@ class SpringPart:
     Attributes
     ----------
     max_extension, max_compression : expression or None
-        Largest stretch |R| − l0 and squeeze l0 − |R| from the free length, m.
+        Largest stretch |R| − l0 and squeeze l0 − |R| from the free length, m (≥ 0; 0: that
+        way is not allowed, e.g. a compression spring lifting off its seat).
     max_force : expression or None
         Largest |tension|, N.
     """
@@ -297,12 +298,9 @@ def physical_quantities(rover: RoverDescription) -> list[tuple[str, str | float,
     for i, sp in enumerate(rover.springs):
         out += [(f"springs[{i}].stiffness", sp.stiffness, "a spring stiffness, N/m"),
                 (f"springs[{i}].free_length", sp.free_length, "a spring free length, m")]
-        for k, what in (("max_extension", "a spring's largest extension, m"),
-                        ("max_compression", "a spring's largest compression, m"),
-                        ("max_force", "a spring's largest force, N")):
-            e = getattr(sp.part, k)
-            if e is not None:
-                out.append((f"springs[{i}].part.{k}", e, what))
+        if sp.part.max_force is not None:
+            out.append((f"springs[{i}].part.max_force", sp.part.max_force,
+                        "a spring's largest force, N"))
     return out
 
 
@@ -357,10 +355,16 @@ def check_parameter_values(rover: RoverDescription, values: Mapping[str, float],
             raise fail(key, f"must be > 0 ({what}), got {v:g}")
         raise fail(key, f"must be > 0 ({what}); '{e}' = {v:g} at the parameter values")
     for i, sp in enumerate(rover.springs):
-        key = f"springs[{i}].initial_tension"
-        if _value(sp.initial_tension, values, key, fail) < 0:
-            raise fail(key, f"must be >= 0 (an extension spring's preload, N); "
-                       f"'{sp.initial_tension}' < 0 at the parameter values")
+        # 0 is allowed: no initial tension; a compression spring that may not extend (it would
+        # lift off its seat), or an extension spring that may not be squeezed.
+        for key, e, what in ((f"springs[{i}].initial_tension", sp.initial_tension,
+                              "an extension spring's preload, N"),
+                             (f"springs[{i}].part.max_extension", sp.part.max_extension,
+                              "a spring's largest extension, m"),
+                             (f"springs[{i}].part.max_compression", sp.part.max_compression,
+                              "a spring's largest compression, m")):
+            if e is not None and _value(e, values, key, fail) < 0:
+                raise fail(key, f"must be >= 0 ({what}); '{e}' < 0 at the parameter values")
     for name in rover.positive:
         if values[name] <= 0:
             raise ConfigError(source, pk(name), f"must be > 0 (listed under positive), got "
