@@ -64,13 +64,14 @@ class PointTask:
 
 def _prepared(task: PointTask):
     """The study's built problem, once per worker process and study content."""
-    key = (task.fingerprint, task.quick, task.compiled)
+    battery = "battery_energy" in (task.a, task.b)
+    key = (task.fingerprint, task.quick, task.compiled, battery)
     if key not in _CACHE:
         st, rover, terrain = load_study(task.study, task.quick)
         if study_fingerprint(st, rover, terrain) != task.fingerprint:
             raise ConfigError(task.study, "<file>", "the study, its rover or its terrain "
                               "changed while the sweep was running; rerun to resume")
-        _CACHE[key] = prepare(st, rover, terrain, compiled=task.compiled)
+        _CACHE[key] = prepare(st, rover, terrain, compiled=task.compiled, battery=battery)
     return _CACHE[key]
 
 

@@ -22,11 +22,13 @@ from rover_opt.design.checks import GeometricChecks, reference_pose
 from rover_opt.design.limits import Limits
 from rover_opt.design.speed import SpeedProfile, traversal_time
 from rover_opt.rover.dynamics import RouteTerms, RoverModel
+from rover_opt.rover.power import battery_power
 from rover_opt.rover.traction import TractionController, describe
 
 METRIC_NAMES = ("energy_J", "energy_J_per_m", "peak_torque_Nm", "cg_straightness_m",
                 "min_normal_margin_N", "max_friction_use", "min_clearance_m",
-                "mu_required_optimal", "mu_required_equal", "traversal_time_s")
+                "mu_required_optimal", "mu_required_equal", "traversal_time_s",
+                "battery_energy_J", "battery_energy_J_per_m", "mass_kg")
 
 
 @dataclass
@@ -42,8 +44,11 @@ class Metrics:
     point above the ground; mu_required_optimal, mu_required_equal: the route maxima of
     μ_req at the speed, with any torques and with equal torques (:mod:`rover_opt.analysis.friction`;
     inf where no torques meet the normal-force floor and the motor limits); traversal_time_s:
-    the time to cross the route, ∫ dσ/u. ``violations`` lists every limit broken between or
-    at nodes.
+    the time to cross the route, ∫ dσ/u; battery_energy_J: what the battery delivers,
+    ∫ P_b dt with the battery power of docs/model.md §8.10 (mechanical power, copper loss,
+    gearbox friction, regeneration at η, housekeeping P0) at the same torques, and per metre;
+    mass_kg: the rover's mass (bodies, structure and wheels). ``violations`` lists every
+    limit broken between or at nodes.
     """
 
     energy_J: float
@@ -56,6 +61,9 @@ class Metrics:
     mu_required_optimal: float
     mu_required_equal: float
     traversal_time_s: float
+    battery_energy_J: float
+    battery_energy_J_per_m: float
+    mass_kg: float
     feasible: bool
     violations: list[str] = field(default_factory=list)
     #: A speed profile's forward run (:func:`track_profile`), None at constant speed.
@@ -148,15 +156,23 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
                                        None if profile is None else (u, udot), route.terms)
                      if friction_needed else (math.nan, math.nan))
     energy = float(np.trapezoid(df["power"], df["t"]))
+    # The wheels' rates relative to their carriers, ω_j = E_j·u (E: eq. 54's torque rates).
+    df["battery_power"] = battery_power(R, a.tau, np.asarray(T.E) * u[:, None],
+                                        np.asarray(n, float), smooth=False)
+    battery = float(np.trapezoid(df["battery_power"], df["t"]))
+    length = float(sigma[-1] - sigma[0])
     m = Metrics(
-        energy_J=energy, energy_J_per_m=energy / float(sigma[-1] - sigma[0]),
+        energy_J=energy, energy_J_per_m=energy / length,
         peak_torque_Nm=float(df["peak_phys"].max()),
         cg_straightness_m=cg_straightness(cg),
         min_normal_margin_N=float((Nmat - limits.N_min).min()),
         max_friction_use=float(np.nanmax(np.abs(use))),
         min_clearance_m=float(min(c.min() for c in clear)) if clear else math.nan,
         mu_required_optimal=mu_opt, mu_required_equal=mu_eq,
-        traversal_time_s=float(times[-1]), feasible=not viol, violations=viol)
+        traversal_time_s=float(times[-1]), battery_energy_J=battery,
+        battery_energy_J_per_m=battery / length,
+        mass_kg=float(model.cg(c=C[0], theta=theta)["mass"]), feasible=not viol,
+        violations=viol)
     return m, df, route
 
 

@@ -6,9 +6,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from rover_opt import RoverModel, load_rover, load_terrain
+from rover_opt import RoverModel, load_rover, load_terrain, rover_from_dict
 from rover_opt.design.limits import Limits
-from rover_opt.design.nlp import OBJECTIVES, DesignProblem, DesignVariable
+from rover_opt.design.nlp import DesignProblem, DesignVariable
 from rover_opt.design.speed import FreeSpeed
 from rover_opt.design.verify import evaluate_design
 from tests.common import BUMP, CEDRA
@@ -16,15 +16,23 @@ from tests.common import BUMP, CEDRA
 SPEED = 0.2
 
 
-def _small(profile=None, compiled="auto"):
-    m = RoverModel(load_rover(CEDRA), load_terrain(BUMP))
+def _battery_rover():
+    """CEDRA with every battery term on: gearbox friction, half regeneration, housekeeping."""
+    d = load_rover(CEDRA).to_dict()
+    d["motors"].update(friction_torque=0.05, viscous_friction=0.01)
+    d["battery"] = {"regen_efficiency": 0.5, "housekeeping_power": 5.0}
+    return rover_from_dict(d)
+
+
+def _small(profile=None, compiled="auto", battery=False):
+    m = RoverModel(_battery_rover() if battery else load_rover(CEDRA), load_terrain(BUMP))
     lo, hi = m.kin.route(m.theta0)
     xs = np.linspace(lo, hi, 6)
     names = ("l2", "l5", "l9", "l12", "k", "r")  # r: the continuity rows become nonlinear
     vs = [DesignVariable(n, m.param(n), 0.8 * m.param(n), 1.2 * m.param(n)) for n in names]
     lim = Limits.for_rover(m.rover, spring_min=0.05, spring_max=0.3, max_length=1.1,
                            max_height=0.6)
-    return DesignProblem(m, vs, xs, SPEED, lim, profile, compiled=compiled)
+    return DesignProblem(m, vs, xs, SPEED, lim, profile, compiled=compiled, battery=battery)
 
 
 @pytest.fixture(scope="module")
@@ -33,13 +41,25 @@ def small():
     return _small()
 
 
-@pytest.fixture(scope="module", params=["constant", "free"])
+@pytest.fixture(scope="module", params=["constant", "free", "battery"])
 def either(request, small):
-    """The same at constant speed, and with a free speed profile (u² and d(u²)/ds unknowns
-    at every node, u̇ in eq. 54, the motors' limits at u = √b, the time a sum of ρ/√b)."""
+    """The same at constant speed, with a free speed profile (u² and d(u²)/ds unknowns
+    at every node, u̇ in eq. 54, the motors' limits at u = √b, the time a sum of ρ/√b), and
+    with the battery's energy as a sixth objective (friction, regeneration at η = 0.5 and a
+    housekeeping power: every smooth kink of its power exercised) on a free profile."""
     if request.param == "constant":
         return small
-    return _small(FreeSpeed(mean=SPEED, time=None, max=0.4, min=0.05, accel=0.3))
+    free = FreeSpeed(mean=SPEED, time=None, max=0.4, min=0.05, accel=0.3)
+    return _small(free, battery=request.param == "battery")
+
+
+#: Weights of every objective an NLP carries.
+ALL = {"energy": 1.0, "peak_torque": 0.5, "cg_straightness": 2.0, "friction_required": 0.3,
+       "traversal_time": 0.4, "battery_energy": 0.6}
+
+
+def _all(prob):
+    return {k: v for k, v in ALL.items() if k in prob.objective_names}
 
 
 def _points(prob, n=3, seed=0):
@@ -58,7 +78,7 @@ def _points(prob, n=3, seed=0):
 def test_hand_built_jacobian_equals_automatic_differentiation(either):
     small = either
     X, g = small.nlp["x"], small.nlp["g"]
-    p = ca.MX.sym("p", len(OBJECTIVES))
+    p = ca.MX.sym("p", len(small.objective_names))
     ad = ca.Function("ad", [X, p], [ca.jacobian(g, X)])
     hand = small.functions["jac_g"]
     w = small.weights_vector({"energy": 1.0})
@@ -79,8 +99,7 @@ def test_hand_built_objective_gradient_equals_automatic_differentiation(either):
     X, f, p = small.nlp["x"], small.nlp["f"], small.nlp["p"]
     ad = ca.Function("ad", [X, p], [f, ca.gradient(f, X)])
     hand = small.functions["grad_f"]
-    w = small.weights_vector({"energy": 1.0, "peak_torque": 0.5, "cg_straightness": 2.0,
-                              "friction_required": 0.3, "traversal_time": 0.4})
+    w = small.weights_vector(_all(small))
     for x in _points(small):
         fh, gh = (np.asarray(ca.DM(v)).ravel() for v in hand(x, w))
         fa, ga = (np.asarray(ca.DM(v)).ravel() for v in ad(x, w))
@@ -98,8 +117,7 @@ def test_hand_built_hessian_equals_automatic_differentiation(either):
     hand = small.functions["hess_lag"]
     rng = np.random.default_rng(1)
     for k, x in enumerate(_points(small, 2)):
-        w = small.weights_vector({"energy": 1.0, "peak_torque": 0.5, "cg_straightness": 2.0,
-                                  "friction_required": 0.3, "traversal_time": 0.4})
+        w = small.weights_vector(_all(small))
         lg = rng.standard_normal(g.shape[0])
         H_hand = np.asarray(ca.DM(hand(x=x, p=w, lam_f=0.7 + k, lam_g=lg)["hess_gamma_x_x"]))
         H_ad = np.asarray(ca.DM(ad(x, w, 0.7 + k, lg)))

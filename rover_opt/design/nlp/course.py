@@ -24,7 +24,7 @@ import numpy as np
 
 from rover_opt.core.util import quiet_stdout
 from rover_opt.design.nlp.ipopt import IPOPT_OPTIONS, IterationCallback, Monitor, run_ipopt
-from rover_opt.design.nlp.problem import OBJECTIVES, DesignProblem, DesignResult
+from rover_opt.design.nlp.problem import DesignProblem, DesignResult
 
 AGGREGATES = ("sum", "worst")
 
@@ -76,7 +76,8 @@ class CourseProblem:
         S, N = len(self.names), int(self.offsets[-1]) + 1
         X = ca.MX.sym("X", N)
         t = X[-1]
-        ps = [ca.MX.sym(f"p_{i}", len(OBJECTIVES)) for i in range(S)]
+        ps = [ca.MX.sym(f"p_{i}", len(self.problems[nm].objective_names))
+              for i, nm in enumerate(self.names)]
         P = ca.vertcat(*ps)
         gs, Js, fs, gradf = [], [], [], []
         for i, nm in enumerate(self.names):
@@ -194,11 +195,13 @@ class CourseProblem:
                                                 for pr in self.problems.values())})
         results: dict[str, DesignResult] = {}
         costs = np.asarray(self.functions["costs"](x, p)).ravel()
-        k = len(OBJECTIVES)
+        k0 = 0
         for i, nm in enumerate(self.names):
             sl = slice(self.offsets[i], self.offsets[i + 1])
+            k = len(self.problems[nm].objective_names)
             results[nm] = self.problems[nm].result(x[sl], float(costs[i]), status, stats,
-                                                   lam_x[sl], p[i * k:(i + 1) * k])
+                                                   lam_x[sl], p[k0:k0 + k])
+            k0 += k
         first = results[self.names[0]]
         return CourseResult(status == "Solve_Succeeded", status, float(sol["f"]), first.design,
                             results, stats, {nm: float(costs[i]) for i, nm in

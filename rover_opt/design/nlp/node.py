@@ -24,6 +24,7 @@ import numpy as np
 
 from rover_opt.design.checks import GeometricChecks
 from rover_opt.rover.dynamics import GRAVITY
+from rover_opt.rover.power import battery_power
 
 if TYPE_CHECKING:
     from rover_opt.design.limits import Limits
@@ -193,14 +194,16 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
         add(accel + 0.5 * du2s * g_hat, "acceleration (-)")
     cg = model.cg(c=c, theta=th)["cg"]
     power = R.motors.loss_coefficient * ca.sum1(tau**2 / n)
+    battery = battery_power(R, tau, E * u, n, smooth=True)
     rho = 1 / g_s
     eqv = ca.vertcat(*eq)
     slot = "lam" if multipliers else "Gnp"
     node = ca.Function("node", [cp, Gp, Hp, ground, tau, mu, u2s, du2s, s, g_hat, th],
-                       [eqv, ca.vertcat(*ineq), power, cg, rho, tau / n, ca.SX(u)],
+                       [eqv, ca.vertcat(*ineq), power, cg, rho, tau / n, ca.SX(u), battery],
                        ["cp", "Gp", "Hp", slot, "tau", "mu", "u2", "du2", "s", "g_hat",
                         "theta"],
-                       ["eq", "ineq", "power", "cg", "rho", "tau_phys", "u"], kin.cse)
+                       ["eq", "ineq", "power", "cg", "rho", "tau_phys", "u", "battery"],
+                       kin.cse)
     phi = kin.sym.phi_names
     if multipliers:
         ground_names = [f"virtual work ({nm})" for i, nm in enumerate(R.coordinate_names)
@@ -227,19 +230,24 @@ class NodeTranscription:
     Attributes
     ----------
     val : casadi.Function
-        ``(x, s, w, g) -> gn, E, C, e, tau_phys, cg, q, h, T``: node rows (eq then ineq), energy
-        and CG-straightness contributions, CG-line end rows ``e = [a − cg; b − cg]``,
-        physical-wheel torques, CG, dc/ds, d²c/ds² of the coordinates (continuity), and the
-        node's share of the traversal time w·ρ/u (s).
+        ``(x, s, w, g) -> gn, E, C, e, tau_phys, cg, q, h, T, B``: node rows (eq then ineq),
+        energy and CG-straightness contributions, CG-line end rows ``e = [a − cg; b − cg]``,
+        physical-wheel torques, CG, dc/ds, d²c/ds² of the coordinates (continuity), the
+        node's share of the traversal time w·ρ/u (s) and of the battery energy w·P_b·ρ/u (J;
+        0 unless ``battery``).
     jac : casadi.Function
-        ``(x, s, w, g) -> ∂gn/∂x, ∂e/∂x, ∇E, ∇C, ∂q/∂x, ∂h/∂x, ∇T`` (row vectors for E, C, T).
+        ``(x, s, w, g) -> ∂gn/∂x, ∂e/∂x, ∇E, ∇C, ∂q/∂x, ∂h/∂x, ∇T, ∇B`` (row vectors for E, C,
+        T, B).
     hess : casadi.Function
-        ``(x, s, w, g, lam_g, lam_e, wE, wC, wq, wh, wT) -> triu(∇²L)`` of the node's part of the
-        Lagrangian with the given multipliers and weights.
+        ``(x, s, w, g, lam_g, lam_e, wE, wC, wq, wh, wT, wB) -> triu(∇²L)`` of the node's part of
+        the Lagrangian with the given multipliers and weights.
+
+    ``battery`` False leaves B out (a zero): the NLP of a study that does not ask for the
+    battery's energy is the one it was before the battery existed.
     """
 
     def __init__(self, model: RoverModel, space: DesignSpace, nodes: NodeModel,
-                 layout: NodeLayout, speed: float | None, n: int):
+                 layout: NodeLayout, speed: float | None, n: int, battery: bool = False):
         nc = model.nc
         L = layout
         xi = ca.SX.sym("x", layout.size)
@@ -258,6 +266,7 @@ class NodeTranscription:
         u = out["u"] if speed is None else speed
         E = w * out["power"] * out["rho"] / u
         Tt = w * out["rho"] / u  # dt = ρ·ds/u
+        B = Tt * out["battery"] if battery else ca.SX(0)
         Lv = xi[L["b"]] - xi[L["a"]]
         rel = cg - xi[L["a"]]
         dist = (rel[0] * Lv[1] - rel[1] * Lv[0]) / ca.norm_2(Lv)
@@ -275,27 +284,29 @@ class NodeTranscription:
         lam_e = ca.SX.sym("lam_e", 4)
         wE, wC = ca.SX.sym("wE"), ca.SX.sym("wC")
         wq, wh = ca.SX.sym("wq", k), ca.SX.sym("wh", k)
-        wT = ca.SX.sym("wT")
+        wT, wB = ca.SX.sym("wT"), ca.SX.sym("wB")
         lag = (ca.dot(lam_g, gn) + ca.dot(lam_e, e) + wE * E + wC * C + ca.dot(wq, q)
-               + ca.dot(wh, h) + wT * Tt)
+               + ca.dot(wh, h) + wT * Tt + wB * B)
         self.val = ca.Function("node_val", [xi, s, w, gh],
-                               [gn, E, C, e, out["tau_phys"], cg, q, h, Tt],
+                               [gn, E, C, e, out["tau_phys"], cg, q, h, Tt, B],
                                ["x", "s", "w", "g"],
-                               ["gn", "E", "C", "e", "tau_phys", "cg", "q", "h", "T"],
+                               ["gn", "E", "C", "e", "tau_phys", "cg", "q", "h", "T", "B"],
                                model.kin.cse)
         self.jac = ca.Function("node_jac", [xi, s, w, gh],
                                [ca.jacobian(gn, xi), ca.jacobian(e, xi), ca.gradient(E, xi).T,
                                 ca.gradient(C, xi).T, ca.jacobian(q, xi), ca.jacobian(h, xi),
-                                ca.gradient(Tt, xi).T],
-                               ["x", "s", "w", "g"], ["gn", "e", "E", "C", "q", "h", "T"],
+                                ca.gradient(Tt, xi).T, ca.gradient(B, xi).T],
+                               ["x", "s", "w", "g"], ["gn", "e", "E", "C", "q", "h", "T", "B"],
                                model.kin.cse)
         # The objective's pieces alone: Ipopt asks for ∇f at every iteration, and the full
         # node Jacobian (every row) would cost twice what AD of f does.
         self.grad = ca.Function("node_grad", [xi, s, w, gh],
-                                [ca.gradient(E, xi), ca.gradient(C, xi), ca.gradient(Tt, xi)],
-                                ["x", "s", "w", "g"], ["E", "C", "T"], model.kin.cse)
-        self.hess = ca.Function("node_hess", [xi, s, w, gh, lam_g, lam_e, wE, wC, wq, wh, wT],
+                                [ca.gradient(E, xi), ca.gradient(C, xi), ca.gradient(Tt, xi),
+                                 ca.gradient(B, xi)],
+                                ["x", "s", "w", "g"], ["E", "C", "T", "B"], model.kin.cse)
+        self.hess = ca.Function("node_hess", [xi, s, w, gh, lam_g, lam_e, wE, wC, wq, wh, wT,
+                                              wB],
                                 [ca.triu(ca.hessian(lag, xi)[0])],
                                 ["x", "s", "w", "g", "lam_g", "lam_e", "wE", "wC", "wq", "wh",
-                                 "wT"],
+                                 "wT", "wB"],
                                 ["hess"], model.kin.cse)

@@ -38,7 +38,8 @@ class DesignResult:
         The same in the description's order.
     objectives : dict
         energy (J), peak_torque (N·m per physical wheel), cg_straightness (m RMS),
-        friction_required, traversal_time (s) at the nodes.
+        friction_required, traversal_time (s) at the nodes; battery_energy (J) when the NLP
+        carries it.
     stats : dict
         iterations, solve_seconds, build_seconds, return_status, problem size.
     binding : list of str
@@ -130,10 +131,13 @@ class DesignProblem(DesignTranscription):
                lam_x: np.ndarray, p: np.ndarray) -> DesignResult:
         """A :class:`DesignResult` from Ipopt's solution ``x`` (and its bound multipliers)."""
         sl = self.parse(x)
-        E, T, C, MU, Tt = (float(v) for v in self.functions["objectives"](x))
+        vals = [float(v) for v in self.functions["objectives"](x)]
+        E, T, C, MU, Tt = vals[:5]
         objs = {"energy": E, "peak_torque": sl.peak_torque,
                 "cg_straightness": math.sqrt(max(C, 0.0)), "friction_required": MU,
                 "traversal_time": Tt}
+        if self.battery:
+            objs["battery_energy"] = vals[5]
         success = status == "Solve_Succeeded"
         res = DesignResult(success, status, cost, sl.design, sl.theta, objs, stats,
                            binding_constraints(self, x, sl, success), x, sl)

@@ -37,6 +37,12 @@ from rover_opt.design.nlp.node import NodeLayout, NodeTranscription, build_node
 from rover_opt.design.nlp.rows import RowRegistry
 from rover_opt.design.nlp.solution import DesignSolution, parse_solution
 from rover_opt.design.nlp.space import DesignSpace, DesignVariable
+from rover_opt.design.nlp.sparse import (
+    INTERIOR_FRACTIONS,
+    consensus_jacobian,
+    interior_jacobian,
+    peak_jacobian,
+)
 from rover_opt.design.nlp.warmstart import WarmStart
 from rover_opt.design.speed import FreeSpeed
 from rover_opt.rover.dynamics import RoverModel
@@ -53,11 +59,11 @@ FORMULATION = "multipliers"
 #: ~6 ms per node and solve (0.6 s of a 100-node energy solve, benchmarks/bench_nlp.py).
 COMPILE_PAYS = 1200
 
-#: Where within each interval a free profile's speed bounds are imposed besides the nodes.
-INTERIOR_FRACTIONS = (0.25, 0.5, 0.75)
 
+#: Every objective a study may weight or bound; ``battery_energy`` (last) is in an NLP's rows
+#: only when it was built with ``battery=True`` (:attr:`DesignTranscription.objective_names`).
 OBJECTIVES = ("energy", "peak_torque", "cg_straightness", "friction_required",
-              "traversal_time")
+              "traversal_time", "battery_energy")
 
 class DesignTranscription:
     """The design NLP for one model, route and set of limits, transcribed: its unknowns,
@@ -82,6 +88,9 @@ class DesignTranscription:
         (:mod:`rover_opt.core.compiled`; the same numbers to rounding). ``'auto'``: when their
         libraries are already cached (a sweep decides for its workers with
         :data:`COMPILE_PAYS`).
+    battery : bool
+        Carry the battery's energy (docs/model.md §8.10) as an objective row, so that it can
+        be weighted or bounded; False keeps the NLP exactly as it was without it.
 
     Attributes
     ----------
@@ -95,13 +104,15 @@ class DesignTranscription:
 
     def __init__(self, model: RoverModel, variables: list[DesignVariable], xs: np.ndarray,
                  speed: float, limits: Limits, profile: FreeSpeed | None = None,
-                 compiled: bool | str = "auto"):
+                 compiled: bool | str = "auto", battery: bool = False):
         t0 = time.perf_counter()
         if not (isinstance(compiled, bool) or compiled == "auto"):
             raise ValueError(f"compiled must be True, False or 'auto', not {compiled!r}")
         self._compile = compiled if compiled != "auto" else None
         self.model, self.xs, self.limits = model, np.asarray(xs, float), limits
         self.profile = profile
+        self.battery = battery
+        self.objective_names = OBJECTIVES if battery else OBJECTIVES[:-1]
         self.space = DesignSpace(model, variables)
         # The route's length as the NLP integrates it (trapezoid of ρ over the nodes): a
         # constant speed U then takes exactly length/U, so `mean: U` admits it.
@@ -119,7 +130,7 @@ class DesignTranscription:
         self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free, free,
                                        FORMULATION)
         self.node = NodeTranscription(model, self.space, self.nodes, self.layout,
-                                      None if free else speed, len(self.xs))
+                                      None if free else speed, len(self.xs), battery)
         self._build()
         self._solvers: dict[tuple, ca.Function] = {}
         self.build_seconds = time.perf_counter() - t0
@@ -207,7 +218,7 @@ class DesignTranscription:
         # KKT system singular (and Ipopt's iterates differ).
         self._mu_consensus = np.arange(n - 1) * len(zr) + zr.index(L["mu"].start)
         rows.add("consensus", ca.vec(Xn[zr, 1:] - Xn[zr, :-1]),
-                 self._consensus_jacobian(n, nxn, zr), 0.0, 0.0,
+                 consensus_jacobian(n, nxn, zr), 0.0, 0.0,
                  lambda r: f"design copy {r % len(zr)} between nodes {r // len(zr)} and "
                            f"{r // len(zr) + 1}")
         # The CG line's ends: a at the first node's CG, b at the last's.
@@ -220,8 +231,8 @@ class DesignTranscription:
         # Peak-torque epigraph: ±τ_j/n_j − T ≤ 0.
         tpv = ca.vec(v["tau_phys"])
         wn = m.rover.wheel_names
-        rows.add("peak_torque", ca.vertcat(tpv - T, -tpv - T), self._peak_jacobian(n, nxn),
-                 -np.inf, 0.0,
+        rows.add("peak_torque", ca.vertcat(tpv - T, -tpv - T),
+                 peak_jacobian(m.counts, n, nxn, L["tau"].start), -np.inf, 0.0,
                  lambda r: f"peak torque {wn[r % nw]} at {ref}={xs[(r % (nw * n)) // nw]:.3f} m")
         # Hermite (cubic) step between nodes: a jump to another assembly branch, or a path
         # through a dead point between two nodes, cannot satisfy it.
@@ -266,7 +277,7 @@ class DesignTranscription:
             # u² between nodes (quadratic there, linear in the node unknowns): its bounds at a
             # quarter, half and three quarters of every interval, where a slope that changes
             # sign would otherwise dip below the least speed unseen.
-            J_in = self._interior_jacobian(n, nxn, N)
+            J_in = interior_jacobian(self.xs, L, n, nxn, N)
             fr = INTERIOR_FRACTIONS
             rows.add("speed_between", ca.mtimes(J_in, X), J_in, self.profile.min**2,
                      self.profile.max**2,
@@ -278,19 +289,25 @@ class DesignTranscription:
         i_mu = L["mu"].start  # node 0's copy (all are equal by consensus)
         MU = X[i_mu]
         J_mu = ca.DM.triplet([0], [i_mu], ca.DM([1.0]), 1, N)
-        rows.add("objectives", ca.vertcat(Etot, T, Ctot, MU, Ttot),
-                 ca.vertcat(ca.horzcat(ca.vec(jb["E"]).T, ca.MX(1, 1)), J_T,
-                            ca.horzcat(ca.vec(jb["C"]).T, ca.MX(1, 1)), J_mu,
-                            ca.horzcat(ca.vec(jb["T"]).T, ca.MX(1, 1))),
-                 -np.inf, np.inf, lambda r: OBJECTIVES[r])
+        objs = [Etot, T, Ctot, MU, Ttot]
+        J_obj = [ca.horzcat(ca.vec(jb["E"]).T, ca.MX(1, 1)), J_T,
+                 ca.horzcat(ca.vec(jb["C"]).T, ca.MX(1, 1)), J_mu,
+                 ca.horzcat(ca.vec(jb["T"]).T, ca.MX(1, 1))]
+        if self.battery:
+            objs.append(ca.sum2(v["B"]))
+            J_obj.append(ca.horzcat(ca.vec(jb["B"]).T, ca.MX(1, 1)))
+        onames = self.objective_names
+        rows.add("objectives", ca.vertcat(*objs), ca.vertcat(*J_obj), -np.inf, np.inf,
+                 lambda r: onames[r])
 
         g, J = rows.g, rows.jacobian
-        p = ca.MX.sym("p", len(OBJECTIVES))  # weights, already divided by reference values
-        f = p[0] * Etot + p[1] * T + p[2] * Ctot + p[3] * MU + p[4] * Ttot
+        p = ca.MX.sym("p", len(onames))  # weights, already divided by reference values
+        f = sum((p[i] * o for i, o in enumerate(objs)), ca.MX(0))
         jac_g = ca.Function("jac_g", [X, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
         # ∇f from the nodes' objective gradients (f is linear in the objective rows).
         gb = kern["grad"].map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
-        gf = ca.vec(p[0] * gb["E"] + p[2] * gb["C"] + p[4] * gb["T"])
+        gsum = p[0] * gb["E"] + p[2] * gb["C"] + p[4] * gb["T"]
+        gf = ca.vec(gsum + p[5] * gb["B"] if self.battery else gsum)
         e_T = ca.DM.triplet([N - 1], [0], ca.DM([1.0]), N, 1)
         e_mu = ca.DM.triplet([i_mu], [0], ca.DM([1.0]), N, 1)
         grad_f = ca.Function("grad_f", [X, p], [f, ca.vertcat(gf, ca.MX(1, 1)) + p[1] * e_T
@@ -300,7 +317,7 @@ class DesignTranscription:
                            [self._hessian(Xn, p, lam_f, lam_g, W_, ds, kern["hess"])],
                            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
         self.functions = {"g": ca.Function("g", [X], [g]),
-                          "objectives": ca.Function("objectives", [X], [Etot, T, Ctot, MU, Ttot]),
+                          "objectives": ca.Function("objectives", [X], objs),
                           "nodes": ca.Function("node_values", [X], [v["gn"], v["tau_phys"],
                                                                     v["cg"]]),
                           "f": ca.Function("f", [X, p], [f]), "jac_g": jac_g, "hess_lag": hess,
@@ -343,51 +360,12 @@ class DesignTranscription:
         WQ = -0.5 * (LCl * ca.repmat(Dl, k, 1) + LCr * ca.repmat(Dr, k, 1))
         WH = (-LCl * ca.repmat(Dl**2 / 12, k, 1) + LCr * ca.repmat(Dr**2 / 12, k, 1))
         mu_obj = lg[rows["objectives"]]
+        wB = lam_f * p[5] + mu_obj[5] if self.battery else 0
         Hb = hess.map(n)(x=Xn, s=ca.DM(self.xs).T, w=W_, g=self._g_hat,
                                    lam_g=LN, lam_e=LE,
                                    wE=lam_f * p[0] + mu_obj[0], wC=lam_f * p[2] + mu_obj[2],
-                                   wq=WQ, wh=WH, wT=lam_f * p[4] + mu_obj[4])["hess"]
+                                   wq=WQ, wh=WH, wT=lam_f * p[4] + mu_obj[4], wB=wB)["hess"]
         return ca.diagcat(*ca.horzsplit(Hb, nxn), ca.MX(1, 1))
-
-    def _interior_jacobian(self, n: int, nxn: int, N: int) -> ca.DM:
-        """Rows giving u² at the fractions f of every interval: b_i + b′_i·f·h + ½·(b′_{i+1} −
-        b′_i)·f²·h (the profile of :class:`~rover_opt.design.speed.SpeedProfile`)."""
-        L, ds, fr = self.layout, np.diff(self.xs), INTERIOR_FRACTIONS
-        r_, c_, v_ = [], [], []
-        for i in range(n - 1):
-            h = ds[i]
-            for k, f in enumerate(fr):
-                row = i * len(fr) + k
-                for col, val in ((i * nxn + L["u2"].start, 1.0),
-                                 (i * nxn + L["du2"].start, f * h - 0.5 * f**2 * h),
-                                 ((i + 1) * nxn + L["du2"].start, 0.5 * f**2 * h)):
-                    r_.append(row)
-                    c_.append(col)
-                    v_.append(val)
-        return ca.DM.triplet(r_, c_, ca.DM(v_), (n - 1) * len(fr), N)
-
-    def _consensus_jacobian(self, n: int, nxn: int, zr: list[int]) -> ca.DM:
-        N, k = n * nxn + 1, len(zr)
-        rows, cols, vals = [], [], []
-        for i in range(n - 1):
-            for r, row in enumerate(zr):
-                rows += [i * k + r] * 2
-                cols += [(i + 1) * nxn + row, i * nxn + row]
-                vals += [1.0, -1.0]
-        return ca.DM.triplet(rows, cols, ca.DM(vals), k * (n - 1), N)
-
-    def _peak_jacobian(self, n: int, nxn: int) -> ca.DM:
-        m, N = self.model, n * nxn + 1
-        nw, t0 = m.nw, self.layout["tau"].start
-        rows, cols, vals = [], [], []
-        for i in range(n):
-            for j in range(nw):
-                r = i * nw + j
-                for sgn, off in ((1.0, 0), (-1.0, nw * n)):
-                    rows += [off + r, off + r]
-                    cols += [i * nxn + t0 + j, N - 1]
-                    vals += [sgn / m.counts[j], -1.0]
-        return ca.DM.triplet(rows, cols, ca.DM(vals), 2 * nw * n, N)
 
     def _mu_entries(self) -> np.ndarray:
         """Indices of every node's copy of μ in the decision vector."""
@@ -428,40 +406,48 @@ class DesignTranscription:
     def reference_values(self) -> dict[str, float]:
         """Objective values at the initial design (used to normalize the weights)."""
         if not hasattr(self, "_ref"):
-            E, T, C, _, Tt = (float(v) for v in self.functions["objectives"](self.x0()))
+            vals = [float(v) for v in self.functions["objectives"](self.x0())]
+            E, T, C, _, Tt = vals[:5]
             self._ref = {"energy": E, "peak_torque": T, "cg_straightness": math.sqrt(C),
                          "traversal_time": Tt,
                          # A design that needs no friction at its start (flat ground at rest)
                          # is normalized by the rover's μ instead of by 0.
                          "friction_required": self.warm.mu_required
                          if self.warm.mu_required > 1e-9 else self.limits.mu}
+            if self.battery:
+                self._ref["battery_energy"] = vals[5]
         return self._ref
 
     def weights_vector(self, weights: dict[str, float]) -> np.ndarray:
         """The parameter ``p`` of the NLP: each weight over its objective's initial value."""
-        for k in weights:
-            if k not in OBJECTIVES:
-                raise ValueError(f"unknown objective {k!r}; allowed: {', '.join(OBJECTIVES)}")
+        self._known(weights)
         ref = self.reference_values()
         return np.array([weights.get(k, 0.0)
                          / max(ref[k] ** (2 if k == "cg_straightness" else 1), 1e-12)
-                         for k in OBJECTIVES])
+                         for k in self.objective_names])
+
+    def _known(self, names: dict) -> None:
+        for k in names:
+            if k not in self.objective_names:
+                hint = (" (an NLP built with battery=True carries it)"
+                        if k == "battery_energy" else "")
+                raise ValueError(f"unknown objective {k!r}{hint}; allowed: "
+                                 f"{', '.join(self.objective_names)}")
 
     def setup(self, weights: dict[str, float], eps_constraints: dict[str, float] | None = None,
               x0: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
         """``(p, x0, lbx, ubx, lbg, ubg)`` of a solve: the weights vector, the start and the
         bounds (the friction coefficient freed when ``friction_required`` is weighted or
         ε-bounded)."""
-        for k in eps_constraints or {}:
-            if k not in OBJECTIVES:
-                raise ValueError(f"unknown objective {k!r}; allowed: {', '.join(OBJECTIVES)}")
+        self._known(eps_constraints or {})
         p = self.weights_vector(weights)
         ubg = self.rows.ubg
         obj_rows = self.rows["objectives"]
         for k, eps in (eps_constraints or {}).items():
-            ubg[obj_rows.start + OBJECTIVES.index(k)] = eps**2 if k == "cg_straightness" else eps
+            ubg[obj_rows.start + self.objective_names.index(k)] = (
+                eps**2 if k == "cg_straightness" else eps)
         lbg = self.rows.lbg
-        i_time = obj_rows.start + OBJECTIVES.index("traversal_time")
+        i_time = obj_rows.start + self.objective_names.index("traversal_time")
         if self.target_time is not None:  # a free profile of given mean speed or time
             lbg[i_time] = ubg[i_time] = self.target_time
         if x0 is not None and np.size(x0) != self.n_variables:

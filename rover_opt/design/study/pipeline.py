@@ -71,9 +71,11 @@ def study_route(study: Study, rover: RoverDescription, terrain: Terrain
 
 
 def prepare(study: Study, rover: RoverDescription, terrain: Terrain,
-            compiled: bool | None = None) -> Prepared:
+            compiled: bool | None = None, battery: bool = False) -> Prepared:
     """Build the model, the route (:func:`study_route`) and the NLP with back-off limits
-    (``compiled``: the NLP's callbacks compiled or not, instead of ``solver.compile``)."""
+    (``compiled``: the NLP's callbacks compiled or not, instead of ``solver.compile``). The
+    NLP carries the battery's energy when the study weights it or ``battery`` says so (a
+    sweep that bounds it)."""
     model, th0, span = study_route(study, rover, terrain)
     xs = np.linspace(span[0], span[1], study.nodes)
     weight = float(model.cg(c=model.kin.assemble(xs[0], th0), theta=th0)["mass"]) * GRAVITY
@@ -85,7 +87,8 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain,
         nlp_limits = dataclasses.replace(nlp_limits, motor_share=1 - MOTOR_MARGIN)
     problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits,
                             study.profile.tightened(study.backoff) if study.profile else None,
-                            compiled=study.compile if compiled is None else compiled)
+                            compiled=study.compile if compiled is None else compiled,
+                            battery=battery or "battery_energy" in study.weights)
     return Prepared(study, model, th0, span, xs, problem)
 
 

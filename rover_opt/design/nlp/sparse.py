@@ -1,0 +1,58 @@
+"""The constant (linear) rows' Jacobians of the design NLP (:mod:`.transcription`), as sparse
+DM triplets: the consensus between nodes, the peak-torque epigraph and a free speed profile's
+u² between nodes."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from rover_opt.design.nlp.node import NodeLayout
+
+#: Where within each interval a free profile's speed bounds are imposed besides the nodes.
+INTERIOR_FRACTIONS = (0.25, 0.5, 0.75)
+
+
+def interior_jacobian(xs: np.ndarray, layout: NodeLayout, n: int, nxn: int, N: int) -> ca.DM:
+    """Rows giving u² at the fractions f of every interval: b_i + b′_i·f·h + ½·(b′_{i+1} −
+    b′_i)·f²·h (the profile of :class:`~rover_opt.design.speed.SpeedProfile`)."""
+    L, ds, fr = layout, np.diff(xs), INTERIOR_FRACTIONS
+    r_, c_, v_ = [], [], []
+    for i in range(n - 1):
+        h = ds[i]
+        for k, f in enumerate(fr):
+            row = i * len(fr) + k
+            for col, val in ((i * nxn + L["u2"].start, 1.0),
+                             (i * nxn + L["du2"].start, f * h - 0.5 * f**2 * h),
+                             ((i + 1) * nxn + L["du2"].start, 0.5 * f**2 * h)):
+                r_.append(row)
+                c_.append(col)
+                v_.append(val)
+    return ca.DM.triplet(r_, c_, ca.DM(v_), (n - 1) * len(fr), N)
+
+
+def consensus_jacobian(n: int, nxn: int, zr: list[int]) -> ca.DM:
+    """Rows x_{i+1}[zr] − x_i[zr] (every node's copy of the shared entries equals the next)."""
+    N, k = n * nxn + 1, len(zr)
+    rows, cols, vals = [], [], []
+    for i in range(n - 1):
+        for r, row in enumerate(zr):
+            rows += [i * k + r] * 2
+            cols += [(i + 1) * nxn + row, i * nxn + row]
+            vals += [1.0, -1.0]
+    return ca.DM.triplet(rows, cols, ca.DM(vals), k * (n - 1), N)
+
+
+def peak_jacobian(counts: list[int], n: int, nxn: int, t0: int) -> ca.DM:
+    """Rows ±τ_j/n_j − T of the peak-torque epigraph (T the last unknown, τ at ``t0`` of each
+    node's block)."""
+    nw, N = len(counts), n * nxn + 1
+    rows, cols, vals = [], [], []
+    for i in range(n):
+        for j in range(nw):
+            r = i * nw + j
+            for sgn, off in ((1.0, 0), (-1.0, nw * n)):
+                rows += [off + r, off + r]
+                cols += [i * nxn + t0 + j, N - 1]
+                vals += [sgn / counts[j], -1.0]
+    return ca.DM.triplet(rows, cols, ca.DM(vals), 2 * nw * n, N)
