@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
+from rover_opt.core.expr import evaluate
+
 if TYPE_CHECKING:
     from rover_opt.design.limits import Limits
     from rover_opt.rover.dynamics import RoverModel
@@ -36,8 +38,8 @@ class CheckRow:
         How diagnostics name the row, e.g. ``clearance P_m``.
     kind : str
         The field of :class:`~rover_opt.design.limits.Limits` the measure is compared with:
-        clearance, wheel_gap, transmission_deg, spring_min, spring_max, max_length or
-        max_height.
+        clearance, wheel_gap, transmission_deg, spring_min, spring_max, spring_part,
+        max_length or max_height.
     sense : int
         +1: the measure must be at least the limit; −1: at most.
     unit : str
@@ -136,10 +138,29 @@ class GeometricChecks:
             sine = (u1[0] * u2[1] - u1[1] * u2[0]) / (ca.norm_2(u1) * ca.norm_2(u2))
             add(f"transmission angle at {j}", "transmission_deg", 1, "1", j,
                 branch[j] * sine)
+        env = {nm: theta[i] for i, nm in enumerate(R.parameter_names)}
         for sp in R.springs:
             length = ca.norm_2(at[sp.b] - at[sp.a])
             add(f"spring {sp.name} stroke (min)", "spring_min", 1, "m", sp.name, length)
             add(f"spring {sp.name} stroke (max)", "spring_max", -1, "m", sp.name, length)
+            # The part's limits (docs/model.md §8.3): the measure is the excess over the
+            # part's capacity cap (≤ 0 within it); the row share·cap − q ≥ 0 backs the
+            # capacity off by the share (1 in the re-run).
+            k, l0, F_i = (evaluate(e, env) for e in (sp.stiffness, sp.free_length,
+                                                      sp.initial_tension))
+            stretch = length - l0
+            part = sp.part
+            for key, label, q, unit in (
+                    ("max_extension", "extension", stretch, "m"),
+                    ("max_compression", "compression", -stretch, "m"),
+                    ("max_force", "force (pull)", F_i + k * stretch, "N"),
+                    ("max_force", "force (push)", -(F_i + k * stretch), "N")):
+                cap_e = getattr(part, key)
+                if cap_e is None:
+                    continue
+                cap = evaluate(cap_e, env)
+                add(f"spring {sp.name} {label}", "spring_part", -1, unit, sp.name, q - cap,
+                    lambda share, q=q, cap=cap: share * cap - q)
         # Between the extreme wheels of the reference pose, whatever order they are listed in
         # (the verifier also checks that they stay the extremes along the route). One row,
         # not one per pair: inactive rows would still steer Ipopt's barrier path.
@@ -183,9 +204,13 @@ class GeometricChecks:
 
     def margins(self, measure: np.ndarray, limits: Limits) -> np.ndarray:
         """sense·(measure − limit) per state and row, in the measure's unit (NaN where off):
-        how far each check is from its limit, negative where violated."""
+        how far each check is from its limit, negative where violated (a spring part's rows:
+        the part's capacity less what is asked of it)."""
         sense = np.array([rw.sense for rw in self.rows], dtype=float)
-        return sense * (measure - self.limit_vector(limits))
+        lim = self.limit_vector(limits)
+        part = np.array([rw.kind == "spring_part" for rw in self.rows])
+        lim[part & ~np.isnan(lim)] = 0.0  # the measure is already the excess over capacity
+        return sense * (measure - lim)
 
     def violations(self, xs: np.ndarray, measure: np.ndarray, limits: Limits,
                    ref_name: str = "x_ref") -> list[str]:
@@ -197,6 +222,10 @@ class GeometricChecks:
             k = int(np.argmin(margin[:, i]))
             if margin[k, i] < -VIOLATION_TOL:
                 row = self.rows[i]
+                if row.kind == "spring_part":
+                    out.append(f"{ref_name}={xs[k]:.3f} m: {row.name} exceeds the spring part's "
+                               f"limit by {measure[k, i]:.4g} {row.unit}")
+                    continue
                 op = "<" if row.sense > 0 else ">"
                 out.append(f"{ref_name}={xs[k]:.3f} m: {row.name} {_show(row, measure[k, i])} "
                            f"{op} {_show(row, lim[i])}")
@@ -248,6 +277,9 @@ class GeometricChecks:
                 cols[f"transmission_{row.subject}_deg"] = _degrees(m)
             elif row.kind == "spring_min":
                 cols[f"spring_{row.subject}_length"] = m
+            elif row.kind == "spring_part":  # the excess over the part's capacity (≤ 0: fits)
+                tag = row.name.split(" ", 2)[2].replace(" (", "_").rstrip(")")
+                cols[f"spring_{row.subject}_{tag}_excess"] = m
             elif row.kind == "max_height":
                 height.append(m)
         if height:

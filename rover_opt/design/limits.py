@@ -1,6 +1,7 @@
 """The limits of a design's constraints (docs/model.md §8): normal force, friction, motors,
-clearance, wheel gap, transmission angle, spring stroke and envelope, with the back-off the
-NLP uses at its nodes. Below both the NLP and the checks, which compare measures with them."""
+clearance, wheel gap, transmission angle, spring stroke and part, and envelope, with the
+back-off the NLP uses at its nodes. Below both the NLP and the checks, which compare measures
+with them."""
 
 from __future__ import annotations
 
@@ -27,6 +28,10 @@ class Limits:
     transmission_deg: float | None = 20.0
     spring_min: float | None = None
     spring_max: float | None = None
+    #: The share of each spring part's capacity (largest extension, compression and force of
+    #: the rover's ``springs[].part``) a design may use; None: the parts' limits are not
+    #: imposed. Rovers without part limits have no such rows.
+    spring_part: float | None = 1.0
     max_length: float | None = None
     max_height: float | None = None
     rate_factor: float | None = 3.0
@@ -57,4 +62,5 @@ class Limits:
                        clearance=grow(self.clearance, 0.1), wheel_gap=grow(self.wheel_gap, 0.1),
                        transmission_deg=grow(self.transmission_deg, 10.0),
                        spring_min=grow(self.spring_min, 0.1), spring_max=shrink(self.spring_max),
+                       spring_part=shrink(self.spring_part),
                        max_length=shrink(self.max_length), max_height=shrink(self.max_height))

@@ -97,3 +97,28 @@ def test_route_map_equals_single_state_evaluation(bump_model, bump_route):
         t, s = m.evaluate(bump_route.C[i]), bump_route.state(i)
         for k in ("M", "N", "W", "kK", "E", "Ntau", "fx2", "G", "g_s"):
             assert np.allclose(getattr(s, k), getattr(t, k), rtol=1e-12, atol=1e-12), k
+
+
+@pytest.mark.parametrize("x2", [-0.3, 0.1, 0.4])
+def test_spring_term_with_initial_tension_is_its_force_times_the_length_rate(x2):
+    """An extension spring's initial tension F_i: kK = (F_i + k·(L − l0))·dL/dσ, with L from
+    the points' positions on re-assembled neighbours (not from the spring element)."""
+    from rover_opt import RoverModel, load_rover, load_terrain, rover_from_dict
+    from tests.common import BUMP, CEDRA
+
+    d = load_rover(CEDRA).to_dict()
+    d["springs"][0]["initial_tension"] = 7.5
+    m = RoverModel(rover_from_dict(d), load_terrain(BUMP))
+    c = assemble_at(m, x2)
+
+    def length(x):
+        P = m.kin.positions(x, m.theta0)
+        return float(np.linalg.norm(P["S_a"] - P["S_b"]))
+
+    L, k, l0 = length(c), m.param("k"), m.param("l0")
+    expect = (7.5 + k * (L - l0)) * _sigma_derivative(m, c, length)
+    assert m.evaluate(c).kK == pytest.approx(expect, rel=1e-6)
+    plain = RoverModel(load_rover(CEDRA), load_terrain(BUMP))
+    # F_i adds F_i·dL/dσ to the paper's k·(L − l0)·dL/dσ.
+    assert m.evaluate(c).kK - plain.evaluate(c).kK == pytest.approx(
+        7.5 * _sigma_derivative(m, c, length), rel=1e-6)
