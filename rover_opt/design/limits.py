@@ -32,6 +32,8 @@ class Limits:
     #: the rover's ``springs[].part``) a design may use; None: the parts' limits are not
     #: imposed. Rovers without part limits have no such rows.
     spring_part: float | None = 1.0
+    #: The rover's largest mass, kg (None: any); exact, so never backed off.
+    max_mass: float | None = None
     max_length: float | None = None
     max_height: float | None = None
     rate_factor: float | None = 3.0

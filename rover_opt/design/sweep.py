@@ -33,6 +33,7 @@ from rover_opt.core.runs import (
 )
 from rover_opt.core.util import Progress
 from rover_opt.design.nlp import OBJECTIVES
+from rover_opt.design.nlp.node import EXTRAS
 from rover_opt.design.nlp.transcription import COMPILE_PAYS
 from rover_opt.design.parallel import EXECUTORS, MAX_WORKERS, make_executor
 from rover_opt.design.store import Store, sweep_hash
@@ -64,14 +65,14 @@ class PointTask:
 
 def _prepared(task: PointTask):
     """The study's built problem, once per worker process and study content."""
-    battery = "battery_energy" in (task.a, task.b)
-    key = (task.fingerprint, task.quick, task.compiled, battery)
+    extras = tuple(o for o in (task.a, task.b) if o in EXTRAS)
+    key = (task.fingerprint, task.quick, task.compiled, extras)
     if key not in _CACHE:
         st, rover, terrain = load_study(task.study, task.quick)
         if study_fingerprint(st, rover, terrain) != task.fingerprint:
             raise ConfigError(task.study, "<file>", "the study, its rover or its terrain "
                               "changed while the sweep was running; rerun to resume")
-        _CACHE[key] = prepare(st, rover, terrain, compiled=task.compiled, battery=battery)
+        _CACHE[key] = prepare(st, rover, terrain, compiled=task.compiled, extras=extras)
     return _CACHE[key]
 
 

@@ -155,6 +155,9 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     mu_opt, mu_eq = (route_mu_required(model, theta, speed, span, n_points, C, limits.N_min,
                                        None if profile is None else (u, udot), route.terms)
                      if friction_needed else (math.nan, math.nan))
+    mass = float(model.cg(c=C[0], theta=theta)["mass"])
+    if limits.max_mass is not None and mass > limits.max_mass * (1 + 1e-9):
+        viol.append(f"mass {mass:.4g} kg > {limits.max_mass:.4g} kg")
     energy = float(np.trapezoid(df["power"], df["t"]))
     # The wheels' rates relative to their carriers, ω_j = E_j·u (E: eq. 54's torque rates).
     df["battery_power"] = battery_power(R, a.tau, np.asarray(T.E) * u[:, None],
@@ -171,7 +174,7 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
         mu_required_optimal=mu_opt, mu_required_equal=mu_eq,
         traversal_time_s=float(times[-1]), battery_energy_J=battery,
         battery_energy_J_per_m=battery / length,
-        mass_kg=float(model.cg(c=C[0], theta=theta)["mass"]), feasible=not viol,
+        mass_kg=mass, feasible=not viol,
         violations=viol)
     return m, df, route
 

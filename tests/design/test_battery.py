@@ -120,7 +120,7 @@ def test_nlp_battery_objective_matches_the_rerun_at_the_initial_design():
     lo, hi = m.kin.route(m.theta0)
     xs = np.linspace(lo, hi, 60)
     vs = [DesignVariable("k", m.param("k"), 400.0, 600.0)]
-    prob = DesignProblem(m, vs, xs, SPEED, Limits.for_rover(m.rover), battery=True)
+    prob = DesignProblem(m, vs, xs, SPEED, Limits.for_rover(m.rover), extras=("battery_energy",))
     assert prob.objective_names[-1] == "battery_energy"
     nlp = dict(zip(prob.objective_names, (float(v) for v in
                                            prob.functions["objectives"](prob.x0())),
@@ -133,5 +133,5 @@ def test_nlp_battery_objective_matches_the_rerun_at_the_initial_design():
     # Without battery=True the NLP has no such row, and says so when asked for it.
     plain = DesignProblem(m, vs, xs, SPEED, Limits.for_rover(m.rover))
     assert "battery_energy" not in plain.objective_names
-    with pytest.raises(ValueError, match="battery=True"):
+    with pytest.raises(ValueError, match="extras="):
         plain.weights_vector({"battery_energy": 1.0})

@@ -32,7 +32,8 @@ def _small(profile=None, compiled="auto", battery=False):
     vs = [DesignVariable(n, m.param(n), 0.8 * m.param(n), 1.2 * m.param(n)) for n in names]
     lim = Limits.for_rover(m.rover, spring_min=0.05, spring_max=0.3, max_length=1.1,
                            max_height=0.6)
-    return DesignProblem(m, vs, xs, SPEED, lim, profile, compiled=compiled, battery=battery)
+    extras = ("battery_energy", "mass") if battery else ()
+    return DesignProblem(m, vs, xs, SPEED, lim, profile, compiled=compiled, extras=extras)
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +56,7 @@ def either(request, small):
 
 #: Weights of every objective an NLP carries.
 ALL = {"energy": 1.0, "peak_torque": 0.5, "cg_straightness": 2.0, "friction_required": 0.3,
-       "traversal_time": 0.4, "battery_energy": 0.6}
+       "traversal_time": 0.4, "battery_energy": 0.6, "mass": 0.2}
 
 
 def _all(prob):

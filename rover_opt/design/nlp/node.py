@@ -222,6 +222,11 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     return NodeModel(node, eq_names, names, lam_of)
 
 
+#: What a node may add to the objective rows beyond the five every NLP carries: the battery's
+#: energy (J) and the rover's mass (kg; the same at every node, so each carries 1/n of it).
+EXTRAS = ("battery_energy", "mass")
+
+
 class NodeTranscription:
     """A node's rows, objective pieces and their exact derivatives as functions of the node
     block ``x_i`` (with the node's abscissa ``s``, quadrature weight ``w`` and the bound
@@ -230,24 +235,24 @@ class NodeTranscription:
     Attributes
     ----------
     val : casadi.Function
-        ``(x, s, w, g) -> gn, E, C, e, tau_phys, cg, q, h, T, B``: node rows (eq then ineq),
+        ``(x, s, w, g) -> gn, E, C, e, tau_phys, cg, q, h, T, X``: node rows (eq then ineq),
         energy and CG-straightness contributions, CG-line end rows ``e = [a − cg; b − cg]``,
         physical-wheel torques, CG, dc/ds, d²c/ds² of the coordinates (continuity), the
-        node's share of the traversal time w·ρ/u (s) and of the battery energy w·P_b·ρ/u (J;
-        0 unless ``battery``).
+        node's share of the traversal time w·ρ/u (s), and its shares of the ``extras``
+        (:data:`EXTRAS`; one entry each).
     jac : casadi.Function
-        ``(x, s, w, g) -> ∂gn/∂x, ∂e/∂x, ∇E, ∇C, ∂q/∂x, ∂h/∂x, ∇T, ∇B`` (row vectors for E, C,
-        T, B).
+        ``(x, s, w, g) -> ∂gn/∂x, ∂e/∂x, ∇E, ∇C, ∂q/∂x, ∂h/∂x, ∇T, ∂X/∂x`` (row vectors for E,
+        C, T).
     hess : casadi.Function
-        ``(x, s, w, g, lam_g, lam_e, wE, wC, wq, wh, wT, wB) -> triu(∇²L)`` of the node's part of
+        ``(x, s, w, g, lam_g, lam_e, wE, wC, wq, wh, wT, wX) -> triu(∇²L)`` of the node's part of
         the Lagrangian with the given multipliers and weights.
 
-    ``battery`` False leaves B out (a zero): the NLP of a study that does not ask for the
-    battery's energy is the one it was before the battery existed.
+    Without ``extras`` X is empty: the NLP of a study that asks for none of them is the one
+    it was before they existed.
     """
 
     def __init__(self, model: RoverModel, space: DesignSpace, nodes: NodeModel,
-                 layout: NodeLayout, speed: float | None, n: int, battery: bool = False):
+                 layout: NodeLayout, speed: float | None, n: int, extras: tuple[str, ...] = ()):
         nc = model.nc
         L = layout
         xi = ca.SX.sym("x", layout.size)
@@ -266,7 +271,9 @@ class NodeTranscription:
         u = out["u"] if speed is None else speed
         E = w * out["power"] * out["rho"] / u
         Tt = w * out["rho"] / u  # dt = ρ·ds/u
-        B = Tt * out["battery"] if battery else ca.SX(0)
+        share = {"battery_energy": lambda: Tt * out["battery"],  # J
+                 "mass": lambda: model.cg(c=ca.DM.zeros(nc), theta=theta)["mass"] / n}  # kg
+        X = ca.vertcat(*[share[k]() for k in extras]) if extras else ca.SX(0, 1)
         Lv = xi[L["b"]] - xi[L["a"]]
         rel = cg - xi[L["a"]]
         dist = (rel[0] * Lv[1] - rel[1] * Lv[0]) / ca.norm_2(Lv)
@@ -284,29 +291,29 @@ class NodeTranscription:
         lam_e = ca.SX.sym("lam_e", 4)
         wE, wC = ca.SX.sym("wE"), ca.SX.sym("wC")
         wq, wh = ca.SX.sym("wq", k), ca.SX.sym("wh", k)
-        wT, wB = ca.SX.sym("wT"), ca.SX.sym("wB")
+        wT, wX = ca.SX.sym("wT"), ca.SX.sym("wX", len(extras))
         lag = (ca.dot(lam_g, gn) + ca.dot(lam_e, e) + wE * E + wC * C + ca.dot(wq, q)
-               + ca.dot(wh, h) + wT * Tt + wB * B)
+               + ca.dot(wh, h) + wT * Tt + (ca.dot(wX, X) if extras else 0))
         self.val = ca.Function("node_val", [xi, s, w, gh],
-                               [gn, E, C, e, out["tau_phys"], cg, q, h, Tt, B],
+                               [gn, E, C, e, out["tau_phys"], cg, q, h, Tt, X],
                                ["x", "s", "w", "g"],
-                               ["gn", "E", "C", "e", "tau_phys", "cg", "q", "h", "T", "B"],
+                               ["gn", "E", "C", "e", "tau_phys", "cg", "q", "h", "T", "X"],
                                model.kin.cse)
         self.jac = ca.Function("node_jac", [xi, s, w, gh],
                                [ca.jacobian(gn, xi), ca.jacobian(e, xi), ca.gradient(E, xi).T,
                                 ca.gradient(C, xi).T, ca.jacobian(q, xi), ca.jacobian(h, xi),
-                                ca.gradient(Tt, xi).T, ca.gradient(B, xi).T],
-                               ["x", "s", "w", "g"], ["gn", "e", "E", "C", "q", "h", "T", "B"],
+                                ca.gradient(Tt, xi).T, ca.jacobian(X, xi)],
+                               ["x", "s", "w", "g"], ["gn", "e", "E", "C", "q", "h", "T", "X"],
                                model.kin.cse)
         # The objective's pieces alone: Ipopt asks for ∇f at every iteration, and the full
         # node Jacobian (every row) would cost twice what AD of f does.
         self.grad = ca.Function("node_grad", [xi, s, w, gh],
                                 [ca.gradient(E, xi), ca.gradient(C, xi), ca.gradient(Tt, xi),
-                                 ca.gradient(B, xi)],
-                                ["x", "s", "w", "g"], ["E", "C", "T", "B"], model.kin.cse)
+                                 ca.jacobian(X, xi).T],
+                                ["x", "s", "w", "g"], ["E", "C", "T", "X"], model.kin.cse)
         self.hess = ca.Function("node_hess", [xi, s, w, gh, lam_g, lam_e, wE, wC, wq, wh, wT,
-                                              wB],
+                                              wX],
                                 [ca.triu(ca.hessian(lag, xi)[0])],
                                 ["x", "s", "w", "g", "lam_g", "lam_e", "wE", "wC", "wq", "wh",
-                                 "wT", "wB"],
+                                 "wT", "wX"],
                                 ["hess"], model.kin.cse)

@@ -38,8 +38,8 @@ class DesignResult:
         The same in the description's order.
     objectives : dict
         energy (J), peak_torque (N·m per physical wheel), cg_straightness (m RMS),
-        friction_required, traversal_time (s) at the nodes; battery_energy (J) when the NLP
-        carries it.
+        friction_required, traversal_time (s) at the nodes; battery_energy (J) and mass (kg)
+        when the NLP carries them.
     stats : dict
         iterations, solve_seconds, build_seconds, return_status, problem size.
     binding : list of str
@@ -136,8 +136,7 @@ class DesignProblem(DesignTranscription):
         objs = {"energy": E, "peak_torque": sl.peak_torque,
                 "cg_straightness": math.sqrt(max(C, 0.0)), "friction_required": MU,
                 "traversal_time": Tt}
-        if self.battery:
-            objs["battery_energy"] = vals[5]
+        objs.update(zip(self.extras, vals[5:], strict=True))
         success = status == "Solve_Succeeded"
         res = DesignResult(success, status, cost, sl.design, sl.theta, objs, stats,
                            binding_constraints(self, x, sl, success), x, sl)

@@ -33,7 +33,7 @@ import numpy as np
 from rover_opt.core.compiled import CFLAGS_LARGE, compile_function
 from rover_opt.design.checks import GeometricChecks
 from rover_opt.design.limits import Limits
-from rover_opt.design.nlp.node import NodeLayout, NodeTranscription, build_node
+from rover_opt.design.nlp.node import EXTRAS, NodeLayout, NodeTranscription, build_node
 from rover_opt.design.nlp.rows import RowRegistry
 from rover_opt.design.nlp.solution import DesignSolution, parse_solution
 from rover_opt.design.nlp.space import DesignSpace, DesignVariable
@@ -60,10 +60,12 @@ FORMULATION = "multipliers"
 COMPILE_PAYS = 1200
 
 
-#: Every objective a study may weight or bound; ``battery_energy`` (last) is in an NLP's rows
-#: only when it was built with ``battery=True`` (:attr:`DesignTranscription.objective_names`).
-OBJECTIVES = ("energy", "peak_torque", "cg_straightness", "friction_required",
-              "traversal_time", "battery_energy")
+#: Every objective a study may weight or bound; the :data:`~.node.EXTRAS` (battery_energy,
+#: mass) are in an NLP's rows only when it was built with them
+#: (:attr:`DesignTranscription.objective_names`).
+BASE_OBJECTIVES = ("energy", "peak_torque", "cg_straightness", "friction_required",
+                   "traversal_time")
+OBJECTIVES = BASE_OBJECTIVES + EXTRAS
 
 class DesignTranscription:
     """The design NLP for one model, route and set of limits, transcribed: its unknowns,
@@ -88,9 +90,11 @@ class DesignTranscription:
         (:mod:`rover_opt.core.compiled`; the same numbers to rounding). ``'auto'``: when their
         libraries are already cached (a sweep decides for its workers with
         :data:`COMPILE_PAYS`).
-    battery : bool
-        Carry the battery's energy (docs/model.md §8.10) as an objective row, so that it can
-        be weighted or bounded; False keeps the NLP exactly as it was without it.
+    extras : tuple of str
+        Objective rows beyond the base five, from :data:`~.node.EXTRAS`: the battery's energy
+        (docs/model.md §8.10) and the rover's mass, so that they can be weighted or bounded
+        (the mass by ``limits.max_mass``); without them the NLP is exactly as it was before
+        they existed.
 
     Attributes
     ----------
@@ -104,15 +108,21 @@ class DesignTranscription:
 
     def __init__(self, model: RoverModel, variables: list[DesignVariable], xs: np.ndarray,
                  speed: float, limits: Limits, profile: FreeSpeed | None = None,
-                 compiled: bool | str = "auto", battery: bool = False):
+                 compiled: bool | str = "auto", extras: tuple[str, ...] = ()):
         t0 = time.perf_counter()
         if not (isinstance(compiled, bool) or compiled == "auto"):
             raise ValueError(f"compiled must be True, False or 'auto', not {compiled!r}")
         self._compile = compiled if compiled != "auto" else None
         self.model, self.xs, self.limits = model, np.asarray(xs, float), limits
         self.profile = profile
-        self.battery = battery
-        self.objective_names = OBJECTIVES if battery else OBJECTIVES[:-1]
+        if limits.max_mass is not None and "mass" not in extras:
+            extras = (*extras, "mass")
+        unknown = [k for k in extras if k not in EXTRAS]
+        if unknown:
+            raise ValueError(f"unknown extra objective {unknown[0]!r}; allowed: "
+                             f"{', '.join(EXTRAS)}")
+        self.extras = tuple(k for k in EXTRAS if k in extras)  # one order
+        self.objective_names = BASE_OBJECTIVES + self.extras
         self.space = DesignSpace(model, variables)
         # The route's length as the NLP integrates it (trapezoid of ρ over the nodes): a
         # constant speed U then takes exactly length/U, so `mean: U` admits it.
@@ -130,7 +140,7 @@ class DesignTranscription:
         self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free, free,
                                        FORMULATION)
         self.node = NodeTranscription(model, self.space, self.nodes, self.layout,
-                                      None if free else speed, len(self.xs), battery)
+                                      None if free else speed, len(self.xs), self.extras)
         self._build()
         self._solvers: dict[tuple, ca.Function] = {}
         self.build_seconds = time.perf_counter() - t0
@@ -293,9 +303,10 @@ class DesignTranscription:
         J_obj = [ca.horzcat(ca.vec(jb["E"]).T, ca.MX(1, 1)), J_T,
                  ca.horzcat(ca.vec(jb["C"]).T, ca.MX(1, 1)), J_mu,
                  ca.horzcat(ca.vec(jb["T"]).T, ca.MX(1, 1))]
-        if self.battery:
-            objs.append(ca.sum2(v["B"]))
-            J_obj.append(ca.horzcat(ca.vec(jb["B"]).T, ca.MX(1, 1)))
+        nx = len(self.extras)
+        if nx:
+            objs += ca.vertsplit(ca.sum2(v["X"]))
+            J_obj.append(ca.horzcat(jb["X"], ca.MX(nx, 1)))  # node i's block in its columns
         onames = self.objective_names
         rows.add("objectives", ca.vertcat(*objs), ca.vertcat(*J_obj), -np.inf, np.inf,
                  lambda r: onames[r])
@@ -307,7 +318,10 @@ class DesignTranscription:
         # ∇f from the nodes' objective gradients (f is linear in the objective rows).
         gb = kern["grad"].map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
         gsum = p[0] * gb["E"] + p[2] * gb["C"] + p[4] * gb["T"]
-        gf = ca.vec(gsum + p[5] * gb["B"] if self.battery else gsum)
+        if nx:  # gb["X"]: (nxn, nx·n), node i's gradients in columns i·nx … i·nx + nx − 1
+            gsum = gsum + ca.horzcat(*[ca.mtimes(blk, p[5:])
+                                       for blk in ca.horzsplit(gb["X"], nx)])
+        gf = ca.vec(gsum)
         e_T = ca.DM.triplet([N - 1], [0], ca.DM([1.0]), N, 1)
         e_mu = ca.DM.triplet([i_mu], [0], ca.DM([1.0]), N, 1)
         grad_f = ca.Function("grad_f", [X, p], [f, ca.vertcat(gf, ca.MX(1, 1)) + p[1] * e_T
@@ -360,11 +374,11 @@ class DesignTranscription:
         WQ = -0.5 * (LCl * ca.repmat(Dl, k, 1) + LCr * ca.repmat(Dr, k, 1))
         WH = (-LCl * ca.repmat(Dl**2 / 12, k, 1) + LCr * ca.repmat(Dr**2 / 12, k, 1))
         mu_obj = lg[rows["objectives"]]
-        wB = lam_f * p[5] + mu_obj[5] if self.battery else 0
+        wX = lam_f * p[5:] + mu_obj[5:] if self.extras else ca.MX(0, 1)
         Hb = hess.map(n)(x=Xn, s=ca.DM(self.xs).T, w=W_, g=self._g_hat,
                                    lam_g=LN, lam_e=LE,
                                    wE=lam_f * p[0] + mu_obj[0], wC=lam_f * p[2] + mu_obj[2],
-                                   wq=WQ, wh=WH, wT=lam_f * p[4] + mu_obj[4], wB=wB)["hess"]
+                                   wq=WQ, wh=WH, wT=lam_f * p[4] + mu_obj[4], wX=wX)["hess"]
         return ca.diagcat(*ca.horzsplit(Hb, nxn), ca.MX(1, 1))
 
     def _mu_entries(self) -> np.ndarray:
@@ -414,8 +428,8 @@ class DesignTranscription:
                          # is normalized by the rover's μ instead of by 0.
                          "friction_required": self.warm.mu_required
                          if self.warm.mu_required > 1e-9 else self.limits.mu}
-            if self.battery:
-                self._ref["battery_energy"] = vals[5]
+            for k, v in zip(self.extras, vals[5:], strict=True):
+                self._ref[k] = v
         return self._ref
 
     def weights_vector(self, weights: dict[str, float]) -> np.ndarray:
@@ -429,8 +443,8 @@ class DesignTranscription:
     def _known(self, names: dict) -> None:
         for k in names:
             if k not in self.objective_names:
-                hint = (" (an NLP built with battery=True carries it)"
-                        if k == "battery_energy" else "")
+                hint = (f" (an NLP built with extras=({k!r},) carries it)"
+                        if k in EXTRAS else "")
                 raise ValueError(f"unknown objective {k!r}{hint}; allowed: "
                                  f"{', '.join(self.objective_names)}")
 
@@ -446,6 +460,9 @@ class DesignTranscription:
         for k, eps in (eps_constraints or {}).items():
             ubg[obj_rows.start + self.objective_names.index(k)] = (
                 eps**2 if k == "cg_straightness" else eps)
+        if self.limits.max_mass is not None:  # the mass constraint: the mass row's bound
+            i_m = obj_rows.start + self.objective_names.index("mass")
+            ubg[i_m] = min(ubg[i_m], self.limits.max_mass)
         lbg = self.rows.lbg
         i_time = obj_rows.start + self.objective_names.index("traversal_time")
         if self.target_time is not None:  # a free profile of given mean speed or time

@@ -22,6 +22,7 @@ from rover_opt.core.runs import RunOwner, staged_folder
 from rover_opt.core.util import Progress
 from rover_opt.design.nlp import DesignProblem, DesignResult
 from rover_opt.design.nlp.course import CourseProblem
+from rover_opt.design.nlp.node import EXTRAS
 from rover_opt.design.scenario import worst_over
 from rover_opt.design.study.output import write_study_folder
 from rover_opt.design.study.result import StudyResult, StudyRuns, StudySummary
@@ -71,11 +72,11 @@ def study_route(study: Study, rover: RoverDescription, terrain: Terrain
 
 
 def prepare(study: Study, rover: RoverDescription, terrain: Terrain,
-            compiled: bool | None = None, battery: bool = False) -> Prepared:
+            compiled: bool | None = None, extras: tuple[str, ...] = ()) -> Prepared:
     """Build the model, the route (:func:`study_route`) and the NLP with back-off limits
     (``compiled``: the NLP's callbacks compiled or not, instead of ``solver.compile``). The
-    NLP carries the battery's energy when the study weights it or ``battery`` says so (a
-    sweep that bounds it)."""
+    NLP carries the battery's energy or the mass as rows when the study weights them, bounds
+    the mass, or ``extras`` names them (a sweep over them)."""
     model, th0, span = study_route(study, rover, terrain)
     xs = np.linspace(span[0], span[1], study.nodes)
     weight = float(model.cg(c=model.kin.assemble(xs[0], th0), theta=th0)["mass"]) * GRAVITY
@@ -88,7 +89,8 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain,
     problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits,
                             study.profile.tightened(study.backoff) if study.profile else None,
                             compiled=study.compile if compiled is None else compiled,
-                            battery=battery or "battery_energy" in study.weights)
+                            extras=tuple(extras) + tuple(k for k in EXTRAS
+                                                         if k in study.weights))
     return Prepared(study, model, th0, span, xs, problem)
 
 

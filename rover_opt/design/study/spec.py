@@ -44,6 +44,7 @@ CONSTRAINTS = {
     "transmission": {"min_deg"},
     "spring_stroke": {"min", "max"},
     "spring_part": {"share"},
+    "mass": {"max"},
     "envelope": {"length", "height"},
     "rates": {"factor"},
 }
@@ -68,7 +69,7 @@ CONSTRAINT_RANGES = {"normal_force.min": (0.0, 1e5, "N"), "friction.mu": (0.0, 1
                      "clearance.min": (0.0, 10.0, "m"), "wheel_gap.min": (0.0, 10.0, "m"),
                      "transmission.min_deg": (0.0, 89.9, "deg"),
                      "spring_stroke.min": (0.0, 100.0, "m"), "spring_stroke.max": (0.0, 100.0, "m"),
-                     "spring_part.share": (0.0, 1.0, ""),
+                     "spring_part.share": (0.0, 1.0, ""), "mass.max": (0.0, 1e6, "kg"),
                      "envelope.length": (0.0, 1e3, "m"), "envelope.height": (0.0, 1e3, "m"),
                      "rates.factor": (0.0, 1e3, "")}
 
@@ -273,6 +274,8 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
                     lim["spring_min"] > lim["spring_max"]:
                 raise ConfigError(src, key + ".min", f"must be <= {key}.max "
                                   f"({lim['spring_max']:g} m), got {lim['spring_min']:g}")
+        elif cname == "mass":
+            lim["max_mass"] = None if off else val("max", "max_mass", True)
         elif cname == "spring_part":
             lim["spring_part"] = None if off else val("share", "spring_part", True)
         elif cname == "rates":
