@@ -45,7 +45,7 @@ class Metrics:
     μ_req at the speed, with any torques and with equal torques (:mod:`rover_opt.analysis.friction`;
     inf where no torques meet the normal-force floor and the motor limits); traversal_time_s:
     the time to cross the route, ∫ dσ/u; battery_energy_J: what the battery delivers,
-    ∫ P_b dt with the battery power of docs/model.md §8.10 (mechanical power, copper loss,
+    ∫ P_b dt with the battery power of docs/model.md §17.5 (mechanical power, copper loss,
     gearbox friction, regeneration at η, housekeeping P0) at the same torques, and per metre;
     mass_kg: the rover's mass (bodies, structure and wheels). ``violations`` lists every
     limit broken between or at nodes.

@@ -1,4 +1,4 @@
-"""The battery's power (docs/model.md §8.10): what the motors draw for the torques the
+"""The battery's power (docs/model.md §17.5): what the motors draw for the torques the
 dynamics asks of them, with the drive's losses and its limited regeneration.
 
 One formula serves the design NLP (CasADi, smooth) and the re-run (NumPy, exact)."""
@@ -20,7 +20,7 @@ SMOOTH_RATE = 1e-3
 
 
 def battery_power(rover: RoverDescription, tau: Any, omega: Any, n: Any, smooth: bool) -> Any:
-    """The battery's power, W (docs/model.md §8.10): per planar wheel j with n_j motors,
+    """The battery's power, W (docs/model.md §17.5): per planar wheel j with n_j motors,
     P_j = τ_j·ω_j + c·τ_j²/n_j + n_j·(τ_C·|ω_j| + b·ω_j²) (mechanical, copper loss, gearbox
     friction), of which a braking motor (P_j < 0) returns η·P_j; plus the housekeeping P0.
 

@@ -92,7 +92,7 @@ class DesignTranscription:
         :data:`COMPILE_PAYS`).
     extras : tuple of str
         Objective rows beyond the base five, from :data:`~.node.EXTRAS`: the battery's energy
-        (docs/model.md §8.10) and the rover's mass, so that they can be weighted or bounded
+        (docs/model.md §17.5) and the rover's mass, so that they can be weighted or bounded
         (the mass by ``limits.max_mass``); without them the NLP is exactly as it was before
         they existed.
 
