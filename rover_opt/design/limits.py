@@ -34,6 +34,9 @@ class Limits:
     spring_part: float | None = 1.0
     #: The rover's largest mass, kg (None: any); exact, so never backed off.
     max_mass: float | None = None
+    #: Every structured link's stress at most yield / safety_factor (None: not imposed; the
+    #: re-run's structural margin is then measured against yield itself).
+    safety_factor: float | None = None
     max_length: float | None = None
     max_height: float | None = None
     rate_factor: float | None = 3.0
@@ -65,4 +68,6 @@ class Limits:
                        transmission_deg=grow(self.transmission_deg, 10.0),
                        spring_min=grow(self.spring_min, 0.1), spring_max=shrink(self.spring_max),
                        spring_part=shrink(self.spring_part),
+                       safety_factor=None if self.safety_factor is None
+                       else self.safety_factor * (1 + frac),
                        max_length=shrink(self.max_length), max_height=shrink(self.max_height))

@@ -45,6 +45,7 @@ CONSTRAINTS = {
     "spring_stroke": {"min", "max"},
     "spring_part": {"share"},
     "mass": {"max"},
+    "structure": {"safety_factor"},
     "envelope": {"length", "height"},
     "rates": {"factor"},
 }
@@ -70,6 +71,7 @@ CONSTRAINT_RANGES = {"normal_force.min": (0.0, 1e5, "N"), "friction.mu": (0.0, 1
                      "transmission.min_deg": (0.0, 89.9, "deg"),
                      "spring_stroke.min": (0.0, 100.0, "m"), "spring_stroke.max": (0.0, 100.0, "m"),
                      "spring_part.share": (0.0, 1.0, ""), "mass.max": (0.0, 1e6, "kg"),
+                     "structure.safety_factor": (1.0, 100.0, ""),
                      "envelope.length": (0.0, 1e3, "m"), "envelope.height": (0.0, 1e3, "m"),
                      "rates.factor": (0.0, 1e3, "")}
 
@@ -274,6 +276,11 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
                     lim["spring_min"] > lim["spring_max"]:
                 raise ConfigError(src, key + ".min", f"must be <= {key}.max "
                                   f"({lim['spring_max']:g} m), got {lim['spring_min']:g}")
+        elif cname == "structure":
+            lim["safety_factor"] = None if off else val("safety_factor", "safety_factor")
+            if lim["safety_factor"] is None and not off:
+                raise ConfigError(src, key + ".safety_factor", "give the safety factor on "
+                                  "yield, e.g. 2.0 (>= 1)")
         elif cname == "mass":
             lim["max_mass"] = None if off else val("max", "max_mass", True)
         elif cname == "spring_part":
