@@ -3,7 +3,7 @@
 # the lengths, a real spring part, and stresses within yield / 2. The same ±30 % box as
 # cedra_energy; the spring's free length is free too (the part's deflection scales with it).
 name: cedra_built
-description: The energy study on the built rover: battery energy, masses, spring part, stress.
+description: "The energy study on the built rover: battery energy, masses, spring part, stress."
 rover: ../configs/cedra_built.yaml
 terrain: ../configs/bump.yaml
 objective: battery_energy

@@ -183,7 +183,8 @@ def parameter_figure(rover: RoverDescription, path: str | Path, title: str | Non
     ``"-l15 = 0"`` at their point; overlapping parallel legs are drawn side by side, with
     dotted extension lines); the name of every point (coinciding points, such as the two
     ends of a closure loop, share a label); the root wheel's carrier frame (origin and axes);
-    centres of mass; wheel names with the number of physical wheels each stands for; springs.
+    centres of mass (not those a structure generates per member); wheel names with the
+    number of physical wheels each stands for; springs.
 
     Parameters
     ----------
@@ -200,8 +201,11 @@ def parameter_figure(rover: RoverDescription, path: str | Path, title: str | Non
         If the rover cannot be assembled at rest on flat ground.
     """
     kin, c, theta = rest_pose(rover)
-    P = kin.positions(c, theta)
-    legs = dimension_legs(rover, kin, c, theta)
+    # The centres of mass a structure generates (one per member) are no geometric parameters,
+    # and their expressions would bury the drawing: not drawn.
+    hidden = set(rover.structure.points) if rover.structure is not None else set()
+    P = {n: xy for n, xy in kin.positions(c, theta).items() if n not in hidden}
+    legs = [lg for lg in dimension_legs(rover, kin, c, theta) if lg.point not in hidden]
     r = _radius(rover)
     frames = list(rover.angles)
     colour = {a: FRAME_COLOURS[i % len(FRAME_COLOURS)] for i, a in enumerate(frames)}

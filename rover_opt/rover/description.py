@@ -68,7 +68,7 @@ class Body:
 
 @dataclass(frozen=True)
 class SpringPart:
-    """What a real coil spring allows (docs/model.md §3.4): None leaves a limit open.
+    """What a real coil spring allows (docs/model.md §17.2): None leaves a limit open.
 
     Attributes
     ----------
@@ -121,7 +121,7 @@ class Motors:
 
 @dataclass(frozen=True)
 class Battery:
-    """What the battery sees beyond the motors' own power (docs/model.md §8.10).
+    """What the battery sees beyond the motors' own power (docs/model.md §17.5).
 
     Attributes
     ----------
@@ -191,6 +191,77 @@ class ThreeD:
 
 
 @dataclass(frozen=True)
+class Material:
+    """A structural material: density (kg/m³), yield strength (Pa), Young's modulus (Pa)."""
+
+    density: float
+    yield_strength: float
+    youngs_modulus: float | None = None
+
+
+@dataclass(frozen=True)
+class Section:
+    """A member's cross-section: a ``round_tube`` (outer diameter D) or ``square_tube`` (outer
+    side a) of wall t, m, as expressions of parameters; or, with ``shape`` None, only a
+    ``mass_per_length`` (kg/m), which has no stress check."""
+
+    shape: str | None = None
+    outer: str | float | None = None
+    wall: str | float | None = None
+    mass_per_length: str | float | None = None
+
+
+@dataclass(frozen=True)
+class Member:
+    """A straight member from point ``a`` to ``b``; ``(dx, dy)`` is b − a in its frame, m."""
+
+    a: str
+    b: str
+    dx: str | float
+    dy: str | float
+
+
+@dataclass(frozen=True)
+class StructureLink:
+    """A link built of members of one section and material, on one rigid frame (an angle);
+    ``count`` physical links side by side (like a wheel's count) share its loads."""
+
+    name: str
+    frame: str
+    section: str
+    material: str | None
+    members: tuple[Member, ...]
+    count: int = 1
+
+
+@dataclass(frozen=True)
+class Structure:
+    """Links as real members, with masses from their lengths: read by
+    :mod:`rover_opt.rover.structure`, which adds a body per member to the description.
+
+    Attributes
+    ----------
+    materials, sections : dict
+        By name.
+    links : tuple of StructureLink
+    joints : dict of str to float
+        Point masses of pins and bearings at link vertices, kg.
+    joint_link : dict of str to str
+        The link whose frame carries each joint mass (the first link with that vertex).
+    bodies, points : tuple of str
+        Names of the generated bodies and of their centre-of-mass points.
+    """
+
+    materials: dict[str, Material]
+    sections: dict[str, Section]
+    links: tuple[StructureLink, ...]
+    joints: dict[str, float]
+    joint_link: dict[str, str]
+    bodies: tuple[str, ...] = ()
+    points: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
 class RoverDescription:
     """A planar rover. Build with :func:`~rover_opt.rover.rover_file.load_rover` or
     :func:`~rover_opt.rover.rover_file.rover_from_dict`.
@@ -221,6 +292,7 @@ class RoverDescription:
     checks: Checks = Checks()
     three_d: ThreeD = ThreeD()
     battery: Battery = Battery()
+    structure: Structure | None = None
     source: str = "<dict>"
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -286,12 +358,26 @@ def physical_quantities(rover: RoverDescription) -> list[tuple[str, str | float,
     """Every quantity of a description that must be > 0, as ``(key, expression, what)``.
 
     ``what`` names the quantity with its unit, e.g. ``"a mass, kg"``: the wheel radius (m),
-    wheel and body masses (kg) and inertias (kg·m²), spring stiffness (N/m) and free length (m).
+    wheel and body masses (kg) and inertias (kg·m²), spring stiffness (N/m) and free length (m);
+    with a structure, its sections' walls and masses per length, half the outer size less the
+    wall, and its members' squared lengths.
     """
     out: list[tuple[str, str | float, str]] = [
         ("wheel.radius", rover.wheel_radius, "the wheel radius, m"),
         ("wheel.mass", rover.wheel_mass, "a mass, kg"),
         ("wheel.inertia", rover.wheel_inertia, "an inertia, kg·m²")]
+    st = rover.structure
+    for name, s in (st.sections.items() if st is not None else ()):
+        key = f"structure.sections.{name}"
+        if s.shape is None:
+            out.append((f"{key}.mass_per_length", s.mass_per_length, "a mass per length, kg/m"))
+        else:
+            out += [(f"{key}.wall", s.wall, "a wall thickness, m"),
+                    (f"{key}.wall", f"({s.outer})/2-({s.wall})", "half the outer size less the "
+                     "wall, m: the wall must be thinner than half the section")]
+    for ln in (st.links if st is not None else ()):
+        out += [(f"structure.links.{ln.name}.members[{i}]", f"({m.dx})**2+({m.dy})**2",
+                 "a member's squared length, m²") for i, m in enumerate(ln.members)]
     for b in rover.bodies:
         out += [(f"bodies.{b.name}.mass", b.mass, "a mass, kg"),
                 (f"bodies.{b.name}.inertia", b.inertia, "an inertia, kg·m²")]

@@ -49,10 +49,11 @@ from rover_opt.rover.description import (
     Wheel,
     check_parameter_values,
 )
+from rover_opt.rover.structure import with_structure
 
 TOP_KEYS = {"name", "description", "parameters", "positive", "angles", "root", "reference_wheel",
             "wheel", "wheels", "points", "loops", "bodies", "springs", "motors", "ground",
-            "drive", "links", "checks", "three_d", "battery"}
+            "drive", "links", "checks", "three_d", "battery", "structure"}
 PART_KEYS = ("max_extension", "max_compression", "max_force")
 REQUIRED = ("parameters", "angles", "root", "reference_wheel", "wheel", "wheels", "points",
             "bodies", "motors", "ground", "drive")
@@ -99,8 +100,9 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         expressions that are not allowed or have no finite value, non-positive masses,
         inertias, spring stiffness and free length or wheel radius
         (:func:`~rover_opt.rover.description.check_parameter_values`), non-positive values of
-        parameters listed under ``positive``, a top speed below the drive speed, and dangling
-        references.
+        parameters listed under ``positive``, a top speed below the drive speed, dangling
+        references, and a bad ``structure`` block
+        (:func:`~rover_opt.rover.structure.with_structure`).
     """
     src = source
     d = mapping(src, "<top>", data)
@@ -320,6 +322,9 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         wheels=tuple(wheels), points=points, loops=loops, bodies=tuple(bodies),
         springs=tuple(springs), motors=motors, ground=ground, drive=drive, links=tuple(links),
         checks=checks, three_d=three_d, battery=battery, source=src, raw=copy.deepcopy(d))
+    if d.get("structure") is not None:
+        # Links as members: a body per member, after the user's (rover_opt.rover.structure).
+        rover = with_structure(rover, d["structure"])
     check_parameter_values(rover, params, src)
     return rover
 
