@@ -16,6 +16,9 @@ from typing import Any
 
 # Longer expressions are refused before parsing (CPython's parser recurses on nesting).
 MAX_EXPR_CHARS = 200
+#: What evaluation parses: the longer expressions a structure generates from checked pieces
+#: (a member's inertia with tube sizes as parameters); user input keeps MAX_EXPR_CHARS.
+MAX_PARSED_CHARS = 4000
 
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
            ast.Div: operator.truediv, ast.Pow: operator.pow}
@@ -57,11 +60,11 @@ def parse(text: str) -> ast.Expression:
     Raises
     ------
     ExprError
-        If it is not valid syntax, is longer than ``MAX_EXPR_CHARS`` or uses anything but
+        If it is not valid syntax, is longer than ``MAX_PARSED_CHARS`` or uses anything but
         numbers, names, ``pi``, ``+ - * / **`` and unary ``±``.
     """
-    if len(text) > MAX_EXPR_CHARS:
-        raise ExprError(f"expression of {len(text)} characters; at most {MAX_EXPR_CHARS}")
+    if len(text) > MAX_PARSED_CHARS:
+        raise ExprError(f"expression of {len(text)} characters; at most {MAX_PARSED_CHARS}")
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except (SyntaxError, ValueError, RecursionError, MemoryError):
@@ -88,11 +91,15 @@ def names_in(text: str | float | int) -> set[str]:
     Raises
     ------
     ExprError
-        As :func:`parse`.
+        As :func:`parse`, and for more than ``MAX_EXPR_CHARS`` characters (this is the check of
+        what a user writes).
     """
     if isinstance(text, (int, float)):
         return set()
-    return {n.id for n in ast.walk(parse(str(text))) if isinstance(n, ast.Name)}
+    text = str(text)
+    if len(text) > MAX_EXPR_CHARS:  # what a user writes
+        raise ExprError(f"expression of {len(text)} characters; at most {MAX_EXPR_CHARS}")
+    return {n.id for n in ast.walk(parse(text)) if isinstance(n, ast.Name)}
 
 
 def evaluate(text: str | float | int, env: Mapping[str, Any]) -> Any:

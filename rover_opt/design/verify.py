@@ -18,17 +18,18 @@ import pandas as pd
 from rover_opt.analysis.friction import FrictionSolver, exact_model, friction_profile
 from rover_opt.analysis.simulate import Route, build_route, forward_dynamics
 from rover_opt.core.util import Progress
-from rover_opt.design.checks import GeometricChecks, reference_pose
+from rover_opt.design.checks import VIOLATION_TOL, GeometricChecks, reference_pose
 from rover_opt.design.limits import Limits
 from rover_opt.design.speed import SpeedProfile, traversal_time
 from rover_opt.rover.dynamics import RouteTerms, RoverModel
 from rover_opt.rover.power import battery_power
+from rover_opt.rover.stress import link_stresses
 from rover_opt.rover.traction import TractionController, describe
 
 METRIC_NAMES = ("energy_J", "energy_J_per_m", "peak_torque_Nm", "cg_straightness_m",
                 "min_normal_margin_N", "max_friction_use", "min_clearance_m",
                 "mu_required_optimal", "mu_required_equal", "traversal_time_s",
-                "battery_energy_J", "battery_energy_J_per_m", "mass_kg")
+                "battery_energy_J", "battery_energy_J_per_m", "mass_kg", "structural_margin")
 
 
 @dataclass
@@ -47,8 +48,10 @@ class Metrics:
     the time to cross the route, ∫ dσ/u; battery_energy_J: what the battery delivers,
     ∫ P_b dt with the battery power of docs/model.md §17.5 (mechanical power, copper loss,
     gearbox friction, regeneration at η, housekeeping P0) at the same torques, and per metre;
-    mass_kg: the rover's mass (bodies, structure and wheels). ``violations`` lists every
-    limit broken between or at nodes.
+    mass_kg: the rover's mass (bodies, structure and wheels); structural_margin: the least
+    (σ_allow − σ)/σ_allow over the structured links' sections and the states, σ_allow =
+    yield / the study's safety factor (1 without one; NaN for a rover without a structure).
+    ``violations`` lists every limit broken between or at nodes.
     """
 
     energy_J: float
@@ -64,6 +67,7 @@ class Metrics:
     battery_energy_J: float
     battery_energy_J_per_m: float
     mass_kg: float
+    structural_margin: float
     feasible: bool
     violations: list[str] = field(default_factory=list)
     #: A speed profile's forward run (:func:`track_profile`), None at constant speed.
@@ -164,6 +168,13 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
                                         np.asarray(n, float), smooth=False)
     battery = float(np.trapezoid(df["battery_power"], df["t"]))
     length = float(sigma[-1] - sigma[0])
+    margin = math.nan
+    if R.structure is not None:
+        margin, worst, df["structural_margin"] = _structure(model, theta, C, T, u, a, limits)
+        if limits.safety_factor is not None and margin < -VIOLATION_TOL:
+            i, where = worst
+            viol.append(f"{ref}={xs[i]:.3f} m: stress at {where} exceeds yield / "
+                        f"{limits.safety_factor:g} (margin {margin:.3g})")
     m = Metrics(
         energy_J=energy, energy_J_per_m=energy / length,
         peak_torque_Nm=float(df["peak_phys"].max()),
@@ -174,9 +185,29 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
         mu_required_optimal=mu_opt, mu_required_equal=mu_eq,
         traversal_time_s=float(times[-1]), battery_energy_J=battery,
         battery_energy_J_per_m=battery / length,
-        mass_kg=mass, feasible=not viol,
+        mass_kg=mass, structural_margin=margin, feasible=not viol,
         violations=viol)
     return m, df, route
+
+
+def _structure(model: RoverModel, theta: np.ndarray, C: np.ndarray, T: RouteTerms,
+               u: np.ndarray, qp, limits: Limits) -> tuple[float, tuple[int, str], np.ndarray]:
+    """The structural margin of every state with the re-run's QP torques and their ground
+    forces and u̇ (docs/model.md §17.4): the least, where (state, section), and per state."""
+    sf = limits.safety_factor or 1.0
+    per = np.empty(len(C))
+    where: list[str] = []
+    for i in range(len(C)):
+        t = T.at(i)
+        res = link_stresses(model, C[i], theta, u[i], t.udot(u[i], qp.tau[i]), qp.tau[i],
+                            qp.N[i], qp.f[i], sf)
+        w = res.worst
+        per[i] = math.nan if w is None else w.margin
+        where.append("" if w is None else f"{w.link} {w.end}")
+    if np.all(np.isnan(per)):
+        return math.nan, (0, ""), per
+    k = int(np.nanargmin(per))
+    return float(per[k]), (k, where[k]), per
 
 
 #: Bound of the forward run's speed error for a profile to count as followed, m/s.

@@ -8,9 +8,9 @@ entry of ``angles``), and ``joints`` puts point masses of pins and bearings at l
 inertia and centre of mass written as expressions of the parameters, so the whole machinery,
 the design NLP included, sees them as any body, with their derivatives in the lengths.
 
-A body per member, not per link: a generated expression has at most ``MAX_EXPR_CHARS``
-characters (:mod:`rover_opt.core.expr`), which a link's inertia over several members exceeds;
-bodies on one frame add up to the link, which :func:`structure_mass` reports. Areas: round
+A body per member, not per link: the expressions stay short (at most ``MAX_PARSED_CHARS``
+characters, :mod:`rover_opt.core.expr`, even with tube sizes as parameters), and bodies on one
+frame add up to the link, which :func:`structure_mass` reports. Areas: round
 tube (outer diameter D, wall t) A = π(D² − (D−2t)²)/4 = π·t·(D − t); square tube (side a)
 A = a² − (a−2t)² = 4·t·(a − t); or only a ``mass_per_length`` (and no stress check).
 """
@@ -28,7 +28,7 @@ import numpy as np
 
 from rover_opt.core.config import brief, choice, integer, keys, label, mapping, number, sequence
 from rover_opt.core.errors import ConfigError
-from rover_opt.core.expr import MAX_EXPR_CHARS, ExprError, evaluate, names_in, value
+from rover_opt.core.expr import MAX_PARSED_CHARS, ExprError, evaluate, names_in, value
 from rover_opt.rover.description import (
     MAX_ENTRIES,
     MAX_MAGNITUDE,
@@ -385,10 +385,10 @@ def _generate(src: str, st: Structure) -> list[tuple[str, Body, PointDef]]:
             mass, inertia, com = _rod(k, m, *ends)
             name, pt = f"{ln.name}_m{i}", f"C_{ln.name}_m{i}"
             n = max(len(e) if isinstance(e, str) else 0 for e in (mass, inertia, *com))
-            if n > MAX_EXPR_CHARS:
+            if n > MAX_PARSED_CHARS:
                 raise ConfigError(src, f"structure.links.{ln.name}", f"member {m.a}–{m.b}: its "
                                   f"mass, inertia or centre of mass is an expression of {n} "
-                                  f"characters, more than {MAX_EXPR_CHARS}; write its offsets "
+                                  f"characters, more than {MAX_PARSED_CHARS}; write its offsets "
                                   "or section with fewer terms")
             out.append((ln.name, Body(name, ln.frame, mass, inertia, pt),
                         PointDef(m.a, ln.frame, com)))

@@ -11,7 +11,9 @@ from rover_opt.design.limits import Limits
 from rover_opt.design.nlp import DesignProblem, DesignVariable
 from rover_opt.design.speed import FreeSpeed
 from rover_opt.design.verify import evaluate_design
-from tests.common import BUMP, CEDRA
+from tests.common import BUMP, CEDRA, ROOT
+
+BUILT = ROOT / "configs" / "cedra_built.yaml"
 
 SPEED = 0.2
 
@@ -42,7 +44,19 @@ def small():
     return _small()
 
 
-@pytest.fixture(scope="module", params=["constant", "free", "battery"])
+def _built(profile=None):
+    """The built CEDRA (tubes, spring part, battery) with its stresses imposed: pin-force
+    unknowns and stress rows at every node, the battery's energy and the mass as rows."""
+    m = RoverModel(load_rover(BUILT), load_terrain(BUMP))
+    lo, hi = m.kin.route(m.theta0)
+    xs = np.linspace(lo, hi, 6)
+    names = ("l2", "l5", "l9", "l13", "l0", "k")
+    vs = [DesignVariable(n, m.param(n), 0.8 * m.param(n), 1.2 * m.param(n)) for n in names]
+    lim = Limits.for_rover(m.rover, safety_factor=2.0, max_length=1.1)
+    return DesignProblem(m, vs, xs, SPEED, lim, profile, extras=("battery_energy", "mass"))
+
+
+@pytest.fixture(scope="module", params=["constant", "free", "battery", "built"])
 def either(request, small):
     """The same at constant speed, with a free speed profile (u² and d(u²)/ds unknowns
     at every node, u̇ in eq. 54, the motors' limits at u = √b, the time a sum of ρ/√b), and
@@ -51,6 +65,8 @@ def either(request, small):
     if request.param == "constant":
         return small
     free = FreeSpeed(mean=SPEED, time=None, max=0.4, min=0.05, accel=0.3)
+    if request.param == "built":
+        return _built(free)
     return _small(free, battery=request.param == "battery")
 
 

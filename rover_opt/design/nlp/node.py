@@ -24,13 +24,19 @@ import numpy as np
 
 from rover_opt.design.checks import GeometricChecks
 from rover_opt.rover.dynamics import GRAVITY
+from rover_opt.rover.joints import solver_for
 from rover_opt.rover.power import battery_power
+from rover_opt.rover.stress import stress_solver
 
 if TYPE_CHECKING:
     from rover_opt.design.limits import Limits
     from rover_opt.design.nlp.space import DesignSpace
     from rover_opt.rover.dynamics import RoverModel
 
+
+#: Widths of the smooth |M| and |N| of the stress rows, N·m and N (docs/model.md §17.4).
+SMOOTH_MOMENT = 1e-3
+SMOOTH_AXIAL = 1e-2
 
 #: How a node carries its ground forces (:func:`build_node`).
 FORMULATIONS = ("multipliers", "rates")
@@ -45,11 +51,11 @@ class NodeLayout:
 
     @classmethod
     def build(cls, nc: int, nw: int, n_free: int, free_speed: bool = False,
-              formulation: str = "multipliers") -> NodeLayout:
+              formulation: str = "multipliers", n_pin_forces: int = 0) -> NodeLayout:
         ground = (("lam", nc - 1) if formulation == "multipliers"
                   else ("Gnp", (nc - 1) * nw))
         sizes = [("cp", nc - 1), ("Gp", nc - 1), ("Hp", nc - 1), ground,
-                 ("tau", nw), ("d", n_free), ("a", 2), ("b", 2), ("mu", 1)]
+                 ("tau", nw), ("F", n_pin_forces), ("d", n_free), ("a", 2), ("b", 2), ("mu", 1)]
         if free_speed:
             sizes += [("u2", 1), ("du2", 1)]
         out, k = {}, 0
@@ -81,6 +87,9 @@ class NodeModel:
     eq_names: list[str]
     ineq_names: list[str]
     multipliers: ca.Function | None
+    #: Pin-force unknowns per node (2 per pin, in units of the rover's weight) when the
+    #: structure's stresses are imposed (docs/model.md §17.4), else 0.
+    n_pin_forces: int = 0
 
 
 def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: GeometricChecks,
@@ -118,6 +127,10 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     multipliers = formulation == "multipliers"
     ground = ca.SX.sym("lam", nc - 1) if multipliers else ca.SX.sym("Gnp", nc - 1, nw)
     tau = ca.SX.sym("tau", nw)
+    stressed = limits.safety_factor is not None and R.structure is not None
+    if stressed:
+        joints, stress = solver_for(model), stress_solver(model)
+    Fp = ca.SX.sym("F", 2 * len(joints.layout.pins) if stressed else 0)
     mu = ca.SX.sym("mu")
     u2s, du2s, g_hat = ca.SX.sym("u2"), ca.SX.sym("du2"), ca.SX.sym("g_hat")
 
@@ -158,6 +171,20 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     if multipliers:
         Nf = Nf - weight * ca.mtimes(cl["phi_zeta"].T, ground)
     eq.append(-Q[0])  # eq. 54: τ·E = M·u̇ + N·u² + g·W + kK
+    pin_names: list[str] = []
+    if stressed:
+        # The pins' forces F (over the weight W) from the frames' Newton–Euler balances
+        # A·F = b (rover_opt.rover.joints, which the re-run solves by least squares): A has
+        # more rows than F has entries, the surplus being eq. 54 and the ground rows, which
+        # the node holds anyway; so a square set of independent rows, picked once by pivoted
+        # QR at the rest pose, gives the same F at a solution with sparse rows.
+        W_ = float(model.cg(c=np.zeros(nc), theta=model.theta0)["mass"]) * GRAVITY
+        keep = _independent_rows(model, joints)
+        Ab = joints.system(c=c, G=G, H=H, theta=th, u=u, udot=udot, tau=tau, N=Nf, f=ff)
+        eq.append((ca.mtimes(Ab["A"][keep, :], W_ * Fp) - Ab["b"][keep]) / W_)
+        frames = joints.layout.frames
+        pin_names = [f"pin balance {frames[k // 3]} ({('x', 'y', 'moment')[k % 3]})"
+                     for k in keep]
     E = kr["Er"][0, :].T
     n = ca.DM(model.counts)
     wn = R.wheel_names
@@ -192,15 +219,32 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     if free and accel is not None:  # a drivable profile
         add(accel - 0.5 * du2s * g_hat, "acceleration (+)")
         add(accel + 0.5 * du2s * g_hat, "acceleration (-)")
+    if stressed:
+        # σ ≤ σ_allow at every checked section, one row each: σ_allow − (|M|·c/I + |N|/A) ≥ 0
+        # with |x| ≈ √(x² + δ²) (never below |x|: on the safe side by δ·c/I, about a kPa),
+        # over the largest σ_allow (rows of order one). Four rows ±M ± N would be exact and
+        # smooth, at four times the rows.
+        sec = stress.function(c=c, G=G, H=H, theta=th, u=u, udot=udot, tau=tau, F=W_ * Fp)
+        A_, I_, c_, fy = (stress.properties(th)[k] for k in range(4))
+        scale = float(np.max(np.asarray(stress.properties(model.theta0)[3]))) \
+            / limits.safety_factor
+        for k, r in enumerate(stress.sections):
+            M, Nx = sec["moment"][k], sec["axial"][k]
+            if not r.checked or (M.is_zero() and Nx.is_zero()):
+                continue
+            sigma = (ca.sqrt(M**2 + SMOOTH_MOMENT**2) * c_[k] / I_[k]
+                     + ca.sqrt(Nx**2 + SMOOTH_AXIAL**2) / A_[k])
+            add((fy[k] / limits.safety_factor - sigma) / scale,
+                f"stress {r.link} at {r.end} (member {r.member})")
     cg = model.cg(c=c, theta=th)["cg"]
     power = R.motors.loss_coefficient * ca.sum1(tau**2 / n)
     battery = battery_power(R, tau, E * u, n, smooth=True)
     rho = 1 / g_s
     eqv = ca.vertcat(*eq)
     slot = "lam" if multipliers else "Gnp"
-    node = ca.Function("node", [cp, Gp, Hp, ground, tau, mu, u2s, du2s, s, g_hat, th],
+    node = ca.Function("node", [cp, Gp, Hp, ground, tau, Fp, mu, u2s, du2s, s, g_hat, th],
                        [eqv, ca.vertcat(*ineq), power, cg, rho, tau / n, ca.SX(u), battery],
-                       ["cp", "Gp", "Hp", slot, "tau", "mu", "u2", "du2", "s", "g_hat",
+                       ["cp", "Gp", "Hp", slot, "tau", "F", "mu", "u2", "du2", "s", "g_hat",
                         "theta"],
                        ["eq", "ineq", "power", "cg", "rho", "tau_phys", "u", "battery"],
                        kin.cse)
@@ -212,19 +256,45 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
         ground_names = [f"rate Gn_{w} ({nm})" for w in wn for nm in phi]
     eq_names = ([f"closure {nm}" for nm in phi] + [f"rate G ({nm})" for nm in phi]
                 + [f"rate H ({nm})" for nm in phi] + ground_names
-                + ["equation of motion (eq. 54)"] + equal_names)
+                + ["equation of motion (eq. 54)"] + pin_names + equal_names)
     assert len(eq_names) == eqv.shape[0]
     # λ of a state (the warm start): the symbolic QR solve is evaluated once per node there.
     lam_of = (ca.Function("multipliers", [cp, Gp, Hp, tau, u2s, du2s, s, th],
                           [ca.solve(Jp.T, R_p)],
                           ["cp", "Gp", "Hp", "tau", "u2", "du2", "s", "theta"], ["lam"])
               if multipliers else None)
-    return NodeModel(node, eq_names, names, lam_of)
+    return NodeModel(node, eq_names, names, lam_of, Fp.shape[0])
 
 
 #: What a node may add to the objective rows beyond the five every NLP carries: the battery's
 #: energy (J) and the rover's mass (kg; the same at every node, so each carries 1/n of it).
 EXTRAS = ("battery_energy", "mass")
+
+
+def _independent_rows(model: RoverModel, joints: Any) -> list[int]:
+    """Rows of the frames' balance A·F = b, as many as F has entries, that are independent at
+    the description's rest pose: greedily, the row that adds the most to the span of those
+    already taken (a pivoted Gram–Schmidt of Aᵀ), listed in their original order."""
+    th = model.theta0
+    c0 = model.kin.assemble(model.kin.route(th)[0], th)
+    rates = model.rates(c=c0, theta=th)
+    nw = model.nw
+    A = np.asarray(joints.system(c=c0, G=rates["G"], H=rates["H"], theta=th, u=0.0, udot=0.0,
+                                 tau=np.zeros(nw), N=np.zeros(nw), f=np.zeros(nw))["A"])
+    n = A.shape[1]
+    rest = A / np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-300)
+    keep: list[int] = []
+    for _ in range(n):
+        norms = np.linalg.norm(rest, axis=1)
+        norms[keep] = -1.0
+        k = int(np.argmax(norms))
+        if norms[k] < 1e-9:
+            raise ValueError(f"{model.rover.source}: the pin forces are statically "
+                             "indeterminate at the rest pose")
+        keep.append(k)
+        q = rest[k] / norms[k]
+        rest = rest - np.outer(rest @ q, q)
+    return sorted(keep)
 
 
 class NodeTranscription:
@@ -260,7 +330,7 @@ class NodeTranscription:
         theta = space.theta_of(xi[L["d"]])
         out = nodes.node(cp=xi[L["cp"]], Gp=xi[L["Gp"]], Hp=xi[L["Hp"]],
                          **{L.ground: ca.reshape(xi[L[L.ground]], nc - 1, -1)},
-                         tau=xi[L["tau"]],
+                         tau=xi[L["tau"]], F=xi[L["F"]],
                          mu=xi[L["mu"]], s=s, g_hat=gh, theta=theta,
                          u2=xi[L["u2"]] if layout.free_speed else 0,
                          du2=xi[L["du2"]] if layout.free_speed else 0)

@@ -138,7 +138,7 @@ class DesignTranscription:
         self.nodes = build_node(model, limits, None if free else speed, self.checks,
                                 profile.accel if free else None, FORMULATION)
         self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free, free,
-                                       FORMULATION)
+                                       FORMULATION, self.nodes.n_pin_forces)
         self.node = NodeTranscription(model, self.space, self.nodes, self.layout,
                                       None if free else speed, len(self.xs), self.extras)
         self._build()

@@ -10,6 +10,8 @@ import numpy as np
 
 from rover_opt.analysis.friction import FrictionSolver
 from rover_opt.design.checks import ReferencePose, reference_pose
+from rover_opt.rover.dynamics import GRAVITY
+from rover_opt.rover.joints import joint_forces
 from rover_opt.rover.traction import TractionController, TractionResult
 
 if TYPE_CHECKING:
@@ -70,6 +72,19 @@ class WarmStart:
                    reference_pose(model, C[0], theta), float(limits.mu),
                    need if np.isfinite(need) else float(limits.mu))
 
+    def pin_forces(self, model: RoverModel, theta: np.ndarray, speed: float) -> np.ndarray:
+        """(n, 2·pins): every node's pin forces over the rover's weight at the start's torques
+        (:func:`~rover_opt.rover.joints.joint_forces`)."""
+        T = model.evaluate_route(self.C, theta)
+        weight = float(model.cg(c=self.C[0], theta=theta)["mass"]) * GRAVITY
+        out = []
+        for i, tr in enumerate(self.traction):
+            N, f = T.at(i).ground_forces(speed, tr.tau)
+            jf = joint_forces(model, self.C[i], theta, speed, T.at(i).udot(speed, tr.tau),
+                              tr.tau, N, f)
+            out.append(np.concatenate([jf.forces[p.name] for p in jf.pins]) / weight)
+        return np.array(out)
+
     def vector(self, model: RoverModel, space: DesignSpace, layout: NodeLayout,
                speed: float, multipliers: ca.Function | None = None) -> np.ndarray:
         """The decision vector [x_0 … x_{n−1}, T_peak] of this start (a free profile starts
@@ -83,6 +98,8 @@ class WarmStart:
         X[L["Gp"]] = self.G[unk, :]
         X[L["Hp"]] = self.H[unk, :]
         X[L["tau"]] = np.array([r.tau for r in self.traction]).T
+        if L["F"].stop > L["F"].start:  # the pins' forces over the weight (stress rows)
+            X[L["F"]] = self.pin_forces(model, space.theta_init, speed).T
         if layout.ground == "Gnp":
             for i in range(n):
                 X[L["Gnp"], i] = self.Gn[unk, i * nw:(i + 1) * nw].ravel(order="F")

@@ -1,0 +1,141 @@
+"""The built CEDRA in the design NLP (docs/model.md §17): pin forces and stress rows at the
+nodes against the numeric pin forces and stresses of the re-run, the structural margin metric,
+and an NLP in which a tube size is a design variable and its stress binds."""
+
+import numpy as np
+import pytest
+
+from rover_opt import RoverModel, load_rover, load_terrain, rover_from_dict
+from rover_opt.design.limits import Limits
+from rover_opt.design.nlp import DesignProblem, DesignVariable
+from rover_opt.design.verify import evaluate_design
+from rover_opt.rover.dynamics import GRAVITY
+from rover_opt.rover.stress import link_stresses
+from tests.common import BUMP, ROOT
+
+BUILT = ROOT / "configs" / "cedra_built.yaml"
+SPEED = 0.2
+
+
+@pytest.fixture(scope="module")
+def built():
+    return RoverModel(load_rover(BUILT), load_terrain(BUMP))
+
+
+def _problem(model, names=("l2", "l5", "l13", "l0", "k"), sf=2.0, n=12, **kw):
+    lo, hi = model.kin.route(model.theta0)
+    xs = np.linspace(lo, hi, n)
+    vs = [DesignVariable(k, model.param(k), 0.8 * model.param(k), 1.2 * model.param(k))
+          for k in names]
+    lim = Limits.for_rover(model.rover, safety_factor=sf, **kw)
+    return DesignProblem(model, vs, xs, SPEED, lim, extras=("mass",))
+
+
+def test_node_pin_forces_and_stress_rows_are_the_reruns(built):
+    """At the start (the simulator's states and QP torques), every node's pin-force rows
+    vanish and its stress rows are (σ_allow − σ)/scale with σ from the numeric
+    (least-squares) pin forces: the NLP's square subset of balances is the same solution."""
+    prob = _problem(built)
+    x0 = prob.x0()
+    v = prob.node_values(x0)
+    assert np.abs(v["eq"]).max() < 1e-9
+    names = prob.nodes.ineq_names
+    rows = [i for i, nm in enumerate(names) if nm.startswith("stress ")]
+    assert len(rows) >= 15  # every loaded section of the five links
+    th = prob.space.theta_init
+    T = built.evaluate_route(prob.warm.C, th)
+    sf = prob.limits.safety_factor
+    for i in (0, 5, len(prob.xs) - 1):
+        tau = prob.warm.traction[i].tau
+        N, f = T.at(i).ground_forces(SPEED, tau)
+        res = link_stresses(built, prob.warm.C[i], th, SPEED, T.at(i).udot(SPEED, tau), tau, N,
+                            f, sf)
+        by = {f"stress {s.link} at {s.end} (member {s.member})": s for s in res.sections}
+        scale = 276e6 / sf
+        for r in rows:
+            s = by[names[r]]
+            allow = 276e6 / sf
+            # The row's smooth |M|, |N| (δ = 1e-3 N·m, 1e-2 N) sit above the exact ones by at
+            # most δ·c/I + δ/A, a few kPa: the NLP is on the safe side.
+            got = v["ineq"][r, i] * scale
+            assert allow - s.stress - 5e3 <= got <= allow - s.stress + 1e-6
+    # The warm start's pin forces are the joint solve's: the body pins carry the weight.
+    L = prob.layout
+    F = x0[:-1].reshape(len(prob.xs), L.size)[:, L["F"]]
+    assert np.abs(F).max() * GRAVITY * 32.0 > 50.0
+
+
+def test_structural_margin_is_the_least_over_the_route(built):
+    span = built.kin.route(built.theta0)
+    lim = Limits.for_rover(built.rover, safety_factor=2.0)
+    met, df, route = evaluate_design(built, built.theta0, SPEED, span, 120, lim,
+                                     friction_needed=False)
+    assert met.structural_margin == pytest.approx(df["structural_margin"].min(), rel=1e-12)
+    # σ of about 21 MPa against 138 MPa (yield / 2): a margin near 0.85.
+    assert 0.8 < met.structural_margin < 0.9
+    # By hand at the worst state, with the model's own ground forces.
+    k = int(df["structural_margin"].idxmin())
+    tau = np.array([df[f"tau_{w}"][k] for w in built.rover.wheel_names])
+    t = route.terms.at(k)
+    N, f = t.ground_forces(SPEED, tau)
+    res = link_stresses(built, route.C[k], built.theta0, SPEED, t.udot(SPEED, tau), tau, N, f,
+                        2.0)
+    assert res.least_margin == pytest.approx(met.structural_margin, rel=1e-9)
+    # A safety factor the tubes cannot meet is reported.
+    lim15 = Limits.for_rover(built.rover, safety_factor=30.0)
+    bad, _, _ = evaluate_design(built, built.theta0, SPEED, span, 60, lim15,
+                                friction_needed=False)
+    assert bad.structural_margin < 0
+    assert any("exceeds yield / 30" in x for x in bad.violations)
+    # A rover without a structure has no margin.
+    plain = RoverModel(load_rover(ROOT / "configs" / "cedra.yaml"), load_terrain(BUMP))
+    m2, _, _ = evaluate_design(plain, plain.theta0, SPEED, plain.kin.route(plain.theta0), 40,
+                               Limits.for_rover(plain.rover), friction_needed=False)
+    assert np.isnan(m2.structural_margin)
+
+
+def _sized(link):
+    """The built CEDRA with one link's round tube sized by a parameter D_x (wall 8 % of it)."""
+    d = load_rover(BUILT).to_dict()
+    d["parameters"]["D_x"] = 0.02
+    d["structure"]["sections"]["x_tube"] = {"shape": "round_tube", "outer": "D_x",
+                                            "wall": "0.08*D_x"}
+    d["structure"]["links"][link]["section"] = "x_tube"
+    return RoverModel(rover_from_dict(d), load_terrain(BUMP))
+
+
+def _lightest(m, n=24):
+    lo, hi = m.kin.route(m.theta0)
+    xs = np.linspace(lo, hi, n)
+    lim = Limits.for_rover(m.rover, safety_factor=5.0, spring_part=None)
+    prob = DesignProblem(m, [DesignVariable("D_x", 0.02, 0.003, 0.04)], xs, SPEED, lim,
+                         extras=("mass",))
+    res = prob.solve({"mass": 1.0, "energy": 0.01}, tol=1e-8, max_iter=200)
+    assert res.success, res.status
+    met, _, _ = evaluate_design(m, res.theta, SPEED, (lo, hi), 10 * n, lim, checks=prob.checks,
+                                c0=res.solution.C[0], friction_needed=False)
+    return res, met
+
+
+def test_lightest_upper_rocker_tube_that_holds():
+    """The upper rocker's tube diameter as a design variable (no motor acts on it): the
+    lightest rover whose rocker keeps yield / 5 sits where its stress binds, and the fine
+    re-run finds the same margin to the nodes' spacing."""
+    res, met = _lightest(_sized("upper_rocker"))
+    D = res.design["D_x"]
+    assert 0.003 < D < 0.02  # thinner, and not at its bound: the stress holds it
+    assert any(b.startswith("stress upper_rocker") for b in res.binding)
+    assert abs(met.structural_margin) < 0.05
+    assert res.objectives["mass"] < 32.0
+
+
+def test_the_rerun_loads_a_motor_carrying_link_with_the_controllers_torques():
+    """The fork carries wheel 4's motor, whose reaction bends it: the NLP meets its stress
+    with a torque split of its own, the re-run loads it with the least-loss traction QP's
+    (which knows no stresses) and reports the excess, so such a design is not verified
+    (docs/model.md §17.4)."""
+    res, met = _lightest(_sized("fork"))
+    assert any(b.startswith("stress fork") for b in res.binding)
+    assert met.structural_margin < -0.1
+    assert not met.feasible
+    assert any("stress at fork" in v for v in met.violations)
