@@ -11,6 +11,8 @@ from rover_opt.core.errors import AssemblyError
 from rover_opt.core.util import Progress
 from rover_opt.rover.dynamics import RoverModel
 from rover_opt.rover.joints import PinsUndefined, joint_forces
+from rover_opt.rover.stress import link_stresses
+from rover_opt.rover.structure import structure_mass
 from rover_opt.rover.traction import TractionController
 
 MARCH_STEP = 2e-3  # m: the assembly walks from the route start to stay on the reference branch
@@ -76,7 +78,10 @@ def inspect_state(model: RoverModel, x_ref: float, u: float | None = None,
         the equal torques (N·m), their feasibility and violations; joints: the force at every
         pin at the QP's torques, ``{pin: {"x": F_x, "y": F_y}}`` in N, world frame, exerted by
         the frame nearer the root body on the other (:mod:`rover_opt.rover.joints`); None,
-        with ``joints_undefined`` saying why, when the description leaves them open.
+        with ``joints_undefined`` saying why, when the description leaves them open;
+        structure (a rover with a ``structure:`` block): the rover's and the structure's mass
+        (kg), each link's, and the least margin to yield over the links' sections at the QP's
+        torques with the worst section (:mod:`rover_opt.rover.stress`).
     """
     R, th = model.rover, model.theta0
     u = R.drive.speed if u is None else u
@@ -92,6 +97,18 @@ def inspect_state(model: RoverModel, x_ref: float, u: float | None = None,
         why = None
     except PinsUndefined as e:  # a valid rover whose pins its description leaves open
         joints, why = None, str(e)
+    structure = None
+    if R.structure is not None and joints is not None:
+        sm = structure_mass(R, th)
+        res = link_stresses(model, c, th, u, t.udot(u, qp.tau), qp.tau, qp.N, qp.f)
+        w = res.worst
+        structure = {"mass_kg": float(model.cg(c=c, theta=th)["mass"]),
+                     "structure_mass_kg": float(sm.total),
+                     "links_kg": {ln.name: float(ln.mass) for ln in sm.links},
+                     "least_margin_to_yield": None if w is None else w.margin,
+                     "worst_section": None if w is None else
+                     {"link": w.link, "at": w.end, "stress_MPa": w.stress / 1e6,
+                      "axial_N": w.axial, "moment_Nm": w.moment}}
     return {
         "rover": R.name, "terrain": model.terrain.name, "reference_wheel": R.reference_wheel,
         "x_ref": x_ref, "u": u, "x": _lists(c[: model.nw]),
@@ -107,4 +124,5 @@ def inspect_state(model: RoverModel, x_ref: float, u: float | None = None,
                      "violations_equal": [v.__dict__ for v in eq.violations]},
         "joints": joints,
         **({} if why is None else {"joints_undefined": why}),
+        **({} if structure is None else {"structure": structure}),
     }

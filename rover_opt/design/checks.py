@@ -143,24 +143,26 @@ class GeometricChecks:
             length = ca.norm_2(at[sp.b] - at[sp.a])
             add(f"spring {sp.name} stroke (min)", "spring_min", 1, "m", sp.name, length)
             add(f"spring {sp.name} stroke (max)", "spring_max", -1, "m", sp.name, length)
-            # The part's limits (docs/model.md §8.3): the measure is the excess over the
-            # part's capacity cap (≤ 0 within it); the row share·cap − q ≥ 0 backs the
-            # capacity off by the share (1 in the re-run).
+            # The part's limits (docs/model.md §17.2): the measure is the excess over the
+            # part's capacity cap (≤ 0 within it); the row cap − q − (1 − share)·max(cap, floor)
+            # ≥ 0 backs it off by the share (1 in the re-run), by at least (1 − share)·floor
+            # where the capacity is 0 (a spring that must not extend).
             k, l0, F_i = (evaluate(e, env) for e in (sp.stiffness, sp.free_length,
                                                       sp.initial_tension))
             stretch = length - l0
             part = sp.part
-            for key, label, q, unit in (
-                    ("max_extension", "extension", stretch, "m"),
-                    ("max_compression", "compression", -stretch, "m"),
-                    ("max_force", "force (pull)", F_i + k * stretch, "N"),
-                    ("max_force", "force (push)", -(F_i + k * stretch), "N")):
+            for key, label, q, unit, floor in (
+                    ("max_extension", "extension", stretch, "m", 0.1 * l0),
+                    ("max_compression", "compression", -stretch, "m", 0.1 * l0),
+                    ("max_force", "force (pull)", F_i + k * stretch, "N", 1.0),
+                    ("max_force", "force (push)", -(F_i + k * stretch), "N", 1.0)):
                 cap_e = getattr(part, key)
                 if cap_e is None:
                     continue
                 cap = evaluate(cap_e, env)
                 add(f"spring {sp.name} {label}", "spring_part", -1, unit, sp.name, q - cap,
-                    lambda share, q=q, cap=cap: share * cap - q)
+                    lambda share, q=q, cap=cap, floor=floor:
+                    cap - q - (1 - share) * ca.fmax(cap, floor))
         # Between the extreme wheels of the reference pose, whatever order they are listed in
         # (the verifier also checks that they stay the extremes along the route). One row,
         # not one per pair: inactive rows would still steer Ipopt's barrier path.

@@ -139,3 +139,21 @@ def test_the_rerun_loads_a_motor_carrying_link_with_the_controllers_torques():
     assert met.structural_margin < -0.1
     assert not met.feasible
     assert any("stress at fork" in v for v in met.violations)
+
+
+def test_inspect_reports_the_structure(built):
+    from rover_opt.analysis.state import inspect_state
+    from rover_opt.rover.stress import link_stresses_at
+
+    out = inspect_state(built, 0.1)
+    st = out["structure"]
+    assert st["mass_kg"] == pytest.approx(32.0, rel=1e-12)
+    assert sum(st["links_kg"].values()) == pytest.approx(st["structure_mass_kg"], rel=1e-12)
+    assert 1.0 < st["structure_mass_kg"] < 1.6
+    c = built.kin.assemble(0.1, built.theta0)
+    res = link_stresses_at(built, c, built.rover.drive.speed)
+    assert st["least_margin_to_yield"] == pytest.approx(res.least_margin, rel=1e-9)
+    assert st["worst_section"]["stress_MPa"] == pytest.approx(res.worst.stress / 1e6, rel=1e-9)
+    # A rover without a structure has no such entry.
+    plain = RoverModel(load_rover(ROOT / "configs" / "cedra.yaml"), load_terrain(BUMP))
+    assert "structure" not in inspect_state(plain, 0.1)

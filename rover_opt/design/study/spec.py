@@ -293,6 +293,10 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     lim["torques"] = choice(src, "torques", d.get("torques", "optimal"), TORQUE_MODES,
                             "the torque modes")
     limits = dataclasses.replace(base, **lim)
+    if limits.safety_factor is not None and rover.structure is None:
+        raise ConfigError(src, "constraints.structure", f"the rover {rover.name!r} has no "
+                          "structure: block, so there are no link stresses to bound (give its "
+                          "links sections and a material, docs/model.md §17.1)")
 
     def grid(prefix: str, section: dict, nodes_default: int, vf_default: int) -> tuple[int, int]:
         n = integer(src, f"{prefix}nodes", section.get("nodes", nodes_default), MIN_NODES,
