@@ -121,6 +121,22 @@ BAD = [
     (lambda d: d.update(nodes="many"), r"nodes: must be a number"),
     (lambda d: d["constraints"].update(clearance={"minimum": 0.1}),
      r"constraints\.clearance\.minimum: unknown key"),
+    (lambda d: d["constraints"].update(structure={"safety_factor": 2.0}),
+     r"constraints\.structure: the rover 'cedra' has no structure: block"),
+    (lambda d: d["constraints"].update(structure={"safety_factor": 0.5}),
+     r"constraints\.structure\.safety_factor: must be in \[1, 100\]"),
+    (lambda d: d["constraints"].update(structure={}),
+     r"constraints\.structure\.safety_factor: give the safety factor"),
+    (lambda d: d["constraints"].update(spring_part={"share": 1.5}),
+     r"constraints\.spring_part\.share: must be > 0 and <= 1"),
+    (lambda d: d["constraints"].update(spring_part={"share": float("nan")}),
+     r"constraints\.spring_part\.share"),
+    (lambda d: d["constraints"].update(mass={"max": -3}),
+     r"constraints\.mass\.max: must be > 0"),
+    (lambda d: d["constraints"].update(mass={"max": "heavy"}),
+     r"constraints\.mass\.max: must be a number"),
+    (lambda d: d.update(objective={"battery_energy": -1}),
+     r"objective\.battery_energy: must be in \[0, 1e\+06\], got -1"),
 ]
 
 
