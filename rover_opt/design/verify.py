@@ -165,7 +165,7 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     energy = float(np.trapezoid(df["power"], df["t"]))
     # The wheels' rates relative to their carriers, ω_j = E_j·u (E: eq. 54's torque rates).
     df["battery_power"] = battery_power(R, a.tau, np.asarray(T.E) * u[:, None],
-                                        np.asarray(n, float), smooth=False)
+                                        np.asarray(n, float))
     battery = float(np.trapezoid(df["battery_power"], df["t"]))
     length = float(sigma[-1] - sigma[0])
     margin = math.nan

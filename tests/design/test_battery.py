@@ -10,7 +10,7 @@ from rover_opt import RoverModel, load_rover, load_terrain, rover_from_dict
 from rover_opt.design.limits import Limits
 from rover_opt.design.nlp import DesignProblem, DesignVariable
 from rover_opt.design.verify import evaluate_design
-from rover_opt.rover.power import SMOOTH_POWER, SMOOTH_RATE, battery_power
+from rover_opt.rover.power import SMOOTH_RATE, battery_power
 from tests.common import BUMP, CEDRA
 
 SPEED = 0.2
@@ -32,14 +32,15 @@ def test_battery_power_by_hand():
     P2 = -1.5 * 2.5 + c * 2.25 / 2 + 2 * (0.05 * 2.5 + 0.01 * 6.25)
     assert P2 < 0  # the second wheel brakes: only 30 % of it comes back
     expect = P1 + 0.3 * P2 + 4.0
-    assert battery_power(R, tau, omega, n, smooth=False)[0] == pytest.approx(expect, rel=1e-14)
-    # The NLP's smooth version differs from it only by its rounding widths.
-    t, w = ca.SX.sym("t", 2), ca.SX.sym("w", 2)
-    f = ca.Function("p", [t, w], [battery_power(R, t, w, ca.DM(n), smooth=True)])
-    got = float(f(tau.ravel(), omega.ravel()))
-    bound = 2 * (0.7 * SMOOTH_POWER + 3 * 0.05 * SMOOTH_RATE)
-    assert abs(got - expect) <= bound
-    assert abs(got - expect) > 0  # and it is not the exact one (a kink would stop Ipopt)
+    assert battery_power(R, tau, omega, n)[0] == pytest.approx(expect, rel=1e-14)
+    # The NLP's version: with the braking unknowns at their least, max(−P_j, 0), it is the
+    # exact value but for the smooth |ω| of the Coulomb friction.
+    t, w, b = ca.SX.sym("t", 2), ca.SX.sym("w", 2), ca.SX.sym("b", 2)
+    f = ca.Function("p", [t, w, b], [battery_power(R, t, w, ca.DM(n), braking=b)])
+    got = float(f(tau.ravel(), omega.ravel(), [0.0, -P2]))
+    assert abs(got - expect) <= 3 * 0.05 * SMOOTH_RATE
+    # A larger b_j only adds: minimizing the battery's energy picks the least.
+    assert float(f(tau.ravel(), omega.ravel(), [0.5, -P2 + 0.5])) > got
 
 
 def test_defaults_are_copper_loss_plus_mechanical_power():
@@ -48,7 +49,7 @@ def test_defaults_are_copper_loss_plus_mechanical_power():
         np.array([1.0, 2.0])
     copper = R.motors.loss_coefficient * (tau**2 / n).sum(axis=1)
     mech = (tau * omega).sum(axis=1)
-    assert np.allclose(battery_power(R, tau, omega, n, smooth=False), copper + mech, rtol=1e-14,
+    assert np.allclose(battery_power(R, tau, omega, n), copper + mech, rtol=1e-14,
                        atol=0)
 
 

@@ -50,6 +50,8 @@ def binding_constraints(prob: DesignTranscription, x: np.ndarray, sol: DesignSol
     for i, j in np.argwhere(g < 1e-5):
         seen.setdefault(names[i], []).append(float(xs[j]))
     for nm, where in seen.items():
+        if nm.startswith("braking power"):  # the battery's bookkeeping, not a limit
+            continue
         out.append(f"{nm} active at {len(where)} node(s), {ref} in "
                    f"[{min(where):.3f}, {max(where):.3f}] m")
     return out + at_bound

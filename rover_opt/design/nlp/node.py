@@ -25,7 +25,7 @@ import numpy as np
 from rover_opt.design.checks import GeometricChecks
 from rover_opt.rover.dynamics import GRAVITY
 from rover_opt.rover.joints import solver_for
-from rover_opt.rover.power import battery_power
+from rover_opt.rover.power import battery_power, motor_power
 from rover_opt.rover.stress import stress_solver
 
 if TYPE_CHECKING:
@@ -51,11 +51,13 @@ class NodeLayout:
 
     @classmethod
     def build(cls, nc: int, nw: int, n_free: int, free_speed: bool = False,
-              formulation: str = "multipliers", n_pin_forces: int = 0) -> NodeLayout:
+              formulation: str = "multipliers", n_pin_forces: int = 0,
+              braking: bool = False) -> NodeLayout:
         ground = (("lam", nc - 1) if formulation == "multipliers"
                   else ("Gnp", (nc - 1) * nw))
         sizes = [("cp", nc - 1), ("Gp", nc - 1), ("Hp", nc - 1), ground,
-                 ("tau", nw), ("F", n_pin_forces), ("d", n_free), ("a", 2), ("b", 2), ("mu", 1)]
+                 ("tau", nw), ("F", n_pin_forces), ("brake", nw if braking else 0),
+                 ("d", n_free), ("a", 2), ("b", 2), ("mu", 1)]
         if free_speed:
             sizes += [("u2", 1), ("du2", 1)]
         out, k = {}, 0
@@ -93,7 +95,8 @@ class NodeModel:
 
 
 def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: GeometricChecks,
-               accel: float | None = None, formulation: str = "multipliers") -> NodeModel:
+               accel: float | None = None, formulation: str = "multipliers",
+               braking: bool = False) -> NodeModel:
     """The per-node function ``(cp, Gp, Hp, lam | Gnp, tau, mu, u2, du2, s, g_hat, theta) ->
     eq, ineq, power, cg, rho, tau_phys, u``: closure and rate equations, eq. 54 (and equal
     torques with ``limits.torques == 'equal'``), and the inequalities ≥ 0 (contact with friction
@@ -131,6 +134,7 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     if stressed:
         joints, stress = solver_for(model), stress_solver(model)
     Fp = ca.SX.sym("F", 2 * len(joints.layout.pins) if stressed else 0)
+    brake = ca.SX.sym("brake", nw if braking else 0)
     mu = ca.SX.sym("mu")
     u2s, du2s, g_hat = ca.SX.sym("u2"), ca.SX.sym("du2"), ca.SX.sym("g_hat")
 
@@ -238,14 +242,23 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
                 f"stress {r.link} at {r.end} (member {r.member})")
     cg = model.cg(c=c, theta=th)["cg"]
     power = R.motors.loss_coefficient * ca.sum1(tau**2 / n)
-    battery = battery_power(R, tau, E * u, n, smooth=True)
+    # The battery's power; with regeneration below 1, braking b_j ≥ max(−P_j, 0) per wheel
+    # (unknowns ≥ 0 with rows b_j + P_j ≥ 0) carries the lost share of braking power: exact
+    # where the battery energy is minimized or bounded, and without a kink. Without
+    # ``braking`` the output stands only for η = 1 (an NLP not asked for it ignores it).
+    if braking:
+        P_motor = motor_power(R, tau, E * u, n, smooth=True)
+        for j in range(nw):
+            add(brake[j] + P_motor[j], f"braking power {wn[j]}")
+    battery = battery_power(R, tau, E * u, n, braking=brake if braking else ca.SX.zeros(nw))
     rho = 1 / g_s
     eqv = ca.vertcat(*eq)
     slot = "lam" if multipliers else "Gnp"
-    node = ca.Function("node", [cp, Gp, Hp, ground, tau, Fp, mu, u2s, du2s, s, g_hat, th],
+    node = ca.Function("node", [cp, Gp, Hp, ground, tau, Fp, brake, mu, u2s, du2s, s, g_hat,
+                                th],
                        [eqv, ca.vertcat(*ineq), power, cg, rho, tau / n, ca.SX(u), battery],
-                       ["cp", "Gp", "Hp", slot, "tau", "F", "mu", "u2", "du2", "s", "g_hat",
-                        "theta"],
+                       ["cp", "Gp", "Hp", slot, "tau", "F", "brake", "mu", "u2", "du2", "s",
+                        "g_hat", "theta"],
                        ["eq", "ineq", "power", "cg", "rho", "tau_phys", "u", "battery"],
                        kin.cse)
     phi = kin.sym.phi_names
@@ -330,7 +343,7 @@ class NodeTranscription:
         theta = space.theta_of(xi[L["d"]])
         out = nodes.node(cp=xi[L["cp"]], Gp=xi[L["Gp"]], Hp=xi[L["Hp"]],
                          **{L.ground: ca.reshape(xi[L[L.ground]], nc - 1, -1)},
-                         tau=xi[L["tau"]], F=xi[L["F"]],
+                         tau=xi[L["tau"]], F=xi[L["F"]], brake=xi[L["brake"]],
                          mu=xi[L["mu"]], s=s, g_hat=gh, theta=theta,
                          u2=xi[L["u2"]] if layout.free_speed else 0,
                          du2=xi[L["du2"]] if layout.free_speed else 0)

@@ -135,10 +135,11 @@ class DesignTranscription:
                                              limits)
         self.checks = GeometricChecks(model, self.warm.pose)
         free = profile is not None
+        braking = "battery_energy" in self.extras and model.rover.battery.regen_efficiency < 1
         self.nodes = build_node(model, limits, None if free else speed, self.checks,
-                                profile.accel if free else None, FORMULATION)
+                                profile.accel if free else None, FORMULATION, braking)
         self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free, free,
-                                       FORMULATION, self.nodes.n_pin_forces)
+                                       FORMULATION, self.nodes.n_pin_forces, braking)
         self.node = NodeTranscription(model, self.space, self.nodes, self.layout,
                                       None if free else speed, len(self.xs), self.extras)
         self._build()
@@ -397,6 +398,8 @@ class DesignTranscription:
 
         for sl in per_node("d"):
             lbx[sl], ubx[sl] = lo, hi
+        for sl in per_node("brake"):  # the braking power's share, ≥ 0
+            lbx[sl] = 0.0
         for sl in per_node("mu"):  # fixed unless solve() frees it
             lbx[sl], ubx[sl] = self.limits.mu, self.limits.mu
         lbx[-1] = 0.0

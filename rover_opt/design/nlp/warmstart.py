@@ -12,6 +12,7 @@ from rover_opt.analysis.friction import FrictionSolver
 from rover_opt.design.checks import ReferencePose, reference_pose
 from rover_opt.rover.dynamics import GRAVITY
 from rover_opt.rover.joints import joint_forces
+from rover_opt.rover.power import motor_power
 from rover_opt.rover.traction import TractionController, TractionResult
 
 if TYPE_CHECKING:
@@ -100,6 +101,11 @@ class WarmStart:
         X[L["tau"]] = np.array([r.tau for r in self.traction]).T
         if L["F"].stop > L["F"].start:  # the pins' forces over the weight (stress rows)
             X[L["F"]] = self.pin_forces(model, space.theta_init, speed).T
+        if L["brake"].stop > L["brake"].start:  # the braking power, max(−P_j, 0)
+            E = model.evaluate_route(self.C, space.theta_init).E
+            P = motor_power(model.rover, X[L["tau"]].T, E * speed,
+                            np.asarray(model.counts, float), smooth=False)
+            X[L["brake"]] = np.maximum(-P, 0.0).T
         if layout.ground == "Gnp":
             for i in range(n):
                 X[L["Gnp"], i] = self.Gn[unk, i * nw:(i + 1) * nw].ravel(order="F")
