@@ -38,5 +38,5 @@ constraints:
   spring_part: {share: 1.0}     # the catalogue spring's deflection and force (the rover file)
   structure: {safety_factor: 2.0}
   mass: {max: 33.0}
-solver: {tol: 1.0e-6, max_iter: 500}
+solver: {tol: 1.0e-6, max_iter: 500, backoff: 0.04}   # the transmission angle dips 0.6° between 100 nodes at 0.02
 quick: {nodes: 30, tol: 1.0e-5, backoff: 0.08, max_iter: 300}   # coarser nodes need a larger back-off

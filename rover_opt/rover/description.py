@@ -451,6 +451,7 @@ def check_parameter_values(rover: RoverDescription, values: Mapping[str, float],
                               "a spring's largest compression, m")):
             if e is not None and _value(e, values, key, fail) < 0:
                 raise fail(key, f"must be >= 0 ({what}); '{e}' < 0 at the parameter values")
+        _check_part(sp, i, values, fail)
     for name in rover.positive:
         if values[name] <= 0:
             raise ConfigError(source, pk(name), f"must be > 0 (listed under positive), got "
@@ -458,6 +459,30 @@ def check_parameter_values(rover: RoverDescription, values: Mapping[str, float],
     for pname, p in rover.points.items():
         for i, e in enumerate(p.offset):
             _value(e, values, f"points.{pname}[2][{i}]", fail)
+
+
+def _check_part(sp: Spring, i: int, values: Mapping[str, float],
+                fail: Callable[[str, str], ConfigError]) -> None:
+    """A spring part that can be built: it squeezes by less than its free length, moves at
+    all, and its initial tension is within its largest force."""
+    key = f"springs[{i}].part"
+    p = sp.part
+    l0 = _value(sp.free_length, values, f"springs[{i}].free_length", fail)
+    if p.max_compression is not None:
+        c = _value(p.max_compression, values, key + ".max_compression", fail)
+        if c >= l0:
+            raise fail(key + ".max_compression", f"must be below the free length ({l0:g} m): a "
+                       f"spring cannot be squeezed by {c:g} m")
+        if c == 0 and p.max_extension is not None and \
+                _value(p.max_extension, values, key + ".max_extension", fail) == 0:
+            raise fail(key, "max_extension and max_compression are both 0: that spring cannot "
+                       "move (leave one out, or give it room)")
+    if p.max_force is not None:
+        F_i = _value(sp.initial_tension, values, f"springs[{i}].initial_tension", fail)
+        F = _value(p.max_force, values, key + ".max_force", fail)
+        if F_i >= F:
+            raise fail(f"springs[{i}].initial_tension", f"must be below the part's max_force "
+                       f"({F:g} N), got {F_i:g}")
 
 
 def _value(e: str | float, values: Mapping[str, float], key: str,

@@ -250,6 +250,15 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
                     viscous_friction=number(src, "motors.viscous_friction",
                                             mo.get("viscous_friction", 0.0), nonneg=True,
                                             hi=MAX_MAGNITUDE, unit="N·m·s/rad"))
+    if motors.friction_torque >= motors.stall_torque:
+        raise ConfigError(src, "motors.friction_torque", f"must be below the stall torque "
+                          f"({motors.stall_torque:g} N·m): the gearbox would stall the motor, "
+                          f"got {motors.friction_torque:g}")
+    if motors.viscous_friction * motors.no_load_speed >= motors.stall_torque:
+        raise ConfigError(src, "motors.viscous_friction", f"must be below stall_torque / "
+                          f"no_load_speed ({motors.stall_torque / motors.no_load_speed:g} "
+                          f"N·m·s/rad): at full speed it would take all the torque, got "
+                          f"{motors.viscous_friction:g}")
     ba = mapping(src, "battery", d.get("battery", {}) or {})
     keys(src, "battery", ba, {"regen_efficiency", "housekeeping_power"})
     battery = Battery(number(src, "battery.regen_efficiency", ba.get("regen_efficiency", 1.0),

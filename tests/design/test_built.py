@@ -157,3 +157,88 @@ def test_inspect_reports_the_structure(built):
     # A rover without a structure has no such entry.
     plain = RoverModel(load_rover(ROOT / "configs" / "cedra.yaml"), load_terrain(BUMP))
     assert "structure" not in inspect_state(plain, 0.1)
+
+
+def _built_study(tmp_path, rover_change=None, study_change=None):
+    import yaml
+
+    d = yaml.safe_load(BUILT.read_text())
+    if rover_change:
+        rover_change(d)
+    rp = tmp_path / "rover.yaml"
+    rp.write_text(yaml.safe_dump(d))
+    s = yaml.safe_load((ROOT / "studies" / "cedra_built.yaml").read_text())
+    s["rover"], s["terrain"] = str(rp), str(BUMP)
+    if study_change:
+        study_change(s)
+    sp = tmp_path / "study.yaml"
+    sp.write_text(yaml.safe_dump(s))
+    return sp
+
+
+def _sections(**kw):
+    def change(d):
+        d["structure"]["sections"]["tube20"].update(kw)
+    return change
+
+
+def _mass_only(d):
+    for name in d["structure"]["sections"]:
+        d["structure"]["sections"][name] = {"mass_per_length": 0.5}
+    for ln in d["structure"]["links"].values():
+        ln.pop("material", None)
+
+
+@pytest.mark.parametrize("rover_change, study_change, msg", [
+    # A wall that is fine at the start and negative (or past outer/2) at a bound of l12.
+    (_sections(wall="l12-0.095"), None,
+     r"design\.l12\.lower: at l12 = 0\.07 the rover is impossible: structure\.sections\.tube20"),
+    (lambda d: d["parameters"].update(t_w=0.0015) or _sections(wall="t_w")(d),
+     lambda s: s["design"].update(t_w={"lower": 0.0005, "upper": 0.02}),
+     r"design\.t_w\.upper: at t_w = 0\.02 the rover is impossible"),
+    (lambda d: d["springs"][0]["part"].update(max_force="k-400"), None,
+     r"design\.k\.lower: at k = 350 the rover is impossible: springs\[0\]\.part\.max_force"),
+    (None, lambda s: s["constraints"].update(mass={"max": 10}) or s["design"].clear()
+     or s["design"].update(k={"lower": 400, "upper": 600}),
+     r"constraints\.mass\.max: the rover's mass \(32 kg\) depends on no free parameter.*above "
+     r"10 kg"),
+    (_mass_only, None, r"constraints\.structure: the rover 'cedra_built' has only "
+                       r"mass-per-length sections"),
+    (lambda d: d["springs"][0].pop("part"), None,
+     r"constraints\.spring_part: no spring of the rover 'cedra_built' has a part"),
+    (lambda d: d["springs"][0]["part"].update(max_compression="2*l0"), None,
+     r"springs\[0\]\.part\.max_compression: must be below the free length"),
+    (lambda d: d["springs"][0]["part"].update(max_compression=0.0), None,
+     r"springs\[0\]\.part: max_extension and max_compression are both 0"),
+    (lambda d: d["springs"][0].update(initial_tension=200.0), None,
+     r"springs\[0\]\.initial_tension: must be below the part's max_force \(150 N\)"),
+    (lambda d: d["motors"].update(friction_torque=7.0), None,
+     r"motors\.friction_torque: must be below the stall torque \(6 N·m\)"),
+    (lambda d: d["motors"].update(viscous_friction=1.0), None,
+     r"motors\.viscous_friction: must be below stall_torque / no_load_speed"),
+])
+def test_what_a_design_costs_refuses_what_cannot_be_built(tmp_path, capsys, rover_change,
+                                                            study_change, msg):
+    from rover_opt.cli import main
+
+    p = _built_study(tmp_path, rover_change, study_change)
+    assert main(["check", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    import re
+    assert re.search(msg, err), err
+
+
+def test_mass_objective_needs_a_mass_that_moves(tmp_path, capsys):
+    import yaml
+
+    from rover_opt.cli import main
+
+    s = yaml.safe_load((ROOT / "studies" / "cedra_energy.yaml").read_text())
+    s["rover"], s["terrain"] = str(ROOT / "configs" / "cedra.yaml"), str(BUMP)
+    s["objective"] = {"mass": 1.0}
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump(s))
+    assert main(["check", str(p)]) == 2
+    assert "objective.mass: the rover's mass (32 kg) depends on no free parameter" in \
+        capsys.readouterr().err

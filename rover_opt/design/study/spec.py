@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from rover_opt.core.config import brief, choice, integer, keys, label, mapping, number, read_yaml
@@ -34,6 +35,7 @@ from rover_opt.rover.description import (
 )
 from rover_opt.rover.kinematics import Kinematics
 from rover_opt.rover.rover_file import load_rover
+from rover_opt.rover.structure import total_mass_function
 
 CONSTRAINTS = {
     "normal_force": {"min"},
@@ -225,6 +227,19 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     initial.update({v.name: v.initial for v in variables})
     check_parameter_values(rover, initial, src, param_key=lambda n: f"design.{n}.initial",
                            expr_key=lambda k: "design")
+    # Every expression that must stay positive (masses, tube walls, spring parts) at each
+    # free parameter's bounds, the others at their initial values: the NLP may go there, and
+    # a design it returns must load back. (Along each axis, not every corner of the box.)
+    for v in variables:
+        if not v.free:
+            continue
+        for side, val in (("lower", v.lower), ("upper", v.upper)):
+            at = {**initial, v.name: val}
+            try:
+                check_parameter_values(rover, at, src)
+            except ConfigError as e:
+                raise ConfigError(src, f"design.{v.name}.{side}", f"at {v.name} = {val:g} the "
+                                  f"rover is impossible: {e.key}: {e.message}") from None
 
     cons = mapping(src, "constraints", d.get("constraints", {}) or {})
     # Defaults: μ and N_min from the rover's ground, the rest Limits' own; a constraint named
@@ -293,10 +308,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     lim["torques"] = choice(src, "torques", d.get("torques", "optimal"), TORQUE_MODES,
                             "the torque modes")
     limits = dataclasses.replace(base, **lim)
-    if limits.safety_factor is not None and rover.structure is None:
-        raise ConfigError(src, "constraints.structure", f"the rover {rover.name!r} has no "
-                          "structure: block, so there are no link stresses to bound (give its "
-                          "links sections and a material, docs/model.md §17.1)")
+    _check_costs(src, rover, limits, weights, variables, "spring_part" in cons)
 
     def grid(prefix: str, section: dict, nodes_default: int, vf_default: int) -> tuple[int, int]:
         n = integer(src, f"{prefix}nodes", section.get("nodes", nodes_default), MIN_NODES,
@@ -414,6 +426,43 @@ def _path_length(kin: Any, theta: np.ndarray, span: tuple[float, float], n: int 
     """Length of the reference wheel centre's path over ``span``, m: ∫ ρ ds."""
     xs = np.linspace(span[0], span[1], n)
     return float(np.trapezoid(1.0 / kin.path_g_s(xs, theta), xs))
+
+
+def _check_costs(src: str, rover: RoverDescription, limits: Limits, weights: dict,
+                 variables: list[DesignVariable], part_given: bool) -> None:
+    """Refuse what §17's constraints and objectives cannot mean for this rover."""
+    st = rover.structure
+    if limits.safety_factor is not None and (
+            st is None or all(st.sections[ln.section].shape is None for ln in st.links)):
+        why = ("has no structure: block" if st is None else
+               "has only mass-per-length sections (no tube to stress)")
+        raise ConfigError(src, "constraints.structure", f"the rover {rover.name!r} {why}, so "
+                          "there are no link stresses to bound (give its links tube sections "
+                          "and a material, docs/model.md §17.1)")
+    if part_given and limits.spring_part is not None and not any(
+            sp.part.any for sp in rover.springs):
+        raise ConfigError(src, "constraints.spring_part", f"no spring of the rover "
+                          f"{rover.name!r} has a part: (springs[].part: max_extension, "
+                          "max_compression, max_force)")
+    if "mass" not in weights and limits.max_mass is None:
+        return
+    f = total_mass_function(rover)  # the mass as a function of the parameters
+    th = ca.SX.sym("theta", len(rover.parameters))
+    mass = f(th)
+    names = list(rover.parameters)
+    free = [v.name for v in variables if v.free]
+    moves = [n for n in free if ca.depends_on(mass, th[names.index(n)])]
+    theta0 = [rover.parameters[n] for n in names]
+    for v in variables:
+        theta0[names.index(v.name)] = v.initial
+    m0 = float(f(theta0))
+    if not moves:
+        key = "objective.mass" if "mass" in weights else "constraints.mass.max"
+        if "mass" in weights or m0 > limits.max_mass:
+            raise ConfigError(src, key, f"the rover's mass ({m0:.4g} kg) depends on no free "
+                              "parameter (no structure: whose lengths or sections are free, no "
+                              "free mass)" + ("" if "mass" in weights else
+                                              f", and it is above {limits.max_mass:g} kg"))
 
 
 def study_fingerprint(study: Study, rover: RoverDescription, terrain: Terrain) -> str:
