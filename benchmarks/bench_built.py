@@ -94,17 +94,9 @@ def _speed_range(s: dict) -> str:
             f"{c['energy_J']:.3f} J")
 
 
-def answers(tmp: Path) -> None:
-    out = {}
-    for name in ("cedra_energy", "cedra_built", "cedra_energy_free_speed",
-                 "cedra_built_free_speed"):
-        r = run_study(STUDIES / f"{name}.yaml", out=tmp / name, progress=False)
-        out[name] = r.summary.to_dict()
-    _report("cedra_built", out["cedra_built"])
-    _report("cedra_energy (massless)", out["cedra_energy"])
-
-    # Every box doubled about the reference value (the ±30 % boxes become ±60 %).
-    raw = yaml.safe_load((STUDIES / "cedra_built.yaml").read_text())
+def _doubled(name: str, tmp: Path) -> Path:
+    """A copy of a study with every box twice as wide about the rover's reference value."""
+    raw = yaml.safe_load((STUDIES / f"{name}.yaml").read_text())
     rover = load_rover(STUDIES / raw["rover"])
     wide = copy.deepcopy(raw)
     for k, b in wide["design"].items():
@@ -115,13 +107,27 @@ def answers(tmp: Path) -> None:
         if k in rover.positive or k == "k":
             lo = max(lo, 0.05 * ref)
         b.update(lower=float(lo), upper=float(hi))
-    wide["name"] = "cedra_built_wide"
+    wide["name"] = f"{name}_wide"
     wide["rover"] = str((STUDIES / raw["rover"]).resolve())
     wide["terrain"] = str((STUDIES / raw["terrain"]).resolve())
-    path = tmp / "cedra_built_wide.yaml"
+    path = tmp / f"{name}_wide.yaml"
     path.write_text(yaml.safe_dump(wide, sort_keys=False))
-    w = run_study(path, out=tmp / "wide", progress=False).summary.to_dict()
-    _report("cedra_built, every box doubled", w)
+    return path
+
+
+def answers(tmp: Path) -> None:
+    out = {}
+    for name in ("cedra_energy", "cedra_built", "cedra_energy_free_speed",
+                 "cedra_built_free_speed"):
+        r = run_study(STUDIES / f"{name}.yaml", out=tmp / name, progress=False)
+        out[name] = r.summary.to_dict()
+    _report("cedra_built", out["cedra_built"])
+    _report("cedra_energy (massless)", out["cedra_energy"])
+
+    # Every box doubled about the reference value (the ±30 % boxes become ±60 %).
+    for name in ("cedra_energy", "cedra_built"):
+        w = run_study(_doubled(name, tmp), out=tmp / f"{name}_wide", progress=False)
+        _report(f"{name}, every box doubled", w.summary.to_dict())
 
     for name in ("cedra_energy_free_speed", "cedra_built_free_speed"):
         s = out[name]

@@ -42,6 +42,7 @@ N_ROVER, N_TERRAIN, N_STUDY = 110, 80, 110
 VALID_SHARE = 0.3  # of each kind; the rest must be refused
 
 ROVERS = {"cedra": ROOT / "configs" / "cedra.yaml",
+          "cedra_built": ROOT / "configs" / "cedra_built.yaml",
           "rocker_bogie": ROOT / "configs" / "rocker_bogie.yaml",
           "six_wheeler": ROOT / "configs" / "six_wheeler.yaml"}
 TERRAINS = {"bump": ROOT / "configs" / "bump.yaml",
@@ -51,7 +52,7 @@ TERRAINS = {"bump": ROOT / "configs" / "bump.yaml",
 STUDIES = {p.stem: p for p in sorted((ROOT / "studies").glob("*.yaml"))
            if "objective" in (d := yaml.safe_load(p.read_text())) and "terrains" not in d}
 # x2 inside the route, near its start (inspect marches there from the start in 2 mm steps).
-X2 = {"cedra": -1.5, "rocker_bogie": -1.4, "six_wheeler": -1.5}
+X2 = {"cedra": -1.5, "cedra_built": -1.5, "rocker_bogie": -1.4, "six_wheeler": -1.5}
 STUDY_ROVER = {name: Path(yaml.safe_load(p.read_text())["rover"]).stem
                for name, p in STUDIES.items()}
 
@@ -179,7 +180,8 @@ def rover_catalogue(d: dict):
         nums.append((("wheels", i, "x_guess"), "any"))
         if "count" in wh:
             nums.append((("wheels", i, "count"), "int1"))
-    nums += [(("motors", k), "pos") for k in d["motors"]]
+    nums += [(("motors", k), "nonneg" if k in ("friction_torque", "viscous_friction") else "pos")
+             for k in d["motors"]]
     nums += [(("ground", k), "pos" if k == "mu" else "nonneg") for k in d["ground"]]
     nums += [(("drive", k), "nonneg" if k == "ki" else "pos") for k in d["drive"]]
     exprs = [(("points", n, 2, j), False) for n, p in d["points"].items()
