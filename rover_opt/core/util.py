@@ -9,7 +9,8 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+import weakref
+from collections.abc import Callable, Iterator
 
 _INTERRUPTED = threading.Event()
 
@@ -114,3 +115,18 @@ class Progress:
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
+
+
+def per_model(build: Callable) -> Callable:
+    """``get(model)``: ``build(model)`` once per model, kept as long as the model lives (for
+    the solvers built on a model's symbolic functions, which take a fraction of a second)."""
+    cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+    def get(model):  # noqa: ANN001, ANN202 (any model: the builder's own argument)
+        s = cache.get(model)
+        if s is None:
+            s = cache[model] = build(model)
+        return s
+
+    get.__doc__ = f"The (cached) {build.__name__} of a model."
+    return get

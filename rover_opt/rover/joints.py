@@ -50,13 +50,13 @@ child, named ``"<point>/<child frame>"``. Pins are listed in the order of ``poin
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from rover_opt.core.util import per_model
 from rover_opt.rover.description import RoverDescription
 from rover_opt.rover.dynamics import GRAVITY, RoverModel
 from rover_opt.rover.traction import TractionController
@@ -353,16 +353,7 @@ class JointSolver:
                            float(np.abs(res[:, 2]).max()))
 
 
-# One solver per model, dropped with the model (building one takes a fraction of a second).
-_SOLVERS: weakref.WeakKeyDictionary[RoverModel, JointSolver] = weakref.WeakKeyDictionary()
-
-
-def solver_for(model: RoverModel) -> JointSolver:
-    """The (cached) :class:`JointSolver` of a model."""
-    s = _SOLVERS.get(model)
-    if s is None:
-        s = _SOLVERS[model] = JointSolver(model)
-    return s
+solver_for = per_model(JointSolver)
 
 
 def joint_forces(model: RoverModel, c: np.ndarray, theta: np.ndarray | None, u: float,

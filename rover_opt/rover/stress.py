@@ -25,7 +25,6 @@ the root side's sums agree; ``balance`` reports its residual.
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,6 +33,7 @@ import numpy as np
 
 from rover_opt.core.errors import ArgumentError
 from rover_opt.core.expr import evaluate
+from rover_opt.core.util import per_model
 from rover_opt.rover.description import Section, Structure, StructureLink
 from rover_opt.rover.dynamics import GRAVITY, RoverModel
 from rover_opt.rover.joints import JointForces, joint_forces, pin_layout
@@ -360,15 +360,7 @@ class StressSolver:
                             {ln.name: bal[i] for i, ln in enumerate(st.links)})
 
 
-_SOLVERS: weakref.WeakKeyDictionary[RoverModel, StressSolver] = weakref.WeakKeyDictionary()
-
-
-def stress_solver(model: RoverModel) -> StressSolver:
-    """The (cached) :class:`StressSolver` of a model."""
-    s = _SOLVERS.get(model)
-    if s is None:
-        s = _SOLVERS[model] = StressSolver(model)
-    return s
+stress_solver = per_model(StressSolver)
 
 
 def link_stresses(model: RoverModel, c: np.ndarray, theta: np.ndarray | None, u: float,
