@@ -233,7 +233,8 @@ def _link(src: str, key: str, rover: RoverDescription, ln: Any, sections: dict[s
     keys(src, key, ln, {"points", "members", "section", "material", "count"}, ("section",))
     if ("points" in ln) == ("members" in ln):
         raise ConfigError(src, key, "needs either points (a polyline) or members (a list of "
-                          "[a, b] pairs), not both")
+                          "[a, b] pairs)" + (", not both" if "points" in ln else "; neither "
+                                             "is given"))
     kind = "points" if "points" in ln else "members"
     items = sequence(src, f"{key}.{kind}", ln[kind], MAX_ENTRIES)
     if kind == "points":
