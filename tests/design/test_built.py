@@ -28,7 +28,7 @@ def _problem(model, names=("l2", "l5", "l13", "l0", "k"), sf=2.0, n=12, **kw):
     vs = [DesignVariable(k, model.param(k), 0.8 * model.param(k), 1.2 * model.param(k))
           for k in names]
     lim = Limits.for_rover(model.rover, safety_factor=sf, **kw)
-    return DesignProblem(model, vs, xs, SPEED, lim, extras=("mass",))
+    return DesignProblem(model, vs, xs, SPEED, lim, extras=("mass",), stress="all")
 
 
 def test_node_pin_forces_and_stress_rows_are_the_reruns(built):
@@ -242,3 +242,28 @@ def test_mass_objective_needs_a_mass_that_moves(tmp_path, capsys):
     assert main(["check", str(p)]) == 2
     assert "objective.mass: the rover's mass (32 kg) depends on no free parameter" in \
         capsys.readouterr().err
+
+
+def test_stress_rows_only_near_their_limit_by_default(built):
+    """'near': sections within half of their allowable stress at the start get rows (and
+    the nodes pin-force unknowns), others none; the re-run still checks all of them."""
+    lo, hi = built.kin.route(built.theta0)
+    xs = np.linspace(lo, hi, 8)
+    vs = [DesignVariable("k", 500.0, 400.0, 600.0)]
+    counts = {}
+    for sf in (2.0, 10.0):
+        lim = Limits.for_rover(built.rover, safety_factor=sf, spring_part=None)
+        prob = DesignProblem(built, vs, xs, SPEED, lim)
+        rows = [nm for nm in prob.nodes.ineq_names if nm.startswith("stress ")]
+        counts[sf] = (len(rows), prob.layout["F"].stop - prob.layout["F"].start)
+        everything = DesignProblem(built, vs, xs, SPEED, lim, stress="all")
+        n_all = sum(nm.startswith("stress ") for nm in everything.nodes.ineq_names)
+        assert len(rows) <= n_all
+    # At yield / 2 every section has a margin above 0.8: no rows, no pin unknowns.
+    assert counts[2.0] == (0, 0)
+    # At yield / 10 the most loaded sections (about 21 MPa at the start, of 27.6) come within
+    # half of it.
+    assert 0 < counts[10.0][0] < n_all and counts[10.0][1] == 18
+    with pytest.raises(ValueError, match="'all' or 'near'"):
+        DesignProblem(built, vs, xs, SPEED, Limits.for_rover(built.rover, safety_factor=2.0),
+                      stress="some")

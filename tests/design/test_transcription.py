@@ -53,7 +53,8 @@ def _built(profile=None):
     names = ("l2", "l5", "l9", "l13", "l0", "k")
     vs = [DesignVariable(n, m.param(n), 0.8 * m.param(n), 1.2 * m.param(n)) for n in names]
     lim = Limits.for_rover(m.rover, safety_factor=2.0, max_length=1.1)
-    return DesignProblem(m, vs, xs, SPEED, lim, profile, extras=("battery_energy", "mass"))
+    return DesignProblem(m, vs, xs, SPEED, lim, profile, extras=("battery_energy", "mass"),
+                         stress="all")
 
 
 @pytest.fixture(scope="module", params=["constant", "free", "battery", "built"])

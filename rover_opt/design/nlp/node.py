@@ -96,7 +96,8 @@ class NodeModel:
 
 def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: GeometricChecks,
                accel: float | None = None, formulation: str = "multipliers",
-               braking: bool = False) -> NodeModel:
+               braking: bool = False, stress_sections: tuple[int, ...] | None = None
+               ) -> NodeModel:
     """The per-node function ``(cp, Gp, Hp, lam | Gnp, tau, mu, u2, du2, s, g_hat, theta) ->
     eq, ineq, power, cg, rho, tau_phys, u``: closure and rate equations, eq. 54 (and equal
     torques with ``limits.torques == 'equal'``), and the inequalities ≥ 0 (contact with friction
@@ -130,7 +131,9 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     multipliers = formulation == "multipliers"
     ground = ca.SX.sym("lam", nc - 1) if multipliers else ca.SX.sym("Gnp", nc - 1, nw)
     tau = ca.SX.sym("tau", nw)
-    stressed = limits.safety_factor is not None and R.structure is not None
+    # Stress rows for the sections listed (all loaded ones by default); none: no pin forces.
+    stressed = limits.safety_factor is not None and R.structure is not None \
+        and stress_sections != ()
     if stressed:
         joints, stress = solver_for(model), stress_solver(model)
     Fp = ca.SX.sym("F", 2 * len(joints.layout.pins) if stressed else 0)
@@ -234,7 +237,8 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
             / limits.safety_factor
         for k, r in enumerate(stress.sections):
             M, Nx = sec["moment"][k], sec["axial"][k]
-            if not r.checked or (M.is_zero() and Nx.is_zero()):
+            if not r.checked or (M.is_zero() and Nx.is_zero()) or (
+                    stress_sections is not None and k not in stress_sections):
                 continue
             sigma = (ca.sqrt(M**2 + SMOOTH_MOMENT**2) * c_[k] / I_[k]
                      + ca.sqrt(Nx**2 + SMOOTH_AXIAL**2) / A_[k])
@@ -308,6 +312,39 @@ def _independent_rows(model: RoverModel, joints: Any) -> list[int]:
         q = rest[k] / norms[k]
         rest = rest - np.outer(rest @ q, q)
     return sorted(keep)
+
+
+#: A section gets stress rows when its margin (σ_allow − σ)/σ_allow is below this at some node
+#: of the start: far from its limit, a row only costs time; the re-run checks every section.
+STRESS_NEAR = 0.5
+
+
+def near_sections(model: RoverModel, warm: Any, theta: np.ndarray, speed: float,
+                  limits: Limits, free: set[str]) -> tuple[int, ...]:
+    """Indices (in :attr:`~rover_opt.rover.stress.StressSolver.sections`) of the sections
+    within :data:`STRESS_NEAR` of their allowable stress at some node of the start ``warm``
+    (:class:`~.warmstart.WarmStart`: its states and traction torques at ``speed``), and every
+    section of a link whose tube size depends on a ``free`` parameter (its stress may change
+    by any factor)."""
+    from rover_opt.core.expr import names_in
+    from rover_opt.rover.stress import link_stresses, stress_solver
+
+    st = model.rover.structure
+    sized = {ln.name for ln in st.links
+             if any(isinstance(e, str) and names_in(e) & free
+                    for e in (st.sections[ln.section].outer, st.sections[ln.section].wall))}
+    always = {k for k, r in enumerate(stress_solver(model).sections) if r.link in sized}
+
+    T = model.evaluate_route(warm.C, theta)
+    worst: dict[int, float] = {}
+    for i, tr in enumerate(warm.traction):
+        N, f = T.at(i).ground_forces(speed, tr.tau)
+        res = link_stresses(model, warm.C[i], theta, speed, T.at(i).udot(speed, tr.tau),
+                            tr.tau, N, f, limits.safety_factor)
+        for k, sec in enumerate(res.sections):
+            if sec.margin is not None:
+                worst[k] = min(worst.get(k, np.inf), sec.margin)
+    return tuple(k for k, v in sorted(worst.items()) if v < STRESS_NEAR or k in always)
 
 
 class NodeTranscription:

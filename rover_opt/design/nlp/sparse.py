@@ -1,8 +1,10 @@
 """The constant (linear) rows' Jacobians of the design NLP (:mod:`.transcription`), as sparse
 DM triplets: the consensus between nodes, the peak-torque epigraph and a free speed profile's
-u² between nodes."""
+u² between nodes; and the nodes' quadrature weights."""
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
@@ -56,3 +58,24 @@ def peak_jacobian(counts: list[int], n: int, nxn: int, t0: int) -> ca.DM:
                 cols += [i * nxn + t0 + j, N - 1]
                 vals += [sgn / counts[j], -1.0]
     return ca.DM.triplet(rows, cols, ca.DM(vals), 2 * nw * n, N)
+
+
+def trapezoid_weights(xs: np.ndarray) -> np.ndarray:
+    """Trapezoidal weights of nodes ``xs`` (m)."""
+    ds = np.diff(xs)
+    w = np.zeros(len(xs))
+    w[:-1] += ds / 2
+    w[1:] += ds / 2
+    return w
+
+
+def interval_maxima(xs: np.ndarray, g: Callable[[np.ndarray], np.ndarray],
+                    per_interval: int = 20) -> np.ndarray:
+    """Per node, the largest ``g`` (sampled) on its two intervals: with g = ds/dσ the
+    acceleration rows hold between nodes too."""
+    n = len(xs)
+    fine = np.linspace(xs[0], xs[-1], (n - 1) * per_interval + 1)
+    gv = g(fine)
+    per = np.array([gv[i * per_interval:(i + 1) * per_interval + 1].max()
+                    for i in range(n - 1)])
+    return np.maximum(np.append(per, per[-1]), np.insert(per, 0, per[0]))

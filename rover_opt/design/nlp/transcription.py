@@ -33,7 +33,14 @@ import numpy as np
 from rover_opt.core.compiled import CFLAGS_LARGE, compile_function
 from rover_opt.design.checks import GeometricChecks
 from rover_opt.design.limits import Limits
-from rover_opt.design.nlp.node import EXTRAS, NodeLayout, NodeTranscription, build_node
+from rover_opt.design.nlp.bounds import variable_bounds
+from rover_opt.design.nlp.node import (
+    EXTRAS,
+    NodeLayout,
+    NodeTranscription,
+    build_node,
+    near_sections,
+)
 from rover_opt.design.nlp.rows import RowRegistry
 from rover_opt.design.nlp.solution import DesignSolution, parse_solution
 from rover_opt.design.nlp.space import DesignSpace, DesignVariable
@@ -41,7 +48,9 @@ from rover_opt.design.nlp.sparse import (
     INTERIOR_FRACTIONS,
     consensus_jacobian,
     interior_jacobian,
+    interval_maxima,
     peak_jacobian,
+    trapezoid_weights,
 )
 from rover_opt.design.nlp.warmstart import WarmStart
 from rover_opt.design.speed import FreeSpeed
@@ -66,6 +75,7 @@ COMPILE_PAYS = 1200
 BASE_OBJECTIVES = ("energy", "peak_torque", "cg_straightness", "friction_required",
                    "traversal_time")
 OBJECTIVES = BASE_OBJECTIVES + EXTRAS
+
 
 class DesignTranscription:
     """The design NLP for one model, route and set of limits, transcribed: its unknowns,
@@ -108,7 +118,8 @@ class DesignTranscription:
 
     def __init__(self, model: RoverModel, variables: list[DesignVariable], xs: np.ndarray,
                  speed: float, limits: Limits, profile: FreeSpeed | None = None,
-                 compiled: bool | str = "auto", extras: tuple[str, ...] = ()):
+                 compiled: bool | str = "auto", extras: tuple[str, ...] = (),
+                 stress: str = "near"):
         t0 = time.perf_counter()
         if not (isinstance(compiled, bool) or compiled == "auto"):
             raise ValueError(f"compiled must be True, False or 'auto', not {compiled!r}")
@@ -136,8 +147,10 @@ class DesignTranscription:
         self.checks = GeometricChecks(model, self.warm.pose)
         free = profile is not None
         braking = "battery_energy" in self.extras and model.rover.battery.regen_efficiency < 1
+        self.stress_sections = self._stressed_sections(stress)
         self.nodes = build_node(model, limits, None if free else speed, self.checks,
-                                profile.accel if free else None, FORMULATION, braking)
+                                profile.accel if free else None, FORMULATION, braking,
+                                self.stress_sections)
         self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free, free,
                                        FORMULATION, self.nodes.n_pin_forces, braking)
         self.node = NodeTranscription(model, self.space, self.nodes, self.layout,
@@ -145,6 +158,16 @@ class DesignTranscription:
         self._build()
         self._solvers: dict[tuple, ca.Function] = {}
         self.build_seconds = time.perf_counter() - t0
+
+    def _stressed_sections(self, which: str) -> tuple[int, ...] | None:
+        """The sections that get stress rows (:func:`.node.near_sections`)."""
+        m, lim = self.model, self.limits
+        if lim.safety_factor is None or m.rover.structure is None or which == "all":
+            return None
+        if which != "near":
+            raise ValueError(f"stress must be 'all' or 'near', not {which!r}")
+        return near_sections(m, self.warm, self.space.theta_init, self.speed, lim,
+                             {v.name for v in self.space.free})
 
     # ---- conveniences ----------------------------------------------------------------------
     @property
@@ -169,11 +192,7 @@ class DesignTranscription:
 
     def quadrature(self) -> np.ndarray:
         """Trapezoidal weights of the nodes along s (m)."""
-        ds = np.diff(self.xs)
-        w = np.zeros(len(self.xs))
-        w[:-1] += ds / 2
-        w[1:] += ds / 2
-        return w
+        return trapezoid_weights(self.xs)
 
     def _g_s(self, xs: np.ndarray) -> np.ndarray:
         """ds/dσ at abscissas ``xs`` for the initial design."""
@@ -183,17 +202,12 @@ class DesignTranscription:
         """Σ_i w_i·ρ(s_i): the reference wheel-centre path's length over the nodes, m."""
         return float(np.dot(self.quadrature(), 1.0 / self._g_s(self.xs)))
 
-    def _g_bound(self, per_interval: int = 20) -> np.ndarray:
-        """Per node, the largest ds/dσ on its two intervals (sampled): with it the
-        acceleration rows hold between nodes too (ones at constant speed: unused)."""
-        xs, n = self.xs, len(self.xs)
+    def _g_bound(self) -> np.ndarray:
+        """Per node, the largest ds/dσ on its two intervals (ones at constant speed)."""
         if self.profile is None:
-            return np.ones(n)
-        fine = np.linspace(xs[0], xs[-1], (n - 1) * per_interval + 1)
-        g = self._g_s(fine)
-        per = np.array([g[i * per_interval:(i + 1) * per_interval + 1].max()
-                        for i in range(n - 1)])
-        return np.maximum(np.append(per, per[-1]), np.insert(per, 0, per[0]))
+            return np.ones(len(self.xs))
+        return interval_maxima(self.xs, self._g_s)
+
     # ---- transcription ---------------------------------------------------------------------
     def _build(self) -> None:
         m, n, L = self.model, len(self.xs), self.layout
@@ -388,37 +402,7 @@ class DesignTranscription:
         return np.arange(len(self.xs)) * L.size + L["mu"].start
 
     def _bounds(self, N: int) -> None:
-        n, L = len(self.xs), self.layout
-        lbx, ubx = np.full(N, -np.inf), np.full(N, np.inf)
-        lo, hi = self.space.bounds()
-
-        def per_node(name: str) -> list[slice]:
-            return [slice(i * L.size + L[name].start, i * L.size + L[name].stop)
-                    for i in range(n)]
-
-        for sl in per_node("d"):
-            lbx[sl], ubx[sl] = lo, hi
-        for sl in per_node("brake"):  # the braking power's share, ≥ 0
-            lbx[sl] = 0.0
-        for sl in per_node("mu"):  # fixed unless solve() frees it
-            lbx[sl], ubx[sl] = self.limits.mu, self.limits.mu
-        lbx[-1] = 0.0
-        if self.profile is not None:
-            for sl in per_node("u2"):
-                lbx[sl], ubx[sl] = self.profile.min**2, self.profile.max**2
-            if self.profile.ends == "cruise":  # arrive and leave at the same-time speed
-                for sl in (per_node("u2")[0], per_node("u2")[-1]):
-                    lbx[sl] = ubx[sl] = self.speed**2
-        if self.limits.rate_factor is not None:
-            # Keep the linkage away from dead points: near one, dc/dσ and d²c/dσ² blow up
-            # (a fold of the closure equations), and nodes could straddle a branch switch.
-            unk = self.model.kin.unknown
-            f = self.limits.rate_factor
-            for name, R in (("Gp", self.warm.G), ("Hp", self.warm.H)):
-                bound = f * np.maximum(np.abs(R[unk]).max(axis=1), 1.0)
-                for sl in per_node(name):
-                    lbx[sl], ubx[sl] = -bound, bound
-        self.lbx, self.ubx = lbx, ubx
+        self.lbx, self.ubx = variable_bounds(self, N)
 
     def reference_values(self) -> dict[str, float]:
         """Objective values at the initial design (used to normalize the weights)."""

@@ -72,7 +72,8 @@ def study_route(study: Study, rover: RoverDescription, terrain: Terrain
 
 
 def prepare(study: Study, rover: RoverDescription, terrain: Terrain,
-            compiled: bool | None = None, extras: tuple[str, ...] = ()) -> Prepared:
+            compiled: bool | None = None, extras: tuple[str, ...] = (),
+            stress: str = "near") -> Prepared:
     """Build the model, the route (:func:`study_route`) and the NLP with back-off limits
     (``compiled``: the NLP's callbacks compiled or not, instead of ``solver.compile``). The
     NLP carries the battery's energy or the mass as rows when the study weights them, bounds
@@ -90,7 +91,8 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain,
                             study.profile.tightened(study.backoff) if study.profile else None,
                             compiled=study.compile if compiled is None else compiled,
                             extras=tuple(extras) + tuple(k for k in EXTRAS
-                                                         if k in study.weights))
+                                                         if k in study.weights),
+                            stress=stress)
     return Prepared(study, model, th0, span, xs, problem)
 
 
@@ -232,6 +234,16 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
                                                study.limits, checks=problem.checks,
                                                c0=problem.warm.C[0], progress=progress)
     m_opt, df_opt, rt_opt = verify(prep, res, progress)
+    if problem.stress_sections is not None and any(
+            "stress at" in v for v in m_opt.violations):
+        # The NLP carried stress rows only for the sections near their limit at the start;
+        # the re-run found another one over it: once more with every section.
+        log.info("%s a section without stress rows is overloaded: solving again with all",
+                 tag)
+        prep = prepare(study, rover, terrain, stress="all")
+        problem = prep.problem
+        res = _solve(tag, problem, study, progress)
+        m_opt, df_opt, rt_opt = verify(prep, res, progress)
     status = classify(res, m_opt.feasible)
     runs = StudyRuns(model, th0, (rt_init, df_init), (rt_opt, df_opt))
     speed_profile = None if study.profile is None else \
