@@ -3,8 +3,9 @@
 1. Speed (the target: solving ``cedra_built`` takes at most 1.5× what ``cedra_energy`` takes):
    both studies' NLPs built once, then solved ``--runs`` times each from their start,
    interleaved, median wall per solve side by side, with iterations and problem sizes. The
-   built study's NLP carries the battery's energy, the mass row, the spring part's rows and
-   the pins' forces with the stress rows at every node.
+   built study's NLP carries the battery's energy with its braking shares, the mass row and
+   the spring part's rows at every node, and pin forces with stress rows for the sections
+   near their limit (none in this study).
 
 2. The answers of the README (``--answers``; several minutes): the built study solved and
    verified (`rover-opt study` does the same), how many parameters sit on their box bounds;

@@ -214,6 +214,25 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--force", action="store_true",
                     help="replace an existing folder that rover-opt made")
 
+    sp = command("soil-wheel", "one rigid wheel in soft soil (Wong-Reece): drawbar pull, "
+                 "torque and sinkage against slip", C.cmd_soil_wheel)
+    sp.add_argument("--soil", required=True, metavar="NAME|FILE", type=nonempty,
+                    help="a soil preset's name (an unknown name lists them) or a YAML file "
+                    "holding a soil: mapping")
+    sp.add_argument("--radius", required=True, type=number(0, 5, lo_open=True, what=" (m)"),
+                    help="wheel radius, m")
+    sp.add_argument("--width", required=True, type=number(0, 5, lo_open=True, what=" (m)"),
+                    help="wheel width, m")
+    sp.add_argument("--load", required=True, type=number(0, 1e6, lo_open=True, what=" (N)"),
+                    help="vertical load on the wheel, N")
+    sp.add_argument("--slip", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8", metavar="S,S,...",
+                    help="slips in (-1, 1), comma-separated: driving > 0, braking < 0 (a "
+                    "list that starts with a minus takes an =: --slip=-0.2,0,0.2)")
+    sp.add_argument("--grousers", metavar="N,H",
+                    help="grouser count and height (m); the soil then shears at their tips")
+    sp.add_argument("--json", action="store_true", help="print the results as JSON")
+    out_args(sp, "none: nothing is written; with a folder, soil_wheel.csv and soil_wheel.png")
+
     sp = command("animate", "a GIF of a crossing: a rover (planar model), a study run "
                  "(its design) or a validate-mujoco run (MuJoCo over planar)", C.cmd_animate)
     sp.add_argument("source", type=nonempty,
