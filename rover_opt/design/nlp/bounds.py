@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from rover_opt.design.nlp.transcription import DesignTranscription
 
-
-def variable_bounds(prob: DesignTranscription, N: int) -> tuple[np.ndarray, np.ndarray]:
-    """The decision vector's bounds (``N`` entries): the design's box at every node's copy,
+def variable_bounds(prob: Any, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds of a :class:`~.transcription.DesignTranscription`'s decision vector (``N``
+    entries; ``prob`` is not typed by name, which would make the two modules a cycle): the
+    design's box at every node's copy,
     μ fixed (freed by ``setup``), T_peak ≥ 0, a free profile's speed bounds (its ends at the
     cruising speed when asked), the braking shares ≥ 0 and the rates within ``rate_factor``
     of the start's."""
