@@ -252,8 +252,10 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     # ``braking`` the output stands only for η = 1 (an NLP not asked for it ignores it).
     if braking:
         P_motor = motor_power(R, tau, E * u, n, smooth=True)
+        # In units of the power to lift the rover at 1 m/s (rows of order one).
+        P_ref = float(model.cg(c=np.zeros(nc), theta=model.theta0)["mass"]) * GRAVITY
         for j in range(nw):
-            add(brake[j] + P_motor[j], f"braking power {wn[j]}")
+            add((brake[j] + P_motor[j]) / P_ref, f"braking power {wn[j]}")
     battery = battery_power(R, tau, E * u, n, braking=brake if braking else ca.SX.zeros(nw))
     rho = 1 / g_s
     eqv = ca.vertcat(*eq)
