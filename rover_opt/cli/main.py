@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import sys
 import traceback
 
@@ -41,11 +42,33 @@ def _setup_logging(quiet: bool) -> None:
     log.propagate = False
 
 
+#: Flags whose value is a comma-separated list of numbers that may start with a minus.
+NUMBER_LISTS = ("--slip",)
+_NUMBER_LIST = re.compile(r"^-[\d.]")
+
+
+def _negative_lists(argv: list[str]) -> list[str]:
+    """``--slip -0.3,0.2`` as ``--slip=-0.3,0.2``: argparse takes a value that starts with a
+    minus and is not one plain number for an option."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in NUMBER_LISTS and i + 1 < len(argv) and _NUMBER_LIST.match(argv[i + 1]):
+            out.append(f"{a}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit code (see :data:`EXIT_CODES`)."""
     clear_interrupt()
     parser = build_parser()
-    debug = "--debug" in (sys.argv[1:] if argv is None else argv)
+    argv = _negative_lists(sys.argv[1:] if argv is None else list(argv))
+    debug = "--debug" in argv
     try:
         with sigint_flag():
             args = parser.parse_args(argv)

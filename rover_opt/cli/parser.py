@@ -226,8 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--load", required=True, type=number(0, 1e6, lo_open=True, what=" (N)"),
                     help="vertical load on the wheel, N")
     sp.add_argument("--slip", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8", metavar="S,S,...",
-                    help="slips in (-1, 1), comma-separated: driving > 0, braking < 0 (a "
-                    "list that starts with a minus takes an =: --slip=-0.2,0,0.2)")
+                    help="slips in (-1, 1), comma-separated: driving > 0, braking < 0, e.g. "
+                    "--slip -0.2,0,0.2")
     sp.add_argument("--grousers", metavar="N,H",
                     help="grouser count and height (m); the soil then shears at their tips")
     sp.add_argument("--json", action="store_true", help="print the results as JSON")

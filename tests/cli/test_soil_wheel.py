@@ -102,3 +102,18 @@ def test_a_bad_soil_file_names_the_key(tmp_path, capsys, doc, msg):
     assert main(["soil-wheel", "--soil", _file(tmp_path, doc), *WHEEL]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and re.search(msg, err), err
+
+
+def test_a_slip_list_may_start_with_a_minus(capsys):
+    """`--slip -0.3,0.2` (a value argparse would take for an option) reads as the list."""
+    import json
+
+    from rover_opt.cli import main
+
+    base = ["soil-wheel", "--soil", "lete_sand", *WHEEL, "--json"]
+    assert main([*base, "--slip", "-0.3,0.2"]) == 0
+    spaced = json.loads(capsys.readouterr().out)
+    assert main([*base, "--slip=-0.3,0.2"]) == 0
+    assert json.loads(capsys.readouterr().out) == spaced
+    assert [r["slip"] for r in spaced] == [-0.3, 0.2]
+    assert spaced[0]["drawbar_pull_N"] < 0 < spaced[1]["drawbar_pull_N"]
