@@ -11,7 +11,7 @@ from rover_opt.core.errors import AssemblyError
 from rover_opt.core.util import Progress
 from rover_opt.rover.dynamics import RoverModel
 from rover_opt.rover.joints import PinsUndefined, joint_forces
-from rover_opt.rover.stress import link_stresses
+from rover_opt.rover.stress import stress_solver
 from rover_opt.rover.structure import structure_mass
 from rover_opt.rover.traction import TractionController
 
@@ -91,16 +91,17 @@ def inspect_state(model: RoverModel, x_ref: float, u: float | None = None,
     qp, eq = tc.solve(t, u), tc.equal(t, u)
     k = model.spring_stiffness(th)
     # The pins at the QP's torques, with the u̇ they give (the wanted 0 when eq. 54 is met).
+    udot = t.udot(u, qp.tau)
     try:
-        joints: dict | None = joint_forces(model, c, th, u, t.udot(u, qp.tau), qp.tau, qp.N,
-                                           qp.f).as_dict()
+        jf = joint_forces(model, c, th, u, udot, qp.tau, qp.N, qp.f)
+        joints: dict | None = jf.as_dict()
         why = None
     except PinsUndefined as e:  # a valid rover whose pins its description leaves open
         joints, why = None, str(e)
     structure = None
     if R.structure is not None and joints is not None:
         sm = structure_mass(R, th)
-        res = link_stresses(model, c, th, u, t.udot(u, qp.tau), qp.tau, qp.N, qp.f)
+        res = stress_solver(model).evaluate(c, th, u, udot, qp.tau, jf)
         w = res.worst
         structure = {"mass_kg": float(model.cg(c=c, theta=th)["mass"]),
                      "structure_mass_kg": float(sm.total),

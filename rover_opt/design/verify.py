@@ -23,7 +23,7 @@ from rover_opt.design.limits import Limits
 from rover_opt.design.speed import SpeedProfile, traversal_time
 from rover_opt.rover.dynamics import RouteTerms, RoverModel
 from rover_opt.rover.power import battery_power
-from rover_opt.rover.stress import link_stresses
+from rover_opt.rover.stress import route_stresses
 from rover_opt.rover.traction import TractionController, describe
 
 METRIC_NAMES = ("energy_J", "energy_J_per_m", "peak_torque_Nm", "cg_straightness_m",
@@ -170,7 +170,8 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
     length = float(sigma[-1] - sigma[0])
     margin = math.nan
     if R.structure is not None:
-        margin, worst, df["structural_margin"] = _structure(model, theta, C, T, u, a, limits)
+        margin, worst, df["structural_margin"] = _structure(model, theta, C, T, u, a.tau,
+                                                            limits)
         if limits.safety_factor is not None and margin < -VIOLATION_TOL:
             i, where = worst
             viol.append(f"{ref}={xs[i]:.3f} m: stress at {where} exceeds yield / "
@@ -191,23 +192,17 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
 
 
 def _structure(model: RoverModel, theta: np.ndarray, C: np.ndarray, T: RouteTerms,
-               u: np.ndarray, qp, limits: Limits) -> tuple[float, tuple[int, str], np.ndarray]:
+               u: np.ndarray, tau: np.ndarray, limits: Limits
+               ) -> tuple[float, tuple[int, str], np.ndarray]:
     """The structural margin of every state with the re-run's QP torques and their ground
     forces and u̇ (docs/model.md §17.4): the least, where (state, section), and per state."""
-    sf = limits.safety_factor or 1.0
-    per = np.empty(len(C))
-    where: list[str] = []
-    for i in range(len(C)):
-        t = T.at(i)
-        res = link_stresses(model, C[i], theta, u[i], t.udot(u[i], qp.tau[i]), qp.tau[i],
-                            qp.N[i], qp.f[i], sf)
-        w = res.worst
-        per[i] = math.nan if w is None else w.margin
-        where.append("" if w is None else f"{w.link} {w.end}")
+    worst = [r.worst for r in route_stresses(model, C, theta, T, u, tau,
+                                             limits.safety_factor or 1.0)]
+    per = np.array([math.nan if w is None else w.margin for w in worst])
     if np.all(np.isnan(per)):
         return math.nan, (0, ""), per
     k = int(np.nanargmin(per))
-    return float(per[k]), (k, where[k]), per
+    return float(per[k]), (k, f"{worst[k].link} {worst[k].end}"), per
 
 
 #: Bound of the forward run's speed error for a profile to count as followed, m/s.

@@ -58,7 +58,7 @@ import numpy as np
 
 from rover_opt.core.util import per_model
 from rover_opt.rover.description import RoverDescription
-from rover_opt.rover.dynamics import GRAVITY, RoverModel
+from rover_opt.rover.dynamics import GRAVITY, RouteTerms, RoverModel
 from rover_opt.rover.traction import TractionController
 
 
@@ -337,15 +337,28 @@ class JointSolver:
     def solve(self, c: np.ndarray, theta: np.ndarray, u: float, udot: float, tau: np.ndarray,
               N: np.ndarray, f: np.ndarray) -> JointForces:
         """Pin forces at one state; see :func:`joint_forces`."""
-        m = self.model
-        rates = m.rates(c=c, theta=theta)
+        rates = self.model.rates(c=c, theta=theta)
         out = self.system(c=c, G=rates["G"], H=rates["H"], theta=theta, u=u, udot=udot,
                           tau=tau, N=N, f=f)
-        A, b = np.asarray(out["A"]), np.asarray(out["b"]).ravel()
+        return self._forces(np.asarray(out["A"]), np.asarray(out["b"]).ravel())
+
+    def solve_route(self, C: np.ndarray, theta: np.ndarray, u: np.ndarray, udot: np.ndarray,
+                    tau: np.ndarray, N: np.ndarray, f: np.ndarray) -> list[JointForces]:
+        """Pin forces at many states (first axis), the system built by one mapped call."""
+        n = len(C)
+        rates = self.model.rates.map(n)(c=C.T, theta=theta)
+        out = self.system.map(n)(c=C.T, G=rates["G"], H=rates["H"], theta=theta, u=u,
+                                 udot=udot, tau=tau.T, N=N.T, f=f.T)
+        A, b = np.asarray(out["A"]), np.asarray(out["b"])
+        k = A.shape[1] // n
+        return [self._forces(A[:, i * k:(i + 1) * k], b[:, i]) for i in range(n)]
+
+    def _forces(self, A: np.ndarray, b: np.ndarray) -> JointForces:
+        """The least-squares pin forces of one state's system A·F = b."""
         x, _, rank, _ = np.linalg.lstsq(A, b, rcond=None)
         if rank < A.shape[1]:
-            raise PinsUndefined(f"{m.rover.source}: the pin forces are statically indeterminate "
-                             f"here (rank {rank} of {A.shape[1]} unknowns)")
+            raise PinsUndefined(f"{self.model.rover.source}: the pin forces are statically "
+                                f"indeterminate here (rank {rank} of {A.shape[1]} unknowns)")
         res = (A @ x - b).reshape(-1, 3)
         F = x.reshape(-1, 2)
         return JointForces({p.name: F[k] for k, p in enumerate(self.layout.pins)},
@@ -385,6 +398,37 @@ def joint_forces(model: RoverModel, c: np.ndarray, theta: np.ndarray | None, u: 
     th = model.theta0 if theta is None else np.asarray(theta, dtype=float)
     arr = [np.asarray(a, dtype=float) for a in (c, tau, N, f)]
     return solver_for(model).solve(arr[0], th, float(u), float(udot), *arr[1:])
+
+
+def route_joint_forces(model: RoverModel, C: np.ndarray, theta: np.ndarray,
+                       terms: RouteTerms, u: np.ndarray, tau: np.ndarray
+                       ) -> tuple[list[JointForces], np.ndarray, np.ndarray, np.ndarray]:
+    """Pin forces at every state of a route with the model's own ground forces and u̇ for
+    the torques (as :func:`joint_forces_at` per state, in one batch).
+
+    Parameters
+    ----------
+    C : ndarray (n, nc)
+        Assembled states.
+    terms : RouteTerms
+        Their terms (:meth:`~rover_opt.rover.dynamics.RoverModel.evaluate_route`).
+    u, tau : ndarray (n,), (n, nw)
+        Speeds (m/s) and wheel torques (N·m).
+
+    Returns
+    -------
+    forces, udot, N, f
+        The pin forces per state, and the u̇ (m/s²), normal and friction forces (N) of
+        eq. 54 for those torques.
+    """
+    u, tau = np.asarray(u, dtype=float), np.asarray(tau, dtype=float)
+    uc = u[:, None]
+    N = terms.Nx0 + terms.Nx2 * uc**2 + np.einsum("nij,nj->ni", terms.Ntau, tau)
+    f = terms.fx0 + terms.fx2 * uc**2 + np.einsum("nij,nj->ni", terms.ftau, tau)
+    udot = np.array([terms.at(i).udot(u[i], tau[i]) for i in range(len(C))])
+    th = np.asarray(theta, dtype=float)
+    return solver_for(model).solve_route(np.asarray(C, float), th, u, udot, tau, N, f), udot, \
+        N, f
 
 
 def joint_forces_at(model: RoverModel, c: np.ndarray, u: float, udot: float = 0.0,

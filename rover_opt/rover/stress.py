@@ -35,8 +35,8 @@ from rover_opt.core.errors import ArgumentError
 from rover_opt.core.expr import evaluate
 from rover_opt.core.util import per_model
 from rover_opt.rover.description import Section, Structure, StructureLink
-from rover_opt.rover.dynamics import GRAVITY, RoverModel
-from rover_opt.rover.joints import JointForces, joint_forces, pin_layout
+from rover_opt.rover.dynamics import GRAVITY, RouteTerms, RoverModel
+from rover_opt.rover.joints import JointForces, joint_forces, pin_layout, route_joint_forces
 from rover_opt.rover.structure import mass_per_length, section_area, tree, vertices
 from rover_opt.rover.traction import TractionController
 
@@ -336,28 +336,42 @@ class StressSolver:
                  tau: np.ndarray, forces: JointForces, safety_factor: float = 1.0
                  ) -> StressResult:
         """The sections at one state with its pin forces (see :func:`link_stresses`)."""
+        return self.evaluate_route(np.asarray(c, float)[None, :], theta, np.array([u]),
+                                   np.array([udot]), np.atleast_2d(tau), [forces],
+                                   safety_factor)[0]
+
+    def evaluate_route(self, C: np.ndarray, theta: np.ndarray, u: np.ndarray,
+                       udot: np.ndarray, tau: np.ndarray, forces: list[JointForces],
+                       safety_factor: float = 1.0) -> list[StressResult]:
+        """The sections at many states (first axis) with their pin forces, by one mapped
+        call of :attr:`function`."""
         sf = _safety(safety_factor)
-        rates = self.model.rates(c=c, theta=theta)
-        Fv = np.concatenate([forces.forces[p.name] for p in self.layout.pins])
-        out = self.function(c=c, G=rates["G"], H=rates["H"], theta=theta, u=u, udot=udot,
-                            tau=tau, F=Fv)
-        N, M = (np.asarray(out[k]).ravel() for k in ("axial", "moment"))
+        n = len(C)
+        rates = self.model.rates.map(n)(c=C.T, theta=theta)
+        Fv = np.array([np.concatenate([jf.forces[p.name] for p in self.layout.pins])
+                       for jf in forces]).T
+        out = self.function.map(n)(c=C.T, G=rates["G"], H=rates["H"], theta=theta, u=u,
+                                   udot=udot, tau=np.asarray(tau).T, F=Fv)
+        N, M, bal = (np.asarray(out[k]) for k in ("axial", "moment", "balance"))
         A, I, cc, fy = (np.asarray(v).ravel() for v in self.properties(theta))
         allow = fy / sf
-        res = []
-        for i, s in enumerate(self.sections):
-            sig = marg = None
-            if s.checked:
-                sig = float(abs(M[i]) * cc[i] / I[i] + abs(N[i]) / A[i])
-                marg = float((allow[i] - sig) / allow[i])
-            res.append(SectionStress(s.link, s.member, s.end, float(N[i]), float(M[i]), sig,
-                                     marg))
-        bal = np.asarray(out["balance"]).ravel().reshape(-1, 3)
+        checked = np.array([s.checked for s in self.sections])
+        with np.errstate(divide="ignore", invalid="ignore"):  # unchecked: no section
+            sig = np.abs(M) * (cc / I)[:, None] + np.abs(N) / A[:, None]
+            marg = (allow[:, None] - sig) / allow[:, None]
         st = self.model.rover.structure
         assert st is not None
         unchecked = tuple(dict.fromkeys(s.link for s in self.sections if not s.checked))
-        return StressResult(tuple(res), unchecked,
-                            {ln.name: bal[i] for i, ln in enumerate(st.links)})
+        out_: list[StressResult] = []
+        for j in range(n):
+            res = tuple(SectionStress(s.link, s.member, s.end, float(N[i, j]), float(M[i, j]),
+                                      float(sig[i, j]) if checked[i] else None,
+                                      float(marg[i, j]) if checked[i] else None)
+                        for i, s in enumerate(self.sections))
+            b = bal[:, j].reshape(-1, 3)
+            out_.append(StressResult(res, unchecked,
+                                     {ln.name: b[i] for i, ln in enumerate(st.links)}))
+        return out_
 
 
 stress_solver = per_model(StressSolver)
@@ -386,6 +400,18 @@ def link_stresses(model: RoverModel, c: np.ndarray, theta: np.ndarray | None, u:
                                          safety_factor)
 
 
+def route_stresses(model: RoverModel, C: np.ndarray, theta: np.ndarray, terms: RouteTerms,
+                   u: np.ndarray, tau: np.ndarray, safety_factor: float = 1.0
+                   ) -> list[StressResult]:
+    """:func:`link_stresses` at every state of a route, with the model's own ground forces
+    and u̇ for the torques ``tau`` (n, nw) at speeds ``u`` (n,), in one batch
+    (:func:`~rover_opt.rover.joints.route_joint_forces`)."""
+    forces, udot, _, _ = route_joint_forces(model, C, theta, terms, u, tau)
+    return stress_solver(model).evaluate_route(np.asarray(C, float), np.asarray(theta, float),
+                                               np.asarray(u, float), udot,
+                                               np.asarray(tau, float), forces, safety_factor)
+
+
 def link_stresses_at(model: RoverModel, c: np.ndarray, u: float, udot: float = 0.0,
                      tau: np.ndarray | None = None, theta: np.ndarray | None = None,
                      safety_factor: float = 1.0) -> StressResult:
@@ -402,4 +428,5 @@ def link_stresses_at(model: RoverModel, c: np.ndarray, u: float, udot: float = 0
 
 
 __all__ = ["SectionRef", "SectionStress", "StressResult", "StressSolver", "link_stresses",
-           "link_stresses_at", "section_properties", "stress_solver", "yield_strength"]
+           "link_stresses_at", "route_stresses", "section_properties", "stress_solver",
+           "yield_strength"]

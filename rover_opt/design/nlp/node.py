@@ -22,11 +22,12 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
+from rover_opt.core.expr import names_in
 from rover_opt.design.checks import GeometricChecks
 from rover_opt.rover.dynamics import GRAVITY
 from rover_opt.rover.joints import solver_for
 from rover_opt.rover.power import battery_power, motor_power
-from rover_opt.rover.stress import stress_solver
+from rover_opt.rover.stress import route_stresses, stress_solver
 
 if TYPE_CHECKING:
     from rover_opt.design.limits import Limits
@@ -169,8 +170,10 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     kr = model.kane_rows(c=c, G=G, H=H, Gn=Gn, theta=th)
     Q = (kr["Mr"] * udot + kr["Nr"] * u_sq + GRAVITY * kr["Wr"] + kr["kKr"]
          - ca.mtimes(kr["Er"], tau))
+    # The rover's weight at the description's parameters, N: the unit of the multipliers
+    # and the pin forces, and (times 1 m/s) of the braking rows.
+    weight = GRAVITY * float(model.cg(c=np.zeros(nc), theta=model.theta0)["mass"])
     if multipliers:
-        weight = GRAVITY * float(model.cg(c=np.zeros(nc), theta=model.theta0)["mass"])
         R_p = ca.jacobian(Q[1], Gn[:, 0])[unk].T / weight
         eq.append(ca.mtimes(Jp.T, ground) - R_p)
         Q = ca.substitute(Q, ca.vec(Gn), ca.SX.zeros(nc * nw))  # Q|_{Gn=0}
@@ -183,12 +186,11 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
         # The pins' forces F (over the weight W) from the frames' Newton–Euler balances
         # A·F = b (rover_opt.rover.joints, which the re-run solves by least squares): A has
         # more rows than F has entries, the surplus being eq. 54 and the ground rows, which
-        # the node holds anyway; so a square set of independent rows, picked once by pivoted
-        # QR at the rest pose, gives the same F at a solution with sparse rows.
-        W_ = float(model.cg(c=np.zeros(nc), theta=model.theta0)["mass"]) * GRAVITY
+        # the node holds anyway; so a square set of independent rows, picked once at the rest
+        # pose (:func:`_independent_rows`), gives the same F at a solution with sparse rows.
         keep = _independent_rows(model, joints)
         Ab = joints.system(c=c, G=G, H=H, theta=th, u=u, udot=udot, tau=tau, N=Nf, f=ff)
-        eq.append((ca.mtimes(Ab["A"][keep, :], W_ * Fp) - Ab["b"][keep]) / W_)
+        eq.append((ca.mtimes(Ab["A"][keep, :], weight * Fp) - Ab["b"][keep]) / weight)
         frames = joints.layout.frames
         pin_names = [f"pin balance {frames[k // 3]} ({('x', 'y', 'moment')[k % 3]})"
                      for k in keep]
@@ -231,7 +233,7 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
         # with |x| ≈ √(x² + δ²) (never below |x|: on the safe side by δ·c/I, about a kPa),
         # over the largest σ_allow (rows of order one). Four rows ±M ± N would be exact and
         # smooth, at four times the rows.
-        sec = stress.function(c=c, G=G, H=H, theta=th, u=u, udot=udot, tau=tau, F=W_ * Fp)
+        sec = stress.function(c=c, G=G, H=H, theta=th, u=u, udot=udot, tau=tau, F=weight * Fp)
         A_, I_, c_, fy = (stress.properties(th)[k] for k in range(4))
         scale = float(np.max(np.asarray(stress.properties(model.theta0)[3]))) \
             / limits.safety_factor
@@ -253,9 +255,8 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     if braking:
         P_motor = motor_power(R, tau, E * u, n, smooth=True)
         # In units of the power to lift the rover at 1 m/s (rows of order one).
-        P_ref = float(model.cg(c=np.zeros(nc), theta=model.theta0)["mass"]) * GRAVITY
         for j in range(nw):
-            add((brake[j] + P_motor[j]) / P_ref, f"braking power {wn[j]}")
+            add((brake[j] + P_motor[j]) / weight, f"braking power {wn[j]}")
     battery = battery_power(R, tau, E * u, n, braking=brake if braking else ca.SX.zeros(nw))
     rho = 1 / g_s
     eqv = ca.vertcat(*eq)
@@ -328,21 +329,16 @@ def near_sections(model: RoverModel, warm: Any, theta: np.ndarray, speed: float,
     (:class:`~.warmstart.WarmStart`: its states and traction torques at ``speed``), and every
     section of a link whose tube size depends on a ``free`` parameter (its stress may change
     by any factor)."""
-    from rover_opt.core.expr import names_in
-    from rover_opt.rover.stress import link_stresses, stress_solver
-
     st = model.rover.structure
     sized = {ln.name for ln in st.links
              if any(isinstance(e, str) and names_in(e) & free
                     for e in (st.sections[ln.section].outer, st.sections[ln.section].wall))}
     always = {k for k, r in enumerate(stress_solver(model).sections) if r.link in sized}
-
     T = model.evaluate_route(warm.C, theta)
+    tau = np.array([tr.tau for tr in warm.traction])
     worst: dict[int, float] = {}
-    for i, tr in enumerate(warm.traction):
-        N, f = T.at(i).ground_forces(speed, tr.tau)
-        res = link_stresses(model, warm.C[i], theta, speed, T.at(i).udot(speed, tr.tau),
-                            tr.tau, N, f, limits.safety_factor)
+    for res in route_stresses(model, warm.C, theta, T, np.full(len(warm.C), speed), tau,
+                              limits.safety_factor):
         for k, sec in enumerate(res.sections):
             if sec.margin is not None:
                 worst[k] = min(worst.get(k, np.inf), sec.margin)

@@ -11,7 +11,7 @@ import numpy as np
 from rover_opt.analysis.friction import FrictionSolver
 from rover_opt.design.checks import ReferencePose, reference_pose
 from rover_opt.rover.dynamics import GRAVITY
-from rover_opt.rover.joints import joint_forces
+from rover_opt.rover.joints import route_joint_forces
 from rover_opt.rover.power import motor_power
 from rover_opt.rover.traction import TractionController, TractionResult
 
@@ -78,13 +78,11 @@ class WarmStart:
         (:func:`~rover_opt.rover.joints.joint_forces`)."""
         T = model.evaluate_route(self.C, theta)
         weight = float(model.cg(c=self.C[0], theta=theta)["mass"]) * GRAVITY
-        out = []
-        for i, tr in enumerate(self.traction):
-            N, f = T.at(i).ground_forces(speed, tr.tau)
-            jf = joint_forces(model, self.C[i], theta, speed, T.at(i).udot(speed, tr.tau),
-                              tr.tau, N, f)
-            out.append(np.concatenate([jf.forces[p.name] for p in jf.pins]) / weight)
-        return np.array(out)
+        tau = np.array([tr.tau for tr in self.traction])
+        forces = route_joint_forces(model, self.C, theta, T, np.full(len(self.C), speed),
+                                    tau)[0]
+        return np.array([np.concatenate([jf.forces[p.name] for p in jf.pins])
+                         for jf in forces]) / weight
 
     def vector(self, model: RoverModel, space: DesignSpace, layout: NodeLayout,
                speed: float, multipliers: ca.Function | None = None) -> np.ndarray:
