@@ -62,7 +62,11 @@ class SoilProfile:
         """The JSON of ``traverse --soil``: per controller the largest sinkage and slip, the
         least drawbar-pull margin (each with where), the energy, and the stretches without
         forces; the rigid ground's energy beside it."""
+        # The distance the reference wheel centre travels (Σ dt·u): designs of different
+        # lengths cross routes of different lengths, and on sand the energy grows with it.
+        dist = float(np.sum(self.dt) * self.speed)
         out: dict[str, Any] = {"speed_m_s": self.speed, "max_slip_allowed": self.max_slip,
+                               "distance_m": dist,
                                "grounds": sorted({n for t in self.soil_names for n in t}),
                                "rigid_energy_J": float(np.dot(self.dt, self.rigid_power_W))
                                if self.rigid_feasible else None}
@@ -72,6 +76,7 @@ class SoilProfile:
             z, sl, mg = d["sinkage_m"], np.abs(d["slip"]), d["margin"]
 
             out[mode] = {"feasible": bool(ok.all()), "energy_J": self.energy(mode),
+                         "energy_J_per_m": self.energy(mode) / dist if dist else math.nan,
                          "max_sinkage_m": _worst_of(self.s, z, ok, True, self.wheel_names),
                          "max_slip": _worst_of(self.s, sl, ok, True, self.wheel_names),
                          "min_drawbar_margin": _worst_of(self.s, mg, ok, False,
@@ -120,8 +125,10 @@ def stretches(s: np.ndarray, bad: np.ndarray) -> list[list[float]]:
 
 def soil_profile(model: RoverModel, wheel: SoilWheel, soil_at: Callable[[float], Soil | None],
                  speed: float, step: float = 0.01, max_slip: float | None = None,
-                 theta: np.ndarray | None = None, progress: Any = None) -> SoilProfile:
-    """Both controllers on soil at every state of the model's route.
+                 theta: np.ndarray | None = None, progress: Any = None,
+                 states: tuple[np.ndarray, np.ndarray] | None = None,
+                 modes: tuple[str, ...] = MODES, N_min: float | None = None) -> SoilProfile:
+    """The controllers on soil at every state of the model's route.
 
     Parameters
     ----------
@@ -138,22 +145,33 @@ def soil_profile(model: RoverModel, wheel: SoilWheel, soil_at: Callable[[float],
         Largest |slip| (default :data:`~rover_opt.rover.soil_traction.DEFAULT_MAX_SLIP`).
     progress : optional
         A :class:`~rover_opt.core.util.Progress` (called with the states done).
+    states : (xs, C), optional
+        The states already assembled (reference positions, m, and coordinates (n, nc)) instead
+        of the route at ``step``.
+    modes : tuple of str
+        The controllers to run (default both); the others' entries stay NaN and unsuccessful.
+    N_min : float, optional
+        Least normal force of a planar wheel, N (default: the description's).
     """
     if not speed > 0:
         raise ValueError(f"a crossing on soil needs a speed > 0 m/s, got {speed!r}")
     th = model.theta0 if theta is None else np.asarray(theta, dtype=float)
-    kw = {} if max_slip is None else {"max_slip": max_slip}
-    st = SoilTraction(model, wheel, **kw)
-    lo, hi = model.kin.route(th)
-    n = max(int(math.ceil((hi - lo) / step)), 1) + 1
-    xs = np.linspace(lo, hi, n)
-    C = model.kin.march(xs, th)
+    st = SoilTraction(model, wheel, max_slip=max_slip, N_min=N_min)
+    if states is None:
+        lo, hi = model.kin.route(th)
+        n = max(int(math.ceil((hi - lo) / step)), 1) + 1
+        xs = np.linspace(lo, hi, n)
+        C = model.kin.march(xs, th)
+    else:
+        xs, C = (np.asarray(a, dtype=float) for a in states)
+        n = len(xs)
     T = model.evaluate_route(C, th)
     rigid = TractionController(model)
     nw = model.nw
     fields = ("slip", "sinkage_m", "margin", "torque_Nm", "N", "f")
     by_mode = {m: {**{k: np.full((n, nw), np.nan) for k in fields},
-                   "success": np.zeros(n, bool), "power_W": np.full(n, np.nan)} for m in MODES}
+                   "success": np.zeros(n, bool), "power_W": np.full(n, np.nan),
+                   "loss_W": np.full(n, np.nan)} for m in MODES}
     names, rigid_p, rigid_ok, rigid_forces = [], np.empty(n), np.ones(n, bool), []
     prev: dict[str, np.ndarray | None] = {m: None for m in MODES}
     for i in range(n):
@@ -166,11 +184,13 @@ def soil_profile(model: RoverModel, wheel: SoilWheel, soil_at: Callable[[float],
         rigid_p[i] = q.power + float(np.dot(q.tau, rel))
         rigid_ok[i] = q.feasible
         rigid_forces.append((q.N, q.f))
-        for mode in MODES:
+        work = speed * t.required_drive(speed, 0.0)  # u·τ·E by eq. 54, W
+        for mode in modes:
             r = st.solve(t, speed, 0.0, soils, mode, prev[mode])
             if not r.success and prev[mode] is not None:
                 r = st.solve(t, speed, 0.0, soils, mode)  # from the plain start
             _store(by_mode[mode], i, r)
+            by_mode[mode]["loss_W"][i] = r.power - work
             prev[mode] = r.x if r.success else None
         if progress is not None:
             progress(i + 1)
@@ -181,7 +201,7 @@ def soil_profile(model: RoverModel, wheel: SoilWheel, soil_at: Callable[[float],
     w[1:] += dsig / 2
     # Why each stuck stretch is stuck, judged at its first state.
     reasons: dict[str, list[str]] = {}
-    for mode in MODES:
+    for mode in modes:
         bad = ~by_mode[mode]["success"]
         starts = [i for i in range(n) if bad[i] and (i == 0 or not bad[i - 1])]
         reasons[mode] = [st.diagnose(T.at(i), speed, tuple(

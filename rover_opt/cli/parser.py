@@ -159,7 +159,9 @@ def build_parser() -> argparse.ArgumentParser:
                  C.cmd_pareto)
     sp.add_argument("study", help="study YAML (its design, constraints and settings)")
     sp.add_argument("--objectives", default="energy,peak_torque", metavar="A,B",
-                    help="two of energy, peak_torque, cg_straightness, friction_required")
+                    help="two of energy, peak_torque, cg_straightness, friction_required, "
+                         "traversal_time, battery_energy, mass; on soil also sinkage, slip, "
+                         "drawbar_margin")
     sp.add_argument("--points", type=count(2, 201), default=11,
                     help="points on the front, ends included")
     sp.add_argument("--out", metavar="DIR", type=nonempty,

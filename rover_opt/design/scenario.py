@@ -131,11 +131,13 @@ def parse_scenarios(src: str, raw: Any, base: Path, rover: RoverDescription,
 def worst_over(per: dict[str, dict[str, float]]) -> dict[str, float]:
     """Per metric, the worst value over scenarios: the largest energy, torque, CG deviation,
     friction use and friction needed; the smallest margins and clearance."""
-    lowest = {"min_normal_margin_N", "min_clearance_m"}
-    names = next(iter(per.values())).keys()
+    lowest = {"min_normal_margin_N", "min_clearance_m", "min_drawbar_margin"}
+    # In the first scenario's order, then what others add (a soft terrain's soil metrics).
+    names = list(dict.fromkeys(k for v in per.values() for k in v))
     out = {}
     for k in names:
-        vals = [v[k] for v in per.values() if not (isinstance(v[k], float) and math.isnan(v[k]))]
+        vals = [v[k] for v in per.values()
+                if k in v and not (isinstance(v[k], float) and math.isnan(v[k]))]
         out[k] = (min(vals) if k in lowest else max(vals)) if vals else math.nan
     return out
 

@@ -34,16 +34,19 @@ from rover_opt.core.runs import (
 from rover_opt.core.util import Progress
 from rover_opt.design.nlp import OBJECTIVES
 from rover_opt.design.nlp.node import EXTRAS
+from rover_opt.design.nlp.soil_rows import SOIL_OBJECTIVES
 from rover_opt.design.nlp.transcription import COMPILE_PAYS
+from rover_opt.design.nlp.weighting import MAXIMIZED
 from rover_opt.design.parallel import EXECUTORS, MAX_WORKERS, make_executor
 from rover_opt.design.store import Store, sweep_hash
 from rover_opt.design.study import classify, load_study, prepare, study_fingerprint, verify
-from rover_opt.design.verify import METRIC_NAMES
+from rover_opt.design.study.soil import NOT_ON_SOIL
 
 log = logging.getLogger("rover_opt")
 METRIC_OF = {"energy": "energy_J", "peak_torque": "peak_torque_Nm",
              "cg_straightness": "cg_straightness_m", "friction_required": "mu_required_optimal",
-             "traversal_time": "traversal_time_s"}
+             "traversal_time": "traversal_time_s", "sinkage": "max_sinkage_m",
+             "slip": "max_slip", "drawbar_margin": "min_drawbar_margin"}
 _CACHE: dict[tuple, Any] = {}
 
 
@@ -65,7 +68,7 @@ class PointTask:
 
 def _prepared(task: PointTask):
     """The study's built problem, once per worker process and study content."""
-    extras = tuple(o for o in (task.a, task.b) if o in EXTRAS)
+    extras = tuple(o for o in (task.a, task.b) if o in EXTRAS or o == "drawbar_margin")
     key = (task.fingerprint, task.quick, task.compiled, extras)
     if key not in _CACHE:
         st, rover, terrain = load_study(task.study, task.quick)
@@ -93,7 +96,7 @@ def solve_point(task: PointTask) -> dict:
             "status": classify(res, m.feasible), "solver_status": res.status,
             "success": res.success,
             "nlp_a": res.objectives[task.a], "nlp_b": res.objectives[task.b],
-            "metrics": {k: getattr(m, k) for k in METRIC_NAMES},
+            "metrics": m.as_dict(),
             "violations": m.violations[:20], "design": res.design,
             "stats": {**res.stats, "point_seconds": time.perf_counter() - t0},
             "x": res.x}
@@ -193,6 +196,7 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
         raise ConfigError(study.source, "speed", "a traversal_time sweep needs a free speed "
                           "profile whose time is free: speed: {profile: free, max: U} without "
                           "mean or time")
+    _check_ground(study, terrain, (a, b))
     fp = study_fingerprint(study, rover, terrain)
     folder = Path(out) if out else Path("runs") / f"pareto-{study.name}-{a}-{b}"
     h = sweep_hash(fp, a, b, points, quick)
@@ -228,6 +232,18 @@ def run_pareto(study_path: str | Path, objectives: tuple[str, str], points: int,
     return res
 
 
+def _check_ground(study, terrain, objectives: tuple[str, str]) -> None:
+    """Refuse a sweep the study's ground cannot carry: a soil objective on rigid ground, or on
+    soil an objective the NLP on soil does not build."""
+    for o in objectives:
+        if terrain.soil is None and o in SOIL_OBJECTIVES:
+            raise ConfigError(study.source, "terrain", f"{o} is a soft-soil objective: the "
+                              f"terrain {terrain.name!r} is rigid (give it a soil:)")
+        if terrain.soil is not None and o in NOT_ON_SOIL:
+            raise ConfigError(study.source, "terrain", f"{o} on the soil of "
+                              f"{terrain.name!r}: {NOT_ON_SOIL[o]}")
+
+
 def _check_arguments(objectives: Any, points: Any, workers: Any, executor: Any
                      ) -> tuple[str, str]:
     """Refuse bad sweep arguments (from the CLI or from Python) before anything is written."""
@@ -237,9 +253,9 @@ def _check_arguments(objectives: Any, points: Any, workers: Any, executor: Any
                         f"got {str(objectives)[:60]!r}")
     a, b = objectives
     for o in objectives:
-        if o not in OBJECTIVES:
-            raise ArgumentError("objectives",
-                            f"unknown objective {o[:40]!r}; allowed: {', '.join(OBJECTIVES)}")
+        if o not in OBJECTIVES + SOIL_OBJECTIVES:
+            raise ArgumentError("objectives", f"unknown objective {o[:40]!r}; allowed: "
+                                f"{', '.join(OBJECTIVES + SOIL_OBJECTIVES)}")
     if a == b:
         raise ArgumentError("objectives", "needs two different objectives")
     for name, v, lo, hi in (("points", points, 2, MAX_POINTS),
@@ -342,7 +358,8 @@ class _Sweep:
                                       f"{bad[0]}, min {b}: {bad[1]}); nothing to sweep between")
             n_eps = points - 2
             b_hi, b_lo = done[0]["nlp_b"], done[raw]["nlp_b"]
-            eps = {1: b_lo * (1 + 1e-3)}
+            # Just short of b's best: worse by 0.1 % (below it when b is maximized).
+            eps = {1: b_lo + (-1e-3 if b in MAXIMIZED else 1e-3) * abs(b_lo)}
             eps.update({1 + k: b_hi - k * (b_hi - b_lo) / (n_eps + 1)
                         for k in range(1, n_eps + 1)})
             order = [0, raw, 1] + [1 + k for k in dispatch_order(n_eps)]   # store indices
@@ -394,7 +411,7 @@ def write_sweep_outputs(res: SweepResult, study, rover, objectives: tuple[str, s
                   res.folder / "front.png", f"{study.name}: {a} vs {b} (ε-constraint)")
     summary = {"study": study.name, "objectives": [a, b], "points": points,
                "optimal": int((res.front["status"] == "optimal").sum()),
-               "failed": res.n_failed, "monotone": is_monotone(res.front),
+               "failed": res.n_failed, "monotone": is_monotone(res.front, a, b),
                "statuses": {str(int(i)): s for i, s in zip(res.front["idx"], res.front["status"],
                                                       strict=True)}}
     atomic_write(res.folder / "summary.json", json.dumps(summary, indent=2))
@@ -417,10 +434,13 @@ def front_table(front: pd.DataFrame, a: str, b: str) -> pd.DataFrame:
         "nlp_b", ascending=False).reset_index(drop=True)
 
 
-def is_monotone(front: pd.DataFrame) -> bool:
-    """Along the successful points ordered by b (descending), a must not decrease."""
-    ok = front[front["status"] == "optimal"].sort_values("nlp_b", ascending=False)
-    d = np.diff(ok["nlp_a"].to_numpy())
+def is_monotone(front: pd.DataFrame, a: str = "energy", b: str = "peak_torque") -> bool:
+    """Along the successful points ordered from the loosest bound on b to the tightest, a must
+    not get better (a and b minimized, or maximized when in ``MAXIMIZED``)."""
+    sa, sb = (-1.0 if o in MAXIMIZED else 1.0 for o in (a, b))
+    ok = front[front["status"] == "optimal"]
+    ok = ok.iloc[np.argsort(-sb * ok["nlp_b"].to_numpy(), kind="stable")]
+    d = np.diff(sa * ok["nlp_a"].to_numpy())
     return bool(np.all(d >= -1e-6 * max(1.0, float(np.abs(ok["nlp_a"]).max()))))
 
 

@@ -72,6 +72,12 @@ class Metrics:
     violations: list[str] = field(default_factory=list)
     #: A speed profile's forward run (:func:`track_profile`), None at constant speed.
     tracking: dict | None = field(default=None, repr=False)
+    #: On soft soil, the soil's metrics (:func:`~rover_opt.design.study.soil.apply_soil`).
+    soil: dict | None = None
+
+    def as_dict(self) -> dict[str, float]:
+        """The metrics by name (the soil's too, on soil)."""
+        return {**{k: getattr(self, k) for k in METRIC_NAMES}, **(self.soil or {})}
 
 
 def cg_straightness(cg: np.ndarray) -> float:

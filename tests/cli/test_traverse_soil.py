@@ -28,6 +28,13 @@ def test_sand_bump_json(capsys):
     assert opt["min_drawbar_margin"]["value"] >= -1e-6
     assert 1e-3 < opt["max_sinkage_m"]["value"] < 0.02
     assert opt["energy_J"] > 100 * s["rigid_energy_J"]
+    # Per metre of the reference wheel centre's path, whose length the route's ends bound.
+    from rover_opt import RoverModel, load_rover, load_terrain
+
+    m = RoverModel(load_rover(CEDRA), load_terrain(SAND))
+    lo, hi = m.kin.route(m.theta0)
+    assert hi - lo <= s["distance_m"] <= 1.05 * (hi - lo)  # a 4 cm bump: a little longer
+    assert opt["energy_J_per_m"] == pytest.approx(opt["energy_J"] / s["distance_m"], rel=1e-12)
     assert s["wheel"] == {"radius_m": 0.1, "width_m": 0.1, "grouser_height_m": 0.0}
 
 

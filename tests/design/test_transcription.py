@@ -14,6 +14,7 @@ from rover_opt.design.verify import evaluate_design
 from tests.common import BUMP, CEDRA, ROOT
 
 BUILT = ROOT / "configs" / "cedra_built.yaml"
+SAND = ROOT / "configs" / "sand_bump.yaml"
 
 SPEED = 0.2
 
@@ -57,7 +58,23 @@ def _built(profile=None):
                          stress="all")
 
 
-@pytest.fixture(scope="module", params=["constant", "free", "battery", "built"])
+def _sand():
+    """CEDRA over the sand bump: each wheel's slip and entry angles (and the margin's, at
+    ±max_slip) as unknowns at every node, the motors giving the soil's torque, the three soil
+    objectives as epigraphs."""
+    from rover_opt.design.study.soil import soil_ground
+
+    m = RoverModel(load_rover(CEDRA), load_terrain(SAND))
+    lo, hi = m.kin.route(m.theta0)
+    xs = np.linspace(lo, hi, 5)
+    names = ("l2", "l5", "l9", "k", "r")
+    vs = [DesignVariable(n, m.param(n), 0.8 * m.param(n), 1.2 * m.param(n)) for n in names]
+    lim = Limits.for_rover(m.rover, max_length=1.1)
+    return DesignProblem(m, vs, xs, SPEED, lim, extras=("mass",),
+                         soil=soil_ground(m, {"drawbar_margin": 1.0}, 0.0))
+
+
+@pytest.fixture(scope="module", params=["constant", "free", "battery", "built", "sand"])
 def either(request, small):
     """The same at constant speed, with a free speed profile (u² and d(u²)/ds unknowns
     at every node, u̇ in eq. 54, the motors' limits at u = √b, the time a sum of ρ/√b), and
@@ -68,12 +85,15 @@ def either(request, small):
     free = FreeSpeed(mean=SPEED, time=None, max=0.4, min=0.05, accel=0.3)
     if request.param == "built":
         return _built(free)
+    if request.param == "sand":
+        return _sand()
     return _small(free, battery=request.param == "battery")
 
 
 #: Weights of every objective an NLP carries.
 ALL = {"energy": 1.0, "peak_torque": 0.5, "cg_straightness": 2.0, "friction_required": 0.3,
-       "traversal_time": 0.4, "battery_energy": 0.6, "mass": 0.2}
+       "traversal_time": 0.4, "battery_energy": 0.6, "mass": 0.2, "sinkage": 30.0, "slip": 1.5,
+       "drawbar_margin": 4.0}
 
 
 def _all(prob):

@@ -6,6 +6,8 @@ from typing import Any
 
 import numpy as np
 
+from rover_opt.design.nlp.soil_rows import entry_bounds
+
 
 def variable_bounds(prob: Any, N: int) -> tuple[np.ndarray, np.ndarray]:
     """The bounds of a :class:`~.transcription.DesignTranscription`'s decision vector (``N``
@@ -28,6 +30,16 @@ def variable_bounds(prob: Any, N: int) -> tuple[np.ndarray, np.ndarray]:
         lbx[sl] = 0.0
     for sl in per_node("mu"):  # fixed unless solve() frees it
         lbx[sl], ubx[sl] = prob.limits.mu, prob.limits.mu
+    if prob.soil is not None:  # slips within the limit, entry angles short of the axle
+        a0, a1 = entry_bounds()
+        for sl in per_node("slip"):
+            lbx[sl], ubx[sl] = -prob.soil.max_slip, prob.soil.max_slip
+        for name in ("th1", "th1m"):
+            for sl in per_node(name):
+                lbx[sl], ubx[sl] = a0, a1
+        for sl in per_node("soil_bounds"):  # Z ≥ 0, 0 ≤ S ≤ s_max (M free)
+            lbx[sl.start], lbx[sl.start + 1] = 0.0, 0.0
+            ubx[sl.start + 1] = prob.soil.max_slip
     lbx[-1] = 0.0
     if prob.profile is not None:
         for sl in per_node("u2"):

@@ -171,7 +171,10 @@ class CourseProblem:
         CourseResult
             ``success`` only for Solve_Succeeded.
         """
-        parts = [self.problems[nm].setup(weights) for nm in self.names]
+        # Each scenario takes the objectives it has: a soil objective only the soft ones.
+        parts = [self.problems[nm].setup({k: v for k, v in weights.items()
+                                          if k in self.problems[nm].objective_names})
+                 for nm in self.names]
         p = np.concatenate([q[0] for q in parts])
         x0 = np.concatenate([q[1] for q in parts])
         # The epigraph starts at the worst scenario's cost (every scenario's cost is 1 at the

@@ -70,8 +70,9 @@ def design_sensitivity(prob: DesignTranscription, lam_x: np.ndarray, p: np.ndarr
     # Each node's copy of the design has its own bound multipliers: their sum is the total.
     tot = lam_x[: n * L.size].reshape(n, L.size)[:, L["d"]].sum(axis=0)
     one = np.count_nonzero(p) == 1
-    # Undo the weight (objective normalization) and the variable scaling.
-    w = float(np.sum(p[p > 0])) if one else 1.0
+    # Undo the weight (objective normalization; negative for a maximized objective, whose
+    # gain is then its own increase) and the variable scaling.
+    w = float(np.sum(p[p != 0])) if one else 1.0
     grad = -tot / w / prob.space.scale
     if one and p[2] > 0:
         # The NLP minimizes the mean squared distance; report d(RMS)/dθ = d(RMS²)/dθ / (2·RMS).

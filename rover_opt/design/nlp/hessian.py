@@ -33,11 +33,17 @@ def lagrangian_hessian(self: Any, Xn: ca.MX, p: ca.MX, lam_f: ca.MX,
     WQ = -0.5 * (LCl * ca.repmat(Dl, k, 1) + LCr * ca.repmat(Dr, k, 1))
     WH = (-LCl * ca.repmat(Dl**2 / 12, k, 1) + LCr * ca.repmat(Dr**2 / 12, k, 1))
     mu_obj = lg[rows["objectives"]]
-    wX = lam_f * p[5:] + mu_obj[5:] if self.extras else ca.MX(0, 1)
+    nx = len(self.extras)
+    wX = lam_f * p[5:5 + nx] + mu_obj[5:5 + nx] if nx else ca.MX(0, 1)
+    soil = {}
+    if self.node.soil:  # rows +τ_phys − T then −τ_phys − T, node-major within each half
+        lp = lg[rows["peak_torque"]]
+        half = lp.shape[0] // 2
+        soil = {"wP": ca.reshape(lp[:half] - lp[half:], self.model.nw, n)}
     Hb = hess.map(n)(x=Xn, s=ca.DM(self.xs).T, w=W_, g=self._g_hat,
-                               lam_g=LN, lam_e=LE,
-                               wE=lam_f * p[0] + mu_obj[0], wC=lam_f * p[2] + mu_obj[2],
-                               wq=WQ, wh=WH, wT=lam_f * p[4] + mu_obj[4], wX=wX)["hess"]
+                     lam_g=LN, lam_e=LE,
+                     wE=lam_f * p[0] + mu_obj[0], wC=lam_f * p[2] + mu_obj[2],
+                     wq=WQ, wh=WH, wT=lam_f * p[4] + mu_obj[4], wX=wX, **soil)["hess"]
     blocks = ca.horzsplit(Hb, nxn)
     if self.node.ends is not None:  # ±B at the route's ends (the motors' work)
         ib = self.extras.index("battery_energy")

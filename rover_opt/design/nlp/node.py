@@ -5,9 +5,13 @@ Node block x_i, in this order (:class:`NodeLayout`): ``cp`` (nc−1 coordinates 
 the reference abscissa, which is fixed at the node), ``Gp``, ``Hp`` (rates dc/dσ and d²c/dσ²
 of those coordinates), ``lam`` (nc−1 multipliers of the closure that carry the ground forces,
 in units of the rover's weight; with the ``'rates'`` formulation instead ``Gnp``, (nc−1)·nw,
-column-major: the rates of the virtual normal speeds), ``tau`` (nw wheel torques, N·m), ``d``
+column-major: the rates of the virtual normal speeds), ``tau`` (nw wheel torques, N·m),
+``F`` (pin forces over the weight, with stress rows), ``brake`` (braking power over the weight
+at 1 m/s, with regeneration below 1), on soft soil ``slip``, ``th1`` (nw each) and ``th1m``
+(2·nw, with a drawbar-pull margin; :mod:`.soil_rows`), ``d``
 (the free design, scaled; a copy per node), ``a``, ``b`` (the CG line's end points, m; a copy
-per node), ``mu`` (the friction coefficient the friction rows use: fixed at the rover's μ, or
+per node), on soil ``soil_bounds`` (the epigraphs of sinkage, slip and margin; a copy per
+node), ``mu`` (the friction coefficient the friction rows use: fixed at the rover's μ, or
 free when the friction needed is an objective; a copy per node), and with a free speed profile
 ``u2`` (b = u², m²/s²) and ``du2`` (db/ds, m/s²). G, H and λ are unknowns tied by
 Φ_p·G = −Φ_s·g_s, Φ_p·H = −(Φ_s·g_s' + ∂(Φ_c·G)/∂c·G), Φ_pᵀ·λ = R_p/(m·g) rather than a
@@ -22,12 +26,13 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
-from rover_opt.core.expr import names_in
 from rover_opt.design.checks import GeometricChecks
+from rover_opt.design.nlp.soil_rows import SoilGround, soil_rows
+from rover_opt.design.nlp.stress_rows import independent_rows
 from rover_opt.rover.dynamics import GRAVITY
 from rover_opt.rover.joints import solver_for
 from rover_opt.rover.power import battery_power, motor_power
-from rover_opt.rover.stress import route_stresses, stress_solver
+from rover_opt.rover.stress import stress_solver
 
 if TYPE_CHECKING:
     from rover_opt.design.limits import Limits
@@ -53,12 +58,15 @@ class NodeLayout:
     @classmethod
     def build(cls, nc: int, nw: int, n_free: int, free_speed: bool = False,
               formulation: str = "multipliers", n_pin_forces: int = 0,
-              braking: bool = False) -> NodeLayout:
+              braking: bool = False, soil: SoilGround | None = None) -> NodeLayout:
         ground = (("lam", nc - 1) if formulation == "multipliers"
                   else ("Gnp", (nc - 1) * nw))
         sizes = [("cp", nc - 1), ("Gp", nc - 1), ("Hp", nc - 1), ground,
                  ("tau", nw), ("F", n_pin_forces), ("brake", nw if braking else 0),
-                 ("d", n_free), ("a", 2), ("b", 2), ("mu", 1)]
+                 ("slip", nw if soil else 0), ("th1", nw if soil else 0),
+                 ("th1m", 2 * nw if soil and soil.margin else 0),
+                 ("d", n_free), ("a", 2), ("b", 2),
+                 ("soil_bounds", soil.n_bounds if soil else 0), ("mu", 1)]
         if free_speed:
             sizes += [("u2", 1), ("du2", 1)]
         out, k = {}, 0
@@ -97,8 +105,8 @@ class NodeModel:
 
 def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: GeometricChecks,
                accel: float | None = None, formulation: str = "multipliers",
-               braking: bool = False, stress_sections: tuple[int, ...] | None = None
-               ) -> NodeModel:
+               braking: bool = False, stress_sections: tuple[int, ...] | None = None,
+               soil: SoilGround | None = None) -> NodeModel:
     """The per-node function ``(cp, Gp, Hp, lam | Gnp, tau, mu, u2, du2, s, g_hat, theta) ->
     eq, ineq, power, cg, rho, tau_phys, u, battery, work, mech``: closure and rate equations,
     eq. 54 (and equal torques with ``limits.torques == 'equal'``), and the inequalities ≥ 0
@@ -120,7 +128,11 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     u² = ``u2``, u̇ = ½·``du2``·g_s (``du2`` = d(u²)/ds, m/s²), u = √``u2``; the acceleration
     rows bound ½·|du2|·``g_hat`` with ``g_hat`` the largest g_s = ds/dσ on the node's two
     intervals, so that |u̇| stays within ``accel`` between nodes too (d(u²)/ds is linear there,
-    but g_s is not: it reaches 1.27 in the bump's concave foot)."""
+    but g_s is not: it reaches 1.27 in the bump's concave foot).
+
+    On ``soil`` (docs/model.md §18.4) the friction rows give way to the soil's
+    (:func:`~.soil_rows.soil_rows`): the motors give the soil's torque, ``power`` is the lost
+    power with the soil's losses and ``tau_phys`` the soil's torque per physical wheel."""
     if formulation not in FORMULATIONS:
         raise ValueError(f"unknown formulation {formulation!r}; allowed: "
                          f"{', '.join(FORMULATIONS)}")
@@ -140,6 +152,9 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
         joints, stress = solver_for(model), stress_solver(model)
     Fp = ca.SX.sym("F", 2 * len(joints.layout.pins) if stressed else 0)
     brake = ca.SX.sym("brake", nw if braking else 0)
+    slip, th1 = ca.SX.sym("slip", nw if soil else 0), ca.SX.sym("th1", nw if soil else 0)
+    th1m = ca.SX.sym("th1m", 2 * nw if soil and soil.margin else 0)
+    bounds = ca.SX.sym("soil_bounds", soil.n_bounds if soil else 0)
     mu = ca.SX.sym("mu")
     u2s, du2s, g_hat = ca.SX.sym("u2"), ca.SX.sym("du2"), ca.SX.sym("g_hat")
 
@@ -188,8 +203,9 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
         # A·F = b (rover_opt.rover.joints, which the re-run solves by least squares): A has
         # more rows than F has entries, the surplus being eq. 54 and the ground rows, which
         # the node holds anyway; so a square set of independent rows, picked once at the rest
-        # pose (:func:`_independent_rows`), gives the same F at a solution with sparse rows.
-        keep = _independent_rows(model, joints)
+        # pose (:func:`~.stress_rows.independent_rows`), gives the same F at a solution with
+        # sparse rows.
+        keep = independent_rows(model, joints)
         Ab = joints.system(c=c, G=G, H=H, theta=th, u=u, udot=udot, tau=tau, N=Nf, f=ff)
         eq.append((ca.mtimes(Ab["A"][keep, :], weight * Fp) - Ab["b"][keep]) / weight)
         frames = joints.layout.frames
@@ -199,7 +215,7 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     n = ca.DM(model.counts)
     wn = R.wheel_names
     equal_names = []
-    if limits.torques == "equal":  # the same torque on every physical wheel
+    if limits.torques == "equal" and soil is None:  # the same torque on every physical wheel
         eq.append(tau[1:] / n[1:] - tau[0] / n[0])
         equal_names = [f"equal torques {w}" for w in wn[1:]]
     ineq, names = [], []
@@ -208,10 +224,20 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
         ineq.append(expr)
         names.append(name)
 
-    for j in range(nw):
-        add(Nf[j] - limits.N_min, f"normal force {wn[j]}")
-        add(mu * Nf[j] - ff[j], f"friction {wn[j]} (forward)")
-        add(mu * Nf[j] + ff[j], f"friction {wn[j]} (backward)")
+    drive, tau_phys = tau, tau / n  # what the motors give: planar, per physical wheel
+    if soil is None:
+        for j in range(nw):
+            add(Nf[j] - limits.N_min, f"normal force {wn[j]}")
+            add(mu * Nf[j] - ff[j], f"friction {wn[j]} (forward)")
+            add(mu * Nf[j] + ff[j], f"friction {wn[j]} (backward)")
+    else:
+        sr = soil_rows(model, soil, th, tau, Nf, ff, E, G, u, slip, th1, th1m, bounds,
+                       weight, limits.N_min, limits.torques == "equal")
+        eq += sr.eq
+        equal_names = sr.eq_names
+        for expr, name in zip(sr.ineq, sr.ineq_names, strict=True):
+            add(expr, name)
+        drive, tau_phys = sr.drive, sr.torque
     if limits.motor:
         mo = R.motors
         for j in range(nw):
@@ -219,8 +245,8 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
             lim = n[j] * mo.stall_torque * (1 - ca.sqrt(w2 + 1e-12) / mo.no_load_speed)
             if limits.motor_share != 1.0:
                 lim = limits.motor_share * lim
-            add(lim - tau[j], f"motor {wn[j]} (+)")
-            add(lim + tau[j], f"motor {wn[j]} (-)")
+            add(lim - drive[j], f"motor {wn[j]} (+)")
+            add(lim + drive[j], f"motor {wn[j]} (-)")
     on = checks.enabled(limits)
     if on:
         g = checks.function(c=c, theta=th, limit=np.nan_to_num(checks.limit_vector(limits)))["g"]
@@ -248,7 +274,7 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
             add((fy[k] / limits.safety_factor - sigma) / scale,
                 f"stress {r.link} at {r.end} (member {r.member})")
     cg = model.cg(c=c, theta=th)["cg"]
-    power = R.motors.loss_coefficient * ca.sum1(tau**2 / n)
+    power = R.motors.loss_coefficient * ca.sum1(tau**2 / n) if soil is None else sr.loss
     # The battery's power; with regeneration below 1, braking b_j ≥ max(−P_j, 0) per wheel
     # (unknowns ≥ 0 with rows b_j + P_j ≥ 0) carries the lost share of braking power: exact
     # where the battery energy is minimized or bounded, and without a kink. Without
@@ -272,12 +298,12 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     rho = 1 / g_s
     eqv = ca.vertcat(*eq)
     slot = "lam" if multipliers else "Gnp"
-    node = ca.Function("node", [cp, Gp, Hp, ground, tau, Fp, brake, mu, u2s, du2s, s, g_hat,
-                                th],
-                       [eqv, ca.vertcat(*ineq), power, cg, rho, tau / n, ca.SX(u), battery,
+    node = ca.Function("node", [cp, Gp, Hp, ground, tau, Fp, brake, slip, th1, th1m, bounds,
+                                mu, u2s, du2s, s, g_hat, th],
+                       [eqv, ca.vertcat(*ineq), power, cg, rho, tau_phys, ca.SX(u), battery,
                         work, mech],
-                       ["cp", "Gp", "Hp", slot, "tau", "F", "brake", "mu", "u2", "du2", "s",
-                        "g_hat", "theta"],
+                       ["cp", "Gp", "Hp", slot, "tau", "F", "brake", "slip", "th1", "th1m",
+                        "soil_bounds", "mu", "u2", "du2", "s", "g_hat", "theta"],
                        ["eq", "ineq", "power", "cg", "rho", "tau_phys", "u", "battery", "work",
                         "mech"],
                        kin.cse)
@@ -304,60 +330,6 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
 EXTRAS = ("battery_energy", "mass")
 
 
-def _independent_rows(model: RoverModel, joints: Any) -> list[int]:
-    """Rows of the frames' balance A·F = b, as many as F has entries, that are independent at
-    the description's rest pose: greedily, the row that adds the most to the span of those
-    already taken (a pivoted Gram–Schmidt of Aᵀ), listed in their original order."""
-    th = model.theta0
-    c0 = model.kin.assemble(model.kin.route(th)[0], th)
-    rates = model.rates(c=c0, theta=th)
-    nw = model.nw
-    A = np.asarray(joints.system(c=c0, G=rates["G"], H=rates["H"], theta=th, u=0.0, udot=0.0,
-                                 tau=np.zeros(nw), N=np.zeros(nw), f=np.zeros(nw))["A"])
-    n = A.shape[1]
-    rest = A / np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-300)
-    keep: list[int] = []
-    for _ in range(n):
-        norms = np.linalg.norm(rest, axis=1)
-        norms[keep] = -1.0
-        k = int(np.argmax(norms))
-        if norms[k] < 1e-9:
-            raise ValueError(f"{model.rover.source}: the pin forces are statically "
-                             "indeterminate at the rest pose")
-        keep.append(k)
-        q = rest[k] / norms[k]
-        rest = rest - np.outer(rest @ q, q)
-    return sorted(keep)
-
-
-#: A section gets stress rows when its margin (σ_allow − σ)/σ_allow is below this at some node
-#: of the start: far from its limit, a row only costs time; the re-run checks every section.
-STRESS_NEAR = 0.5
-
-
-def near_sections(model: RoverModel, warm: Any, theta: np.ndarray, speed: float,
-                  limits: Limits, free: set[str]) -> tuple[int, ...]:
-    """Indices (in :attr:`~rover_opt.rover.stress.StressSolver.sections`) of the sections
-    within :data:`STRESS_NEAR` of their allowable stress at some node of the start ``warm``
-    (:class:`~.warmstart.WarmStart`: its states and traction torques at ``speed``), and every
-    section of a link whose tube size depends on a ``free`` parameter (its stress may change
-    by any factor)."""
-    st = model.rover.structure
-    sized = {ln.name for ln in st.links
-             if any(isinstance(e, str) and names_in(e) & free
-                    for e in (st.sections[ln.section].outer, st.sections[ln.section].wall))}
-    always = {k for k, r in enumerate(stress_solver(model).sections) if r.link in sized}
-    T = model.evaluate_route(warm.C, theta)
-    tau = np.array([tr.tau for tr in warm.traction])
-    worst: dict[int, float] = {}
-    for res in route_stresses(model, warm.C, theta, T, np.full(len(warm.C), speed), tau,
-                              limits.safety_factor):
-        for k, sec in enumerate(res.sections):
-            if sec.margin is not None:
-                worst[k] = min(worst.get(k, np.inf), sec.margin)
-    return tuple(k for k, v in sorted(worst.items()) if v < STRESS_NEAR or k in always)
-
-
 class NodeTranscription:
     """A node's rows, objective pieces and their exact derivatives as functions of the node
     block ``x_i`` (with the node's abscissa ``s``, quadrature weight ``w`` and the bound
@@ -373,10 +345,11 @@ class NodeTranscription:
         (:data:`EXTRAS`; one entry each).
     jac : casadi.Function
         ``(x, s, w, g) -> ∂gn/∂x, ∂e/∂x, ∇E, ∇C, ∂q/∂x, ∂h/∂x, ∇T, ∂X/∂x`` (row vectors for E,
-        C, T).
+        C, T), and on soil ``P`` = ∂tau_phys/∂x.
     hess : casadi.Function
         ``(x, s, w, g, lam_g, lam_e, wE, wC, wq, wh, wT, wX) -> triu(∇²L)`` of the node's part of
-        the Lagrangian with the given multipliers and weights.
+        the Lagrangian with the given multipliers and weights (on soil also ``wP``, the
+        multipliers of tau_phys in the peak-torque rows).
     ends : casadi.Function or None
         With ``battery_energy`` among the extras: ``(x, s) -> B, dB`` and ``ends_hess``
         ``(x, s, w) -> triu(w·∇²B)``, the rover's mechanical energy ½·M·u² + V_g + V_s at the
@@ -397,6 +370,8 @@ class NodeTranscription:
         out = nodes.node(cp=xi[L["cp"]], Gp=xi[L["Gp"]], Hp=xi[L["Hp"]],
                          **{L.ground: ca.reshape(xi[L[L.ground]], nc - 1, -1)},
                          tau=xi[L["tau"]], F=xi[L["F"]], brake=xi[L["brake"]],
+                         slip=xi[L["slip"]], th1=xi[L["th1"]], th1m=xi[L["th1m"]],
+                         soil_bounds=xi[L["soil_bounds"]],
                          mu=xi[L["mu"]], s=s, g_hat=gh, theta=theta,
                          u2=xi[L["u2"]] if layout.free_speed else 0,
                          du2=xi[L["du2"]] if layout.free_speed else 0)
@@ -434,6 +409,15 @@ class NodeTranscription:
         wT, wX = ca.SX.sym("wT"), ca.SX.sym("wX", len(extras))
         lag = (ca.dot(lam_g, gn) + ca.dot(lam_e, e) + wE * E + wC * C + ca.dot(wq, q)
                + ca.dot(wh, h) + wT * Tt + (ca.dot(wX, X) if extras else 0))
+        # On soil the motors' torques are the soil's, nonlinear in the node's unknowns: the
+        # peak-torque rows take their Jacobian ("P") and their multipliers ("wP") from here.
+        # On rigid ground they are τ/n, whose constant Jacobian the transcription assembles.
+        self.soil = L["th1"].stop > L["th1"].start
+        tp = out["tau_phys"]
+        wP = ca.SX.sym("wP", tp.shape[0] if self.soil else 0)
+        if self.soil:
+            lag = lag + ca.dot(wP, tp)
+        soil_jac = ([ca.jacobian(tp, xi)], ["P"]) if self.soil else ([], [])
         self.val = ca.Function("node_val", [xi, s, w, gh],
                                [gn, E, C, e, out["tau_phys"], cg, q, h, Tt, X],
                                ["x", "s", "w", "g"],
@@ -442,8 +426,9 @@ class NodeTranscription:
         self.jac = ca.Function("node_jac", [xi, s, w, gh],
                                [ca.jacobian(gn, xi), ca.jacobian(e, xi), ca.gradient(E, xi).T,
                                 ca.gradient(C, xi).T, ca.jacobian(q, xi), ca.jacobian(h, xi),
-                                ca.gradient(Tt, xi).T, ca.jacobian(X, xi)],
-                               ["x", "s", "w", "g"], ["gn", "e", "E", "C", "q", "h", "T", "X"],
+                                ca.gradient(Tt, xi).T, ca.jacobian(X, xi), *soil_jac[0]],
+                               ["x", "s", "w", "g"],
+                               ["gn", "e", "E", "C", "q", "h", "T", "X", *soil_jac[1]],
                                model.kin.cse)
         # The objective's pieces alone: Ipopt asks for ∇f at every iteration, and the full
         # node Jacobian (every row) would cost twice what AD of f does.
@@ -459,9 +444,10 @@ class NodeTranscription:
             self.ends_hess = ca.Function("node_ends_hess", [xi, s, wB],
                                          [ca.triu(ca.hessian(wB * B, xi)[0])],
                                          ["x", "s", "w"], ["hess"], model.kin.cse)
+        wp = ([wP], ["wP"]) if self.soil else ([], [])
         self.hess = ca.Function("node_hess", [xi, s, w, gh, lam_g, lam_e, wE, wC, wq, wh, wT,
-                                              wX],
+                                              wX, *wp[0]],
                                 [ca.triu(ca.hessian(lag, xi)[0])],
                                 ["x", "s", "w", "g", "lam_g", "lam_e", "wE", "wC", "wq", "wh",
-                                 "wT", "wX"],
+                                 "wT", "wX", *wp[1]],
                                 ["hess"], model.kin.cse)

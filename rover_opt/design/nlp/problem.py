@@ -16,8 +16,10 @@ from rover_opt.core.util import quiet_stdout
 from rover_opt.design.nlp import ipopt
 from rover_opt.design.nlp.diagnostics import binding_constraints, design_sensitivity
 from rover_opt.design.nlp.ipopt import Monitor
+from rover_opt.design.nlp.soil_rows import wheel_geometry
 from rover_opt.design.nlp.solution import DesignSolution
 from rover_opt.design.nlp.transcription import OBJECTIVES, DesignTranscription
+from rover_opt.rover.dynamics import GRAVITY
 
 
 @dataclass
@@ -39,7 +41,9 @@ class DesignResult:
     objectives : dict
         energy (J), peak_torque (N·m per physical wheel), cg_straightness (m RMS),
         friction_required, traversal_time (s) at the nodes; battery_energy (J) and mass (kg)
-        when the NLP carries them.
+        when the NLP carries them; on soil sinkage (m) and slip, the largest over wheels and
+        nodes, and drawbar_margin (its epigraph: a lower bound of the least margin at the
+        nodes, tight when it is maximized).
     stats : dict
         iterations, solve_seconds, build_seconds, return_status, problem size.
     binding : list of str
@@ -127,6 +131,36 @@ class DesignProblem(DesignTranscription):
         return self.result(np.asarray(sol["x"]).ravel(), float(sol["f"]), status, stats,
                            np.asarray(sol["lam_x"]).ravel(), p)
 
+    def _soil_objectives(self, x: np.ndarray, sl: DesignSolution) -> dict[str, float]:
+        """On soil, what the wheels do, not their epigraphs (one not asked for is fixed far
+        off or left free): the soil's peak torque (not τ/n), the largest sinkage and slip,
+        and the least drawbar-pull margin from the margin rows."""
+        v = self.node_values(x)
+        out = {"peak_torque": float(np.abs(v["tau_phys"]).max())}
+        L, r = self.layout, wheel_geometry(self.model, sl.theta)[0]
+        Xn = np.asarray(x[:-1]).reshape(len(self.xs), L.size)
+        out["sinkage"] = float((2 * r * np.sin(Xn[:, L["th1"]] / 2) ** 2).max())
+        out["slip"] = float(np.abs(Xn[:, L["slip"]]).max())
+        if self.soil.margin:
+            # Rows (N − n·floor − N_min)/w0 and (DP± − F ∓ M·W)/w0 give W = N/n and each
+            # side's margin M + row·w0/W.
+            names, g = self.nodes.ineq_names, v["ineq"]
+            counts = self.model.counts
+            m = self.model  # the rows' unit: a wheel's share of the description's weight
+            weight = GRAVITY * float(m.cg(c=np.zeros(m.nc), theta=m.theta0)["mass"])
+            w0 = weight / float(np.sum(counts))
+            M = Xn[:, L["soil_bounds"].start + 2]
+            least = np.inf
+            for j, w in enumerate(self.model.rover.wheel_names):
+                N = g[names.index(f"normal force {w}")] * w0 + counts[j] * self.soil.load_floor \
+                    + self.limits.N_min
+                W = np.maximum(N / counts[j], 1e-12)
+                for side in ("pull", "brake"):
+                    row = g[names.index(f"drawbar margin {w} ({side})")]
+                    least = min(least, float(np.min(M + row * w0 / W)))
+            out["drawbar_margin"] = least
+        return out
+
     def result(self, x: np.ndarray, cost: float, status: str, stats: dict[str, Any],
                lam_x: np.ndarray, p: np.ndarray) -> DesignResult:
         """A :class:`DesignResult` from Ipopt's solution ``x`` (and its bound multipliers)."""
@@ -136,7 +170,9 @@ class DesignProblem(DesignTranscription):
         objs = {"energy": E, "peak_torque": sl.peak_torque,
                 "cg_straightness": math.sqrt(max(C, 0.0)), "friction_required": MU,
                 "traversal_time": Tt}
-        objs.update(zip(self.extras, vals[5:], strict=True))
+        objs.update(zip(self.objective_names[5:], vals[5:], strict=True))
+        if self.soil is not None:
+            objs.update(self._soil_objectives(x, sl))
         success = status == "Solve_Succeeded"
         res = DesignResult(success, status, cost, sl.design, sl.theta, objs, stats,
                            binding_constraints(self, x, sl, success), x, sl)

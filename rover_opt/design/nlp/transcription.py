@@ -24,7 +24,6 @@ it minimizes the route-maximum friction the design needs (at the nodes).
 from __future__ import annotations
 
 import logging
-import math
 import time
 
 import casadi as ca
@@ -40,9 +39,9 @@ from rover_opt.design.nlp.node import (
     NodeLayout,
     NodeTranscription,
     build_node,
-    near_sections,
 )
 from rover_opt.design.nlp.rows import RowRegistry
+from rover_opt.design.nlp.soil_rows import SoilGround, SoilStart, soil_start
 from rover_opt.design.nlp.solution import DesignSolution, parse_solution
 from rover_opt.design.nlp.space import DesignSpace, DesignVariable
 from rover_opt.design.nlp.sparse import (
@@ -53,7 +52,9 @@ from rover_opt.design.nlp.sparse import (
     peak_jacobian,
     trapezoid_weights,
 )
+from rover_opt.design.nlp.stress_rows import near_sections
 from rover_opt.design.nlp.warmstart import WarmStart
+from rover_opt.design.nlp.weighting import ObjectiveWeighting
 from rover_opt.design.speed import FreeSpeed
 from rover_opt.rover.dynamics import RoverModel
 
@@ -78,7 +79,7 @@ BASE_OBJECTIVES = ("energy", "peak_torque", "cg_straightness", "friction_require
 OBJECTIVES = BASE_OBJECTIVES + EXTRAS
 
 
-class DesignTranscription:
+class DesignTranscription(ObjectiveWeighting):
     """The design NLP for one model, route and set of limits, transcribed: its unknowns,
     rows, bounds and exact derivatives (:class:`~.problem.DesignProblem` solves it).
 
@@ -106,6 +107,12 @@ class DesignTranscription:
         (docs/model.md §17.5) and the rover's mass, so that they can be weighted or bounded
         (the mass by ``limits.max_mass``); without them the NLP is exactly as it was before
         they existed.
+    stress : {'near', 'all'}
+        Stress rows for the sections near their limit at the start, or for all.
+    soil : SoilGround, optional
+        Soft soil under the whole route (docs/model.md §18.4): each node carries its wheels'
+        slips and entry angles, the energy takes the soil's losses, and the objectives gain
+        ``sinkage``, ``slip`` and (with ``soil.margin``) ``drawbar_margin``.
 
     Attributes
     ----------
@@ -120,7 +127,7 @@ class DesignTranscription:
     def __init__(self, model: RoverModel, variables: list[DesignVariable], xs: np.ndarray,
                  speed: float, limits: Limits, profile: FreeSpeed | None = None,
                  compiled: bool | str = "auto", extras: tuple[str, ...] = (),
-                 stress: str = "near"):
+                 stress: str = "near", soil: SoilGround | None = None):
         t0 = time.perf_counter()
         if not (isinstance(compiled, bool) or compiled == "auto"):
             raise ValueError(f"compiled must be True, False or 'auto', not {compiled!r}")
@@ -134,7 +141,13 @@ class DesignTranscription:
             raise ValueError(f"unknown extra objective {unknown[0]!r}; allowed: "
                              f"{', '.join(EXTRAS)}")
         self.extras = tuple(k for k in EXTRAS if k in extras)  # one order
-        self.objective_names = BASE_OBJECTIVES + self.extras
+        if soil is not None and (self.extras and self.extras != ("mass",)
+                                 or limits.safety_factor is not None):
+            raise ValueError("on soft soil the battery's energy and the stress rows are not "
+                             "built (they take the rigid wheel's torques)")
+        self.soil = soil
+        self.objective_names = BASE_OBJECTIVES + self.extras + (soil.objectives if soil
+                                                                else ())
         self.space = DesignSpace(model, variables)
         # The route's length as the NLP integrates it (trapezoid of ρ over the nodes): a
         # constant speed U then takes exactly length/U, so `mean: U` admits it.
@@ -149,11 +162,15 @@ class DesignTranscription:
         free = profile is not None
         braking = "battery_energy" in self.extras and model.rover.battery.regen_efficiency < 1
         self.stress_sections = self._stressed_sections(stress)
+        self.soil_start: SoilStart | None = None
+        if soil is not None:
+            self.soil_start = soil_start(model, soil, self.warm.C, self.space.theta_init, speed,
+                                         limits.torques, limits.N_min)
         self.nodes = build_node(model, limits, None if free else speed, self.checks,
                                 profile.accel if free else None, FORMULATION, braking,
-                                self.stress_sections)
+                                self.stress_sections, soil)
         self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free, free,
-                                       FORMULATION, self.nodes.n_pin_forces, braking)
+                                       FORMULATION, self.nodes.n_pin_forces, braking, soil)
         self.node = NodeTranscription(model, self.space, self.nodes, self.layout,
                                       None if free else speed, len(self.xs), self.extras)
         self._build()
@@ -183,13 +200,34 @@ class DesignTranscription:
         """The default starting point: the initial design as the simulator runs it (built
         once; a copy each call)."""
         if not hasattr(self, "_x0"):
+            st, L = self.soil_start, self.layout
             self._x0 = self.warm.vector(self.model, self.space, self.layout, self.speed,
-                                        self.nodes.multipliers)
+                                        self.nodes.multipliers,
+                                        tau=None if st is None else st.tau)
+            if st is not None:  # §18.2's controller at every node
+                X = self._x0[:-1].reshape(len(self.xs), L.size)
+                X[:, L["slip"]], X[:, L["th1"]], X[:, L["th1m"]] = st.slip, st.th1, st.th1m
+                X[:, L["soil_bounds"]] = [st.max_sinkage, st.max_slip,
+                                          st.min_margin][:self.soil.n_bounds]
+                self._x0[-1] = np.abs(st.torque).max()
         return self._x0.copy()
 
     def parse(self, x: np.ndarray) -> DesignSolution:
         """The solution vector as a :class:`DesignSolution`."""
         return parse_solution(x, self.model, self.space, self.layout, self.xs, self.speed)
+
+    def slot_entries(self, name: str, k: int | None = None) -> np.ndarray:
+        """Indices of every node's copy of a slot of the node block (its ``k``-th entry
+        only, given ``k``)."""
+        L = self.layout
+        cols = np.arange(L[name].start, L[name].stop) if k is None else [L[name].start + k]
+        return (np.arange(len(self.xs))[:, None] * L.size + np.asarray(cols)[None, :]).ravel()
+
+    def consensus_rows(self, name: str, k: int = 0) -> np.ndarray:
+        """The consensus rows (within their block) of entry ``k`` of a copied slot."""
+        L = self.layout
+        zr = list(range(L["d"].start, L["mu"].stop))
+        return np.arange(len(self.xs) - 1) * len(zr) + zr.index(L[name].start + k)
 
     def quadrature(self) -> np.ndarray:
         """Trapezoidal weights of the nodes along s (m)."""
@@ -237,12 +275,9 @@ class DesignTranscription:
                  np.tile(np.zeros(ng), n),
                  np.tile(np.r_[np.zeros(n_eq), np.full(ng - n_eq, np.inf)], n),
                  lambda r: f"{names[r % ng]} at {ref}={xs[r // ng]:.3f} m")
-        # Consensus: every node's copy of d, a, b, μ equals the next one's.
+        # Consensus: every node's copy of d, a, b, the soil's bounds and μ equals the next
+        # one's (a fixed copy's rows are switched off in setup(): ObjectiveWeighting).
         zr = list(range(L["d"].start, L["mu"].stop))
-        # μ's own consensus rows (one per node pair); with μ fixed they have no free variable
-        # and are switched off in setup(): an equality row without a Jacobian would make the
-        # KKT system singular (and Ipopt's iterates differ).
-        self._mu_consensus = np.arange(n - 1) * len(zr) + zr.index(L["mu"].start)
         rows.add("consensus", ca.vec(Xn[zr, 1:] - Xn[zr, :-1]),
                  consensus_jacobian(n, nxn, zr), 0.0, 0.0,
                  lambda r: f"design copy {r % len(zr)} between nodes {r // len(zr)} and "
@@ -257,8 +292,13 @@ class DesignTranscription:
         # Peak-torque epigraph: ±τ_j/n_j − T ≤ 0.
         tpv = ca.vec(v["tau_phys"])
         wn = m.rover.wheel_names
-        rows.add("peak_torque", ca.vertcat(tpv - T, -tpv - T),
-                 peak_jacobian(m.counts, n, nxn, L["tau"].start), -np.inf, 0.0,
+        if self.node.soil:  # the soil's torques: each node's own Jacobian of them
+            P = ca.diagcat(*ca.horzsplit(jb["P"], nxn))
+            one = ca.DM.ones(n * nw, 1)
+            J_peak = ca.vertcat(ca.horzcat(P, -one), ca.horzcat(-P, -one))
+        else:
+            J_peak = peak_jacobian(m.counts, n, nxn, L["tau"].start)
+        rows.add("peak_torque", ca.vertcat(tpv - T, -tpv - T), J_peak, -np.inf, 0.0,
                  lambda r: f"peak torque {wn[r % nw]} at {ref}={xs[(r % (nw * n)) // nw]:.3f} m")
         # Hermite (cubic) step between nodes: a jump to another assembly branch, or a path
         # through a dead point between two nodes, cannot satisfy it.
@@ -337,6 +377,11 @@ class DesignTranscription:
                 end_grads = (ib, b0["dB"], b1["dB"])
             objs += xo
             J_obj.append(JX)
+        i_soil = []  # node 0's copies of the soil's bounds (Z, S, M): linear objectives
+        if self.soil is not None:
+            i_soil = [L["soil_bounds"].start + k for k in range(self.soil.n_bounds)]
+            objs += [X[i] for i in i_soil]
+            J_obj += [ca.DM.triplet([0], [i], ca.DM([1.0]), 1, N) for i in i_soil]
         onames = self.objective_names
         rows.add("objectives", ca.vertcat(*objs), ca.vertcat(*J_obj), -np.inf, np.inf,
                  lambda r: onames[r])
@@ -349,7 +394,7 @@ class DesignTranscription:
         gb = kern["grad"].map(n)(x=Xn, s=S_, w=W_, g=self._g_hat)
         gsum = p[0] * gb["E"] + p[2] * gb["C"] + p[4] * gb["T"]
         if nx:  # gb["X"]: (nxn, nx·n), node i's gradients in columns i·nx … i·nx + nx − 1
-            gsum = gsum + ca.horzcat(*[ca.mtimes(blk, p[5:])
+            gsum = gsum + ca.horzcat(*[ca.mtimes(blk, p[5:5 + nx])
                                        for blk in ca.horzsplit(gb["X"], nx)])
         if end_grads is not None:
             ib, d0, d1 = end_grads
@@ -358,8 +403,10 @@ class DesignTranscription:
         gf = ca.vec(gsum)
         e_T = ca.DM.triplet([N - 1], [0], ca.DM([1.0]), N, 1)
         e_mu = ca.DM.triplet([i_mu], [0], ca.DM([1.0]), N, 1)
-        grad_f = ca.Function("grad_f", [X, p], [f, ca.vertcat(gf, ca.MX(1, 1)) + p[1] * e_T
-                                                 + p[3] * e_mu], ["x", "p"], ["f", "grad_f_x"])
+        gfx = ca.vertcat(gf, ca.MX(1, 1)) + p[1] * e_T + p[3] * e_mu
+        for pos, i in enumerate(i_soil):  # not k: the continuity rows' labels read it
+            gfx = gfx + p[5 + nx + pos] * ca.DM.triplet([i], [0], ca.DM([1.0]), N, 1)
+        grad_f = ca.Function("grad_f", [X, p], [f, gfx], ["x", "p"], ["f", "grad_f_x"])
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", rows.size)
         hess = ca.Function("hess_lag", [X, p, lam_f, lam_g],
                            [lagrangian_hessian(self, Xn, p, lam_f, lam_g, W_, ds, kern["hess"])],
@@ -389,86 +436,8 @@ class DesignTranscription:
         self.compiled_callbacks = all(out[k] is not base[k] for k in base)
         return out
 
-    def _mu_entries(self) -> np.ndarray:
-        """Indices of every node's copy of μ in the decision vector."""
-        L = self.layout
-        return np.arange(len(self.xs)) * L.size + L["mu"].start
-
     def _bounds(self, N: int) -> None:
         self.lbx, self.ubx = variable_bounds(self, N)
-
-    def reference_values(self) -> dict[str, float]:
-        """Objective values at the initial design (used to normalize the weights)."""
-        if not hasattr(self, "_ref"):
-            vals = [float(v) for v in self.functions["objectives"](self.x0())]
-            E, T, C, _, Tt = vals[:5]
-            self._ref = {"energy": E, "peak_torque": T, "cg_straightness": math.sqrt(C),
-                         "traversal_time": Tt,
-                         # A design that needs no friction at its start (flat ground at rest)
-                         # is normalized by the rover's μ instead of by 0.
-                         "friction_required": self.warm.mu_required
-                         if self.warm.mu_required > 1e-9 else self.limits.mu}
-            for k, v in zip(self.extras, vals[5:], strict=True):
-                self._ref[k] = v
-        return self._ref
-
-    def weights_vector(self, weights: dict[str, float]) -> np.ndarray:
-        """The parameter ``p`` of the NLP: each weight over its objective's initial value."""
-        self._known(weights)
-        ref = self.reference_values()
-        return np.array([weights.get(k, 0.0)
-                         / max(ref[k] ** (2 if k == "cg_straightness" else 1), 1e-12)
-                         for k in self.objective_names])
-
-    def _known(self, names: dict) -> None:
-        for k in names:
-            if k not in self.objective_names:
-                hint = (f" (an NLP built with extras=({k!r},) carries it)"
-                        if k in EXTRAS else "")
-                raise ValueError(f"unknown objective {k!r}{hint}; allowed: "
-                                 f"{', '.join(self.objective_names)}")
-
-    def setup(self, weights: dict[str, float], eps_constraints: dict[str, float] | None = None,
-              x0: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
-        """``(p, x0, lbx, ubx, lbg, ubg)`` of a solve: the weights vector, the start and the
-        bounds (the friction coefficient freed when ``friction_required`` is weighted or
-        ε-bounded)."""
-        self._known(eps_constraints or {})
-        p = self.weights_vector(weights)
-        ubg = self.rows.ubg
-        obj_rows = self.rows["objectives"]
-        for k, eps in (eps_constraints or {}).items():
-            ubg[obj_rows.start + self.objective_names.index(k)] = (
-                eps**2 if k == "cg_straightness" else eps)
-        if self.limits.max_mass is not None:  # the mass constraint: the mass row's bound
-            i_m = obj_rows.start + self.objective_names.index("mass")
-            ubg[i_m] = min(ubg[i_m], self.limits.max_mass)
-        lbg = self.rows.lbg
-        i_time = obj_rows.start + self.objective_names.index("traversal_time")
-        if self.target_time is not None:  # a free profile of given mean speed or time
-            lbg[i_time] = ubg[i_time] = self.target_time
-        if x0 is not None and np.size(x0) != self.n_variables:
-            # e.g. a sweep store written before the NLP's layout changed: its points' results
-            # stand (the same model), but their vectors cannot start this problem
-            log.info("warm start of %d entries does not fit this NLP's %d; starting from the "
-                     "initial design", np.size(x0), self.n_variables)
-            x0 = None
-        x0 = (self.x0() if x0 is None else np.asarray(x0, float)).copy()
-        lbx, ubx = self.lbx.copy(), self.ubx.copy()
-        mu_sl = self._mu_entries()
-        if weights.get("friction_required", 0) > 0 or "friction_required" in (eps_constraints
-                                                                              or {}):
-            # The friction coefficient is free: the least a design needs, up to the rover's.
-            lbx[mu_sl] = 0.0
-            x0[mu_sl] = np.clip(x0[mu_sl], 0.0, self.limits.mu)
-            if np.all(x0[mu_sl] == self.limits.mu):
-                x0[mu_sl] = min(self.warm.mu_required, self.limits.mu)
-        else:
-            x0[mu_sl] = self.limits.mu
-            cr = self.rows["consensus"].start + self._mu_consensus
-            lbg[cr], ubg[cr] = -np.inf, np.inf
-        self.bounds_used = (lbg.copy(), ubg.copy())
-        return p, x0, lbx, ubx, lbg, ubg
 
     def node_values(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """Per-node rows (eq (n_eq, n), ineq (n_in, n)), physical-wheel torques and CG."""

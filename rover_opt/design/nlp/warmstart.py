@@ -85,10 +85,12 @@ class WarmStart:
                          for jf in forces]) / weight
 
     def vector(self, model: RoverModel, space: DesignSpace, layout: NodeLayout,
-               speed: float, multipliers: ca.Function | None = None) -> np.ndarray:
+               speed: float, multipliers: ca.Function | None = None,
+               tau: np.ndarray | None = None) -> np.ndarray:
         """The decision vector [x_0 … x_{n−1}, T_peak] of this start (a free profile starts
         constant at ``speed``, m/s: the speed the torques were chosen for); ``multipliers``
-        (:class:`~.node.NodeModel`'s) gives the nodes' λ."""
+        (:class:`~.node.NodeModel`'s) gives the nodes' λ; ``tau`` (n, nw), N·m, replaces the
+        traction QP's torques (on soil: §18.2's controller's)."""
         n, L = len(self.C), layout
         unk, nw = model.kin.unknown, model.nw
         cg = np.asarray(model.cg.map(n)(c=self.C.T, theta=space.theta_init)["cg"])
@@ -96,7 +98,8 @@ class WarmStart:
         X[L["cp"]] = self.C[:, unk].T
         X[L["Gp"]] = self.G[unk, :]
         X[L["Hp"]] = self.H[unk, :]
-        X[L["tau"]] = np.array([r.tau for r in self.traction]).T
+        X[L["tau"]] = (np.array([r.tau for r in self.traction]) if tau is None
+                       else np.asarray(tau, float)).T
         if L["F"].stop > L["F"].start:  # the pins' forces over the weight (stress rows)
             X[L["F"]] = self.pin_forces(model, space.theta_init, speed).T
         if L["brake"].stop > L["brake"].start:  # the braking power, max(−P_j, 0)

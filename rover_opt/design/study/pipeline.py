@@ -27,6 +27,7 @@ from rover_opt.design.scenario import worst_over
 from rover_opt.design.study.fingerprint import study_fingerprint
 from rover_opt.design.study.output import write_study_folder
 from rover_opt.design.study.result import StudyResult, StudyRuns, StudySummary
+from rover_opt.design.study.soil import apply_soil, rerun_on_soil, rigid_limits, soil_ground
 from rover_opt.design.study.spec import Study, load_study
 from rover_opt.design.verify import (
     METRIC_NAMES,
@@ -91,9 +92,10 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain,
     problem = DesignProblem(model, list(study.variables), xs, study.speed, nlp_limits,
                             study.profile.tightened(study.backoff) if study.profile else None,
                             compiled=study.compile if compiled is None else compiled,
-                            extras=tuple(extras) + tuple(k for k in EXTRAS
-                                                         if k in study.weights),
-                            stress=stress)
+                            extras=tuple(k for k in EXTRAS
+                                         if k in study.weights or k in extras),
+                            stress=stress,
+                            soil=soil_ground(model, study.weights, study.backoff, extras))
     return Prepared(study, model, th0, span, xs, problem)
 
 
@@ -105,11 +107,11 @@ def verify(prep: Prepared, res: DesignResult, progress: bool = False):
     """
     st, model = prep.study, prep.model
     try:
-        m, df, rt = evaluate_design(model, res.theta, st.speed, prep.span,
-                                    st.nodes * st.verify_factor, st.limits,
-                                    checks=prep.problem.checks, c0=res.solution.C[0],
-                                    progress=progress,
-                                    profile=res.solution.profile if st.profile else None)
+        m, df, rt = evaluate(model, res.theta, st.speed, prep.span,
+                             st.nodes * st.verify_factor, st.limits,
+                             checks=prep.problem.checks, c0=res.solution.C[0],
+                             progress=progress,
+                             profile=res.solution.profile if st.profile else None)
     except RoverOptError as e:
         return Metrics(*([math.nan] * len(METRIC_NAMES)), feasible=False,
                        violations=[f"re-run failed: {e}"]), None, None
@@ -131,6 +133,21 @@ def verify(prep: Prepared, res: DesignResult, progress: bool = False):
                            + ("" if m.tracking["reached_end"] else "; stopped short") + ")")
         m.violations += bad
         m.feasible = m.feasible and not bad
+    return m, df, rt
+
+
+def evaluate(model: RoverModel, theta: np.ndarray, speed: float, span: tuple[float, float],
+             n_points: int, limits: Any, progress: bool = False, **kw: Any):
+    """:func:`~rover_opt.design.verify.evaluate_design`, and on a soft terrain §18.2's
+    controller at the same states (:func:`~rover_opt.design.study.soil.rerun_on_soil`): the
+    energy and peak torque are then the soil's, and a state without forces a violation."""
+    soft = model.terrain.soil is not None
+    if soft:
+        kw["friction_needed"] = False
+    m, df, rt = evaluate_design(model, theta, speed, span, n_points,
+                                rigid_limits(limits, soft), progress=progress, **kw)
+    if soft:
+        apply_soil(m, rerun_on_soil(model, theta, rt.xs, rt.C, speed, limits, progress))
     return m, df, rt
 
 
@@ -231,9 +248,9 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
     res = _solve(tag, problem, study, progress)
     n_fine = study.nodes * study.verify_factor
     log.info("%s verifying both designs with the simulator on %d states", tag, n_fine)
-    m_init, df_init, rt_init = evaluate_design(model, th0, problem.speed, span, n_fine,
-                                               study.limits, checks=problem.checks,
-                                               c0=problem.warm.C[0], progress=progress)
+    m_init, df_init, rt_init = evaluate(model, th0, problem.speed, span, n_fine,
+                                        study.limits, checks=problem.checks,
+                                        c0=problem.warm.C[0], progress=progress)
     m_opt, df_opt, rt_opt = verify(prep, res, progress)
     if problem.stress_sections is not None and any(
             "stress at" in v for v in m_opt.violations):
@@ -252,8 +269,8 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
     summary = StudySummary(
         **_solve_fields(study, res, status, n_fine, t0),
         path=path_summary(model),
-        initial={k: getattr(m_init, k) for k in METRIC_NAMES},
-        optimized={k: getattr(m_opt, k) for k in METRIC_NAMES},
+        initial=m_init.as_dict(),
+        optimized=m_opt.as_dict(),
         nlp_objectives_at_nodes=res.objectives,
         design={v.name: res.design[v.name] for v in study.variables},
         design_sensitivity=sensitivity_table(study, res),
@@ -339,7 +356,7 @@ def _solve_and_verify_course(study: Study, rover: RoverDescription,
     for sc in study.scenarios:
         prep, r = preps[sc.name], res.results[sc.name]
         log.info("%s verifying both designs on %s (%d states)", tag, sc.name, n_fine)
-        m_init, df_init, rt_init = evaluate_design(
+        m_init, df_init, rt_init = evaluate(
             prep.model, prep.theta0, study.speed, prep.span, n_fine, prep.study.limits,
             checks=prep.problem.checks, c0=prep.problem.warm.C[0], progress=progress)
         m_opt, df_opt, rt_opt = verify(prep, r, progress)
@@ -347,8 +364,7 @@ def _solve_and_verify_course(study: Study, rover: RoverDescription,
         viol += [f"{sc.name}: {v}" for v in m_opt.violations[:20]]
         per[sc.name] = {"weight": sc.weight, "overrides": {**sc.parameters, **sc.ground},
                         "terrain": str(sc.terrain_path), "path": path_summary(prep.model),
-                        "initial": {k: getattr(m_init, k) for k in METRIC_NAMES},
-                        "optimized": {k: getattr(m_opt, k) for k in METRIC_NAMES},
+                        "initial": m_init.as_dict(), "optimized": m_opt.as_dict(),
                         "nlp_objectives_at_nodes": r.objectives,
                         "verification_violations": m_opt.violations[:20]}
         runs[sc.name] = StudyRuns(prep.model, prep.theta0, (rt_init, df_init), (rt_opt, df_opt),

@@ -31,8 +31,10 @@ from rover_opt.core.errors import ConfigError
 from rover_opt.design.limits import Limits
 from rover_opt.design.nlp import OBJECTIVES, DesignVariable
 from rover_opt.design.nlp.course import AGGREGATES
+from rover_opt.design.nlp.soil_rows import SOIL_OBJECTIVES
 from rover_opt.design.scenario import parse_scenarios
 from rover_opt.design.speed import FreeSpeed, parse_speed
+from rover_opt.design.study.soil import check_soil_study
 from rover_opt.ground.terrain import REFERENCE_TERRAIN, Terrain, check_route
 from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.description import (
@@ -191,9 +193,9 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     obj = mapping(src, "objective", obj)
     weights = {}
     for k, w in obj.items():
-        if k not in OBJECTIVES:
-            raise ConfigError(src, f"objective.{k}",
-                              f"unknown objective; allowed: {', '.join(OBJECTIVES)}")
+        if k not in OBJECTIVES + SOIL_OBJECTIVES:
+            raise ConfigError(src, f"objective.{k}", "unknown objective; allowed: "
+                              f"{', '.join(OBJECTIVES + SOIL_OBJECTIVES)}")
         weights[k] = number(src, f"objective.{k}", w, nonneg=True, hi=MAX_WEIGHT)
     if not any(w > 0 for w in weights.values()):
         raise ConfigError(src, "objective", "needs at least one positive weight")
@@ -409,6 +411,11 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
                                     f"{profile.time:g} s over the {length:.3g} m route is a mean "
                                     f"of {length / profile.time:.3g} m/s,", "speed.time")
 
+    grounds = [(sc.terrain, sc.terrain_path) for sc in scenarios] or [(terrain, terrain_path)]
+    soft = any(t.soil is not None for t, _ in grounds)
+    for sc_terrain, sc_path in grounds:
+        check_soil_study(src, rover, sc_terrain, str(sc_path), weights, limits, soft,
+                         profile is not None)
     study = Study(name, src, rover_path, Path(terrain_path), weights,
                   speed, nodes, vf, tuple(variables), limits, tol, max_iter, margin, backoff, d,
                   scenarios, aggregate, profile, compile_)
