@@ -63,6 +63,19 @@ def test_the_shipped_comparison_is_fair():
         assert st["objective"] == r.design and st["nodes"] == 40
 
 
+def test_the_shipped_sand_comparison_optimizes_on_sand():
+    """Each topology at its own optimum on the sand bump, for the soil's energy and for the
+    deepest rut: soil objectives in derived studies."""
+    c = load_compare(ROOT / "studies" / "compare_topologies_sand.yaml", quick=True)
+    assert [v["total_mass_kg"] for v in c.rovers.values()] == pytest.approx([32.0] * 3)
+    assert sorted((r.rover, r.design) for r in c.runs) == sorted(
+        (rv, o) for rv in c.rovers for o in ("energy", "sinkage"))
+    for r in c.runs:
+        st = yaml.safe_load(c.files[r.file].split("\n", 1)[1])
+        assert st["terrain"] == str(ROOT / "configs" / "sand_bump.yaml")
+    assert c.soil is not None
+
+
 def _compare(tmp_path, body: str):
     f = tmp_path / "cmp.yaml"
     f.write_text(body.replace("STUDIES", str(ROOT / "studies")))
@@ -113,6 +126,9 @@ objectives: [energy]
      r"soil"),
     (f"soil: {{terrain: {ROOT / 'configs' / 'sand_bump.yaml'}, step: 0}}", r"soil.step: must"),
     ("soil: [1]", r"soil: must be a mapping"),
+    # A soil objective needs soft ground: the derived study says which and why.
+    ("objectives: [sinkage]", r"studies\[0\] \(rocker_bogie_energy.yaml, objective sinkage\): "
+     r"objective.sinkage: is a soft-soil objective: the terrain 'bump' is rigid"),
 ])
 def test_bad_compare_files_are_refused_with_the_key(tmp_path, extra, match):
     body = GOOD.replace("objectives: [energy]\n", "") if extra.startswith("objectives") \
@@ -364,5 +380,7 @@ def test_compare_soil_columns_are_those_of_traverse(small_compare, capsys):
     assert bool(row["soil_crosses_equal"]) == s["equal"]["feasible"]
     if s["optimal"]["feasible"]:
         assert row["soil_energy_J"] == pytest.approx(s["optimal"]["energy_J"], rel=1e-9)
+        assert row["soil_energy_J_per_m"] == pytest.approx(s["optimal"]["energy_J_per_m"],
+                                                           rel=1e-9)
     assert row["soil_max_sinkage_mm"] == pytest.approx(
         1e3 * s["optimal"]["max_sinkage_m"]["value"], rel=1e-9)

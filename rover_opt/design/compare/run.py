@@ -84,6 +84,8 @@ def _score_job(arg: dict) -> dict:
                            "crosses_equal": sm["equal"]["feasible"],
                            "energy_J": opt["energy_J"] if opt["energy_J"] is not None
                            else math.inf,
+                           "energy_J_per_m": opt["energy_J_per_m"]
+                           if opt["energy_J_per_m"] is not None else math.inf,
                            "max_sinkage_m": opt["max_sinkage_m"]["value"],
                            "max_slip": opt["max_slip"]["value"],
                            "stuck_because": opt["stuck_because"]}
@@ -307,7 +309,8 @@ def _row(c: CompareSpec, rover: str, design: str, status: str, summary: StudySum
     if c.soil is not None:
         so = (score or {}).get("soil")
         vals = (float(so["crosses_optimal"]), float(so["crosses_equal"]), so["energy_J"],
-                _float(so["max_sinkage_m"]) * 1e3, _float(so["max_slip"])) if so else \
+                so["energy_J_per_m"], _float(so["max_sinkage_m"]) * 1e3,
+                _float(so["max_slip"])) if so else \
             (math.nan,) * len(SOIL_COLUMNS)
         row.update(zip(SOIL_COLUMNS, vals, strict=True))
     return row

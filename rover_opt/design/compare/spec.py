@@ -37,7 +37,8 @@ from rover_opt.core.config import (
 from rover_opt.core.errors import ConfigError
 from rover_opt.core.expr import value
 from rover_opt.core.runs import atomic_write
-from rover_opt.design.nlp.problem import OBJECTIVES
+from rover_opt.design.nlp.problem import OBJECTIVES as RIGID_OBJECTIVES
+from rover_opt.design.nlp.soil_rows import SOIL_OBJECTIVES
 from rover_opt.design.study import load_study
 from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.parameter_values import check_parameter_values
@@ -50,6 +51,8 @@ COMPARE_KEYS = {"name", "description", "studies", "objectives", "common", "norma
 # Study keys a compare may set for every study (``common``) or per objective. Rover, design
 # and name stay each study's own. Per objective only keys that leave the initial design's
 # re-run as it is (a rover's initial row is scored once).
+#: A derived study may optimize any objective a study may: on soil also the soil's.
+OBJECTIVES = RIGID_OBJECTIVES + SOIL_OBJECTIVES
 SETTABLE_KEYS = {"terrain", "terrains", "aggregate", "speed", "nodes", "verify_factor",
                  "route_margin", "torques", "constraints", "solver", "quick"}
 OBJECTIVE_KEYS = {"aggregate", "solver", "quick"}
@@ -60,10 +63,11 @@ RESERVED_FOLDERS = {"inputs", "compare.csv", "compare.png", "summary.json",
 MERGED_KEYS = {"constraints", "solver", "quick"}  # merged one level deep, the rest replaced
 CLIMB_COLUMNS = ("climb_height_over_r_optimal", "climb_height_over_r_equal")
 #: Columns of the crossing of a soft-soil terrain (``soil:``; docs/model.md §18.2): whether each
-#: controller crosses, the drive's energy with the soil's losses (inf: stuck), the deepest
-#: rut and the largest slip (with the optimal controller).
+#: controller crosses, the drive's energy with the soil's losses (inf: stuck) and per metre
+#: (each design crosses its own route: a longer rover a longer one), the deepest rut and the
+#: largest slip (with the optimal controller).
 SOIL_COLUMNS = ("soil_crosses_optimal", "soil_crosses_equal", "soil_energy_J",
-                "soil_max_sinkage_mm", "soil_max_slip")
+                "soil_energy_J_per_m", "soil_max_sinkage_mm", "soil_max_slip")
 SOIL_STEP = 0.02         # m, spacing of the states of the soil crossing
 COURSE_COLUMNS = ("course_energy_J", "course_energy_J_per_m")
 MAX_STUDIES = 20
