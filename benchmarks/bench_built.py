@@ -20,17 +20,15 @@ from __future__ import annotations
 
 import argparse
 import copy
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine  # noqa: E402
+from common import solve_studies  # noqa: E402
 
 from rover_opt import load_rover  # noqa: E402
 from rover_opt.design.study import load_study, prepare, run_study  # noqa: E402
@@ -42,30 +40,7 @@ STUDIES = ROOT / "studies"
 
 
 def speed(runs: int) -> None:
-    preps = {}
-    for name in ("cedra_energy", "cedra_built"):
-        t0 = time.perf_counter()
-        st, rover, terrain = load_study(STUDIES / f"{name}.yaml")
-        # Both with compiled callbacks (compiled once, then cached): with `compile: auto` one
-        # study could run compiled from an earlier run's cache and the other not.
-        preps[name] = (st, prepare(st, rover, terrain, compiled=True), time.perf_counter() - t0)
-    times: dict[str, list[float]] = {k: [] for k in preps}
-    info = {}
-    for _ in range(runs):
-        for name, (st, prep, _) in preps.items():
-            t0 = time.perf_counter()
-            res = prep.problem.solve(st.weights, tol=st.tol, max_iter=st.max_iter)
-            times[name].append(time.perf_counter() - t0)
-            info[name] = res
-    print(f"machine: {machine()}")
-    med = {k: statistics.median(v) for k, v in times.items()}
-    for name, (_st, _prep, build) in preps.items():
-        r = info[name]
-        print(f"{name:>14}: {r.status}, {r.stats['iterations']} iterations, "
-              f"{r.stats['n_variables']} variables, {r.stats['n_constraints']} constraints, "
-              f"compiled {r.stats['compiled_callbacks']}; "
-              f"build {build:.2f} s, solve median {med[name]:.2f} s over {runs} "
-              f"({', '.join(f'{t:.2f}' for t in times[name])})")
+    med = solve_studies({n: STUDIES / f"{n}.yaml" for n in ("cedra_energy", "cedra_built")}, runs)
     ratio = med["cedra_built"] / med["cedra_energy"]
     print(f"solve time, built / massless: {ratio:.2f}x (target <= 1.5x)")
 

@@ -109,6 +109,13 @@ class SoilTractionResult:
     x: np.ndarray
 
 
+def carrier_indices(model: RoverModel) -> list[int]:
+    """The coordinate of each wheel's carrier angle (the wheel's rate relative to its motor
+    less the carrier's rate is its own rolling rate, which slip spins up)."""
+    R = model.rover
+    return [model.nw + list(R.angles).index(w.carrier) for w in R.wheels]
+
+
 def soil_wheel(model: RoverModel, theta: np.ndarray | None = None) -> SoilWheel:
     """The description's wheel as the soil sees it, at parameters ``theta``.
 
@@ -163,7 +170,7 @@ class SoilTraction:
         mass = float(model.cg(c=np.zeros(model.nc), theta=model.theta0)["mass"])
         self.N_min = max(R.ground.N_min if N_min is None else float(N_min), 0.0)
         self.W_floor = LOAD_FLOOR_SHARE * GRAVITY * mass / float(self.n.sum())
-        self.carrier = [model.nw + list(R.angles).index(w.carrier) for w in R.wheels]
+        self.carrier = carrier_indices(model)
         self.weight = GRAVITY * mass
         self._solvers: dict[tuple, dict[str, Any]] = {}
 
@@ -366,4 +373,5 @@ class SoilTraction:
         return entry
 
 
-__all__ = ["MODES", "SoilTraction", "SoilTractionResult", "SoilWheel", "soil_wheel"]
+__all__ = ["MODES", "SoilTraction", "SoilTractionResult", "SoilWheel", "carrier_indices",
+           "soil_wheel"]

@@ -26,6 +26,7 @@ import numpy as np
 from rover_opt.core.expr import evaluate
 from rover_opt.ground.soil import Soil
 from rover_opt.ground.wheel_soil import MAX_ENTRY_ANGLE, wheel_soil_integrals
+from rover_opt.rover.soil_traction import carrier_indices
 
 if TYPE_CHECKING:
     from rover_opt.rover.dynamics import RoverModel
@@ -84,13 +85,6 @@ class SoilRows:
     drive: Any
     torque: Any
     loss: Any
-
-
-def carrier_indices(model: RoverModel) -> list[int]:
-    """The coordinate of each wheel's carrier angle (its rate less the motor's is the wheel's
-    own rolling rate)."""
-    R = model.rover
-    return [model.nw + list(R.angles).index(w.carrier) for w in R.wheels]
 
 
 def wheel_geometry(model: RoverModel, theta: Any) -> tuple[Any, Any, Any]:
@@ -247,4 +241,4 @@ def entry_bounds() -> tuple[float, float]:
 
 
 __all__ = ["FAR_SINKAGE", "SOIL_OBJECTIVES", "SoilGround", "SoilRows", "SoilStart",
-           "carrier_indices", "entry_bounds", "soil_rows", "soil_start", "wheel_geometry"]
+           "entry_bounds", "soil_rows", "soil_start", "wheel_geometry"]
