@@ -8,6 +8,7 @@ import re
 
 from rover_opt.cli import commands as C
 from rover_opt.cli import soil_commands as SC
+from rover_opt.cli import stability_command as ST
 from rover_opt.cli.flags import EPILOG, MAX_DT, MAX_SPEED, PROG, count, nonempty, number
 from rover_opt.core.errors import UsageError
 from rover_opt.core.version import __version__
@@ -145,6 +146,21 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--upper", type=number(0, 59, lo_open=True, what=" (deg)"), default=45.0,
                     help="the steepest slope tried, degrees")
     sp.add_argument("--json", action="store_true", help="print the result as JSON")
+    quiet(sp)
+
+    sp = command("stability", "static tip-over angles: at rest on a flat plane in every "
+                 "direction, and along a terrain's route", ST.cmd_stability)
+    sp.add_argument("rover", help="rover description YAML")
+    sp.add_argument("--terrain", metavar="FILE", type=nonempty, default=None,
+                    help="also every state of this terrain's route")
+    sp.add_argument("--track", type=number(0, 20, lo_open=True, what=" (m)"), default=None,
+                    help="left-right distance of the wheel pairs, m (default: three_d.track)")
+    sp.add_argument("--lateral", type=number(-10, 10, what=" (m)"), default=0.0,
+                    help="centre of mass to the right of the centre line, m (default 0)")
+    sp.add_argument("--step", type=number(1e-4, 1.0, what=" (m)"), default=0.01,
+                    help="spacing of the route's states, m")
+    sp.add_argument("--json", action="store_true", help="print the result as JSON")
+    out_args(sp, "no folder")
     quiet(sp)
 
     sp = command("study", "optimize a design (a YAML study) and verify it with the simulator",

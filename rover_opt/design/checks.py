@@ -39,7 +39,7 @@ class CheckRow:
     kind : str
         The field of :class:`~rover_opt.design.limits.Limits` the measure is compared with:
         clearance, wheel_gap, transmission_deg, spring_min, spring_max, spring_part,
-        max_length or max_height.
+        max_length, max_height or side_slope_locked_deg.
     sense : int
         +1: the measure must be at least the limit; −1: at most.
     unit : str
@@ -72,10 +72,16 @@ class ReferencePose:
     branch: dict[str, float]
     rear: str
     front: str
+    #: The support polygon's edges that a side slope tips the rover about: per edge its two
+    #: supports, each (planar wheel index, side −1/0/+1), and the side (−1 left, +1 right)
+    #: whose tilt turns its moment down. Empty for a rover without three_d.track.
+    side_edges: tuple[tuple[tuple[int, int], tuple[int, int], int], ...] = ()
 
 
 def reference_pose(model: RoverModel, c: np.ndarray, theta: np.ndarray) -> ReferencePose:
     """The :class:`ReferencePose` of an assembled state."""
+    from rover_opt.rover.stability import support
+
     R = model.rover
     P = model.kin.positions(c, theta)
     branch = {}
@@ -83,7 +89,15 @@ def reference_pose(model: RoverModel, c: np.ndarray, theta: np.ndarray) -> Refer
         u1, u2 = P[a] - P[j], P[b] - P[j]
         branch[j] = float(np.sign(u1[0] * u2[1] - u1[1] * u2[0]))
     x = {w.name: P[w.centre][0] for w in R.wheels}
-    return ReferencePose(branch, min(x, key=x.get), max(x, key=x.get))
+    edges = []
+    if R.three_d.track is not None and all(n in (1, 2) for n in model.counts):
+        s = support(model, c, theta)
+        _, W = s.moments()
+        for (a, b), w in zip(s.edges, W, strict=True):
+            for side in (-1, 1):
+                if side * w[2] < 0:  # tilting to that side turns this edge's moment down
+                    edges.append((s.origin[a], s.origin[b], side))
+    return ReferencePose(branch, min(x, key=x.get), max(x, key=x.get), tuple(edges))
 
 
 class GeometricChecks:
@@ -171,6 +185,33 @@ class GeometricChecks:
             centre[pose.front][0] - centre[pose.rear][0] + 2 * r)
         for p in sorted({p for ln in R.links for p in ln}):
             add(f"envelope height {p}", "max_height", -1, "m", p, height(p))
+        # Side slope, the suspension locked (docs/model.md §19): about each edge of the
+        # reference pose's support that a side tilt turns down, the tip-over angle
+        # atan2(A, −B) (the measure, deg) and the row A·cos α0 + B·sin α0 ≥ 0 (per unit
+        # weight, m: smooth, no angle).
+        if pose.side_edges:
+            ground = kin.contact_fun(c=c, theta=theta)["ground"]
+            cg2 = model.cg(c=c, theta=theta)["cg"]
+            cg = ca.vertcat(cg2[0], cg2[1], 0)
+            half = float(R.three_d.track) / 2
+            names = R.wheel_names
+
+            def pt(o: tuple[int, int]) -> Any:
+                return ca.vertcat(ground[0, o[0]], ground[1, o[0]], o[1] * half)
+
+            def label(o: tuple[int, int]) -> str:
+                return names[o[0]] + {-1: "-left", 0: "", 1: "-right"}[o[1]]
+
+            for a, b, side in pose.side_edges:
+                p, q = pt(a), pt(b)
+                axis = (q - p) / ca.norm_2(q - p)
+                w = ca.cross(axis, cg - p)
+                A_, B_ = -w[1], side * w[2]
+                sub = f"{label(a)}/{label(b)}"
+                add(f"side slope (locked) {'left' if side < 0 else 'right'} about {sub}",
+                    "side_slope_locked_deg", 1, "deg", sub, ca.atan2(A_, -B_) * 180 / math.pi,
+                    lambda lim_deg, A_=A_, B_=B_: A_ * ca.cos(lim_deg * math.pi / 180)
+                    + B_ * ca.sin(lim_deg * math.pi / 180))
         self.rows = tuple(rows)
         lim = ca.SX.sym("limit", len(rows))
         measure = ca.vertcat(*meas) if meas else ca.SX(0, 1)

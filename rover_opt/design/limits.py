@@ -39,6 +39,10 @@ class Limits:
     safety_factor: float | None = None
     max_length: float | None = None
     max_height: float | None = None
+    #: The steepest side slope (deg) the rover must stand on at every state without tipping
+    #: about its support polygon, its suspension locked (docs/model.md §19; None: not
+    #: imposed). Needs the rover's three_d.track.
+    side_slope_locked_deg: float | None = None
     rate_factor: float | None = 3.0
     continuity: float = 2e-3
     #: 'optimal': any torques (a traction controller); 'equal': τ_j = n_j·s at every node
@@ -70,4 +74,8 @@ class Limits:
                        spring_part=shrink(self.spring_part),
                        safety_factor=None if self.safety_factor is None
                        else self.safety_factor * (1 + frac),
-                       max_length=shrink(self.max_length), max_height=shrink(self.max_height))
+                       max_length=shrink(self.max_length), max_height=shrink(self.max_height),
+                       side_slope_locked_deg=None if self.side_slope_locked_deg is None
+                       # On a scale of 10°, not of the angle: the tip-over angle varies
+                       # smoothly along the route, and 8 % of 50° would be 4°.
+                       else min(self.side_slope_locked_deg + frac * 10.0, 89.0))

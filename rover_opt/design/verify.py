@@ -23,13 +23,16 @@ from rover_opt.design.limits import Limits
 from rover_opt.design.speed import SpeedProfile, traversal_time
 from rover_opt.rover.dynamics import RouteTerms, RoverModel
 from rover_opt.rover.power import battery_power
+from rover_opt.rover.stability import route_tipover
 from rover_opt.rover.stress import route_stresses
 from rover_opt.rover.traction import TractionController, describe
 
 METRIC_NAMES = ("energy_J", "energy_J_per_m", "peak_torque_Nm", "cg_straightness_m",
                 "min_normal_margin_N", "max_friction_use", "min_clearance_m",
                 "mu_required_optimal", "mu_required_equal", "traversal_time_s",
-                "battery_energy_J", "battery_energy_J_per_m", "mass_kg", "structural_margin")
+                "battery_energy_J", "battery_energy_J_per_m", "mass_kg", "structural_margin",
+                "tipover_side_slope_deg", "tipover_side_slope_locked_deg", "tipover_uphill_deg",
+                "tipover_downhill_deg")
 
 
 @dataclass
@@ -50,7 +53,11 @@ class Metrics:
     gearbox friction, regeneration at η, housekeeping P0) at the same torques, and per metre;
     mass_kg: the rover's mass (bodies, structure and wheels); structural_margin: the least
     (σ_allow − σ)/σ_allow over the structured links' sections and the states, σ_allow =
-    yield / the study's safety factor (1 without one; NaN for a rover without a structure).
+    yield / the study's safety factor (1 without one; NaN for a rover without a structure);
+    tipover_side_slope_deg: the least over the states of the steepest side slope the rover
+    stands on before a wheel lifts, its suspension free, with the re-run's loads;
+    tipover_side_slope_locked_deg, tipover_uphill_deg, tipover_downhill_deg: the same of the
+    support polygon, the suspension locked (docs/model.md §19; NaN without three_d.track).
     ``violations`` lists every limit broken between or at nodes.
     """
 
@@ -68,6 +75,10 @@ class Metrics:
     battery_energy_J_per_m: float
     mass_kg: float
     structural_margin: float
+    tipover_side_slope_deg: float
+    tipover_side_slope_locked_deg: float
+    tipover_uphill_deg: float
+    tipover_downhill_deg: float
     feasible: bool
     violations: list[str] = field(default_factory=list)
     #: A speed profile's forward run (:func:`track_profile`), None at constant speed.
@@ -182,6 +193,15 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
             i, where = worst
             viol.append(f"{ref}={xs[i]:.3f} m: stress at {where} exceeds yield / "
                         f"{limits.safety_factor:g} (margin {margin:.3g})")
+    tip = route_tipover(model, C, theta, N0=a.N)
+    locked = float(np.min(tip["side_slope_locked"]))
+    lim_side = limits.side_slope_locked_deg
+    if lim_side is not None and locked < lim_side - 1e-6 \
+            and not any(" side slope (locked) " in v for v in viol):
+        i = int(np.argmin(tip["side_slope_locked"]))
+        viol.append(f"{ref}={xs[i]:.3f} m: side slope (locked) {locked:.2f} deg < "
+                    f"{lim_side:g} deg (about an edge the reference pose's support polygon "
+                    "did not have)")
     m = Metrics(
         energy_J=energy, energy_J_per_m=energy / length,
         peak_torque_Nm=float(df["peak_phys"].max()),
@@ -192,7 +212,10 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
         mu_required_optimal=mu_opt, mu_required_equal=mu_eq,
         traversal_time_s=float(times[-1]), battery_energy_J=battery,
         battery_energy_J_per_m=battery / length,
-        mass_kg=mass, structural_margin=margin, feasible=not viol,
+        mass_kg=mass, structural_margin=margin,
+        tipover_side_slope_deg=float(np.min(tip["side_slope"])),
+        tipover_side_slope_locked_deg=locked, tipover_uphill_deg=float(np.min(tip["uphill"])),
+        tipover_downhill_deg=float(np.min(tip["downhill"])), feasible=not viol,
         violations=viol)
     return m, df, route
 

@@ -23,7 +23,7 @@ The model is exported at the route's start pose: every joint is zero there. Coor
 is the planar x, z the planar y, and the left side is +y; a planar angle (counter-clockwise in
 the x–y plane) is a rotation about −y.
 
-The links are found in :mod:`rover_opt.export.mjcf_links`, the ground is built in
+The links are found in :mod:`rover_opt.rover.links`, the ground is built in
 :mod:`rover_opt.export.mjcf_ground`.
 """
 
@@ -38,8 +38,8 @@ import numpy as np
 from rover_opt.core.errors import ConfigError
 from rover_opt.core.expr import value
 from rover_opt.export.mjcf_ground import GROUND_STEP, add_ground, fmt, quat_y
-from rover_opt.export.mjcf_links import Link, link_segments, mark_sides, rigid_links
 from rover_opt.rover.dynamics import GRAVITY, RoverModel
+from rover_opt.rover.links import Link, link_segments, mark_sides, rigid_links
 
 # A link the planar model treats as massless (a bogie, a rocker) gets this mass and inertia:
 # MuJoCo needs some on every moving body. It is taken off the heaviest body, so the total mass

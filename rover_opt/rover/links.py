@@ -1,4 +1,5 @@
-"""The rigid links of a planar rover description, for its 3D export (docs/model.md §13).
+"""The rigid links of a planar rover description (docs/model.md §13, §19): what the 3D export
+duplicates per side, and what the side-slope statics lets move on one side only.
 
 :func:`rigid_links` groups the description's points into links, one per body angle, each
 pivoting on its parent; :func:`mark_sides` says which of them the export duplicates, one per
