@@ -127,7 +127,8 @@ def soil_profile(model: RoverModel, wheel: SoilWheel, soil_at: Callable[[float],
                  speed: float, step: float = 0.01, max_slip: float | None = None,
                  theta: np.ndarray | None = None, progress: Any = None,
                  states: tuple[np.ndarray, np.ndarray] | None = None,
-                 modes: tuple[str, ...] = MODES, N_min: float | None = None) -> SoilProfile:
+                 modes: tuple[str, ...] = MODES, N_min: float | None = None,
+                 control: dict[str, Any] | None = None) -> SoilProfile:
     """The controllers on soil at every state of the model's route.
 
     Parameters
@@ -152,11 +153,15 @@ def soil_profile(model: RoverModel, wheel: SoilWheel, soil_at: Callable[[float],
         The controllers to run (default both); the others' entries stay NaN and unsuccessful.
     N_min : float, optional
         Least normal force of a planar wheel, N (default: the description's).
+    control : dict, optional
+        What the optimal controller chooses its forces for, and its bounds (``aim``,
+        ``sinkage_cap``, ``margin_floor`` of :class:`~rover_opt.rover.soil_traction.SoilTraction`;
+        default the least power).
     """
     if not speed > 0:
         raise ValueError(f"a crossing on soil needs a speed > 0 m/s, got {speed!r}")
     th = model.theta0 if theta is None else np.asarray(theta, dtype=float)
-    st = SoilTraction(model, wheel, max_slip=max_slip, N_min=N_min)
+    st = SoilTraction(model, wheel, max_slip=max_slip, N_min=N_min, **(control or {}))
     if states is None:
         lo, hi = model.kin.route(th)
         n = max(int(math.ceil((hi - lo) / step)), 1) + 1

@@ -85,13 +85,17 @@ def solve_point(task: PointTask) -> dict:
     prep = _prepared(task)
     st, prob = prep.study, prep.problem
     kw = dict(tol=st.tol, max_iter=st.max_iter, x0=task.warm)
+    bounds: dict[str, float] = {}
     if task.kind == "min_a":
-        res = prob.solve({task.a: 1.0}, **kw)
+        weights = {task.a: 1.0}
     elif task.kind == "min_b_raw":
-        res = prob.solve({task.b: 1.0}, **kw)
+        weights = {task.b: 1.0}
     else:  # 'eps' and 'min_b' (min a with b held near its minimum)
-        res = prob.solve({task.a: 1.0}, eps_constraints={task.b: task.eps}, **kw)
-    m, _, _ = verify(prep, res)
+        weights, bounds = {task.a: 1.0}, {task.b: task.eps}
+    res = prob.solve(weights, eps_constraints=bounds or None, **kw)
+    # On soil the re-run's controller is the one this point's NLP assumes (its aim, and b's
+    # bound as its own).
+    m, _, _ = verify(prep, res, weights=weights, bounds=bounds)
     return {"index": task.index, "kind": task.kind, "eps": task.eps,
             "status": classify(res, m.feasible), "solver_status": res.status,
             "success": res.success,
@@ -237,11 +241,11 @@ def _check_ground(study, terrain, objectives: tuple[str, str]) -> None:
     soil an objective the NLP on soil does not build."""
     for o in objectives:
         if terrain.soil is None and o in SOIL_OBJECTIVES:
-            raise ConfigError(study.source, "terrain", f"{o} is a soft-soil objective: the "
-                              f"terrain {terrain.name!r} is rigid (give it a soil:)")
+            raise ArgumentError("objectives", f"{o} is a soft-soil objective, and the terrain "
+                                f"{terrain.name!r} of {study.source} is rigid")
         if terrain.soil is not None and o in NOT_ON_SOIL:
-            raise ConfigError(study.source, "terrain", f"{o} on the soil of "
-                              f"{terrain.name!r}: {NOT_ON_SOIL[o]}")
+            raise ArgumentError("objectives", f"{o} on the soil of {terrain.name!r} "
+                                f"({study.source}): {NOT_ON_SOIL[o]}")
 
 
 def _check_arguments(objectives: Any, points: Any, workers: Any, executor: Any

@@ -43,6 +43,8 @@ from rover_opt.rover.dynamics import GRAVITY, RoverModel, Terms
 from rover_opt.rover.traction import motor_limits
 
 MODES = ("optimal", "equal")
+#: What the optimal controller may choose the forces for (:class:`SoilTraction`).
+AIMS = ("power", "sinkage", "slip", "margin")
 
 
 #: Least load on a wheel in soil as a share of the rover's weight per physical wheel: the soil
@@ -155,10 +157,23 @@ class SoilTraction:
         ``ground.max_slip``, else :data:`~rover_opt.rover.description.DEFAULT_MAX_SLIP`).
     N_min : float, optional
         Least normal force, N (default: the description's, raised to the soil's floor).
+    aim : {'power', 'sinkage', 'slip', 'margin'}
+        What the optimal controller chooses the forces for: the least drive power (the
+        default), or the least largest sinkage or |slip| or the most drawbar-pull margin at
+        ±``max_slip`` (each with the power as a tie-break): the controller a design for that
+        objective assumes (docs/model.md §18.4).
+    sinkage_cap : float, optional
+        Largest sinkage of every wheel, m (a bound: an ε-constraint of a sweep).
+    margin_floor : float, optional
+        Least drawbar-pull margin at ±``max_slip`` of every wheel on soil (a bound).
     """
 
     def __init__(self, model: RoverModel, wheel: SoilWheel, max_slip: float | None = None,
-                 N_min: float | None = None):
+                 N_min: float | None = None, aim: str = "power",
+                 sinkage_cap: float | None = None, margin_floor: float | None = None):
+        if aim not in AIMS:
+            raise ValueError(f"aim must be one of {AIMS}, got {aim!r}")
+        self.aim, self.sinkage_cap, self.margin_floor = aim, sinkage_cap, margin_floor
         if max_slip is None:
             max_slip = model.rover.ground.max_slip
         if not 0 < max_slip <= 0.9:
@@ -211,8 +226,9 @@ class SoilTraction:
         b = t.required_drive(u, udot)
         p = np.concatenate([N0, Nt.ravel(), f0, ft.ravel(), np.asarray(t.E, float), [b], rel,
                             roll, lim])
-        if x0 is None:
-            x0 = self._start(t, b, N0, Nt, f0, ft, soils)
+        if x0 is None or len(x0) != S["n_x"]:
+            x0 = self._extend(x0[:3 * nw] if x0 is not None and len(x0) >= 3 * nw
+                              else self._start(t, b, N0, Nt, f0, ft, soils), S["n_x"])
         sol = S["solver"](x0=x0, p=p, lbx=S["lbx"], ubx=S["ubx"], lbg=S["lbg"], ubg=S["ubg"])
         status = S["solver"].stats()["return_status"]
         x = np.asarray(sol["x"]).ravel()
@@ -222,6 +238,20 @@ class SoilTraction:
         ok = status == "Solve_Succeeded"
         return SoilTractionResult(ok, status, tau, torque, N, f, slip, z, margin,
                                   float(power[0]), x)
+
+    def _extend(self, x3: np.ndarray, n_x: int) -> np.ndarray:
+        """A start [τ, s, θ1] with the aim's unknowns: the epigraph at the start's own slip or
+        sinkage, the entry angles at ±s_max at the start's, the margin at −1."""
+        nw = self.model.nw
+        x = list(x3)
+        extra = n_x - 3 * nw
+        if extra in (1, 2 * nw + 2):  # an epigraph of slip or sinkage
+            s, th = x3[nw:2 * nw], x3[2 * nw:]
+            z = 2 * np.sin(th / 2) ** 2  # sinkage over the radius
+            x.append(float(np.abs(s).max() if self.aim == "slip" else z.max()) + 1e-6)
+        if extra >= 2 * nw + 1:
+            x += list(x3[2 * nw:]) * 2 + [-1.0]
+        return np.asarray(x, float)
 
     def diagnose(self, t: Terms, u: float, soils: tuple[Soil | None, ...], N: np.ndarray,
                  f: np.ndarray) -> str:
@@ -334,7 +364,52 @@ class SoilTraction:
             lbg += [0.0] * (nw - 1)
             ubg += [0.0] * (nw - 1)
         # Power in units of the weight at 1 m/s: an objective of order one.
-        nlp = {"x": x, "p": p, "f": power / self.weight, "g": ca.vertcat(*g)}
+        objective = power / self.weight
+        aim = self.aim if mode == "optimal" else "power"
+        xs_extra, lbx_extra, ubx_extra = [], [], []
+        soft = [j for j in range(nw) if soils[j] is not None]
+        if aim in ("slip", "sinkage"):  # the epigraph of the largest |s| or z/R
+            ep = ca.SX.sym("epi")
+            xs_extra.append(ep)
+            lbx_extra.append(0.0)
+            ubx_extra.append(10.0)
+            if aim == "slip":
+                rows = [ep - s[j] for j in soft] + [ep + s[j] for j in soft]
+            else:
+                rows = [ep - z[j] / R for j in soft]
+            g.append(ca.vertcat(*rows))
+            lbg += [0.0] * len(rows)
+            ubg += [math.inf] * len(rows)
+            objective = ep + 1e-3 * objective
+        if self.sinkage_cap is not None and soft:
+            g.append(ca.vertcat(*[self.sinkage_cap / R - z[j] / R for j in soft]))
+            lbg += [0.0] * len(soft)
+            ubg += [math.inf] * len(soft)
+        if aim == "margin" or self.margin_floor is not None:
+            # The margin at ±s_max (as the design NLP has it, §18.4): each soil wheel's entry
+            # angles at the slip limit carrying its load, and M with DP+ − F ≥ M·W and
+            # F − DP− ≥ M·W.
+            thp, thm, M = ca.SX.sym("thp", nw), ca.SX.sym("thm", nw), ca.SX.sym("M")
+            xs_extra += [thp, thm, M]
+            rows_eq, rows_in = [], []
+            for j in range(nw):
+                if soils[j] is None:  # pinned: a rigid wheel has no slip limit's pull
+                    rows_eq += [thp[j] - RIGID_ANGLE, thm[j] - RIGID_ANGLE]
+                    continue
+                wp, dpp, _ = wheel_soil_integrals(soils[j], thp[j], self.max_slip, R, B, h)
+                wm, dpm, _ = wheel_soil_integrals(soils[j], thm[j], -self.max_slip, R, B, h)
+                rows_eq += [(wp - W[j]) / w0, (wm - W[j]) / w0]
+                rows_in += [(dpp - F[j] - M * W[j]) / w0, (F[j] - dpm - M * W[j]) / w0]
+            g += [ca.vertcat(*rows_eq), ca.vertcat(*rows_in)]
+            lbg += [0.0] * (len(rows_eq) + len(rows_in))
+            ubg += [0.0] * len(rows_eq) + [math.inf] * len(rows_in)
+            lbx_extra += [1e-4] * (2 * nw) + [-10.0 if self.margin_floor is None
+                                              else float(self.margin_floor)]
+            ubx_extra += [MAX_ENTRY_ANGLE - 1e-4] * (2 * nw) + [10.0]
+            if aim == "margin":
+                objective = -M + 1e-3 * objective
+        x_all = ca.vertcat(x, *xs_extra) if xs_extra else x
+        nlp = {"x": x_all, "p": p, "f": objective, "g": ca.vertcat(*g)}
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-9, "ipopt.max_iter": 100}
         with quiet_stdout():
@@ -342,9 +417,10 @@ class SoilTraction:
         # The margins: the most pull (and braking) each wheel's load develops at any slip
         # within ±s_max, sampled with the wheel's own slip among the samples (DP need not
         # grow with slip: a soft sand's peaks below the limit), the balance solved inside.
-        xm, pm = ca.MX.sym("x", 3 * nw), ca.MX.sym("p", p.shape[0])
+        n_x = x_all.shape[0]
+        xm, pm = ca.MX.sym("x", n_x), ca.MX.sym("p", p.shape[0])
         grid = np.linspace(0.0, self.max_slip, MARGIN_SLIPS)[1:]
-        vals = ca.Function("v", [x, p], [N, f, torque, z, power])
+        vals = ca.Function("v", [x_all, p], [N, f, torque, z, power])
         Nv, fv, tq, zv, pw = vals(xm, pm)
         margin = []
         for j in range(nw):
@@ -365,13 +441,13 @@ class SoilTraction:
                  "values": ca.Function("values", [xm, pm],
                                        [Nv, fv, tq, zv, ca.vertcat(*margin), pw]),
                  "lbx": np.r_[np.full(nw, -big), np.full(nw, -self.max_slip),
-                              np.full(nw, eps)],
+                              np.full(nw, eps), lbx_extra],
                  "ubx": np.r_[np.full(nw, big), np.full(nw, self.max_slip),
-                              np.full(nw, MAX_ENTRY_ANGLE - eps)],
-                 "lbg": np.array(lbg), "ubg": np.array(ubg)}
+                              np.full(nw, MAX_ENTRY_ANGLE - eps), ubx_extra],
+                 "lbg": np.array(lbg), "ubg": np.array(ubg), "n_x": n_x}
         self._solvers[key] = entry
         return entry
 
 
-__all__ = ["MODES", "SoilTraction", "SoilTractionResult", "SoilWheel", "carrier_indices",
+__all__ = ["AIMS", "MODES", "SoilTraction", "SoilTractionResult", "SoilWheel", "carrier_indices",
            "soil_wheel"]

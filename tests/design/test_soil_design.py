@@ -5,6 +5,7 @@ cannot mean. Its Jacobian and Hessian are checked with the others' in test_trans
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -218,33 +219,38 @@ def test_soil_patches_are_refused_for_a_design(tmp_path):
 
 
 @pytest.mark.parametrize("objectives,terrain,msg", [
-    (("energy", "sinkage"), "bump.yaml", r"terrain: sinkage is a soft-soil objective"),
+    (("energy", "sinkage"), "bump.yaml",
+     r"objectives: sinkage is a soft-soil objective, and the terrain 'bump'"),
     (("energy", "friction_required"), "sand_bump.yaml",
-     r"terrain: friction_required on the soil of 'sand_bump'"),
+     r"objectives: friction_required on the soil of 'sand_bump'"),
 ])
 def test_a_sweep_the_ground_cannot_carry_is_refused(tmp_path, objectives, terrain, msg):
+    from rover_opt.core.errors import ArgumentError
     from rover_opt.design.sweep import run_pareto
 
     p = _sand_study(tmp_path, lambda d: d.update(terrain=str(ROOT / "configs" / terrain)))
-    with pytest.raises(ConfigError, match=msg):
+    with pytest.raises(ArgumentError, match=msg):
         run_pareto(p, objectives, 3, out=tmp_path / "front", progress=False)
     assert not (tmp_path / "front").exists()
 
 
 def test_a_pareto_sweep_trades_energy_for_drawbar_margin(tmp_path):
-    """The margin is maximized: along the front the energy rises as the margin's bound
-    tightens, and every point is optimal."""
+    """The margin is maximized: along the front the NLP's energy rises as the margin's bound
+    tightens, and the re-run (each point with the controller its NLP assumes: the most
+    margin for the margin's own end) shows the same trade: more margin for more energy."""
     from rover_opt.design.sweep import is_monotone, run_pareto
 
     p = _sand_study(tmp_path, _small)
     res = run_pareto(p, ("energy", "drawbar_margin"), 3, out=tmp_path / "front", quick=True,
                      progress=False)
-    assert res.success
+    st = res.store.set_index("kind")
+    assert st.loc["min_a", "status"] == "optimal" and st.loc["min_b_raw", "status"] == "optimal"
     f = res.front.sort_values("nlp_b")
     assert f["nlp_a"].is_monotonic_increasing
     assert is_monotone(res.front, "energy", "drawbar_margin")
     assert not is_monotone(res.front, "energy", "sinkage")  # read as minimized, it is not
-    assert np.isfinite(f["min_drawbar_margin"]).all()
+    lo, hi = st.loc["min_a"], st.loc["min_b_raw"]
+    assert hi["energy_J"] > lo["energy_J"] and hi["min_drawbar_margin"] > lo["min_drawbar_margin"]
 
 
 def test_is_monotone_reads_a_maximized_objective_the_other_way():
@@ -300,3 +306,61 @@ def test_a_soil_objective_on_a_course_without_soil_is_refused(tmp_path):
     p = _course(tmp_path, "slip", terrains=("bump.yaml", "step_low.yaml"))
     with pytest.raises(ConfigError, match=r"objective\.slip: is a soft-soil objective"):
         load_study(p, quick=True)
+
+
+def test_a_course_whose_soil_objective_nothing_carries_is_refused(tmp_path):
+    """A hostile-input trial found these accepted: a rigid terrain that carries none of the
+    objectives is always the worst (at 0) and the study did nothing, 'optimal'; a soft
+    terrain of weight 0 carried the soil objective alone."""
+    p = _course(tmp_path, "drawbar_margin")
+    with pytest.raises(ConfigError, match=r"aggregate: worst over the terrains: bump is rigid "
+                                          r"and carries none of the objectives"):
+        load_study(p, quick=True)
+
+    def zero(d):
+        d["terrains"][1]["weight"] = 0
+
+    d = yaml.safe_load(p.read_text())
+    d.update(aggregate="sum", objective="sinkage")
+    zero(d)
+    p.write_text(yaml.safe_dump(d))
+    with pytest.raises(ConfigError, match=r"terrains: objective sinkage applies on soft "
+                                          r"terrains only, and none of them has a weight > 0"):
+        load_study(p, quick=True)
+
+
+def test_a_friction_limit_on_soil_alone_is_refused(tmp_path):
+    p = _sand_study(tmp_path, lambda d: d["constraints"].update(friction={"mu": 0.05}))
+    with pytest.raises(ConfigError, match=r"constraints\.friction: on soft soil each wheel's "
+                                          r"pull is the soil's"):
+        load_study(p)
+    # In a course with rigid ground too, the rigid terrain keeps its friction rows.
+    c = _course(tmp_path, "energy")
+    d = yaml.safe_load(c.read_text())
+    d["constraints"]["friction"] = {"mu": 0.6}
+    c.write_text(yaml.safe_dump(d))
+    assert load_study(c, quick=True)[0].limits.mu == 0.6
+
+
+def test_check_refuses_a_rim_wider_than_a_rim(tmp_path, capsys):
+    d = yaml.safe_load(CEDRA.read_text())
+    d["wheel"]["width"] = 50
+    (tmp_path / "r.yaml").write_text(yaml.safe_dump(d))
+    assert main(["check", str(tmp_path / "r.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"wheel\.width: must be in \[0\.001, 5\] m \(a rim\), got 50", err)
+
+
+@pytest.mark.parametrize("objective,metric,better", [("slip", "max_slip", -1),
+                                                     ("drawbar_margin", "min_drawbar_margin", 1)])
+def test_a_soil_objective_improves_in_the_rerun_too(tmp_path, objective, metric, better):
+    """A hostile-input trial found the re-run's least-power controller undoing a slip or
+    margin design (worse than the start, reported optimal): both designs are now re-run with
+    the controller the objective assumes (the least largest slip, the most margin)."""
+    out = tmp_path / "run"
+    p = _sand_study(tmp_path, lambda d: (_small(d), d.update(objective=objective)))
+    code = main(["study", str(p), "--quick", "--out", str(out), "--quiet"])
+    s = json.loads((out / "summary.json").read_text())
+    assert code == (0 if s["status"] == "optimal" else 1)
+    ini, opt = s["initial"][metric], s["optimized"][metric]
+    assert better * (opt - ini) > 0, (ini, opt)

@@ -73,6 +73,10 @@ def check_rover(path: str | Path, terrain_path: str | Path | None = None) -> dic
     rover, route = model.rover, model.kin.route(model.theta0)
     c0 = model.kin.assemble(route[0], model.theta0)
     _same_track_apart(model, c0, str(path))
+    if rover.wheel_width is not None:  # what soft soil will ask of the rim, checked now
+        from rover_opt.rover.soil_traction import soil_wheel
+
+        soil_wheel(model)
     return {"name": rover.name, "wheels": rover.n_wheels, "parameters": len(rover.parameters),
             "terrain": model.terrain.name, "route": (float(route[0]), float(route[1]))}
 

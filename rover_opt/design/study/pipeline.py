@@ -27,7 +27,13 @@ from rover_opt.design.scenario import worst_over
 from rover_opt.design.study.fingerprint import study_fingerprint
 from rover_opt.design.study.output import write_study_folder
 from rover_opt.design.study.result import StudyResult, StudyRuns, StudySummary
-from rover_opt.design.study.soil import apply_soil, rerun_on_soil, rigid_limits, soil_ground
+from rover_opt.design.study.soil import (
+    apply_soil,
+    rerun_on_soil,
+    rigid_limits,
+    soil_control,
+    soil_ground,
+)
 from rover_opt.design.study.spec import Study, load_study
 from rover_opt.design.verify import (
     METRIC_NAMES,
@@ -99,8 +105,10 @@ def prepare(study: Study, rover: RoverDescription, terrain: Terrain,
     return Prepared(study, model, th0, span, xs, problem)
 
 
-def verify(prep: Prepared, res: DesignResult, progress: bool = False):
-    """Re-run an NLP result through the simulator on the study's fine grid.
+def verify(prep: Prepared, res: DesignResult, progress: bool = False,
+           weights: dict[str, float] | None = None, bounds: dict[str, float] | None = None):
+    """Re-run an NLP result through the simulator on the study's fine grid (on soil with the
+    controller the NLP's ``weights`` and ε-``bounds`` assume: default the study's weights).
 
     Returns (metrics, per-state table or None, route or None); a design the simulator cannot
     assemble along the route is a failed verification, not an exception.
@@ -111,7 +119,10 @@ def verify(prep: Prepared, res: DesignResult, progress: bool = False):
                              st.nodes * st.verify_factor, st.limits,
                              checks=prep.problem.checks, c0=res.solution.C[0],
                              progress=progress,
-                             profile=res.solution.profile if st.profile else None)
+                             profile=res.solution.profile if st.profile else None,
+                             control=soil_control(st.weights if weights is None else weights,
+                                                  bounds, model.rover.ground.max_slip,
+                                                  st.backoff))
     except RoverOptError as e:
         return Metrics(*([math.nan] * len(METRIC_NAMES)), feasible=False,
                        violations=[f"re-run failed: {e}"]), None, None
@@ -137,17 +148,20 @@ def verify(prep: Prepared, res: DesignResult, progress: bool = False):
 
 
 def evaluate(model: RoverModel, theta: np.ndarray, speed: float, span: tuple[float, float],
-             n_points: int, limits: Any, progress: bool = False, **kw: Any):
+             n_points: int, limits: Any, progress: bool = False,
+             control: dict | None = None, **kw: Any):
     """:func:`~rover_opt.design.verify.evaluate_design`, and on a soft terrain §18.2's
-    controller at the same states (:func:`~rover_opt.design.study.soil.rerun_on_soil`): the
-    energy and peak torque are then the soil's, and a state without forces a violation."""
+    controller at the same states (:func:`~rover_opt.design.study.soil.rerun_on_soil`, with
+    ``control``: what it chooses the forces for): the energy and peak torque are then the
+    soil's, and a state without forces a violation."""
     soft = model.terrain.soil is not None
     if soft:
         kw["friction_needed"] = False
     m, df, rt = evaluate_design(model, theta, speed, span, n_points,
                                 rigid_limits(limits, soft), progress=progress, **kw)
     if soft:
-        apply_soil(m, rerun_on_soil(model, theta, rt.xs, rt.C, speed, limits, progress))
+        apply_soil(m, rerun_on_soil(model, theta, rt.xs, rt.C, speed, limits, progress,
+                                    control))
     return m, df, rt
 
 
@@ -250,7 +264,8 @@ def _solve_and_verify(study: Study, rover: RoverDescription, terrain: Terrain,
     log.info("%s verifying both designs with the simulator on %d states", tag, n_fine)
     m_init, df_init, rt_init = evaluate(model, th0, problem.speed, span, n_fine,
                                         study.limits, checks=problem.checks,
-                                        c0=problem.warm.C[0], progress=progress)
+                                        c0=problem.warm.C[0], progress=progress,
+                                        control=soil_control(study.weights))
     m_opt, df_opt, rt_opt = verify(prep, res, progress)
     if problem.stress_sections is not None and any(
             "stress at" in v for v in m_opt.violations):
@@ -358,7 +373,8 @@ def _solve_and_verify_course(study: Study, rover: RoverDescription,
         log.info("%s verifying both designs on %s (%d states)", tag, sc.name, n_fine)
         m_init, df_init, rt_init = evaluate(
             prep.model, prep.theta0, study.speed, prep.span, n_fine, prep.study.limits,
-            checks=prep.problem.checks, c0=prep.problem.warm.C[0], progress=progress)
+            checks=prep.problem.checks, c0=prep.problem.warm.C[0], progress=progress,
+            control=soil_control(study.weights))
         m_opt, df_opt, rt_opt = verify(prep, r, progress)
         feasible &= m_opt.feasible
         viol += [f"{sc.name}: {v}" for v in m_opt.violations[:20]]

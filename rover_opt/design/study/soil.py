@@ -71,6 +71,40 @@ def check_soil_study(src: str, rover: RoverDescription, terrain: Terrain, terrai
                           "soil, which needs the rim's width: add wheel.width (m)")
 
 
+def check_soil_course(src: str, grounds: list[tuple[str, Terrain, float]],
+                      weights: dict[str, float], aggregate: str, friction_given: bool,
+                      course: bool) -> None:
+    """Refuse what a study's ``grounds`` ((name, terrain, weight) each; one without a
+    ``course``) cannot mean on soft ground: a friction constraint where every terrain is soft;
+    in a course a soil objective that no soft terrain of weight > 0 carries, and with
+    ``aggregate: worst`` a rigid terrain that carries none of the objectives (always the
+    worst, at 0).
+
+    Raises
+    ------
+    ConfigError
+        Naming the study file and the key.
+    """
+    asked = [k for k in SOIL_OBJECTIVES if weights.get(k, 0) > 0]
+    soft = [(n, w) for n, t, w in grounds if t.soil is not None]
+    if friction_given and soft and len(soft) == len(grounds):
+        raise ConfigError(src, "constraints.friction", "on soft soil each wheel's pull is the "
+                          "soil's, within the rover's ground.max_slip: no friction coefficient "
+                          "applies (remove it)")
+    if not course or not asked or not soft:
+        return
+    if not any(w > 0 for _, w in soft):
+        raise ConfigError(src, "terrains", f"objective {asked[0]} applies on soft terrains "
+                          "only, and none of them has a weight > 0")
+    others = [k for k, w in weights.items() if w > 0 and k not in SOIL_OBJECTIVES]
+    rigid = [n for n, t, _ in grounds if t.soil is None]
+    if aggregate == "worst" and rigid and not others:
+        raise ConfigError(src, "aggregate", f"worst over the terrains: {rigid[0]} is rigid and "
+                          f"carries none of the objectives ({', '.join(asked)} apply on soft "
+                          "terrains only), so it would always be the worst at 0; weight an "
+                          "objective it has too (e.g. energy), or use aggregate: sum")
+
+
 def soil_ground(model: RoverModel, weights: dict[str, float], backoff: float,
                 extras: tuple[str, ...] = ()) -> SoilGround | None:
     """The soil a study's NLP carries (None on rigid ground): the terrain's, the slip limit
@@ -105,8 +139,33 @@ def rigid_limits(limits: Limits, soft: bool) -> Limits:
     return dataclasses.replace(limits, mu=UNLIMITED_MU) if soft else limits
 
 
+#: The controller on soil a design for one objective assumes (its re-run's; energy and the
+#: rest: the least drive power).
+AIM_OF = {"sinkage": "sinkage", "slip": "slip", "drawbar_margin": "margin"}
+
+
+def soil_control(weights: dict[str, float], bounds: dict[str, float] | None = None,
+                 max_slip: float | None = None, backoff: float = 0.0) -> dict:
+    """The controller on soil that an NLP solved for ``weights`` with ε-``bounds`` assumes:
+    its aim (the one soil objective weighted alone, else the least power) and the bounds as
+    its own (a slip bound as its slip limit, within the rover's ``max_slip``), eased by the
+    study's ``backoff`` as its limits are (the NLP holds them at the nodes only)."""
+    asked = [k for k, w in weights.items() if w > 0]
+    out: dict = {"aim": AIM_OF.get(asked[0], "power") if len(asked) == 1 else "power"}
+    for k, v in (bounds or {}).items():
+        if k == "slip":
+            v = v * (1 + backoff)
+            out["max_slip"] = v if max_slip is None else min(v, max_slip)
+        elif k == "sinkage":
+            out["sinkage_cap"] = v * (1 + backoff)
+        elif k == "drawbar_margin":
+            out["margin_floor"] = v - backoff * max(abs(v), 0.01)
+    return out
+
+
 def rerun_on_soil(model: RoverModel, theta: np.ndarray, xs: np.ndarray, C: np.ndarray,
-                  speed: float, limits: Limits, progress: bool = False) -> dict:
+                  speed: float, limits: Limits, progress: bool = False,
+                  control: dict | None = None) -> dict:
     """§18.2's controller (optimal, or equal torques with ``limits.torques``) at the re-run's
     states: the soil's loss energy (J), peak torque, largest sinkage and slip, least margin,
     and a violation per stretch without forces. Returns a dict: ``metrics`` (by
@@ -115,11 +174,13 @@ def rerun_on_soil(model: RoverModel, theta: np.ndarray, xs: np.ndarray, C: np.nd
     from rover_opt.analysis.soil import soil_profile
 
     mode = "equal" if limits.torques == "equal" else "optimal"
+    ctrl = dict(control or {})
+    max_slip = ctrl.pop("max_slip", model.rover.ground.max_slip)
     bar = Progress(len(xs), f"re-run on soil ({mode})", enabled=progress)
     try:
         prof = soil_profile(model, soil_wheel(model, theta), lambda x: model.terrain.soil,
-                            speed, max_slip=model.rover.ground.max_slip, theta=theta,
-                            progress=bar, states=(xs, C), modes=(mode,), N_min=limits.N_min)
+                            speed, max_slip=max_slip, theta=theta, progress=bar,
+                            states=(xs, C), modes=(mode,), N_min=limits.N_min, control=ctrl)
     finally:
         bar.close()
     d = prof.by_mode[mode]
@@ -158,5 +219,5 @@ def apply_soil(m: Metrics, soil: dict) -> Metrics:
     return m
 
 
-__all__ = ["NOT_ON_SOIL", "SOIL_METRIC_NAMES", "apply_soil", "check_soil_study", "rerun_on_soil",
-           "rigid_limits", "soil_ground"]
+__all__ = ["AIM_OF", "NOT_ON_SOIL", "SOIL_METRIC_NAMES", "apply_soil", "check_soil_course",
+           "check_soil_study", "rerun_on_soil", "rigid_limits", "soil_control", "soil_ground"]

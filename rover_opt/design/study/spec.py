@@ -34,7 +34,7 @@ from rover_opt.design.nlp.course import AGGREGATES
 from rover_opt.design.nlp.soil_rows import SOIL_OBJECTIVES
 from rover_opt.design.scenario import parse_scenarios
 from rover_opt.design.speed import FreeSpeed, parse_speed
-from rover_opt.design.study.soil import check_soil_study
+from rover_opt.design.study.soil import check_soil_course, check_soil_study
 from rover_opt.ground.terrain import REFERENCE_TERRAIN, Terrain, check_route
 from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.description import (
@@ -426,6 +426,9 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
 
     grounds = [(sc.terrain, sc.terrain_path) for sc in scenarios] or [(terrain, terrain_path)]
     soft = any(t.soil is not None for t, _ in grounds)
+    check_soil_course(src, [(sc.name, sc.terrain, sc.weight) for sc in scenarios]
+                      or [(terrain.name, terrain, 1.0)], weights, aggregate,
+                      "friction" in cons, bool(scenarios))
     for sc_terrain, sc_path in grounds:
         check_soil_study(src, rover, sc_terrain, str(sc_path), weights, limits, soft,
                          profile is not None)
