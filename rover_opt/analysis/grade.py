@@ -47,7 +47,13 @@ class GradeResult:
     flat : dict
         Controller → whether flat ground is crossed at all.
     evaluations : list of (angle_deg, {controller: crossed})
-        Every slope tried.
+        Every slope tried (negative: downhill).
+    limited_by : dict
+        Controller → what stops it on the next steeper slope: the friction it would need
+        (rigid ground), no torques that keep every wheel loaded within the motors (a wheel
+        lifting: tip-over, or a motor saturating), or the soil.
+    downhill : bool
+        The rover drives down the ramp (braking).
     """
 
     soil: str
@@ -57,12 +63,16 @@ class GradeResult:
     flat: dict[str, bool]
     tol_deg: float
     evaluations: list[tuple[float, dict[str, bool]]] = field(default_factory=list)
+    limited_by: dict[str, str | None] = field(default_factory=dict)
+    downhill: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         return {"ground": self.soil, "speed_m_s": self.speed, "tolerance_deg": self.tol_deg,
+                "direction": "downhill" if self.downhill else "uphill",
                 **{m: {"grade_deg": self.grade_deg[m],
                        "grade_percent": 100 * math.tan(math.radians(self.grade_deg[m])),
-                       "at_upper_bound": self.at_upper[m], "crosses_flat": self.flat[m]}
+                       "at_upper_bound": self.at_upper[m], "crosses_flat": self.flat[m],
+                       "limited_by": self.limited_by.get(m)}
                    for m in MODES},
                 "slopes_tried": len(self.evaluations)}
 
@@ -77,10 +87,12 @@ def slope_terrain(angle_deg: float) -> dict[str, Any]:
     return d
 
 
-def crossed(rover: RoverDescription, angle_deg: float, soil: Soil | None, speed: float
-            ) -> dict[str, bool]:
-    """Whether each controller holds ``speed`` on the slope: forces within every limit at
-    the checked states (soil: slip, loads, motors; rigid: μ_req ≤ μ and the motors)."""
+def crossed(rover: RoverDescription, angle_deg: float, soil: Soil | None, speed: float,
+            why: bool = False) -> dict[str, Any]:
+    """Whether each controller holds ``speed`` on the slope (negative: downhill): forces
+    within every limit at the checked states (soil: slip, loads, motors; rigid: μ_req ≤ μ and
+    the motors). With ``why``, what stops each controller that does not (None where it
+    holds)."""
     terrain = terrain_from_dict(slope_terrain(angle_deg), "<slope>")
     if soil is not None:
         terrain = dataclasses.replace(terrain, soil=soil, _cache={})
@@ -93,19 +105,28 @@ def crossed(rover: RoverDescription, angle_deg: float, soil: Soil | None, speed:
         fs = FrictionSolver(m)
         needs = [fs.at(T.at(i), speed) for i in range(STATES)]
         mu = rover.ground.mu
-        out["optimal"] = all(n.optimal <= mu for n in needs)
-        out["equal"] = all(n.equal <= mu for n in needs)
+        for mode in MODES:
+            worst = max(getattr(n, mode) for n in needs)
+            out[mode] = worst <= mu
+            if why:
+                out[mode] = None if worst <= mu else (
+                    f"friction: it needs μ = {worst:.3g} > {mu:g}" if math.isfinite(worst)
+                    else "no torques keep every wheel loaded within the motors (a wheel "
+                         "lifts: tip-over, or a motor saturates)")
         return out
     st = SoilTraction(m, soil_wheel(m))
     for mode in MODES:
-        out[mode] = all(st.solve(T.at(i), speed, 0.0, (soil,) * m.nw, mode).success
-                        for i in range(STATES))
+        ok = all(st.solve(T.at(i), speed, 0.0, (soil,) * m.nw, mode).success
+                 for i in range(STATES))
+        out[mode] = (None if ok else "the soil: no forces within the slip limit, the loads "
+                     "and the motors (traverse --soil says where and why)") if why else ok
     return out
 
 
 def grade(rover: RoverDescription, soil: Soil | None = None, speed: float | None = None,
           tol_deg: float = 0.25, upper_deg: float = 45.0,
-          progress: Callable[[float, dict[str, bool]], None] | None = None) -> GradeResult:
+          progress: Callable[[float, dict[str, bool]], None] | None = None,
+          downhill: bool = False) -> GradeResult:
     """The steepest uniform slope crossed with each controller (bisection on the angle).
 
     Parameters
@@ -121,15 +142,19 @@ def grade(rover: RoverDescription, soil: Soil | None = None, speed: float | None
         The steepest slope tried, degrees (< 60).
     progress : callable, optional
         ``progress(angle_deg, {controller: crossed})`` after every slope tried.
+    downhill : bool
+        Down the ramp (braking) instead of up.
     """
     if not 0 < upper_deg < 60:
         raise ValueError(f"upper_deg must be in (0, 60), got {upper_deg!r}")
     u = rover.drive.speed if speed is None or speed <= 0 else float(speed)
     evals: list[tuple[float, dict[str, bool]]] = []
 
+    sign = -1.0 if downhill else 1.0
+
     def test(a: float) -> dict[str, bool]:
         raise_if_interrupted()
-        r = crossed(rover, a, soil, u)
+        r = crossed(rover, sign * a, soil, u)
         evals.append((a, r))
         if progress is not None:
             progress(a, r)
@@ -149,8 +174,17 @@ def grade(rover: RoverDescription, soil: Soil | None = None, speed: float | None
             ok = (known if known is not None else test(mid))[mode]
             lo, hi = (mid, hi) if ok else (lo, mid)
         best[mode] = lo
+    # What stops each controller on the next slope tried (tol_deg steeper).
+    limited: dict[str, str | None] = {}
+    for mode in MODES:
+        if at_upper[mode]:
+            limited[mode] = None
+            continue
+        nxt = 0.0 if not flat[mode] else min(best[mode] + tol_deg, upper_deg)
+        raise_if_interrupted()
+        limited[mode] = crossed(rover, sign * nxt, soil, u, why=True)[mode]
     name = "rigid" if soil is None else (soil.name or "soil")
-    return GradeResult(name, u, best, at_upper, flat, tol_deg, evals)
+    return GradeResult(name, u, best, at_upper, flat, tol_deg, evals, limited, downhill)
 
 
 __all__ = ["GradeResult", "crossed", "grade", "slope_terrain"]

@@ -145,6 +145,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="bisection tolerance on the angle, degrees")
     sp.add_argument("--upper", type=number(0, 59, lo_open=True, what=" (deg)"), default=45.0,
                     help="the steepest slope tried, degrees")
+    sp.add_argument("--downhill", action="store_true",
+                    help="down the ramp, braking (default: up it)")
+    sp.add_argument("--mu", type=number(0, 10, lo_open=True), default=None,
+                    help="friction coefficient of the rigid ground (default: the rover's)")
     sp.add_argument("--json", action="store_true", help="print the result as JSON")
     quiet(sp)
 

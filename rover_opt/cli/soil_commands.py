@@ -4,6 +4,7 @@ rover on soil), thin over :mod:`rover_opt.ground.wheel_soil` and :mod:`rover_opt
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import io
 import json
 import math
@@ -164,13 +165,18 @@ def cmd_grade(args: argparse.Namespace) -> int:
     rover = load_rover(args.rover)
     soil = load_soil(args.soil) if args.soil is not None else None
     top_speed(rover, args.speed)
+    if args.mu is not None:
+        if soil is not None:
+            raise FlagError("--mu", "goes with rigid ground; on --soil the soil sets the pull")
+        rover = dataclasses.replace(rover, ground=dataclasses.replace(rover.ground, mu=args.mu))
 
     def tell(a: float, res: dict[str, bool]) -> None:
         if not (args.quiet or args.json):
             print(f"slope {a:6.2f} deg: optimal {'crosses' if res['optimal'] else 'stuck'}, "
                   f"equal {'crosses' if res['equal'] else 'stuck'}", file=sys.stderr)
 
-    res = grade(rover, soil, args.speed, args.tol, args.upper, progress=tell)
+    res = grade(rover, soil, args.speed, args.tol, args.upper, progress=tell,
+                downhill=args.downhill)
     d = res.as_dict()
     if args.json:
         print(json.dumps(d, indent=2, allow_nan=False))
@@ -178,8 +184,11 @@ def cmd_grade(args: argparse.Namespace) -> int:
         for mode in ("optimal", "equal"):
             v = d[mode]
             more = " (the steepest tried: at least this)" if v["at_upper_bound"] else ""
-            print(f"grade {mode:<8} {v['grade_deg']:.2f} deg = {v['grade_percent']:.1f} %{more}")
-        print(f"on {d['ground']} at {d['speed_m_s']:g} m/s, {d['slopes_tried']} slopes tried")
+            why = f"; steeper: {v['limited_by']}" if v["limited_by"] else ""
+            print(f"grade {mode:<8} {v['grade_deg']:.2f} deg = {v['grade_percent']:.1f} %"
+                  f"{more}{why}")
+        print(f"{d['direction']} on {d['ground']} at {d['speed_m_s']:g} m/s, "
+              f"{d['slopes_tried']} slopes tried")
     if not d["optimal"]["crosses_flat"]:
         print(f"{PROG}: the rover does not even hold its speed on flat {d['ground']} ground "
               "with a traction controller", file=sys.stderr)

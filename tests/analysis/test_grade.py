@@ -51,6 +51,27 @@ def test_rigid_grade_is_below_atan_mu(cedra):
     assert not crossed(cedra, g.grade_deg["optimal"] + 1.0, None, 0.2)["optimal"]
 
 
+def test_downhill_grade_is_below_atan_mu_and_says_why(cedra):
+    """Down a ramp at constant speed the brakes give Σf = W·sin α against ΣN = W·cos α: no
+    controller holds beyond atan μ, and what stops the next steeper slope is friction."""
+    g = grade(cedra, None, tol_deg=2.0, downhill=True)
+    lim = math.degrees(math.atan(cedra.ground.mu))
+    assert g.downhill and g.as_dict()["direction"] == "downhill"
+    assert 0.8 * lim < g.grade_deg["optimal"] <= lim + 2.0
+    assert g.limited_by["optimal"].startswith("friction: it needs μ = ")
+    need = float(g.limited_by["optimal"].split("= ")[1].split(" >")[0])
+    assert need > cedra.ground.mu
+    assert crossed(cedra, -g.grade_deg["optimal"], None, 0.2)["optimal"]
+
+
+def test_grade_refuses_mu_on_soil(capsys):
+    from rover_opt.cli import main
+    from tests.common import CEDRA
+
+    assert main(["grade", str(CEDRA), "--soil", "lete_sand", "--mu", "0.5"]) == 2
+    assert "--mu: goes with rigid ground" in capsys.readouterr().err
+
+
 def test_soil_grade_is_bounded_by_the_drawbar_pull(cedra):
     """On sand the slope's pull per load, tan α, must come from the soil: below the largest
     DP/W any wheel of the flat rover develops at the slip limit."""
