@@ -329,11 +329,23 @@ def test_a_course_whose_soil_objective_nothing_carries_is_refused(tmp_path):
         load_study(p, quick=True)
 
 
-def test_a_friction_limit_on_soil_alone_is_refused(tmp_path):
-    p = _sand_study(tmp_path, lambda d: d["constraints"].update(friction={"mu": 0.05}))
-    with pytest.raises(ConfigError, match=r"constraints\.friction: on soft soil each wheel's "
-                                          r"pull is the soil's"):
-        load_study(p)
+def test_a_friction_limit_on_soil_alone_is_said_to_be_unused(tmp_path):
+    """A hostile-input trial found it silently ignored; a compare moving an energy study
+    onto sand keeps its friction constraint, so it is a warning, not a refusal."""
+    import logging
+
+    records: list[logging.LogRecord] = []
+    h = logging.Handler()
+    h.emit = records.append
+    lg = logging.getLogger("rover_opt")
+    lg.addHandler(h)
+    try:
+        load_study(_sand_study(tmp_path, lambda d: d["constraints"].update(
+            friction={"mu": 0.05})))
+    finally:
+        lg.removeHandler(h)
+    assert any("constraints.friction is not used on soft soil" in r.getMessage()
+               for r in records)
     # In a course with rigid ground too, the rigid terrain keeps its friction rows.
     c = _course(tmp_path, "energy")
     d = yaml.safe_load(c.read_text())

@@ -6,6 +6,7 @@ soil's losses, the motors give the soil's torque, and ``sinkage``, ``slip`` and
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from typing import TYPE_CHECKING
 
@@ -71,14 +72,17 @@ def check_soil_study(src: str, rover: RoverDescription, terrain: Terrain, terrai
                           "soil, which needs the rim's width: add wheel.width (m)")
 
 
+log = logging.getLogger("rover_opt")
+
+
 def check_soil_course(src: str, grounds: list[tuple[str, Terrain, float]],
                       weights: dict[str, float], aggregate: str, friction_given: bool,
                       course: bool) -> None:
     """Refuse what a study's ``grounds`` ((name, terrain, weight) each; one without a
-    ``course``) cannot mean on soft ground: a friction constraint where every terrain is soft;
-    in a course a soil objective that no soft terrain of weight > 0 carries, and with
-    ``aggregate: worst`` a rigid terrain that carries none of the objectives (always the
-    worst, at 0).
+    ``course``) cannot mean on soft ground (and warn of a friction constraint where every
+    terrain is soft: it is not used): in a course a soil objective that no soft terrain of
+    weight > 0 carries, and with ``aggregate: worst`` a rigid terrain that carries none of the
+    objectives (always the worst, at 0).
 
     Raises
     ------
@@ -88,9 +92,10 @@ def check_soil_course(src: str, grounds: list[tuple[str, Terrain, float]],
     asked = [k for k in SOIL_OBJECTIVES if weights.get(k, 0) > 0]
     soft = [(n, w) for n, t, w in grounds if t.soil is not None]
     if friction_given and soft and len(soft) == len(grounds):
-        raise ConfigError(src, "constraints.friction", "on soft soil each wheel's pull is the "
-                          "soil's, within the rover's ground.max_slip: no friction coefficient "
-                          "applies (remove it)")
+        # A warning, not a refusal: a study moved onto soil (a compare's soil course) keeps
+        # the constraints it was written with.
+        log.warning("%s: constraints.friction is not used on soft soil: each wheel's pull is "
+                    "the soil's, within the rover's ground.max_slip", src)
     if not course or not asked or not soft:
         return
     if not any(w > 0 for _, w in soft):
