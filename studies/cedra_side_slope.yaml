@@ -1,11 +1,11 @@
-# cedra_energy with a side-slope constraint (docs/model.md §19): at every state over the bump
-# the rover, its suspension locked, must stand on a plane tilted 56° sideways without tipping
-# about its support polygon (its bogie pairs three_d.track = 0.55 m apart). CEDRA so stands
-# on 53.5° as described and 48° at its energy optimum; the field's 30° does not bind it
-# locked. With the suspension free (the re-run's tipover_side_slope_deg) a bogie wheel lifts
-# far earlier; that constraint is not in the NLP yet.
+# cedra_energy with the Mars rovers' side-slope requirement (docs/model.md §19): at every
+# state over the bump the rover must stand on a plane tilted 30° sideways before a wheel of
+# a pair lifts, its suspension free (its bogie pairs three_d.track = 0.55 m apart). CEDRA
+# as described manages only 28.5° where one bogie wheel carries little on the bump, and its
+# energy optimum 29.4°. (`side_slope_locked_deg` holds the support polygon instead, the
+# suspension locked: 53.5° as described.)
 name: cedra_side_slope
-description: The energy study, standing on a 56° side slope (suspension locked) everywhere.
+description: The energy study, standing on a 30° side slope everywhere (suspension free).
 rover: ../configs/cedra.yaml
 terrain: ../configs/bump.yaml
 objective: energy
@@ -29,7 +29,7 @@ design:
   l15: {lower: -0.05, upper: 0.05}
   k: {lower: 350, upper: 650}
 constraints:
-  stability: {side_slope_locked_deg: 56}
+  stability: {side_slope_deg: 30}
   normal_force: {min: 0.0}
   friction: {mu: 0.6}
   motor: {enabled: true}

@@ -43,6 +43,8 @@ class Limits:
     #: about its support polygon, its suspension locked (docs/model.md §19; None: not
     #: imposed). Needs the rover's three_d.track.
     side_slope_locked_deg: float | None = None
+    #: The same with the suspension free: until a wheel of a pair lifts (§19.1).
+    side_slope_deg: float | None = None
     rate_factor: float | None = 3.0
     continuity: float = 2e-3
     #: 'optimal': any torques (a traction controller); 'equal': τ_j = n_j·s at every node
@@ -78,4 +80,6 @@ class Limits:
                        side_slope_locked_deg=None if self.side_slope_locked_deg is None
                        # On a scale of 10°, not of the angle: the tip-over angle varies
                        # smoothly along the route, and 8 % of 50° would be 4°.
-                       else min(self.side_slope_locked_deg + frac * 10.0, 89.0))
+                       else min(self.side_slope_locked_deg + frac * 10.0, 89.0),
+                       side_slope_deg=None if self.side_slope_deg is None
+                       else min(self.side_slope_deg + frac * 10.0, 89.0))

@@ -202,6 +202,12 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
         viol.append(f"{ref}={xs[i]:.3f} m: side slope (locked) {locked:.2f} deg < "
                     f"{lim_side:g} deg (about an edge the reference pose's support polygon "
                     "did not have)")
+    free_min = float(np.min(tip["side_slope"]))
+    if limits.side_slope_deg is not None and free_min < limits.side_slope_deg - 1e-6:
+        i = int(np.argmin(tip["side_slope"]))
+        viol.append(f"{ref}={xs[i]:.3f} m: side slope {free_min:.2f} deg < "
+                    f"{limits.side_slope_deg:g} deg (the suspension free: a wheel of a pair "
+                    "lifts)")
     m = Metrics(
         energy_J=energy, energy_J_per_m=energy / length,
         peak_torque_Nm=float(df["peak_phys"].max()),
@@ -213,7 +219,7 @@ def evaluate_design(model: RoverModel, theta: np.ndarray, speed: float, span: tu
         traversal_time_s=float(times[-1]), battery_energy_J=battery,
         battery_energy_J_per_m=battery / length,
         mass_kg=mass, structural_margin=margin,
-        tipover_side_slope_deg=float(np.min(tip["side_slope"])),
+        tipover_side_slope_deg=free_min,
         tipover_side_slope_locked_deg=locked, tipover_uphill_deg=float(np.min(tip["uphill"])),
         tipover_downhill_deg=float(np.min(tip["downhill"])), feasible=not viol,
         violations=viol)

@@ -297,19 +297,61 @@ class FreeSideSlope:
         self.pairs = [j for j in range(nw) if model.counts[j] == 2]
         self._lp: dict[int, Any] = {}
 
+    def _a_matrix(self, c: Any, theta: Any) -> Any:
+        """The constraint matrix of the sided motions at coordinates ``c`` (numbers or SX):
+        the linearized closure in δz = (δc, δζ), the central coordinates held."""
+        kin, nw = self.model.kin, self.model.nw
+        lib = ca if isinstance(c, ca.SX) or isinstance(theta, ca.SX) else None
+        cl = kin.closure(c=c, theta=theta)
+        if lib is None:
+            J = np.zeros((np.asarray(cl["phi"]).size, kin.nc))
+            J[:, kin.unknown] = np.asarray(cl["phi_p"])
+            J[:, kin.ref] = np.asarray(cl["phi_s"]).ravel()
+            rows = [np.hstack([J, np.asarray(cl["phi_zeta"])]), self.fixed]
+            if self.diff_jac is not None:
+                rows.append(np.asarray(self.diff_jac(c, np.zeros(nw), theta)))
+            return np.vstack(rows)
+        cols = [None] * kin.nc
+        for k, i in enumerate(kin.unknown):
+            cols[i] = cl["phi_p"][:, k]
+        cols[kin.ref] = cl["phi_s"]
+        rows = [ca.horzcat(*cols, cl["phi_zeta"]), ca.DM(self.fixed)]
+        if self.diff_jac is not None:
+            rows.append(self.diff_jac(c, ca.DM.zeros(nw), theta))
+        return ca.vertcat(*rows)
+
+    def work_function(self, c0: np.ndarray) -> ca.Function:
+        """``(c, theta) -> work`` (n_motions, n_pairs): the sided motions' lifts of each pair,
+        work·ΔN = 0 being the condition of the module, for the NLP. The motions are
+        parameterized by independent coordinates picked at the state ``c0`` (and the
+        independent rows there): δz_D = −A_D⁻¹·A_I·δz_I."""
+        kin = self.model.kin
+        A0 = self._a_matrix(c0, self.model.theta0)
+        rows: list[int] = []
+        for i in range(A0.shape[0]):  # independent rows, greedily
+            if np.linalg.matrix_rank(A0[rows + [i]], tol=1e-9) > len(rows):
+                rows.append(i)
+        D: list[int] = []
+        for j in range(A0.shape[1]):  # as many independent columns
+            if np.linalg.matrix_rank(A0[np.ix_(rows, D + [j])], tol=1e-9) > len(D):
+                D.append(j)
+        free = [j for j in range(A0.shape[1]) if j not in D]
+        c, th = ca.SX.sym("c", kin.nc), ca.SX.sym("theta", len(self.model.theta0))
+        A = self._a_matrix(c, th)[rows, :]
+        VD = -ca.solve(A[:, D], A[:, free])
+        V = ca.SX.zeros(A.shape[1], len(free))
+        for k, j in enumerate(D):
+            V[j, :] = VD[k, :]
+        for k, j in enumerate(free):
+            V[j, k] = 1
+        work = V[[kin.nc + j for j in self.pairs], :].T
+        return ca.Function("side_work", [c, th], [work], ["c", "theta"], ["work"])
+
     def at(self, c: np.ndarray, theta: np.ndarray, N0: np.ndarray) -> tuple[float, float]:
         """Left and right side slopes (deg) at coordinates ``c`` with the planar normal
         forces ``N0`` (N per planar wheel, gravity in the plane)."""
         m, kin = self.model, self.model.kin
-        nw = m.nw
-        cl = kin.closure(c=c, theta=theta)
-        J = np.zeros((np.asarray(cl["phi"]).size, kin.nc))
-        J[:, kin.unknown] = np.asarray(cl["phi_p"])
-        J[:, kin.ref] = np.asarray(cl["phi_s"]).ravel()
-        rows = [np.hstack([J, np.asarray(cl["phi_zeta"])]), self.fixed]
-        if self.diff_jac is not None:
-            rows.append(np.asarray(self.diff_jac(c, np.zeros(nw), theta)))
-        A = np.vstack(rows)
+        A = self._a_matrix(c, theta)
         _, sv, Vt = np.linalg.svd(A)
         rank = int(np.sum(sv > 1e-9 * max(float(sv.max()), 1.0)))
         V = Vt[rank:].T  # the motions of the sided links with the central ones held

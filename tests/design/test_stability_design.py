@@ -89,14 +89,27 @@ def _study(tmp_path, change=lambda d: None):
 
 
 def test_a_study_keeps_the_side_slope_it_is_asked_for(tmp_path):
+    """The shipped study: 30° with the suspension free, which CEDRA as described misses
+    (28.5° on the bump): the re-run keeps it, or the design is not reported optimal."""
     out = tmp_path / "run"
-    p = _study(tmp_path)
+    code = main(["study", str(_study(tmp_path)), "--quick", "--out", str(out), "--quiet"])
+    s = json.loads((out / "summary.json").read_text())
+    assert code == (0 if s["status"] == "optimal" else 1)
+    assert s["initial"]["tipover_side_slope_deg"] < 30
+    if s["status"] == "optimal":
+        assert s["optimized"]["tipover_side_slope_deg"] >= 30 - 1e-6
+    assert (s["optimized"]["tipover_side_slope_deg"] >= 30 - 1e-6) or any(
+        "side slope" in v for v in s["verification_violations"])
+
+
+def test_a_locked_side_slope_binds_and_is_kept(tmp_path):
+    out = tmp_path / "run"
+    p = _study(tmp_path, lambda d: d["constraints"].update(
+        stability={"side_slope_locked_deg": 56}))
     code = main(["study", str(p), "--quick", "--out", str(out), "--quiet"])
     s = json.loads((out / "summary.json").read_text())
     assert code == (0 if s["status"] == "optimal" else 1)
     assert any(b.startswith("side slope (locked)") for b in s["binding_constraints"])
-    # The re-run measures the support polygon at ten times the nodes: within the limit, or
-    # the design is not reported optimal.
     side = s["optimized"]["tipover_side_slope_locked_deg"]
     assert (side >= 56 - 1e-6) == (s["status"] == "optimal" or not any(
         "side slope (locked)" in v for v in s["verification_violations"]))
@@ -119,7 +132,7 @@ def test_the_flat_pose_angle_agrees_with_the_stability_command(tmp_path, capsys)
 
 BAD = [
     (lambda d: d["constraints"].update(stability={}),
-     r"constraints\.stability\.side_slope_locked_deg: give the side slope"),
+     r"constraints\.stability: give side_slope_deg \(the suspension free\) or "),
     (lambda d: d["constraints"].update(stability={"side_slope_locked_deg": 95}),
      r"constraints\.stability\.side_slope_locked_deg: must be"),
     (lambda d: d["constraints"].update(stability={"side_slope_locked_deg": "steep"}),
@@ -143,3 +156,31 @@ def test_a_rover_without_a_track_is_refused_the_constraint(tmp_path):
     with pytest.raises(ConfigError, match=r"constraints\.stability: the rover 'cedra' has no "
                                           r"three_d\.track"):
         load_study(p)
+
+
+def test_the_nlp_free_side_slope_rows_are_the_lp(tmp_path):
+    """At the start, per node: the ΔN rows hold (the load shift that does no work in the
+    bogie's motion and balances the roll moment, by least squares) and the rows keeping every
+    pair's wheels loaded all hold exactly where the numeric LP stands the rover on α0."""
+    from rover_opt.design.nlp import DesignProblem, DesignVariable
+    from rover_opt.rover.stability import FreeSideSlope
+
+    m = RoverModel(load_rover(CEDRA), load_terrain(BUMP))
+    lo, hi = m.kin.route(m.theta0)
+    xs = np.linspace(lo, hi, 9)
+    alpha = 40.0  # 47.3° on the flat, less on the bump
+    lim = Limits.for_rover(m.rover, side_slope_deg=alpha)
+    prob = DesignProblem(m, [DesignVariable("k", m.param("k"), 300.0, 700.0)], xs, 0.2, lim)
+    v = prob.node_values(prob.x0())
+    eqn, inn = prob.nodes.eq_names, prob.nodes.ineq_names
+    e = [i for i, n in enumerate(eqn) if n.startswith("side slope")]
+    k = [i for i, n in enumerate(inn) if n.startswith("side slope")]
+    assert len(e) == 2 and len(k) == 4  # one bogie motion and the roll; two pairs, two sides
+    assert np.abs(v["eq"][e]).max() < 1e-9
+    free = FreeSideSlope(m)
+    holds = []
+    for i, r in enumerate(prob.warm.traction):
+        angle = min(free.at(prob.warm.C[i], m.theta0, r.N))
+        assert (v["ineq"][k, i].min() >= -1e-12) == (angle >= alpha - 1e-9)
+        holds.append(angle >= alpha)
+    assert any(holds) and not all(holds)  # the limit bites somewhere on the bump

@@ -27,14 +27,14 @@ def _battery_rover():
     return rover_from_dict(d)
 
 
-def _small(profile=None, compiled="auto", battery=False):
+def _small(profile=None, compiled="auto", battery=False, slope=None):
     m = RoverModel(_battery_rover() if battery else load_rover(CEDRA), load_terrain(BUMP))
     lo, hi = m.kin.route(m.theta0)
     xs = np.linspace(lo, hi, 6)
     names = ("l2", "l5", "l9", "l12", "k", "r")  # r: the continuity rows become nonlinear
     vs = [DesignVariable(n, m.param(n), 0.8 * m.param(n), 1.2 * m.param(n)) for n in names]
     lim = Limits.for_rover(m.rover, spring_min=0.05, spring_max=0.3, max_length=1.1,
-                           max_height=0.6)
+                           max_height=0.6, side_slope_deg=slope)
     extras = ("battery_energy", "mass") if battery else ()
     return DesignProblem(m, vs, xs, SPEED, lim, profile, compiled=compiled, extras=extras)
 
@@ -74,7 +74,7 @@ def _sand():
                          soil=soil_ground(m, {"drawbar_margin": 1.0}, 0.0))
 
 
-@pytest.fixture(scope="module", params=["constant", "free", "battery", "built", "sand"])
+@pytest.fixture(scope="module", params=["constant", "free", "battery", "built", "sand", "slope"])
 def either(request, small):
     """The same at constant speed, with a free speed profile (u² and d(u²)/ds unknowns
     at every node, u̇ in eq. 54, the motors' limits at u = √b, the time a sum of ρ/√b), and
@@ -87,6 +87,8 @@ def either(request, small):
         return _built(free)
     if request.param == "sand":
         return _sand()
+    if request.param == "slope":  # the side slope with the suspension free: ΔN per node
+        return _small(slope=35.0)
     return _small(free, battery=request.param == "battery")
 
 

@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from rover_opt.design.checks import GeometricChecks
+from rover_opt.design.nlp.slope_rows import SideSlopeRows
 from rover_opt.design.nlp.soil_rows import SoilGround, soil_rows
 from rover_opt.design.nlp.stress_rows import independent_rows
 from rover_opt.rover.dynamics import GRAVITY
@@ -58,13 +59,14 @@ class NodeLayout:
     @classmethod
     def build(cls, nc: int, nw: int, n_free: int, free_speed: bool = False,
               formulation: str = "multipliers", n_pin_forces: int = 0,
-              braking: bool = False, soil: SoilGround | None = None) -> NodeLayout:
+              braking: bool = False, soil: SoilGround | None = None,
+              n_slope: int = 0) -> NodeLayout:
         ground = (("lam", nc - 1) if formulation == "multipliers"
                   else ("Gnp", (nc - 1) * nw))
         sizes = [("cp", nc - 1), ("Gp", nc - 1), ("Hp", nc - 1), ground,
                  ("tau", nw), ("F", n_pin_forces), ("brake", nw if braking else 0),
                  ("slip", nw if soil else 0), ("th1", nw if soil else 0),
-                 ("th1m", 2 * nw if soil and soil.margin else 0),
+                 ("th1m", 2 * nw if soil and soil.margin else 0), ("dN", n_slope),
                  ("d", n_free), ("a", 2), ("b", 2),
                  ("soil_bounds", soil.n_bounds if soil else 0), ("mu", 1)]
         if free_speed:
@@ -106,7 +108,8 @@ class NodeModel:
 def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: GeometricChecks,
                accel: float | None = None, formulation: str = "multipliers",
                braking: bool = False, stress_sections: tuple[int, ...] | None = None,
-               soil: SoilGround | None = None) -> NodeModel:
+               soil: SoilGround | None = None, slope: SideSlopeRows | None = None
+               ) -> NodeModel:
     """The per-node function ``(cp, Gp, Hp, lam | Gnp, tau, mu, u2, du2, s, g_hat, theta) ->
     eq, ineq, power, cg, rho, tau_phys, u, battery, work, mech``: closure and rate equations,
     eq. 54 (and equal torques with ``limits.torques == 'equal'``), and the inequalities ≥ 0
@@ -155,6 +158,7 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     slip, th1 = ca.SX.sym("slip", nw if soil else 0), ca.SX.sym("th1", nw if soil else 0)
     th1m = ca.SX.sym("th1m", 2 * nw if soil and soil.margin else 0)
     bounds = ca.SX.sym("soil_bounds", soil.n_bounds if soil else 0)
+    dN = ca.SX.sym("dN", slope.n if slope else 0)
     mu = ca.SX.sym("mu")
     u2s, du2s, g_hat = ca.SX.sym("u2"), ca.SX.sym("du2"), ca.SX.sym("g_hat")
 
@@ -238,6 +242,12 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
         for expr, name in zip(sr.ineq, sr.ineq_names, strict=True):
             add(expr, name)
         drive, tau_phys = sr.drive, sr.torque
+    slope_eq_names: list[str] = []
+    if slope is not None:  # the side slope with the suspension free (slope_rows)
+        s_eq, slope_eq_names, s_in, s_in_names = slope.rows(c, th, Nf, dN, weight)
+        eq += s_eq
+        for expr, name in zip(s_in, s_in_names, strict=True):
+            add(expr, name)
     if limits.motor:
         mo = R.motors
         for j in range(nw):
@@ -298,12 +308,12 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
     rho = 1 / g_s
     eqv = ca.vertcat(*eq)
     slot = "lam" if multipliers else "Gnp"
-    node = ca.Function("node", [cp, Gp, Hp, ground, tau, Fp, brake, slip, th1, th1m, bounds,
-                                mu, u2s, du2s, s, g_hat, th],
+    node = ca.Function("node", [cp, Gp, Hp, ground, tau, Fp, brake, slip, th1, th1m, dN,
+                                bounds, mu, u2s, du2s, s, g_hat, th],
                        [eqv, ca.vertcat(*ineq), power, cg, rho, tau_phys, ca.SX(u), battery,
                         work, mech],
                        ["cp", "Gp", "Hp", slot, "tau", "F", "brake", "slip", "th1", "th1m",
-                        "soil_bounds", "mu", "u2", "du2", "s", "g_hat", "theta"],
+                        "dN", "soil_bounds", "mu", "u2", "du2", "s", "g_hat", "theta"],
                        ["eq", "ineq", "power", "cg", "rho", "tau_phys", "u", "battery", "work",
                         "mech"],
                        kin.cse)
@@ -315,7 +325,7 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
         ground_names = [f"rate Gn_{w} ({nm})" for w in wn for nm in phi]
     eq_names = ([f"closure {nm}" for nm in phi] + [f"rate G ({nm})" for nm in phi]
                 + [f"rate H ({nm})" for nm in phi] + ground_names
-                + ["equation of motion (eq. 54)"] + pin_names + equal_names)
+                + ["equation of motion (eq. 54)"] + pin_names + equal_names + slope_eq_names)
     assert len(eq_names) == eqv.shape[0]
     # λ of a state (the warm start): the symbolic QR solve is evaluated once per node there.
     lam_of = (ca.Function("multipliers", [cp, Gp, Hp, tau, u2s, du2s, s, th],
@@ -371,6 +381,7 @@ class NodeTranscription:
                          **{L.ground: ca.reshape(xi[L[L.ground]], nc - 1, -1)},
                          tau=xi[L["tau"]], F=xi[L["F"]], brake=xi[L["brake"]],
                          slip=xi[L["slip"]], th1=xi[L["th1"]], th1m=xi[L["th1m"]],
+                         dN=xi[L["dN"]],
                          soil_bounds=xi[L["soil_bounds"]],
                          mu=xi[L["mu"]], s=s, g_hat=gh, theta=theta,
                          u2=xi[L["u2"]] if layout.free_speed else 0,

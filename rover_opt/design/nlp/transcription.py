@@ -41,6 +41,7 @@ from rover_opt.design.nlp.node import (
     build_node,
 )
 from rover_opt.design.nlp.rows import RowRegistry
+from rover_opt.design.nlp.slope_rows import SideSlopeRows
 from rover_opt.design.nlp.soil_rows import SoilGround, SoilStart, soil_start
 from rover_opt.design.nlp.solution import DesignSolution, parse_solution
 from rover_opt.design.nlp.space import DesignSpace, DesignVariable
@@ -56,7 +57,7 @@ from rover_opt.design.nlp.stress_rows import near_sections
 from rover_opt.design.nlp.warmstart import WarmStart
 from rover_opt.design.nlp.weighting import ObjectiveWeighting
 from rover_opt.design.speed import FreeSpeed
-from rover_opt.rover.dynamics import RoverModel
+from rover_opt.rover.dynamics import GRAVITY, RoverModel
 
 log = logging.getLogger("rover_opt")
 
@@ -166,11 +167,14 @@ class DesignTranscription(ObjectiveWeighting):
         if soil is not None:
             self.soil_start = soil_start(model, soil, self.warm.C, self.space.theta_init, speed,
                                          limits.torques, limits.N_min)
+        self.slope = (SideSlopeRows(model, limits.side_slope_deg)
+                      if limits.side_slope_deg is not None else None)
         self.nodes = build_node(model, limits, None if free else speed, self.checks,
                                 profile.accel if free else None, FORMULATION, braking,
-                                self.stress_sections, soil)
+                                self.stress_sections, soil, self.slope)
         self.layout = NodeLayout.build(model.nc, model.nw, self.space.n_free, free,
-                                       FORMULATION, self.nodes.n_pin_forces, braking, soil)
+                                       FORMULATION, self.nodes.n_pin_forces, braking, soil,
+                                       self.slope.n if self.slope else 0)
         self.node = NodeTranscription(model, self.space, self.nodes, self.layout,
                                       None if free else speed, len(self.xs), self.extras)
         self._build()
@@ -210,6 +214,13 @@ class DesignTranscription(ObjectiveWeighting):
                 X[:, L["soil_bounds"]] = [st.max_sinkage, st.max_slip,
                                           st.min_margin][:self.soil.n_bounds]
                 self._x0[-1] = np.abs(st.torque).max()
+            if self.slope is not None:  # ΔN by least squares at the start's loads
+                X = self._x0[:-1].reshape(len(self.xs), L.size)
+                N = np.array([r.N for r in self.warm.traction])
+                X[:, L["dN"]] = self.slope.start(self.warm.C, self.space.theta_init, N,
+                                                 GRAVITY * float(self.model.cg(
+                                                     c=np.zeros(self.model.nc),
+                                                     theta=self.model.theta0)["mass"]))
         return self._x0.copy()
 
     def parse(self, x: np.ndarray) -> DesignSolution:

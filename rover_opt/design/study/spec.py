@@ -61,7 +61,7 @@ CONSTRAINTS = {
     "structure": {"safety_factor"},
     "envelope": {"length", "height"},
     "rates": {"factor"},
-    "stability": {"side_slope_locked_deg"},
+    "stability": {"side_slope_deg", "side_slope_locked_deg"},
 }
 STUDY_KEYS = {"name", "description", "rover", "terrain", "objective", "speed", "nodes",
               "verify_factor", "design", "constraints", "solver", "quick", "route_margin",
@@ -88,6 +88,7 @@ CONSTRAINT_RANGES = {"normal_force.min": (0.0, 1e5, "N"), "friction.mu": (0.0, 1
                      "structure.safety_factor": (1.0, 100.0, ""),
                      "envelope.length": (0.0, 1e3, "m"), "envelope.height": (0.0, 1e3, "m"),
                      "rates.factor": (0.0, 1e3, ""),
+                     "stability.side_slope_deg": (0.0, 89.0, "deg"),
                      "stability.side_slope_locked_deg": (0.0, 89.0, "deg")}
 
 
@@ -316,14 +317,13 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
             lim["spring_part"] = None if off else val("share", "spring_part", True)
         elif cname == "rates":
             lim["rate_factor"] = None if off else val("factor", "rate_factor", True)
-        elif cname == "stability":
-            lim["side_slope_locked_deg"] = None if off else val(
-                "side_slope_locked_deg", "side_slope_locked_deg", True)
-            if lim["side_slope_locked_deg"] is None and not off:
-                raise ConfigError(src, key + ".side_slope_locked_deg", "give the side slope "
-                                  "in degrees the rover must stand on with its suspension "
-                                  "locked, e.g. 30")
-            if lim["side_slope_locked_deg"] is not None and rover.three_d.track is None:
+        elif cname == "stability":  # the suspension free, and locked (docs/model.md §19)
+            for k in ("side_slope_deg", "side_slope_locked_deg"):
+                lim[k] = None if off else val(k, k, True)
+            if not off and lim["side_slope_deg"] is None and lim["side_slope_locked_deg"] is None:
+                raise ConfigError(src, key, "give side_slope_deg (the suspension free) or "
+                                  "side_slope_locked_deg, in degrees, e.g. 30")
+            if not off and rover.three_d.track is None:
                 raise ConfigError(src, key, f"the rover {rover.name!r} has no three_d.track "
                                   "(the left-right distance of its wheel pairs): the side "
                                   "slope needs it")
