@@ -49,4 +49,8 @@ def cmd_stability(args: argparse.Namespace) -> int:
         print(f"rover-opt: the centre of mass is outside the support polygon: the rover tips "
               f"over at rest about {d['least_edge']}", file=sys.stderr)
         return 1
+    if d["side_slope_deg"] <= 0:
+        print("rover-opt: a wheel of a pair lifts at rest on flat ground (the suspension "
+              "free): the centre of mass is too far to one side", file=sys.stderr)
+        return 1
     return 0

@@ -214,9 +214,9 @@ def _support(model: RoverModel, ground: np.ndarray, cg2: np.ndarray, mass: float
             names += [f"{w.name}-left", f"{w.name}-right"]
             origin += [(j, -1), (j, 1)]
         else:
-            raise ConfigError(R.source, f"wheels.{w.name}.count", f"{model.counts[j]}: the "
-                              "support polygon takes one wheel (centred) or two (a pair "
-                              "across the track)")
+            raise ConfigError(R.source, f"wheels[{j}].count", f"must be 1 (a wheel on the "
+                              "centre line) or 2 (a pair across the track) for the support "
+                              f"polygon, got {int(model.counts[j])} ({w.name})")
     P = np.asarray(pts)
     cg = np.array([cg2[0], cg2[1], float(lateral)])
     hull = _hull(P[:, [0, 2]])

@@ -159,7 +159,7 @@ def test_cedra_free_side_slope_by_hand():
 
 BAD = [
     (lambda d: d.pop("three_d"), r"three_d\.track: the left-right distance"),
-    (lambda d: d["wheels"][0].update(count=3), r"wheels\.w1\.count: 3"),
+    (lambda d: d["wheels"][0].update(count=3), r"wheels\[0\]\.count: must be 1 .* or 2 .*got 3"),
 ]
 
 
@@ -187,9 +187,12 @@ def test_cli_json_out_folder_and_refusals(tmp_path, capsys):
     # Not overwritten without --force.
     assert main(["stability", str(CEDRA), "--out", str(out), "--quiet"]) == 2
     assert "exists" in capsys.readouterr().err
-    # A centre of mass beyond the wheels tips over at rest: said, exit 1.
+    # A centre of mass beyond the wheels tips over at rest: said, exit 1; and one that lifts
+    # a wheel of a pair at rest, the suspension free (a hostile-input trial: exit 0 before).
     assert main(["stability", str(CEDRA), "--lateral", "0.4", "--quiet"]) == 1
     assert "tips over at rest" in capsys.readouterr().err
+    assert main(["stability", str(CEDRA), "--lateral", "0.2", "--quiet"]) == 1
+    assert "a wheel of a pair lifts at rest" in capsys.readouterr().err
     assert main(["stability", str(CEDRA), "--track", "-1"]) == 2
     err = capsys.readouterr().err
     assert "--track" in err and "Traceback" not in err
