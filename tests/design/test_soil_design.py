@@ -268,14 +268,14 @@ def test_is_monotone_reads_a_maximized_objective_the_other_way():
     assert is_monotone(g, "energy", "drawbar_margin")
 
 
-def _course(tmp_path, objective, terrains=("bump.yaml", "sand_bump.yaml")):
+def _course(tmp_path, objective, terrains=("flat.yaml", "sand_bump.yaml"), nodes=10):
     d = yaml.safe_load(SAND_STUDY.read_text())
     _small(d)
     d.pop("terrain")
     d["rover"] = str(CEDRA)
     d["terrains"] = [{"file": str(ROOT / "configs" / t), "weight": 1} for t in terrains]
     d.update(aggregate="worst", objective=objective)
-    d["quick"]["nodes"] = 30  # the reference bump (rigid) needs them
+    d["quick"]["nodes"] = nodes  # the reference bump (rigid) needs 30
     p = tmp_path / "course.yaml"
     p.write_text(yaml.safe_dump(d))
     return p
@@ -289,12 +289,12 @@ def test_a_course_of_hard_ground_and_sand_shares_one_design(tmp_path):
     assert main(["study", str(p), "--quick", "--out", str(out), "--quiet"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "optimal"
-    hard, sand = s["per_terrain"]["bump"], s["per_terrain"]["sand_bump"]
+    hard, sand = s["per_terrain"]["flat"], s["per_terrain"]["sand_bump"]
     assert "max_sinkage_m" not in hard["optimized"]
     assert hard["optimized"]["mu_required_optimal"] <= 0.6
     assert "sinkage" not in hard["nlp_objectives_at_nodes"]
     # Each scenario's NLP objective is its own: the sand's energy is the soil's.
-    assert sand["optimized"]["energy_J"] > 10 * hard["optimized"]["energy_J"]  # 163 J, 4.7 J
+    assert sand["optimized"]["energy_J"] > 10 * hard["optimized"]["energy_J"]
     assert sand["nlp_objectives_at_nodes"]["energy"] == pytest.approx(
         sand["optimized"]["energy_J"], rel=0.02)
     assert s["optimized"]["max_sinkage_m"] == sand["optimized"]["max_sinkage_m"]
@@ -303,7 +303,7 @@ def test_a_course_of_hard_ground_and_sand_shares_one_design(tmp_path):
 
 
 def test_a_soil_objective_on_a_course_without_soil_is_refused(tmp_path):
-    p = _course(tmp_path, "slip", terrains=("bump.yaml", "step_low.yaml"))
+    p = _course(tmp_path, "slip", terrains=("bump.yaml", "step_low.yaml"), nodes=30)
     with pytest.raises(ConfigError, match=r"objective\.slip: is a soft-soil objective"):
         load_study(p, quick=True)
 
@@ -313,7 +313,7 @@ def test_a_course_whose_soil_objective_nothing_carries_is_refused(tmp_path):
     objectives is always the worst (at 0) and the study did nothing, 'optimal'; a soft
     terrain of weight 0 carried the soil objective alone."""
     p = _course(tmp_path, "drawbar_margin")
-    with pytest.raises(ConfigError, match=r"aggregate: worst over the terrains: bump is rigid "
+    with pytest.raises(ConfigError, match=r"aggregate: worst over the terrains: flat is rigid "
                                           r"and carries none of the objectives"):
         load_study(p, quick=True)
 
