@@ -81,5 +81,7 @@ class Limits:
                        # On a scale of 10°, not of the angle: the tip-over angle varies
                        # smoothly along the route, and 8 % of 50° would be 4°.
                        else min(self.side_slope_locked_deg + frac * 10.0, 89.0),
+                       # The free side slope changes faster along a route (a bogie wheel
+                       # unloading): on a scale of 25°.
                        side_slope_deg=None if self.side_slope_deg is None
-                       else min(self.side_slope_deg + frac * 10.0, 89.0))
+                       else min(self.side_slope_deg + frac * 25.0, 89.0))

@@ -320,42 +320,35 @@ class FreeSideSlope:
             rows.append(self.diff_jac(c, ca.DM.zeros(nw), theta))
         return ca.vertcat(*rows)
 
-    def work_function(self, c0: np.ndarray) -> ca.Function:
-        """``(c, theta) -> work`` (n_motions, n_pairs): the sided motions' lifts of each pair,
-        work·ΔN = 0 being the condition of the module, for the NLP. The motions are
-        parameterized by independent coordinates picked at the state ``c0`` (and the
-        independent rows there): δz_D = −A_D⁻¹·A_I·δz_I."""
-        kin = self.model.kin
+    def independent_rows(self, c0: np.ndarray) -> list[int]:
+        """Rows of the constraint matrix independent at the state ``c0`` (greedily): what
+        the NLP's multipliers of the sided motions stand for."""
         A0 = self._a_matrix(c0, self.model.theta0)
         rows: list[int] = []
-        for i in range(A0.shape[0]):  # independent rows, greedily
+        for i in range(A0.shape[0]):
             if np.linalg.matrix_rank(A0[rows + [i]], tol=1e-9) > len(rows):
                 rows.append(i)
-        D: list[int] = []
-        for j in range(A0.shape[1]):  # as many independent columns
-            if np.linalg.matrix_rank(A0[np.ix_(rows, D + [j])], tol=1e-9) > len(D):
-                D.append(j)
-        free = [j for j in range(A0.shape[1]) if j not in D]
+        return rows
+
+    def matrix_function(self, rows: list[int]) -> ca.Function:
+        """``(c, theta) -> A`` (the ``rows`` of the constraint matrix), symbolic, for the NLP."""
+        kin = self.model.kin
         c, th = ca.SX.sym("c", kin.nc), ca.SX.sym("theta", len(self.model.theta0))
-        A = self._a_matrix(c, th)[rows, :]
-        VD = -ca.solve(A[:, D], A[:, free])
-        V = ca.SX.zeros(A.shape[1], len(free))
-        for k, j in enumerate(D):
-            V[j, :] = VD[k, :]
-        for k, j in enumerate(free):
-            V[j, k] = 1
-        work = V[[kin.nc + j for j in self.pairs], :].T
-        return ca.Function("side_work", [c, th], [work], ["c", "theta"], ["work"])
+        return ca.Function("side_constraints", [c, th], [self._a_matrix(c, th)[rows, :]],
+                           ["c", "theta"], ["A"])
+
+    def work(self, c: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """(n_motions, n_pairs): each sided motion's lift of each pair at ``c`` (numeric)."""
+        A = self._a_matrix(c, theta)
+        _, sv, Vt = np.linalg.svd(A)
+        rank = int(np.sum(sv > 1e-9 * max(float(sv.max()), 1.0)))
+        return Vt[rank:].T[self.model.kin.nc + np.array(self.pairs, dtype=int), :].T
 
     def at(self, c: np.ndarray, theta: np.ndarray, N0: np.ndarray) -> tuple[float, float]:
         """Left and right side slopes (deg) at coordinates ``c`` with the planar normal
         forces ``N0`` (N per planar wheel, gravity in the plane)."""
         m, kin = self.model, self.model.kin
-        A = self._a_matrix(c, theta)
-        _, sv, Vt = np.linalg.svd(A)
-        rank = int(np.sum(sv > 1e-9 * max(float(sv.max()), 1.0)))
-        V = Vt[rank:].T  # the motions of the sided links with the central ones held
-        work = V[kin.nc + np.array(self.pairs, dtype=int), :].T
+        work = self.work(c, theta)  # the motions of the sided links with the central held
         N0 = np.asarray(N0, float)
         out = m.cg(c=c, theta=theta)
         W = GRAVITY_ * float(out["mass"])

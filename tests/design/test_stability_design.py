@@ -175,7 +175,7 @@ def test_the_nlp_free_side_slope_rows_are_the_lp(tmp_path):
     eqn, inn = prob.nodes.eq_names, prob.nodes.ineq_names
     e = [i for i, n in enumerate(eqn) if n.startswith("side slope")]
     k = [i for i, n in enumerate(inn) if n.startswith("side slope")]
-    assert len(e) == 2 and len(k) == 4  # one bogie motion and the roll; two pairs, two sides
+    assert len(e) == m.nc + m.nw + 1 and len(k) == 4  # per coordinate, the roll; two pairs
     assert np.abs(v["eq"][e]).max() < 1e-9
     free = FreeSideSlope(m)
     holds = []
