@@ -18,7 +18,13 @@ from rover_opt.core.util import Progress, raise_if_interrupted
 from rover_opt.ground.terrain import FLAT
 from rover_opt.rover.description import RoverDescription
 from rover_opt.rover.dynamics import RoverModel
-from rover_opt.rover.stability import POLAR_DIRECTIONS, FreeSideSlope, Support, support
+from rover_opt.rover.stability import (
+    POLAR_DIRECTIONS,
+    FreeSideSlope,
+    Support,
+    rest_loads,
+    support,
+)
 from rover_opt.rover.traction import TractionController
 
 #: The plane's tilt directions named in the output (ψ, rad): facing downhill the plane falls
@@ -101,7 +107,8 @@ def stability(rover: RoverDescription, terrain: Any = None, track: float | None 
     """
     fm, c = flat_pose(rover)
     s = support(fm, c, track=track, lateral=lateral)
-    flat = pose_angles(s, FreeSideSlope(fm, track, lateral).at(c, fm.theta0, _rest_loads(fm, c)))
+    flat = pose_angles(s, FreeSideSlope(fm, track, lateral).at(
+        c, fm.theta0, rest_loads(fm, c[None, :], fm.theta0)[0]))
     psis = np.linspace(0.0, 2 * math.pi, POLAR_DIRECTIONS, endpoint=False)
     polar = np.array([[math.degrees(p), math.degrees(s.tipover_angle(p)[0])] for p in psis])
     tr = float(np.ptp(s.points[:, 2])) or float(track or 0.0)
@@ -138,12 +145,6 @@ def stability(rover: RoverDescription, terrain: Any = None, track: float | None 
     rep.route, rep.terrain, rep.position, rep.worst, rep.states = df, terrain.name, \
         model.kin.position_name, worst, C
     return rep
-
-
-def _rest_loads(model: RoverModel, c: np.ndarray) -> np.ndarray:
-    """The planar normal forces at rest with zero torques (flat ground), N."""
-    T = model.evaluate_route(np.asarray(c)[None, :], model.theta0)
-    return T.at(0).ground_forces(0.0, np.zeros(model.nw))[0]
 
 
 def run_stability(rover: RoverDescription, terrain: Any = None, track: float | None = None,

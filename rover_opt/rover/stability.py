@@ -169,8 +169,7 @@ def route_tipover(model: RoverModel, C: np.ndarray, theta: np.ndarray,
     cgm = model.cg.map(n)(c=C.T, theta=theta)
     cg, mass = np.asarray(cgm["cg"], float), np.asarray(cgm["mass"], float).ravel()
     if N0 is None:
-        T = model.evaluate_route(C, theta)
-        N0 = np.array([T.at(i).ground_forces(0.0, np.zeros(model.nw))[0] for i in range(n)])
+        N0 = rest_loads(model, C, theta)
     free = FreeSideSlope(model, tr, lateral)
     nw = model.nw
     out = {k: np.empty(n) for k in keys}
@@ -184,6 +183,13 @@ def route_tipover(model: RoverModel, C: np.ndarray, theta: np.ndarray,
         out["least"][i] = math.degrees(s.least_tipover_angle()[0])
         out["side_slope"][i] = min(free.at(C[i], theta, N0[i]))
     return out
+
+
+def rest_loads(model: RoverModel, C: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """The planar normal forces (n, nw), N, at states ``C`` at rest with zero torques: the
+    loads of gravity alone, exact on flat ground."""
+    T = model.evaluate_route(C, theta)
+    return np.array([T.at(i).ground_forces(0.0, np.zeros(model.nw))[0] for i in range(len(C))])
 
 
 def _track(model: RoverModel, track: float | None) -> float:
@@ -253,8 +259,8 @@ def _hull(xz: np.ndarray) -> list[int]:
     return lower[:-1] + upper[:-1]
 
 
-__all__ = ["POLAR_DIRECTIONS", "FreeSideSlope", "Support", "route_tipover", "side_slope_free",
-           "support"]
+__all__ = ["POLAR_DIRECTIONS", "FreeSideSlope", "Support", "rest_loads", "route_tipover",
+           "side_slope_free", "support"]
 
 
 # ---- the side slope with the suspension free ---------------------------------------------------
@@ -383,7 +389,6 @@ def side_slope_free(model: RoverModel, c: np.ndarray, theta: np.ndarray | None =
     loads at rest with zero torques, exact on flat ground)."""
     th = model.theta0 if theta is None else np.asarray(theta, float)
     if N0 is None:
-        N0 = model.evaluate_route(np.asarray(c, float)[None, :], th).at(0).ground_forces(
-            0.0, np.zeros(model.nw))[0]
+        N0 = rest_loads(model, np.asarray(c, float)[None, :], th)[0]
     left, right = FreeSideSlope(model, track, lateral).at(c, th, N0)
     return {"left_deg": left, "right_deg": right}

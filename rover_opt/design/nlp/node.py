@@ -103,6 +103,9 @@ class NodeModel:
     #: Pin-force unknowns per node (2 per pin, in units of the rover's weight) when the
     #: structure's stresses are imposed (docs/model.md §17.4), else 0.
     n_pin_forces: int = 0
+    #: The rover's weight at the description's parameters, N: the unit of the multipliers,
+    #: the pin forces, and the soil's and side slope's rows.
+    weight: float = 1.0
 
 
 def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: GeometricChecks,
@@ -332,7 +335,7 @@ def build_node(model: RoverModel, limits: Limits, speed: float | None, checks: G
                           [ca.solve(Jp.T, R_p)],
                           ["cp", "Gp", "Hp", "tau", "u2", "du2", "s", "theta"], ["lam"])
               if multipliers else None)
-    return NodeModel(node, eq_names, names, lam_of, Fp.shape[0])
+    return NodeModel(node, eq_names, names, lam_of, Fp.shape[0], weight)
 
 
 #: What a node may add to the objective rows beyond the five every NLP carries: the battery's

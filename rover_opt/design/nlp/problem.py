@@ -19,7 +19,6 @@ from rover_opt.design.nlp.ipopt import Monitor
 from rover_opt.design.nlp.soil_rows import wheel_geometry
 from rover_opt.design.nlp.solution import DesignSolution
 from rover_opt.design.nlp.transcription import OBJECTIVES, DesignTranscription
-from rover_opt.rover.dynamics import GRAVITY
 
 
 @dataclass
@@ -146,9 +145,7 @@ class DesignProblem(DesignTranscription):
             # side's margin M + row·w0/W.
             names, g = self.nodes.ineq_names, v["ineq"]
             counts = self.model.counts
-            m = self.model  # the rows' unit: a wheel's share of the description's weight
-            weight = GRAVITY * float(m.cg(c=np.zeros(m.nc), theta=m.theta0)["mass"])
-            w0 = weight / float(np.sum(counts))
+            w0 = self.nodes.weight / float(np.sum(counts))  # a wheel's share: the rows' unit
             M = Xn[:, L["soil_bounds"].start + 2]
             least = np.inf
             for j, w in enumerate(self.model.rover.wheel_names):

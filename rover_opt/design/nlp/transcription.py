@@ -57,7 +57,7 @@ from rover_opt.design.nlp.stress_rows import near_sections
 from rover_opt.design.nlp.warmstart import WarmStart
 from rover_opt.design.nlp.weighting import ObjectiveWeighting
 from rover_opt.design.speed import FreeSpeed
-from rover_opt.rover.dynamics import GRAVITY, RoverModel
+from rover_opt.rover.dynamics import RoverModel
 
 log = logging.getLogger("rover_opt")
 
@@ -218,9 +218,7 @@ class DesignTranscription(ObjectiveWeighting):
                 X = self._x0[:-1].reshape(len(self.xs), L.size)
                 N = np.array([r.N for r in self.warm.traction])
                 X[:, L["dN"]] = self.slope.start(self.warm.C, self.space.theta_init, N,
-                                                 GRAVITY * float(self.model.cg(
-                                                     c=np.zeros(self.model.nc),
-                                                     theta=self.model.theta0)["mass"]))
+                                                 self.nodes.weight)
         return self._x0.copy()
 
     def parse(self, x: np.ndarray) -> DesignSolution:
