@@ -16,13 +16,12 @@ Run: ``python benchmarks/bench_kernels.py [--runs 5]``
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine  # noqa: E402
+from common import machine, side_by_side  # noqa: E402
 
 from rover_opt import RoverModel, load_rover, load_terrain  # noqa: E402
 from rover_opt.analysis.simulate import build_route, inverse_dynamics  # noqa: E402
@@ -32,18 +31,6 @@ from rover_opt.design.limits import Limits  # noqa: E402
 from rover_opt.design.verify import evaluate_design  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def side_by_side(old, new, runs: int) -> tuple[float, float, list, list]:
-    """Medians (s) of ``old()`` and ``new()``, alternated run by run after one warm-up each."""
-    old(), new()
-    to, tn = [], []
-    for _ in range(runs):
-        for fn, acc in ((old, to), (new, tn)):
-            t0 = time.perf_counter()
-            fn()
-            acc.append(time.perf_counter() - t0)
-    return statistics.median(to), statistics.median(tn), to, tn
 
 
 def main() -> None:

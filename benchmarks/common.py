@@ -24,6 +24,18 @@ def median_time(fn: Callable[[], object], runs: int = 7, warmup: int = 1) -> tup
     return statistics.median(times), times
 
 
+def side_by_side(old, new, runs: int) -> tuple[float, float, list, list]:
+    """Medians (s) of ``old()`` and ``new()``, alternated run by run after one warm-up each."""
+    old(), new()
+    to, tn = [], []
+    for _ in range(runs):
+        for fn, acc in ((old, to), (new, tn)):
+            t0 = time.perf_counter()
+            fn()
+            acc.append(time.perf_counter() - t0)
+    return statistics.median(to), statistics.median(tn), to, tn
+
+
 def machine() -> str:
     return (f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores, "
             f"Python {platform.python_version()}, CasADi {casadi.__version__}, "

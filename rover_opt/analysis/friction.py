@@ -34,14 +34,16 @@ from rover_opt.analysis.crossing import (
     reparameterized,
     with_kink_states,
 )
+from rover_opt.analysis.friction_batch import _LP_TOL, route_needs
+from rover_opt.core.compiled import kernels_on
 from rover_opt.core.errors import AssemblyError, SolverError
 from rover_opt.core.util import quiet_stdout, raise_if_interrupted
 from rover_opt.ground.path import EnvelopePath
-from rover_opt.rover.dynamics import RoverModel, Terms
+from rover_opt.rover.dynamics import RouteTerms, RoverModel, Terms
 from rover_opt.rover.traction import motor_limits
 
 MODES = ("optimal", "equal")
-_LP_TOL = 1e-10
+
 
 
 @dataclass(frozen=True)
@@ -98,6 +100,34 @@ class FrictionSolver:
                               f"{cache[kind].stats()['return_status']}")
         return sol
 
+    def solve_lp(self, kind: str, args: dict) -> np.ndarray:
+        """x of one LP (``kind`` 'phase1' or 'step') by qpOASES, or by HiGHS where it fails."""
+        lp = self.lp1 if kind == "phase1" else self.lp2
+        sol = lp(**args)
+        raise_if_interrupted()  # CasADi turns a Ctrl-C inside the solver into a failure
+        if not lp.stats()["success"]:
+            sol = self._fallback(kind, **args)
+        return np.asarray(sol["x"]).ravel()
+
+    def route(self, T: RouteTerms, u: float | np.ndarray = 0.0, udot: float | np.ndarray = 0.0
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`at` at every state of ``T`` (speeds ``u``, accelerations ``udot``: scalars or
+        one per state): (μ_req optimal, equal, their torques). The LPs of all states are
+        batched (:mod:`rover_opt.analysis.friction_batch`); under ``use_kernels(False)`` this
+        is the per-state loop."""
+        n = len(T)
+        u = np.broadcast_to(np.asarray(u, dtype=float), (n,))
+        udot = np.broadcast_to(np.asarray(udot, dtype=float), (n,))
+        if kernels_on():
+            return route_needs(self, T, u, udot)
+        opt, eq = np.empty(n), np.empty(n)
+        to, te = np.empty((n, self.nw)), np.empty((n, self.nw))
+        for i in range(n):
+            raise_if_interrupted()
+            need = self.at(T.at(i), float(u[i]), float(udot[i]))
+            opt[i], eq[i], to[i], te[i] = need.optimal, need.equal, need.tau_optimal, need.tau_equal
+        return opt, eq, to, te
+
     def at(self, t: Terms, u: float = 0.0, udot: float = 0.0) -> FrictionNeed:
         """μ_req at a state with terms ``t`` moving at ``u`` (m/s) with acceleration ``udot``."""
         lim = motor_limits(self.n, self.motors, t, u)
@@ -107,7 +137,7 @@ class FrictionSolver:
         Nt, ft = np.atleast_2d(t.Ntau), np.atleast_2d(t.ftau)
         mu_eq, tau_eq = self._equal(t, b, lim, N0, f0, Nt, ft)
         with quiet_stdout():  # qpOASES prints its errors even at printLevel none
-            mu_opt, tau_opt = self._optimal(t, b, lim, N0, f0, Nt, ft)
+            mu_opt, tau_opt = self._optimal(t, b, lim, N0, f0, Nt, ft, mu_eq, tau_eq)
         if mu_eq < mu_opt:  # equal torques are among all torques: the LP missed a digit
             mu_opt, tau_opt = mu_eq, tau_eq
         return FrictionNeed(mu_opt, mu_eq, tau_opt, tau_eq)
@@ -132,16 +162,11 @@ class FrictionSolver:
             return math.inf, tau
         return self._ratio(tau, N0, f0, Nt, ft)[0], tau
 
-    def _optimal(self, t: Terms, b: float, lim: np.ndarray, N0: np.ndarray, f0: np.ndarray,
-                 Nt: np.ndarray, ft: np.ndarray) -> tuple[float, np.ndarray]:
+    def _phase1(self, t: Terms, b: float, lim: np.ndarray, N0: np.ndarray, Nt: np.ndarray
+                ) -> tuple[np.ndarray, float]:
+        """Torques meeting eq. 54 and the floor, and the least violation of them (N)."""
         nw = self.nw
-        # E·τ = b with |τ_j| ≤ τ_max,j is possible only if |b| ≤ Σ|E_j|·τ_max,j (beside a
-        # wall at speed, b can be 1e30: no LP should see that).
-        data = np.concatenate([[b], N0, f0, np.ravel(Nt), np.ravel(ft), t.E])
-        if not np.all(np.isfinite(data)) or abs(b) > float(np.abs(t.E) @ lim) * (1 + 1e-9):
-            return math.inf, np.zeros(nw)
-        scale = max(1.0, float(np.abs(N0).max()))
-        # Phase 1: x = [τ, e+, e−, s_N]; min e+ + e− + Σ s_N (N): zero when feasible.
+        # x = [τ, e+, e−, s_N]; min e+ + e− + Σ s_N (N): zero when feasible.
         A = np.zeros((1 + nw, 2 * nw + 2))
         A[0, :nw] = t.E
         A[0, nw:nw + 2] = [1.0, -1.0]
@@ -152,17 +177,27 @@ class FrictionSolver:
         g = np.concatenate([np.zeros(nw), np.ones(nw + 2)])
         lbx = np.concatenate([-lim, np.zeros(nw + 2)])
         ubx = np.concatenate([lim, np.full(nw + 2, np.inf)])
-        args1 = dict(g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
-        _scale_rows(args1, keep=0)
-        sol = self.lp1(**args1)
-        raise_if_interrupted()  # CasADi turns a Ctrl-C inside the solver into a failure
-        if not self.lp1.stats()["success"]:
-            sol = self._fallback("phase1", **args1)
-        x = np.asarray(sol["x"]).ravel()
-        viol = abs(x[nw] - x[nw + 1]) + float(np.sum(x[nw + 2:]))
-        if viol > 1e-7 * scale:
-            return math.inf, x[:nw]
-        tau = x[:nw]
+        args = dict(g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        _scale_rows(args, keep=0)
+        x = self.solve_lp("phase1", args)
+        return x[:nw], abs(x[nw] - x[nw + 1]) + float(np.sum(x[nw + 2:]))
+
+    def _optimal(self, t: Terms, b: float, lim: np.ndarray, N0: np.ndarray, f0: np.ndarray,
+                 Nt: np.ndarray, ft: np.ndarray, mu_eq: float, tau_eq: np.ndarray
+                 ) -> tuple[float, np.ndarray]:
+        nw = self.nw
+        # E·τ = b with |τ_j| ≤ τ_max,j is possible only if |b| ≤ Σ|E_j|·τ_max,j (beside a
+        # wall at speed, b can be 1e30: no LP should see that).
+        data = np.concatenate([[b], N0, f0, np.ravel(Nt), np.ravel(ft), t.E])
+        if not np.all(np.isfinite(data)) or abs(b) > float(np.abs(t.E) @ lim) * (1 + 1e-9):
+            return math.inf, np.zeros(nw)
+        scale = max(1.0, float(np.abs(N0).max()))
+        if math.isfinite(mu_eq):  # equal torques meet eq. 54, the floor and the motors
+            tau, viol = tau_eq, 0.0
+        else:
+            tau, viol = self._phase1(t, b, lim, N0, Nt)
+            if viol > 1e-7 * scale:
+                return math.inf, tau
         slack = viol + 1e-9 * scale
         hi, _ = self._ratio(tau, N0, f0, Nt, ft, tol=2 * slack)
         # No finite ratio yet (a wheel at zero load that needs friction): trial λ from 10 up,
@@ -196,11 +231,7 @@ class FrictionSolver:
             args = dict(g=g2, a=A2, lba=lba2, uba=uba2, lbx=np.concatenate([-lim, [-1e9]]),
                         ubx=np.concatenate([lim, [1e9]]))
             _scale_rows(args)
-            sol = self.lp2(**args)
-            raise_if_interrupted()
-            if not self.lp2.stats()["success"]:
-                sol = self._fallback("step", **args)
-            x = np.asarray(sol["x"]).ravel()
+            x = self.solve_lp("step", args)
             new, Nn = self._ratio(x[:nw], N0, f0, Nt, ft, tol=2 * slack)
             if x[nw] >= -_LP_TOL or not new < lam:
                 if found:
@@ -379,15 +410,7 @@ def _profile_through_dead_points(m: RoverModel, th: np.ndarray, xs: np.ndarray,
 def _needs(m: RoverModel, th: np.ndarray, C: np.ndarray, speed: float, N_min: float | None
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """μ_req (optimal, equal) and their torques at states ``C`` with ``m``'s terms."""
-    T = m.evaluate_route(C, th)
-    solver = FrictionSolver(m, N_min)
-    opt, eq = np.empty(len(C)), np.empty(len(C))
-    to, te = np.empty((len(C), m.nw)), np.empty((len(C), m.nw))
-    for i in range(len(C)):
-        raise_if_interrupted()
-        need = solver.at(T.at(i), speed)
-        opt[i], eq[i], to[i], te[i] = need.optimal, need.equal, need.tau_optimal, need.tau_equal
-    return opt, eq, to, te
+    return FrictionSolver(m, N_min).route(m.evaluate_route(C, th), speed)
 
 
 __all__ = ["FrictionNeed", "FrictionProfile", "FrictionSolver", "MODES", "exact_model",

@@ -87,6 +87,26 @@ def quiet_stdout() -> Iterator[None]:
         os.close(saved)
 
 
+@contextlib.contextmanager
+def quiet_stderr() -> Iterator[None]:
+    """Silence file descriptor 2 (CasADi prints a failed call's inputs there, for a batch
+    that is thousands of lines): for solver calls whose failure is handled, not reported."""
+    if sys.stderr is not None:
+        sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 class Progress:
     """A progress bar on stderr (tqdm), silent when ``enabled`` is False.
 

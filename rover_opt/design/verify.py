@@ -292,9 +292,8 @@ def route_mu_required(model: RoverModel, theta: np.ndarray, speed: float,
     if motion is not None or speed > 0 or exact_model(model) is model:
         T = model.evaluate_route(C, theta) if terms is None else terms
         u, udot = motion if motion is not None else (np.full(len(C), speed), np.zeros(len(C)))
-        solver = FrictionSolver(model, N_min)
-        needs = [solver.at(T.at(i), u[i], udot[i]) for i in range(len(C))]
-        return (float(max(n.optimal for n in needs)), float(max(n.equal for n in needs)))
+        opt, eq, _, _ = FrictionSolver(model, N_min).route(T, u, udot)
+        return float(opt.max()), float(eq.max())
     prof = friction_profile(model, theta, speed, route=span, n_points=n_points, c0=C[0],
                             N_min=N_min)
     return prof.worst("optimal")[0], prof.worst("equal")[0]

@@ -266,8 +266,9 @@ def test_a_dead_point_of_the_reference_wheel_is_marched_through(rocker_bogie):
     assert len(marched) >= 10
     for i in marched[:: 3]:
         need = FrictionSolver(other).at(other.evaluate(prof.states[i], th), 0.0)
-        # To the LPs' precision: their equality slack is in the units of the parameterization.
-        assert need.optimal == pytest.approx(prof.optimal[i], rel=1e-5, abs=1e-12)
+        # To the LPs' precision: their equality slack is in the units of the parameterization,
+        # and where no friction is needed (μ_req ≈ 0) the LPs' rounding is 1e-9.
+        assert need.optimal == pytest.approx(prof.optimal[i], rel=1e-5, abs=1e-9)
     # Friction, not the parameterization, now limits it: more than μ = 0.6 is needed.
     assert 0.6 < prof.worst("optimal")[0] < 1.0
     with pytest.raises(AssemblyError):  # at a speed the parameterization matters: refused

@@ -66,9 +66,8 @@ class WarmStart:
         tc = TractionController(model, mu=limits.mu, N_min=limits.N_min)
         pick = tc.equal if limits.torques == "equal" else tc.solve
         traction = [pick(T.at(i), speed) for i in range(len(C))]
-        fs = FrictionSolver(model, limits.N_min)
-        needs = [getattr(fs.at(T.at(i), speed), limits.torques) for i in range(len(C))]
-        need = float(max(needs))
+        opt, eq, _, _ = FrictionSolver(model, limits.N_min).route(T, speed)
+        need = float(np.max(eq if limits.torques == "equal" else opt))
         return cls(C, np.asarray(r["G"]), np.asarray(r["H"]), np.asarray(r["Gn"]), traction,
                    reference_pose(model, C[0], theta), float(limits.mu),
                    need if np.isfinite(need) else float(limits.mu))

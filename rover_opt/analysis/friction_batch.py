@@ -1,0 +1,214 @@
+"""μ_req at every state of a route at once (docs/model.md §11.3): the per-state method of
+:class:`~rover_opt.analysis.friction.FrictionSolver`, its LPs batched.
+
+Each step of the Dinkelbach-type method is one mapped qpOASES call over all states still
+iterating, with the data of every state built by numpy at once: the same LPs, the same solver
+options and the same stopping rules as the per-state path, without ~1 ms of Python per state.
+States that stop drop out; the batch is padded to a multiple of 16 (copies of one state), so
+a route needs a few mapped functions, built once per wheel count and size. Where a mapped call fails
+(any of its LPs), that step's LPs go through the per-state solver and its HiGHS fallback one
+by one, which then raises the same error.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+from rover_opt.core.errors import SolverError
+from rover_opt.core.util import quiet_stderr, quiet_stdout, raise_if_interrupted
+from rover_opt.rover.dynamics import GRAVITY, RouteTerms
+
+if TYPE_CHECKING:
+    from rover_opt.analysis.friction import FrictionSolver
+
+_LP_TOL = 1e-10
+_MAPS: dict[tuple[str, int, int], ca.Function] = {}
+
+
+def _shape(kind: str, nw: int) -> tuple[int, int]:
+    return {"phase1": (1 + nw, 2 * nw + 2), "step": (1 + 3 * nw, nw + 1)}[kind]
+
+
+def _mapped(kind: str, nw: int, n: int) -> ca.Function:
+    key = (kind, nw, n)
+    if key not in _MAPS:
+        base = (kind, nw, 1)
+        if base not in _MAPS:
+            with quiet_stdout():
+                _MAPS[base] = ca.conic(f"mu_{kind}_batch", "qpoases",
+                                       {"a": ca.Sparsity.dense(*_shape(kind, nw))},
+                                       {"printLevel": "none", "error_on_fail": True})
+        # Two threads where the batch is large enough to pay for them (the machines this
+        # runs on have two cores or more; each thread keeps its own solver memory).
+        _MAPS[key] = _MAPS[base].map(n, "thread", 2) if n >= 64 else _MAPS[base].map(n)
+    return _MAPS[key]
+
+
+def _scale_rows(A: np.ndarray, lba: np.ndarray, uba: np.ndarray, keep: int | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`~rover_opt.analysis.friction._scale_rows` for a stack (n, rows, cols)."""
+    s = np.abs(A).max(axis=2)
+    s[s == 0] = 1.0
+    if keep is not None:
+        s[:, keep] = 1.0
+    return A / s[:, :, None], lba / s, uba / s
+
+
+def _solve(solver: FrictionSolver, kind: str, A: np.ndarray, g: np.ndarray, lba: np.ndarray,
+           uba: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray:
+    """x (n, cols) of the stacked LPs: one mapped call, or state by state where it fails."""
+    n, nr, nc = A.shape
+    size = -(-n // 16) * 16
+    pad = np.r_[np.arange(n), np.zeros(size - n, dtype=int)]
+    args = {"a": A[pad].transpose(1, 0, 2).reshape(nr, size * nc), "g": g[pad].T,
+            "lba": lba[pad].T, "uba": uba[pad].T, "lbx": lbx[pad].T, "ubx": ubx[pad].T}
+    try:
+        with quiet_stdout(), quiet_stderr():
+            x = np.asarray(_mapped(kind, solver.nw, size)(**args)["x"]).T[:n]
+    except RuntimeError:  # error_on_fail: some LP failed; the per-state path says which
+        raise_if_interrupted()
+        x = np.array([solver.solve_lp(kind, dict(a=A[i], g=g[i], lba=lba[i], uba=uba[i],
+                                                 lbx=lbx[i], ubx=ubx[i])) for i in range(n)])
+    raise_if_interrupted()  # CasADi turns a Ctrl-C inside the solver into a failure
+    return x
+
+
+def _ratio(N_min: float, tau: np.ndarray, N0: np.ndarray, f0: np.ndarray, Nt: np.ndarray,
+           ft: np.ndarray, tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`FrictionSolver._ratio` for a stack: (max_j |f_j|/N_j per state, N)."""
+    N = N0 + np.einsum("nij,nj->ni", Nt, tau)
+    f = f0 + np.einsum("nij,nj->ni", ft, tau)
+    t = tol[:, None]
+    bad = np.any(N < N_min - t, axis=1) | np.any((N <= 0) & (np.abs(f) > t), axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(N > 0, np.abs(f) / np.where(N > 0, N, 1.0), 0.0)
+    return np.where(bad, math.inf, r.max(axis=1)), N
+
+
+def route_needs(solver: FrictionSolver, T: RouteTerms, u: np.ndarray, udot: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """μ_req (optimal, equal) and their torques at every state of ``T`` moving at ``u`` (m/s)
+    with accelerations ``udot`` (m/s²): :meth:`FrictionSolver.at` state by state, batched.
+
+    Returns
+    -------
+    optimal, equal : ndarray (n,)
+    tau_optimal, tau_equal : ndarray (n, nw)
+        N·m.
+    """
+    n, nw, Nmin = len(T), solver.nw, solver.N_min
+    u = np.broadcast_to(np.asarray(u, float), (n,))
+    udot = np.broadcast_to(np.asarray(udot, float), (n,))
+    E = np.asarray(T.E, float)
+    lim = solver.n * solver.motors.stall_torque * np.maximum(
+        0.0, 1 - np.abs(E * u[:, None]) / solver.motors.no_load_speed)
+    b = T.M * udot + T.N * u**2 + GRAVITY * T.W + T.kK
+    N0 = T.Nx0 + T.Nx2 * u[:, None] ** 2
+    f0 = T.fx0 + T.fx2 * u[:, None] ** 2
+    Nt, ft = T.Ntau, T.ftau
+    zero = np.zeros(n)
+    # Equal torques τ_j = n_j·s (FrictionSolver._equal).
+    den = E @ solver.n
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau_eq = solver.n * np.where(den != 0, b / np.where(den != 0, den, 1.0), np.nan)[:, None]
+        ok = np.all(np.isfinite(tau_eq), axis=1) & np.all(np.abs(tau_eq) <= lim * (1 + 1e-12),
+                                                          axis=1)
+    mu_eq = np.where(ok, _ratio(Nmin, np.nan_to_num(tau_eq), N0, f0, Nt, ft, zero)[0],
+                     math.inf)
+
+    mu_opt, tau_opt = np.full(n, math.inf), np.zeros((n, nw))
+    data = np.concatenate([b[:, None], N0, f0, Nt.reshape(n, -1), ft.reshape(n, -1), E], axis=1)
+    live = np.all(np.isfinite(data), axis=1) & (np.abs(b) <= np.sum(np.abs(E) * lim, axis=1)
+                                                * (1 + 1e-9))
+    idx = np.flatnonzero(live)
+    if len(idx):
+        _optimal(solver, idx, b, lim, E, N0, f0, Nt, ft, tau_eq, mu_eq, mu_opt, tau_opt)
+    better = mu_eq < mu_opt  # equal torques are among all torques: the LP missed a digit
+    mu_opt[better], tau_opt[better] = mu_eq[better], tau_eq[better]
+    return mu_opt, mu_eq, tau_opt, tau_eq
+
+
+def _phase1(solver: FrictionSolver, b: np.ndarray, lim: np.ndarray, E: np.ndarray,
+            N0: np.ndarray, Nt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Torques meeting eq. 54 and the floor, and the least violation of them (N), per state."""
+    nw, Nmin, m = solver.nw, solver.N_min, len(b)
+    # x = [τ, e+, e−, s_N]; min e+ + e− + Σ s_N (N): zero when feasible.
+    A = np.zeros((m, 1 + nw, 2 * nw + 2))
+    A[:, 0, :nw] = E
+    A[:, 0, nw:nw + 2] = [1.0, -1.0]
+    A[:, 1:, :nw] = Nt
+    A[:, 1:, nw + 2:] = np.eye(nw)
+    lba = np.concatenate([b[:, None], Nmin - N0], axis=1)
+    uba = np.concatenate([b[:, None], np.full((m, nw), np.inf)], axis=1)
+    g = np.tile(np.r_[np.zeros(nw), np.ones(nw + 2)], (m, 1))
+    lbx = np.concatenate([-lim, np.zeros((m, nw + 2))], axis=1)
+    ubx = np.concatenate([lim, np.full((m, nw + 2), np.inf)], axis=1)
+    A, lba, uba = _scale_rows(A, lba, uba, keep=0)
+    x = _solve(solver, "phase1", A, g, lba, uba, lbx, ubx)
+    return x[:, :nw].copy(), np.abs(x[:, nw] - x[:, nw + 1]) + x[:, nw + 2:].sum(axis=1)
+
+
+def _optimal(solver: FrictionSolver, idx: np.ndarray, b: np.ndarray, lim: np.ndarray,
+             E: np.ndarray, N0: np.ndarray, f0: np.ndarray, Nt: np.ndarray, ft: np.ndarray,
+             tau_eq: np.ndarray, mu_eq: np.ndarray, mu_out: np.ndarray, tau_out: np.ndarray
+             ) -> None:
+    """FrictionSolver._optimal at the states ``idx``, written into ``mu_out``/``tau_out``."""
+    nw, Nmin, m = solver.nw, solver.N_min, len(idx)
+    b, lim, E, N0, f0, Nt, ft = b[idx], lim[idx], E[idx], N0[idx], f0[idx], Nt[idx], ft[idx]
+    scale = np.maximum(1.0, np.abs(N0).max(axis=1))
+    # Where equal torques meet the floor and the motors they are the start; elsewhere phase 1.
+    tau, viol = np.where(np.isfinite(mu_eq[idx])[:, None], tau_eq[idx], 0.0), np.zeros(m)
+    p1 = np.flatnonzero(~np.isfinite(mu_eq[idx]))
+    if len(p1):
+        tau[p1], viol[p1] = _phase1(solver, b[p1], lim[p1], E[p1], N0[p1], Nt[p1])
+    feasible = viol <= 1e-7 * scale
+    tau_out[idx] = tau
+    slack = viol + 1e-9 * scale
+    hi, N = _ratio(Nmin, tau, N0, f0, Nt, ft, 2 * slack)
+    found = np.isfinite(hi)
+    hi[~found] = 10.0
+    act = np.flatnonzero(feasible)
+    g2 = np.tile(np.r_[np.zeros(nw), 1.0], (m, 1))
+    for _ in range(200):
+        if not len(act):
+            return
+        k = len(act)
+        lam = hi[act] * (1 - 1e-7)
+        d = np.maximum(N[act], 1e-3 * scale[act, None])
+        Nt_a, ft_a, lam3 = Nt[act], ft[act], lam[:, None, None]
+        A2 = np.zeros((k, 1 + 3 * nw, nw + 1))
+        A2[:, 0, :nw] = E[act]
+        A2[:, 1:1 + nw, :nw] = Nt_a
+        A2[:, 1 + nw:1 + 2 * nw, :nw] = ft_a - lam3 * Nt_a
+        A2[:, 1 + nw:1 + 2 * nw, nw] = -d
+        A2[:, 1 + 2 * nw:, :nw] = -ft_a - lam3 * Nt_a
+        A2[:, 1 + 2 * nw:, nw] = -d
+        s, lc = slack[act, None], lam[:, None]
+        lba2 = np.concatenate([b[act, None] - s, Nmin - N0[act] - s,
+                               np.full((k, 2 * nw), -np.inf)], axis=1)
+        uba2 = np.concatenate([b[act, None] + s, np.full((k, nw), np.inf),
+                               -(f0[act] - lc * N0[act]), f0[act] + lc * N0[act]], axis=1)
+        lbx2 = np.concatenate([-lim[act], np.full((k, 1), -1e9)], axis=1)
+        ubx2 = np.concatenate([lim[act], np.full((k, 1), 1e9)], axis=1)
+        A2, lba2, uba2 = _scale_rows(A2, lba2, uba2)
+        x = _solve(solver, "step", A2, g2[:k], lba2, uba2, lbx2, ubx2)
+        new, Nn = _ratio(Nmin, x[:, :nw], N0[act], f0[act], Nt_a, ft_a, 2 * slack[act])
+        stop = (x[:, nw] >= -_LP_TOL) | ~(new < lam)
+        done = stop & found[act]
+        give_up = stop & ~found[act] & (hi[act] >= 1e6)
+        mu_out[idx[act[done]]] = hi[act[done]]
+        tau_out[idx[act[done | give_up]]] = tau[act[done | give_up]]
+        grow = act[stop & ~done & ~give_up]
+        hi[grow] *= 10.0
+        go = ~stop
+        step = act[go]
+        hi[step], tau[step], N[step], found[step] = new[go], x[go, :nw], Nn[go], True
+        act = act[~(done | give_up)]
+    raise SolverError("μ_req did not converge in 200 LP steps")
+
+
+__all__ = ["route_needs"]
