@@ -6,14 +6,14 @@ iterating, with the data of every state built by numpy at once: the same LPs, th
 options and the same stopping rules as the per-state path, without ~1 ms of Python per state.
 States that stop drop out; the batch is padded to a multiple of 16 (copies of one state), so
 a route needs a few mapped functions, built once per wheel count and size. Where a mapped call fails
-(any of its LPs), that step's LPs go through the per-state solver and its HiGHS fallback one
-by one, which then raises the same error.
+(any of its LPs), each half is tried again, down to 16 LPs, which go through the per-state
+solver and its HiGHS fallback one by one (raising the same error where both fail).
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import casadi as ca
 import numpy as np
@@ -22,8 +22,16 @@ from rover_opt.core.errors import SolverError
 from rover_opt.core.util import quiet_stderr, quiet_stdout, raise_if_interrupted
 from rover_opt.rover.dynamics import GRAVITY, RouteTerms
 
-if TYPE_CHECKING:
-    from rover_opt.analysis.friction import FrictionSolver
+
+class FrictionSolver(Protocol):
+    """What the batch needs of :class:`rover_opt.analysis.friction.FrictionSolver`."""
+
+    nw: int
+    N_min: float
+    n: np.ndarray
+    motors: Any
+
+    def solve_lp(self, kind: str, args: dict) -> np.ndarray: ...
 
 _LP_TOL = 1e-10
 _MAPS: dict[tuple[str, int, int], ca.Function] = {}
@@ -60,7 +68,8 @@ def _scale_rows(A: np.ndarray, lba: np.ndarray, uba: np.ndarray, keep: int | Non
 
 def _solve(solver: FrictionSolver, kind: str, A: np.ndarray, g: np.ndarray, lba: np.ndarray,
            uba: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray:
-    """x (n, cols) of the stacked LPs: one mapped call, or state by state where it fails."""
+    """x (n, cols) of the stacked LPs: one mapped call; where it fails (any of its LPs), each
+    half again, down to 16 LPs, which go state by state (qpOASES, then HiGHS)."""
     n, nr, nc = A.shape
     size = -(-n // 16) * 16
     pad = np.r_[np.arange(n), np.zeros(size - n, dtype=int)]
@@ -69,11 +78,25 @@ def _solve(solver: FrictionSolver, kind: str, A: np.ndarray, g: np.ndarray, lba:
     try:
         with quiet_stdout(), quiet_stderr():
             x = np.asarray(_mapped(kind, solver.nw, size)(**args)["x"]).T[:n]
-    except RuntimeError:  # error_on_fail: some LP failed; the per-state path says which
+    except RuntimeError:  # error_on_fail: some LP failed
         raise_if_interrupted()
-        x = np.array([solver.solve_lp(kind, dict(a=A[i], g=g[i], lba=lba[i], uba=uba[i],
-                                                 lbx=lbx[i], ubx=ubx[i])) for i in range(n)])
+        if n <= 16:
+            return _one_by_one(solver, kind, A, g, lba, uba, lbx, ubx)
+        h = n // 2
+        parts = [(A[:h], g[:h], lba[:h], uba[:h], lbx[:h], ubx[:h]),
+                 (A[h:], g[h:], lba[h:], uba[h:], lbx[h:], ubx[h:])]
+        return np.vstack([_solve(solver, kind, *p) for p in parts])
     raise_if_interrupted()  # CasADi turns a Ctrl-C inside the solver into a failure
+    return x
+
+
+def _one_by_one(solver: FrictionSolver, kind: str, A: np.ndarray, g: np.ndarray,
+                lba: np.ndarray, uba: np.ndarray, lbx: np.ndarray, ubx: np.ndarray
+                ) -> np.ndarray:
+    """The per-state solver, which falls back to HiGHS and raises where both fail."""
+    x = np.array([solver.solve_lp(kind, dict(a=A[i], g=g[i], lba=lba[i], uba=uba[i],
+                                             lbx=lbx[i], ubx=ubx[i])) for i in range(len(A))])
+    raise_if_interrupted()
     return x
 
 

@@ -23,7 +23,7 @@ from rover_opt.design.limits import Limits
 from rover_opt.design.speed import SpeedProfile, traversal_time
 from rover_opt.rover.dynamics import RouteTerms, RoverModel
 from rover_opt.rover.power import battery_power
-from rover_opt.rover.stability import route_tipover
+from rover_opt.rover.stability_route import route_tipover
 from rover_opt.rover.stress import route_stresses
 from rover_opt.rover.traction import TractionController, describe
 

@@ -152,44 +152,10 @@ def support(model: RoverModel, c: np.ndarray, theta: np.ndarray | None = None,
                     tr, lateral)
 
 
-def route_tipover(model: RoverModel, C: np.ndarray, theta: np.ndarray,
-                  track: float | None = None, lateral: float = 0.0,
-                  N0: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """The tip-over angles (deg) at every state ``C`` (n, nc) of a route: ``side_slope`` with
-    the suspension free (:class:`FreeSideSlope`, the lesser side; ``N0`` (n, nw): the planar
-    normal forces, N, default those of zero torques), and of the support polygon (the
-    suspension locked) ``side_slope_locked``, ``uphill``, ``downhill`` and ``least``; NaN
-    everywhere for a rover without a track (no ``three_d.track`` and none given)."""
-    n = len(C)
-    keys = ("side_slope", "side_slope_locked", "uphill", "downhill", "least")
-    if track is None and model.rover.three_d.track is None:
-        return {k: np.full(n, math.nan) for k in keys}
-    tr = _track(model, track)
-    ground = np.asarray(model.kin.contact_fun.map(n)(c=C.T, theta=theta)["ground"], float)
-    cgm = model.cg.map(n)(c=C.T, theta=theta)
-    cg, mass = np.asarray(cgm["cg"], float), np.asarray(cgm["mass"], float).ravel()
-    if N0 is None:
-        N0 = rest_loads(model, C, theta)
-    free = FreeSideSlope(model, tr, lateral)
-    nw = model.nw
-    out = {k: np.empty(n) for k in keys}
-    for i in range(n):
-        s = _support(model, ground[:, i * nw:(i + 1) * nw], cg[:, i], float(mass[i]), tr,
-                     lateral)
-        left, right = (s.tipover_angle(p)[0] for p in (1.5 * math.pi, 0.5 * math.pi))
-        out["side_slope_locked"][i] = math.degrees(min(left, right))
-        out["uphill"][i] = math.degrees(s.tipover_angle(math.pi)[0])
-        out["downhill"][i] = math.degrees(s.tipover_angle(0.0)[0])
-        out["least"][i] = math.degrees(s.least_tipover_angle()[0])
-        out["side_slope"][i] = min(free.at(C[i], theta, N0[i]))
-    return out
-
-
 def rest_loads(model: RoverModel, C: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """The planar normal forces (n, nw), N, at states ``C`` at rest with zero torques: the
     loads of gravity alone, exact on flat ground."""
-    T = model.evaluate_route(C, theta)
-    return np.array([T.at(i).ground_forces(0.0, np.zeros(model.nw))[0] for i in range(len(C))])
+    return np.array(model.evaluate_route(C, theta).Nx0, dtype=float)  # u = 0, τ = 0
 
 
 def _track(model: RoverModel, track: float | None) -> float:
@@ -259,8 +225,8 @@ def _hull(xz: np.ndarray) -> list[int]:
     return lower[:-1] + upper[:-1]
 
 
-__all__ = ["POLAR_DIRECTIONS", "FreeSideSlope", "Support", "rest_loads", "route_tipover",
-           "side_slope_free", "support"]
+__all__ = ["POLAR_DIRECTIONS", "FreeSideSlope", "Support", "rest_loads", "side_slope_free",
+           "support"]
 
 
 # ---- the side slope with the suspension free ---------------------------------------------------

@@ -16,7 +16,8 @@ from rover_opt.core.errors import ConfigError
 from rover_opt.design.checks import GeometricChecks, reference_pose
 from rover_opt.design.limits import Limits
 from rover_opt.design.study import load_study
-from rover_opt.rover.stability import route_tipover, support
+from rover_opt.rover.stability import support
+from rover_opt.rover.stability_route import route_tipover
 from tests.common import BUMP, CEDRA, ROOT
 
 SIDE = ROOT / "studies" / "cedra_side_slope.yaml"
