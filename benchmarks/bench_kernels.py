@@ -41,10 +41,9 @@ def main() -> None:
                        load_terrain(ROOT / "configs/bump.yaml"))
     th = model.theta0
     t0 = time.perf_counter()
+    compiled = model.compile_kernels()
     ker = model.kernel("terms")
-    model.kin.advance_kernel()
     t_compile = time.perf_counter() - t0
-    compiled = ker.is_a("External")
     route = build_route(model, th, step=1e-3)
     C = route.C
     n = len(C)

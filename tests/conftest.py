@@ -1,6 +1,9 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# No background compiles of the kernels of each test's ground (two workers' CPU is for the
+# tests; a cached kernel is still loaded): tests/core/test_compiled.py turns them on.
+os.environ.setdefault("ROVER_OPT_BACKGROUND", "0")
 
 
 import pytest  # noqa: E402

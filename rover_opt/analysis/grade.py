@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from rover_opt.analysis.friction import FrictionSolver
+from rover_opt.core.compiled import cache_only
 from rover_opt.core.util import raise_if_interrupted
 from rover_opt.ground.soil import Soil
 from rover_opt.ground.terrain_file import terrain_from_dict
@@ -98,15 +99,15 @@ def crossed(rover: RoverDescription, angle_deg: float, soil: Soil | None, speed:
         terrain = dataclasses.replace(terrain, soil=soil, _cache={})
     m = RoverModel(rover, terrain)
     lo, hi = m.kin.route(m.theta0)
-    C = m.kin.march(np.linspace(lo, hi, STATES), m.theta0)
-    T = m.evaluate_route(C, m.theta0)
+    with cache_only():  # one slope tried: its kernels' compile would not pay
+        C = m.kin.march(np.linspace(lo, hi, STATES), m.theta0)
+        T = m.evaluate_route(C, m.theta0)
     out = {}
     if soil is None:
-        fs = FrictionSolver(m)
-        needs = [fs.at(T.at(i), speed) for i in range(STATES)]
+        opt, eq, _, _ = FrictionSolver(m).route(T, speed)
         mu = rover.ground.mu
-        for mode in MODES:
-            worst = max(getattr(n, mode) for n in needs)
+        for mode, need in zip(MODES, (opt, eq), strict=True):
+            worst = float(np.max(need))
             out[mode] = worst <= mu
             if why:
                 out[mode] = None if worst <= mu else (

@@ -21,6 +21,11 @@ ROVER_OPT_CACHE
     ``~/.cache/rover_opt``).
 ROVER_OPT_CC
     The C compiler (default ``$CC``, else ``cc``).
+ROVER_OPT_BACKGROUND
+    ``0``: a kernel asked for in the background (the model's terms, rates and Newton step,
+    which depend on the ground) is not compiled at all where it is not cached: the virtual
+    machine serves it. Default on: it is compiled by one background thread while the virtual
+    machine serves it, and loaded once done (the next run on that ground finds it cached).
 ROVER_OPT_KERNELS
     ``0``: the legacy path everywhere (the LAPACK LU terms in CasADi's virtual machine, the
     Python Newton march and one traction QP per state); the same as
@@ -30,6 +35,7 @@ ROVER_OPT_KERNELS
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import logging
 import os
@@ -95,6 +101,21 @@ def use_kernels(on: bool) -> Iterator[None]:
         yield
     finally:
         _kernels.pop()
+
+
+_background_mode = [True]
+
+
+@contextmanager
+def cache_only() -> Iterator[None]:
+    """Inside, a function asked for in the background is loaded if cached and otherwise left
+    to the virtual machine, not queued: for models of one evaluation (a step height or a
+    slope tried by a bisection), whose compile would never pay."""
+    _background_mode.append(False)
+    try:
+        yield
+    finally:
+        _background_mode.pop()
 
 
 def enabled() -> bool:
@@ -209,6 +230,7 @@ def _run_compiler(cmd: list[str]) -> subprocess.CompletedProcess:
     cc1, as, ld) on any exception: Ctrl-C, a worker's SIGTERM."""
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
+    _RUNNING.add(p)
     try:
         with _terminate_as_exit():
             out, err = p.communicate()
@@ -219,6 +241,8 @@ def _run_compiler(cmd: list[str]) -> subprocess.CompletedProcess:
             pass
         p.wait()
         raise
+    finally:
+        _RUNNING.discard(p)
     return subprocess.CompletedProcess(cmd, p.returncode, out, err)
 
 
@@ -247,7 +271,7 @@ def _build(f: ca.Function, so: Path, cc: str, flags: tuple[str, ...]) -> None:
 
 
 def compile_function(f: ca.Function, key: str | None = None, flags: tuple[str, ...] = CFLAGS,
-                     build: bool = True) -> ca.Function:
+                     build: bool = True, background: bool = False) -> ca.Function:
     """``f`` as compiled C (generated, compiled once and cached), else ``f`` itself.
 
     Parameters
@@ -262,6 +286,11 @@ def compile_function(f: ca.Function, key: str | None = None, flags: tuple[str, .
         The compiler's options (:data:`CFLAGS`, :data:`CFLAGS_LARGE`); part of the key.
     build : bool
         False: only load a library already in the cache, else return ``f`` (no warning).
+    background : bool
+        Where not cached, return ``f`` now and compile it in a background thread (unless
+        ``ROVER_OPT_BACKGROUND=0``); :func:`upgraded` then gives the compiled function once
+        it is loaded. For functions of one ground (a step height tried, a user's new course)
+        whose compile would cost more than the virtual machine's whole run.
 
     Returns
     -------
@@ -303,6 +332,10 @@ def compile_function(f: ca.Function, key: str | None = None, flags: tuple[str, .
         if g is None:
             if not build:
                 return f
+            if background:
+                if _background_mode[-1] and _switch("ROVER_OPT_BACKGROUND"):
+                    _BACKGROUND.submit(f, so, cc, flags, d)
+                return f
             _discard(so)
             step = "compiling"
             _build(f, so, cc, flags)
@@ -317,5 +350,89 @@ def compile_function(f: ca.Function, key: str | None = None, flags: tuple[str, .
     return g
 
 
-__all__ = ["CFLAGS", "CFLAGS_LARGE", "STATS", "cache_dir", "compile_function", "compiler",
-           "digest", "enabled", "kernels_on", "use_kernels"]
+class _Background:
+    """One daemon thread compiling queued functions in turn (one compiler at a time beside
+    the work); a compile still running when the process exits is killed (atexit)."""
+
+    def __init__(self) -> None:
+        self.queue: list[tuple[ca.Function, Path, str, tuple[str, ...], str]] = []
+        # id(f) -> (f, digest) of a function the VM serves meanwhile (f held: ids stay unique)
+        self.pending: dict[int, tuple[ca.Function, str]] = {}
+        self.cond = threading.Condition()
+        self.thread: threading.Thread | None = None
+        self.busy = False
+
+    def submit(self, f: ca.Function, so: Path, cc: str, flags: tuple[str, ...], d: str
+               ) -> None:
+        with self.cond:
+            self.pending[id(f)] = (f, d)
+            if any(job[4] == d for job in self.queue):
+                return
+            self.queue.append((f, so, cc, flags, d))
+            if self.thread is None:
+                self.thread = threading.Thread(target=self._run, name="rover_opt-compile",
+                                               daemon=True)
+                self.thread.start()
+            self.cond.notify()
+
+    def _run(self) -> None:
+        while True:
+            with self.cond:
+                self.busy = False
+                while not self.queue:
+                    self.cond.wait()
+                f, so, cc, flags, d = self.queue.pop(0)
+                self.busy = True
+            try:
+                if not (so.exists() and _verified(so)):
+                    _discard(so)
+                    _build(f, so, cc, flags)
+                    STATS["compiled"] += 1
+                g = ca.external(f.name(), str(so))
+            except Exception as err:  # the VM goes on serving it
+                log.debug("background compile of %s failed: %s", f.name(), err)
+                continue
+            with _lock:
+                _loaded[d] = g
+
+    def wait(self, timeout: float = 600.0) -> bool:
+        """Block until the queue is empty and nothing is compiling (tests): True if so."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            with self.cond:
+                if not self.queue and not self.busy:
+                    return True
+            time.sleep(0.05)
+        return False
+
+
+_RUNNING: set[subprocess.Popen] = set()
+_BACKGROUND = _Background()
+
+
+@atexit.register
+def _kill_running_compilers() -> None:
+    for p in list(_RUNNING):
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+
+def upgraded(f: ca.Function) -> ca.Function:
+    """The compiled form of ``f`` once its background compile is loaded, else ``f``."""
+    entry = _BACKGROUND.pending.get(id(f))
+    if entry is None or entry[0] is not f:
+        return f
+    with _lock:
+        return _loaded.get(entry[1], f)
+
+
+def wait_for_background(timeout: float = 600.0) -> bool:
+    """Wait for the background compiles (tests and benchmarks): True when all are done."""
+    return _BACKGROUND.wait(timeout)
+
+
+__all__ = ["CFLAGS", "CFLAGS_LARGE", "STATS", "cache_dir", "cache_only", "compile_function",
+           "compiler", "digest", "enabled", "kernels_on", "upgraded", "use_kernels",
+           "wait_for_background"]

@@ -16,22 +16,21 @@ per-node functions stay small).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from rover_opt.core.compiled import compile_function, kernels_on
+from rover_opt.core.compiled import compile_function, kernels_on, upgraded
 from rover_opt.core.expr import evaluate
 from rover_opt.ground.terrain import REFERENCE_TERRAIN, Terrain, check_route
 from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.description import RoverDescription
 from rover_opt.rover.kinematics import Kinematics
 from rover_opt.rover.rover_file import load_rover
-
-GRAVITY = 9.81
+from rover_opt.rover.terms import _MATRICES, _SCALARS, GRAVITY, TERM_NAMES, RouteTerms, Terms
 
 
 @dataclass(frozen=True)
@@ -96,101 +95,6 @@ class SpringElement:
         """∂V/∂q = tension·(R/|R|)·dR for the rates ``dR`` = ∂R/∂q (2×n): the spring's term
         k·K of eq. 54 when ``dR`` is the partial velocity of R."""
         return self.tension * ca.mtimes(self.R.T, dR) / self.length
-
-
-@dataclass(frozen=True)
-class Terms:
-    """Eq. 54's coefficients and the ground-force maps at one assembled state.
-
-    Attributes
-    ----------
-    M : float
-        Generalized mass, kg.
-    N : float
-        Velocity coefficient (N = ½·dM/dσ), kg/m.
-    W : float
-        Gravity coefficient (g·W is the weight's generalized force), kg.
-    kK : float
-        Spring term k·K, N.
-    E : ndarray (nw,)
-        Torque coefficients E_j = ∂(θ̇_carrier − φ̇_j)/∂u, 1/m.
-    Nx0, Nx2 : ndarray (nw,)
-        Normal forces at τ = 0: N_j = Nx0 + Nx2·u² + Ntau·τ, N and N·s²/m².
-    Ntau : ndarray (nw, nw)
-        ∂N_j/∂τ_k, 1/m.
-    fx0, fx2, ftau : ndarray
-        The same for the friction forces f_j (positive forward).
-    G : ndarray (nc,)
-        Rates dc/dσ along the reference wheel's arc length σ.
-    g_s : float
-        dx_ref/dσ.
-    """
-
-    M: Any
-    N: Any
-    W: Any
-    kK: Any
-    E: Any
-    Nx0: Any
-    Nx2: Any
-    Ntau: Any
-    fx0: Any
-    fx2: Any
-    ftau: Any
-    G: Any
-    g_s: Any
-
-    def udot(self, u: float, tau: np.ndarray) -> float:
-        """Acceleration from eq. 54: u̇ = (τ·E − N·u² − g·W − kK)/M, m/s²."""
-        return float((np.dot(tau, self.E) - self.required_drive(u, 0.0)) / self.M)
-
-    def required_drive(self, u: float, udot: float) -> float:
-        """Right side of eq. 54, M·u̇ + N·u² + g·W + kK: the τ·E needed, N."""
-        return float(self.M * udot + self.N * u**2 + GRAVITY * self.W + self.kK)
-
-    def ground_forces(self, u: float, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Normal and friction forces N_j, f_j (N) at speed ``u`` (m/s) and torques ``tau``
-        (N·m), with u̇ from eq. 54."""
-        tau = np.asarray(tau, dtype=float)
-        return (self.Nx0 + self.Nx2 * u**2 + self.Ntau @ tau,
-                self.fx0 + self.fx2 * u**2 + self.ftau @ tau)
-
-
-TERM_NAMES = tuple(f.name for f in fields(Terms))
-_SCALARS = ("M", "N", "W", "kK", "g_s")
-_MATRICES = ("Ntau", "ftau")
-
-
-@dataclass(frozen=True)
-class RouteTerms:
-    """:class:`Terms` at many states: the same fields with the state as first axis
-    (M (n,), E (n, nw), Ntau (n, nw, nw), G (n, nc)…)."""
-
-    M: np.ndarray
-    N: np.ndarray
-    W: np.ndarray
-    kK: np.ndarray
-    E: np.ndarray
-    Nx0: np.ndarray
-    Nx2: np.ndarray
-    Ntau: np.ndarray
-    fx0: np.ndarray
-    fx2: np.ndarray
-    ftau: np.ndarray
-    G: np.ndarray
-    g_s: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.M)
-
-    def slice(self, lo: int, hi: int) -> RouteTerms:
-        """The terms of states ``lo`` … ``hi − 1``."""
-        return RouteTerms(**{k: getattr(self, k)[lo:hi] for k in TERM_NAMES})
-
-    def at(self, i: int) -> Terms:
-        """The terms of state ``i``."""
-        return Terms(**{k: (float(getattr(self, k)[i]) if k in _SCALARS
-                            else getattr(self, k)[i]) for k in TERM_NAMES})
 
 
 class RoverModel:
@@ -424,8 +328,22 @@ class RoverModel:
         cache = self.__dict__.setdefault("_kernels", {})
         if name not in cache:
             f = {"terms": self.terms, "rates": self.rates}[name]
-            cache[name] = compile_function(f, f"{name}_{self.rover.name}")
+            # Compiled where cached; else the VM now and a compile in the background (on new
+            # ground the VM's whole run costs less than the compile: docs/model.md §15.6).
+            cache[name] = compile_function(f, f"{name}_{self.rover.name}", background=True)
+        else:
+            cache[name] = upgraded(cache[name])
         return cache[name]
+
+    def compile_kernels(self) -> bool:
+        """Compile the :meth:`kernel` functions and the march's Newton step now, waiting for
+        the compiler (not in the background): True when all three run compiled."""
+        ks = self.__dict__.setdefault("_kernels", {})
+        for name, f in (("terms", self.terms), ("rates", self.rates)):
+            ks[name] = compile_function(f, f"{name}_{self.rover.name}")
+        adv = self.kin._advance_kernel = compile_function(self.kin._advance_sx(),
+                                                          f"advance_{self.rover.name}")
+        return all(k.is_a("External") for k in (ks["terms"], ks["rates"], adv))
 
     def eliminate(self, Mr: Any, Nr: Any, Wr: Any, kKr: Any, Er: Any) -> dict[str, Any]:
         """Eliminate u̇ with eq. 54 (paper eqs. 63–66).
@@ -487,7 +405,8 @@ class RoverModel:
         """``terms`` mapped over ``n`` states (cached): the compiled kernel
         (:meth:`kernel`), or the LAPACK LU original under ``use_kernels(False)``."""
         cache = self.__dict__.setdefault("_maps", {})
+        f = self.kernel("terms")
         key = (n, kernels_on())
-        if key not in cache:
-            cache[key] = self.kernel("terms").map(n)
-        return cache[key]
+        if key not in cache or cache[key][0] is not f:  # a background compile came in
+            cache[key] = (f, f.map(n))
+        return cache[key][1]

@@ -16,7 +16,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from rover_opt.core.compiled import compile_function, kernels_on
+from rover_opt.core.compiled import compile_function, kernels_on, upgraded
 from rover_opt.core.errors import AssemblyError
 from rover_opt.core.expr import evaluate
 from rover_opt.core.util import raise_if_interrupted
@@ -302,7 +302,10 @@ class Kinematics:
         residual on a path with corners, where :meth:`assemble` would have halved it."""
         if "_advance_kernel" not in self.__dict__:
             self._advance_kernel = compile_function(self._advance_sx(),
-                                                    f"advance_{self.rover.name}")
+                                                    f"advance_{self.rover.name}",
+                                                    background=True)
+        else:
+            self._advance_kernel = upgraded(self._advance_kernel)
         return self._advance_kernel
 
     def _advance_sx(self) -> ca.Function:

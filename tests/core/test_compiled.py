@@ -13,7 +13,7 @@ from rover_opt.core import compiled as comp
 from rover_opt.core.compiled import compile_function, use_kernels
 from rover_opt.rover.dynamics import TERM_NAMES
 from rover_opt.rover.traction import TractionController
-from tests.common import BUMP, ROOT
+from tests.common import BUMP, ROOT, default_sigint
 
 HAVE_CC = comp.compiler() is not None
 needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler")
@@ -47,6 +47,7 @@ def test_compiled_terms_agree_with_the_vm_along_the_route(request, which, bump_r
     model = request.getfixturevalue("bump_model" if which == "cedra" else "rocker_model")
     route = bump_route if which == "cedra" else build_route(model, step=5e-3)
     C, th = route.C, model.theta0
+    assert model.compile_kernels()  # not left to the background
     ker = model.kernel("terms")
     assert ker.is_a("External")  # really compiled, not the fallback
     n = len(C)
@@ -69,6 +70,7 @@ def test_compiled_march_matches_the_python_newton(bump_model):
     th = bump_model.theta0
     lo, hi = bump_model.kin.route(th)
     xs = np.linspace(lo, hi, 400)
+    assert bump_model.compile_kernels()
     assert bump_model.kin.advance_kernel().is_a("External")
     C = bump_model.kin.march(xs, th)
     with use_kernels(False):
@@ -349,7 +351,8 @@ def test_a_stopped_compile_kills_the_compiler_and_leaves_no_build_folder(how, tm
             + "compile_function(ca.Function('f', [x], [x * x]))")
     env = {**os.environ, "ROVER_OPT_CACHE": str(cache), "ROVER_OPT_CC": str(cc),
            "ROVER_OPT_COMPILE": "1"}
-    p = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE)
+    p = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE,
+                         preexec_fn=default_sigint)
     t0 = time.monotonic()
     while not pidfile.exists() or not pidfile.read_text().strip():
         assert time.monotonic() - t0 < 30 and p.poll() is None
@@ -392,3 +395,55 @@ def test_an_unknown_switch_value_is_taken_as_on_with_one_warning(monkeypatch):
     msgs = [r.getMessage() for r in records]
     assert msgs == ["ROVER_OPT_COMPILE='garbage' is not one of 1, true, yes, on, 0, false, no, "
                     "off: taken as on"]
+
+
+@needs_cc
+def test_new_ground_runs_in_the_vm_while_its_kernels_compile_in_the_background(
+        tmp_path, monkeypatch, fresh_warning, cedra):
+    """A bump of a height no other test uses (its kernels are in no cache): the first route
+    runs in the VM at once, the kernels come in from the background with the same numbers,
+    and the next process finds them cached."""
+    from rover_opt.ground.features import Bump
+    from rover_opt.ground.terrain import Terrain
+
+    monkeypatch.setenv("ROVER_OPT_CACHE", str(tmp_path))
+    monkeypatch.setenv("ROVER_OPT_BACKGROUND", "1")
+    terrain = Terrain((Bump(0.0731, 0.4, 0.0),), name="odd bump")
+    m = RoverModel(cedra, terrain)
+    xs = np.linspace(*m.kin.route(m.theta0), 200)
+    C = m.kin.march(xs, m.theta0)
+    T = m.evaluate_route(C, m.theta0)
+    assert not m.kernel("terms").is_a("External")  # served by the VM meanwhile
+    assert comp.wait_for_background(300)
+    assert m.kernel("terms").is_a("External") and m.kin.advance_kernel().is_a("External")
+    C2 = m.kin.march(xs, m.theta0)
+    T2 = m.evaluate_route(C2, m.theta0)
+    assert np.abs(C2 - C).max() < 1e-12
+    for k in TERM_NAMES:
+        assert rel_err(getattr(T2, k), getattr(T, k)) <= REL, k
+    assert len(list(tmp_path.glob("terms_*.so"))) == 1
+    assert len(list(tmp_path.glob("advance_*.so"))) == 1
+    monkeypatch.setattr(comp, "_loaded", {})  # a new process: loaded from the cache at once
+    again = RoverModel(cedra, terrain)
+    assert again.kernel("terms").is_a("External")
+
+
+def test_one_off_ground_queues_no_compile(tmp_path, monkeypatch, fresh_warning, cedra):
+    """Inside cache_only() (a climb's step heights), and with ROVER_OPT_BACKGROUND=0, a
+    kernel that is not cached is the VM and nothing is compiled."""
+    from rover_opt.ground.features import Bump
+    from rover_opt.ground.terrain import Terrain
+
+    monkeypatch.setenv("ROVER_OPT_CACHE", str(tmp_path))
+    for how, height in (("cache_only", 0.0611), ("env", 0.0612)):
+        monkeypatch.setenv("ROVER_OPT_BACKGROUND", "1" if how == "cache_only" else "0")
+        m = RoverModel(cedra, Terrain((Bump(height, 0.4, 0.0),), name="one-off"))
+        queued = len(comp._BACKGROUND.pending)
+        if how == "cache_only":
+            with comp.cache_only():
+                ker = m.kernel("terms")
+        else:
+            ker = m.kernel("terms")
+        assert ker is m.terms and len(comp._BACKGROUND.pending) == queued, how
+    assert comp.wait_for_background(60)
+    assert not list(tmp_path.glob("*.so"))
