@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from rover_opt.analysis.friction import MODES, friction_profile
+from rover_opt.core.compiled import cache_only
 from rover_opt.core.errors import AssemblyError
 from rover_opt.ground.features import Step
 from rover_opt.ground.terrain import Terrain
@@ -34,6 +35,10 @@ class ClimbResult:
         height → why it was not crossed, where the linkage could not be assembled on it.
     at_limit : dict
         mode → True when the highest step tried (``upper_bound_m``) was crossed.
+    bracket : dict
+        mode → (highest step crossed, lowest step not crossed), m, over every evaluation
+        (the latter inf when every step tried was crossed): the height is known to within
+        their difference.
     """
 
     height_m: dict[str, float]
@@ -45,11 +50,15 @@ class ClimbResult:
     evaluations: list[tuple[float, float, float]]
     at_limit: dict[str, bool]
     notes: dict[float, str] = field(default_factory=dict)
+    bracket: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {m: {"height_m": self.height_m[m],
                                    "height_over_r": self.height_over_r[m],
-                                   "at_upper_bound": self.at_limit[m]} for m in MODES}
+                                   "at_upper_bound": self.at_limit[m],
+                                   **({"crossed_m": self.bracket[m][0],
+                                       "not_crossed_m": _num(self.bracket[m][1])}
+                                      if m in self.bracket else {})} for m in MODES}
         out.update({"mu": self.mu, "speed_m_s": self.speed, "wheel_radius_m": self.radius,
                     "upper_bound_m": self.upper_bound_m,
                     "evaluations": [{"height_m": h, "mu_required_optimal": _num(a),
@@ -76,7 +85,8 @@ def step_need(rover: Any, height: float, speed: float = 0.0, step: float = 2e-3,
     # At rest friction_profile takes the exact path (exact_model); at a speed the smoothed one.
     m = RoverModel(rover, T, exact=speed == 0)
     try:
-        prof = friction_profile(m, theta, speed, step)
+        with cache_only():  # one height tried: its kernels' compile would not pay
+            prof = friction_profile(m, theta, speed, step)
     except AssemblyError as e:
         if notes is not None:
             notes[float(height)] = str(e).split(": ", 1)[-1]
@@ -131,16 +141,13 @@ def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: f
     heights: dict[str, float] = {}
     at_limit: dict[str, bool] = {}
     for k, mode in enumerate(MODES):
-        lo, hi = 0.0, hi_lim
-        if mode == "equal" and heights["optimal"] < hi_lim:
-            # Equal torques are among all torques: they climb no higher.
-            hi = heights["optimal"]
-            if need(hi)[k] <= mu:
-                heights[mode], at_limit[mode] = hi, False
+        # What earlier evaluations (both modes are computed at every height) already say.
+        lo, hi = _bracket(cache, k, mu, hi_lim)
+        if math.isinf(hi):
+            if need(hi_lim)[k] <= mu:
+                heights[mode], at_limit[mode] = hi_lim, True
                 continue
-        elif need(hi)[k] <= mu:
-            heights[mode], at_limit[mode] = hi, True
-            continue
+            hi = hi_lim
         at_limit[mode] = False
         while hi - lo > tol:
             mid = 0.5 * (lo + hi)
@@ -149,9 +156,20 @@ def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: f
             else:
                 hi = mid
         heights[mode] = lo
+    bracket = {m: _bracket(cache, k, mu, hi_lim) for k, m in enumerate(MODES)}
     evals = sorted((h, a, b) for h, (a, b) in cache.items())
     return ClimbResult(heights, {m: heights[m] / r for m in MODES}, mu, float(speed), r,
-                       hi_lim, evals, at_limit, notes)
+                       hi_lim, evals, at_limit, notes, bracket)
+
+
+def _bracket(cache: dict[float, tuple[float, float]], k: int, mu: float, upper: float
+             ) -> tuple[float, float]:
+    """(highest height crossed, lowest not crossed above it) in mode ``k`` among the
+    evaluations (0 and inf where there are none; a flat floor is crossed)."""
+    crossed = [h for h, v in cache.items() if v[k] <= mu]
+    lo = max(crossed, default=0.0)
+    hi = min((h for h, v in cache.items() if v[k] > mu and h > lo), default=math.inf)
+    return lo, hi
 
 
 __all__ = ["ClimbResult", "climb_height", "step_need"]

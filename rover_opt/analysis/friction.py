@@ -67,6 +67,10 @@ class FrictionSolver:
         Least normal force, N (default: the description's).
     """
 
+    #: False: :meth:`route` goes state by state even on the kernel path (benchmarks compare
+    #: the two in one process; ``use_kernels(False)`` selects it too).
+    batched = True
+
     def __init__(self, model: RoverModel, N_min: float | None = None):
         R = model.rover
         self.N_min = R.ground.N_min if N_min is None else float(N_min)
@@ -118,7 +122,7 @@ class FrictionSolver:
         n = len(T)
         u = np.broadcast_to(np.asarray(u, dtype=float), (n,))
         udot = np.broadcast_to(np.asarray(udot, dtype=float), (n,))
-        if kernels_on():
+        if kernels_on() and self.batched:
             return route_needs(self, T, u, udot)
         opt, eq = np.empty(n), np.empty(n)
         to, te = np.empty((n, self.nw)), np.empty((n, self.nw))

@@ -346,6 +346,13 @@ def test_cart_climb_height_matches_the_hand_balance(cart):
             lo, hi = (mid, hi) if worst(mid, k) <= mu else (lo, mid)
         assert res.height_m[mode] == pytest.approx(lo, abs=6e-4), mode
         assert res.height_over_r[mode] == pytest.approx(res.height_m[mode] / R)
+        # The bracket reported holds the hand-balance height (to its 1.5e-6 m) and is as
+        # narrow as the tolerance asked for.
+        crossed, failed = res.bracket[mode]
+        assert crossed == res.height_m[mode] and crossed - 2e-6 <= lo <= failed + 2e-6
+        assert 0 < failed - crossed <= 4e-4
+        d = res.as_dict()[mode]
+        assert (d["crossed_m"], d["not_crossed_m"]) == (crossed, failed)
     assert res.height_m["equal"] <= res.height_m["optimal"]
 
 
