@@ -31,6 +31,13 @@ def cart_dict() -> dict:
     }
 
 
+def default_sigint() -> None:
+    """``preexec_fn`` of a child that a test sends Ctrl-C: SIGINT as at a terminal, even when
+    the tests themselves run where it is ignored (a background job of a script)."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def assemble_at(model, x2, step=2e-3):
     lo, _ = model.kin.route(model.theta0)
     xs = np.linspace(lo, x2, max(2, int((x2 - lo) / step) + 1))

@@ -334,8 +334,15 @@ def test_progress_monitors_survive_solvers_built_later(small):
 
 def test_an_old_ctrl_c_does_not_stop_a_later_library_solve(small):
     """In a notebook, a Ctrl-C that interrupted one solve must not stop the next one."""
+    import signal
+
     from rover_opt.core import util
 
-    util._INTERRUPTED.set()  # as left by an interrupted earlier call
-    res = small.solve({"energy": 1.0}, tol=1e-4, max_iter=2)
+    # A notebook's Ctrl-C raises KeyboardInterrupt (the tests may run where it is ignored).
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        util._INTERRUPTED.set()  # as left by an interrupted earlier call
+        res = small.solve({"energy": 1.0}, tol=1e-4, max_iter=2)
+    finally:
+        signal.signal(signal.SIGINT, old)
     assert res.stats["iterations"] == 2 and not util.interrupted()

@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from rover_opt.design.sweep import run_pareto
-from tests.common import ROOT
+from tests.common import ROOT, default_sigint
 
 ENERGY = ROOT / "studies" / "cedra_energy.yaml"
 
@@ -21,7 +21,8 @@ ENERGY = ROOT / "studies" / "cedra_energy.yaml"
 def _start(*args: str) -> subprocess.Popen:
     env = {**os.environ, "MPLBACKEND": "Agg"}
     return subprocess.Popen([sys.executable, "-m", "rover_opt.cli", *args], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=default_sigint)
 
 
 def _wait_for(p: subprocess.Popen, text: bytes, timeout: float = 60.0) -> bytes:
