@@ -34,7 +34,7 @@ from rover_opt.analysis.crossing import (
     reparameterized,
     with_kink_states,
 )
-from rover_opt.analysis.friction_batch import _LP_TOL, route_needs
+from rover_opt.analysis.friction_batch import _LP_TOL, START_RATIO, route_needs
 from rover_opt.core.compiled import kernels_on
 from rover_opt.core.errors import AssemblyError, SolverError
 from rover_opt.core.util import quiet_stdout, raise_if_interrupted
@@ -204,11 +204,13 @@ class FrictionSolver:
                 return math.inf, tau
         slack = viol + 1e-9 * scale
         hi, _ = self._ratio(tau, N0, f0, Nt, ft, tol=2 * slack)
-        # No finite ratio yet (a wheel at zero load that needs friction): trial λ from 10 up,
-        # until some τ beats one (or none does up to 1e6: then no friction suffices).
-        found = math.isfinite(hi)
+        # No finite ratio yet (a wheel at zero load that needs friction), or one above
+        # START_RATIO (a wheel barely loaded: at λ = 1e15 the step LP's rows lose f to
+        # rounding and it "certifies" the start): trial λ from START_RATIO up, until some τ
+        # beats one (or none does up to 1e6: then no friction suffices).
+        found = hi <= START_RATIO
         if not found:
-            hi = 10.0
+            hi = START_RATIO
         # Each LP at λ just below the best ratio found: is there τ with |f_j| − λ·N_j < 0 for
         # every wheel? Its rows are divided by N_j at the last τ (positive, so the answer is
         # the same; the τ it returns is then balanced, and the steps converge superlinearly:

@@ -34,6 +34,9 @@ class FrictionSolver(Protocol):
     def solve_lp(self, kind: str, args: dict) -> np.ndarray: ...
 
 _LP_TOL = 1e-10
+#: The largest ratio of a first iterate the Dinkelbach steps start from; above it (or where
+#: it is infinite) trial λ = 10, 100, … until some τ beats one.
+START_RATIO = 10.0
 _MAPS: dict[tuple[str, int, int], ca.Function] = {}
 
 
@@ -192,8 +195,8 @@ def _optimal(solver: FrictionSolver, idx: np.ndarray, b: np.ndarray, lim: np.nda
     tau_out[idx] = tau
     slack = viol + 1e-9 * scale
     hi, N = _ratio(Nmin, tau, N0, f0, Nt, ft, 2 * slack)
-    found = np.isfinite(hi)
-    hi[~found] = 10.0
+    found = hi <= START_RATIO  # as FrictionSolver._optimal: trial λ above it
+    hi[~found] = START_RATIO
     act = np.flatnonzero(feasible)
     g2 = np.tile(np.r_[np.zeros(nw), 1.0], (m, 1))
     for _ in range(200):

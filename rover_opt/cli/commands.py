@@ -130,7 +130,8 @@ def cmd_climb(args: argparse.Namespace) -> int:
             more = (" (the tallest step tried: at least this)" if v["at_upper_bound"] else
                     f" (crossed {v['crossed_m']:.4f} m, not {v['not_crossed_m']:.4f} m)")
             print(f"climb {mode:<8} {v['height_m']:.4f} m = {v['height_over_r']:.3f} r{more}")
-        print(f"with mu = {res.mu:g} at {res.speed:g} m/s, {len(res.evaluations)} steps tried")
+        n = len(res.evaluations)
+        print(f"with mu = {res.mu:g} at {res.speed:g} m/s, {n} step{'s' * (n != 1)} tried")
     return 0
 
 

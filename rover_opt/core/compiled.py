@@ -225,11 +225,13 @@ def _terminate_as_exit() -> Iterator[None]:
         signal.signal(signal.SIGTERM, old)
 
 
-def _run_compiler(cmd: list[str]) -> subprocess.CompletedProcess:
+def _run_compiler(cmd: list[str], tmp: str | None = None) -> subprocess.CompletedProcess:
     """Run the compiler in its own process group and kill the whole group (the driver and
-    cc1, as, ld) on any exception: Ctrl-C, a worker's SIGTERM."""
+    cc1, as, ld) on any exception: Ctrl-C, a worker's SIGTERM. Its temporary files go to
+    ``tmp`` (the build folder), which is removed even when the compiler is killed."""
+    env = None if tmp is None else {**os.environ, "TMPDIR": tmp}
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
+                         start_new_session=True, env=env)
     _RUNNING.add(p)
     try:
         with _terminate_as_exit():
@@ -259,7 +261,7 @@ def _build(f: ca.Function, so: Path, cc: str, flags: tuple[str, ...]) -> None:
         gen.generate(tmp + os.sep)  # the prefix is the folder: no chdir (threads)
         out = Path(tmp) / so.name
         cmd = [cc, *flags, "-o", str(out), str(Path(tmp) / name), "-lm"]
-        p = _run_compiler(cmd)
+        p = _run_compiler(cmd, tmp)
         if p.returncode != 0 or not out.is_file():
             detail = (p.stderr or p.stdout or "").strip()[:500] or f"exit {p.returncode}"
             raise RuntimeError(f"{' '.join(cmd)}: {detail}")
