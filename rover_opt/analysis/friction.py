@@ -204,13 +204,13 @@ class FrictionSolver:
                 return math.inf, tau
         slack = viol + 1e-9 * scale
         hi, _ = self._ratio(tau, N0, f0, Nt, ft, tol=2 * slack)
-        # No finite ratio yet (a wheel at zero load that needs friction), or one above
-        # START_RATIO (a wheel barely loaded: at λ = 1e15 the step LP's rows lose f to
-        # rounding and it "certifies" the start): trial λ from START_RATIO up, until some τ
-        # beats one (or none does up to 1e6: then no friction suffices).
+        # No finite ratio yet (a wheel at zero load that needs friction): trial λ from 10 up,
+        # until some τ beats one (or none does up to 1e6: then no friction suffices). The same
+        # from START_RATIO for a ratio above it (a wheel barely loaded: at λ = 1e15 the step
+        # LP's rows lose f to rounding and it "certifies" the start).
         found = hi <= START_RATIO
         if not found:
-            hi = START_RATIO
+            hi = START_RATIO if math.isfinite(hi) else 10.0
         # Each LP at λ just below the best ratio found: is there τ with |f_j| − λ·N_j < 0 for
         # every wheel? Its rows are divided by N_j at the last τ (positive, so the answer is
         # the same; the τ it returns is then balanced, and the steps converge superlinearly:

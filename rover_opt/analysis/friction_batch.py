@@ -34,9 +34,10 @@ class FrictionSolver(Protocol):
     def solve_lp(self, kind: str, args: dict) -> np.ndarray: ...
 
 _LP_TOL = 1e-10
-#: The largest ratio of a first iterate the Dinkelbach steps start from; above it (or where
-#: it is infinite) trial λ = 10, 100, … until some τ beats one.
-START_RATIO = 10.0
+#: The largest ratio of a first iterate the Dinkelbach steps start from (its LP rows keep f to
+#: rounding up to λ ≈ 1e8; at 1e15 they do not); above it trial λ = START_RATIO, ×10, …, and
+#: where it is infinite λ = 10, ×10, …, until some τ beats one (none up to 1e6: infinite).
+START_RATIO = 1e3
 _MAPS: dict[tuple[str, int, int], ca.Function] = {}
 
 
@@ -195,8 +196,8 @@ def _optimal(solver: FrictionSolver, idx: np.ndarray, b: np.ndarray, lim: np.nda
     tau_out[idx] = tau
     slack = viol + 1e-9 * scale
     hi, N = _ratio(Nmin, tau, N0, f0, Nt, ft, 2 * slack)
-    found = hi <= START_RATIO  # as FrictionSolver._optimal: trial λ above it
-    hi[~found] = START_RATIO
+    found = hi <= START_RATIO  # as FrictionSolver._optimal
+    hi[~found] = np.where(np.isfinite(hi[~found]), START_RATIO, 10.0)
     act = np.flatnonzero(feasible)
     g2 = np.tile(np.r_[np.zeros(nw), 1.0], (m, 1))
     for _ in range(200):
