@@ -4,7 +4,10 @@
 
 from __future__ import annotations
 
+import logging
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,6 +19,8 @@ from rover_opt.core.errors import AssemblyError
 from rover_opt.ground.features import Step
 from rover_opt.ground.terrain import Terrain
 from rover_opt.rover.dynamics import RoverModel
+
+log = logging.getLogger("rover_opt")
 
 
 @dataclass(frozen=True)
@@ -140,6 +145,17 @@ def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: f
 
     heights: dict[str, float] = {}
     at_limit: dict[str, bool] = {}
+    with _one_warning_for_kink_states():
+        _bisect(need, mu, hi_lim, tol, cache, heights, at_limit)
+    bracket = {m: _bracket(cache, k, mu, hi_lim) for k, m in enumerate(MODES)}
+    evals = sorted((h, a, b) for h, (a, b) in cache.items())
+    return ClimbResult(heights, {m: heights[m] / r for m in MODES}, mu, float(speed), r,
+                       hi_lim, evals, at_limit, notes, bracket)
+
+
+def _bisect(need: Any, mu: float, hi_lim: float, tol: float, cache: dict,
+            heights: dict[str, float], at_limit: dict[str, bool]) -> None:
+    """Each mode's bisection, from what the evaluations so far already say."""
     for k, mode in enumerate(MODES):
         # What earlier evaluations (both modes are computed at every height) already say.
         lo, hi = _bracket(cache, k, mu, hi_lim)
@@ -156,10 +172,29 @@ def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: f
             else:
                 hi = mid
         heights[mode] = lo
-    bracket = {m: _bracket(cache, k, mu, hi_lim) for k, m in enumerate(MODES)}
-    evals = sorted((h, a, b) for h, (a, b) in cache.items())
-    return ClimbResult(heights, {m: heights[m] / r for m in MODES}, mu, float(speed), r,
-                       hi_lim, evals, at_limit, notes, bracket)
+
+
+@contextmanager
+def _one_warning_for_kink_states() -> Iterator[None]:
+    """The crossings' warnings that one-sided kink states could not be placed, gathered into
+    one for the climb (every height tried would print its own)."""
+    seen: list[str] = []
+
+    class Gather(logging.Filter):
+        def filter(self, record: logging.LogRecord) -> bool:
+            if "could not be placed" in record.getMessage():
+                seen.append(record.getMessage())
+                return False
+            return True
+
+    f = Gather()
+    log.addFilter(f)
+    try:
+        yield
+    finally:
+        log.removeFilter(f)
+    if seen:
+        log.warning("%s (at %d of the step heights tried)", seen[0], len(seen))
 
 
 def _bracket(cache: dict[float, tuple[float, float]], k: int, mu: float, upper: float

@@ -574,3 +574,32 @@ def test_energy_against_friction_needed_front(tmp_path):
     end = f[f["kind"] == "min_b"].iloc[0]
     assert end["nlp_b"] == pytest.approx(end["mu_required_optimal"], rel=0.1)
     assert (f["nlp_b"] >= f["mu_required_optimal"] - 0.02).all()
+
+
+def test_climb_says_once_that_kink_states_could_not_be_placed(cart, monkeypatch, caplog):
+    """Every height tried whose crossing skips a one-sided kink state warns; the climb
+    gathers them into one warning that counts them."""
+    import logging
+
+    from rover_opt.analysis import climb as climb_mod
+
+    log = logging.getLogger("rover_opt")
+
+    def fake(rover, h, speed, step, th, notes=None):
+        log.warning("μ_req: 1 one-sided kink state(s) could not be placed (w2 after kink 1); "
+                    "the route maximum there is that of the nearest samples")
+        log.warning("something else")
+        return (h / 0.05, 2 * h / 0.05)  # crossed up to 0.03 m (optimal), 0.015 m (equal)
+
+    monkeypatch.setattr(climb_mod, "step_need", fake)
+    monkeypatch.setattr(log, "propagate", True)
+    with caplog.at_level(logging.WARNING, logger="rover_opt"):
+        res = climb_height(cart, mu=0.6, tol=1e-3, upper=0.099)
+    # Each record once (caplog may hold one twice: at the root and at the logger it watches).
+    msgs = [r.getMessage() for r in {id(r): r for r in caplog.records}.values()]
+    placed = [m for m in msgs if "could not be placed" in m]
+    n = len(res.evaluations)
+    assert len(placed) == 1 and placed[0].endswith(f"(at {n} of the step heights tried)")
+    assert msgs.count("something else") == n  # other warnings pass as they are
+    assert res.height_m["optimal"] == pytest.approx(0.03, abs=1e-3)
+    assert not log.filters
