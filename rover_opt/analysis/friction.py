@@ -45,7 +45,6 @@ from rover_opt.rover.traction import motor_limits
 MODES = ("optimal", "equal")
 
 
-
 @dataclass(frozen=True)
 class FrictionNeed:
     """μ_req at one state for both torque modes (inf: no torques meet the normal-force floor

@@ -5,8 +5,8 @@ Each step of the Dinkelbach-type method is one mapped qpOASES call over all stat
 iterating, with the data of every state built by numpy at once: the same LPs, the same solver
 options and the same stopping rules as the per-state path, without ~1 ms of Python per state.
 States that stop drop out; the batch is padded to a multiple of 16 (copies of one state), so
-a route needs a few mapped functions, built once per wheel count and size. Where a mapped call fails
-(any of its LPs), each half is tried again, down to 16 LPs, which go through the per-state
+a route needs a few mapped functions, built once per wheel count and size. Where a mapped call
+fails (any of its LPs), each half is tried again, down to 16 LPs, which go through the per-state
 solver and its HiGHS fallback one by one (raising the same error where both fail).
 """
 
@@ -20,7 +20,8 @@ import numpy as np
 
 from rover_opt.core.errors import SolverError
 from rover_opt.core.util import quiet_stderr, quiet_stdout, raise_if_interrupted
-from rover_opt.rover.dynamics import GRAVITY, RouteTerms
+from rover_opt.rover.dynamics import RouteTerms
+from rover_opt.rover.traction import motor_limits
 
 
 class FrictionSolver(Protocol):
@@ -32,6 +33,7 @@ class FrictionSolver(Protocol):
     motors: Any
 
     def solve_lp(self, kind: str, args: dict) -> np.ndarray: ...
+
 
 _LP_TOL = 1e-10
 #: The largest ratio of a first iterate the Dinkelbach steps start from (its LP rows keep f to
@@ -119,7 +121,8 @@ def _ratio(N_min: float, tau: np.ndarray, N0: np.ndarray, f0: np.ndarray, Nt: np
 def route_needs(solver: FrictionSolver, T: RouteTerms, u: np.ndarray, udot: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """μ_req (optimal, equal) and their torques at every state of ``T`` moving at ``u`` (m/s)
-    with accelerations ``udot`` (m/s²): :meth:`FrictionSolver.at` state by state, batched.
+    with accelerations ``udot`` (m/s²), one per state: :meth:`FrictionSolver.at` state by
+    state, batched.
 
     Returns
     -------
@@ -128,12 +131,9 @@ def route_needs(solver: FrictionSolver, T: RouteTerms, u: np.ndarray, udot: np.n
         N·m.
     """
     n, nw, Nmin = len(T), solver.nw, solver.N_min
-    u = np.broadcast_to(np.asarray(u, float), (n,))
-    udot = np.broadcast_to(np.asarray(udot, float), (n,))
     E = np.asarray(T.E, float)
-    lim = solver.n * solver.motors.stall_torque * np.maximum(
-        0.0, 1 - np.abs(E * u[:, None]) / solver.motors.no_load_speed)
-    b = T.M * udot + T.N * u**2 + GRAVITY * T.W + T.kK
+    lim = motor_limits(solver.n, solver.motors, T, u[:, None])
+    b = T.required_drive(u, udot)
     N0 = T.Nx0 + T.Nx2 * u[:, None] ** 2
     f0 = T.fx0 + T.fx2 * u[:, None] ** 2
     Nt, ft = T.Ntau, T.ftau

@@ -96,6 +96,10 @@ class RouteTerms:
     def __len__(self) -> int:
         return len(self.M)
 
+    def required_drive(self, u: np.ndarray, udot: np.ndarray) -> np.ndarray:
+        """:meth:`Terms.required_drive` at every state (``u``, ``udot``: one per state), N."""
+        return self.M * udot + self.N * u**2 + GRAVITY * self.W + self.kK
+
     def slice(self, lo: int, hi: int) -> RouteTerms:
         """The terms of states ``lo`` … ``hi − 1``."""
         return RouteTerms(**{k: getattr(self, k)[lo:hi] for k in TERM_NAMES})

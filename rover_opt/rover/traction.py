@@ -22,7 +22,7 @@ from rover_opt.core.compiled import kernels_on
 from rover_opt.core.errors import SolverError
 from rover_opt.core.util import quiet_stdout
 from rover_opt.rover.description import Motors
-from rover_opt.rover.dynamics import GRAVITY, RouteTerms, RoverModel, Terms
+from rover_opt.rover.dynamics import RouteTerms, RoverModel, Terms
 
 PENALTY = 1e4      # W per N of violated constraint; far above any multiplier of the true QP
 SLACK_TOL = 1e-6   # N or N·m
@@ -251,7 +251,7 @@ class TractionController:
         uc = u[:, None]
         N0 = T.Nx0 + T.Nx2 * uc**2
         f0 = T.fx0 + T.fx2 * uc**2
-        b = T.M * udot + T.N * u**2 + GRAVITY * T.W + T.kK  # Terms.required_drive
+        b = T.required_drive(u, udot)
         A = np.zeros((n, self.nrow, self.nx))
         lba, uba = np.zeros((n, self.nrow)), np.full((n, self.nrow), np.inf)
         A[:, 0, :nw] = T.E
@@ -265,8 +265,7 @@ class TractionController:
             A[:, r0:r0 + nw, :nw] = Ak
             A[:, r0:r0 + nw, sl + k * nw: sl + (k + 1) * nw] = np.eye(nw)
             lba[:, r0:r0 + nw] = lo
-        lim = self.n * self.model.rover.motors.stall_torque * np.maximum(
-            0.0, 1 - np.abs(T.E * uc) / self.model.rover.motors.no_load_speed)  # motor_limits
+        lim = motor_limits(self.n, self.model.rover.motors, T, uc)
         free = 3 * nw + 2
         lbx = np.hstack([-lim, np.zeros((n, free))])
         ubx = np.hstack([lim, np.full((n, free), np.inf)])
@@ -380,12 +379,11 @@ class TractionController:
             return RouteTraction.of([self.equal(T.at(i), float(u[i]), float(udot[i]))
                                      for i in range(n)])
         den = T.E @ self.n
-        b = T.M * udot + T.N * u**2 + GRAVITY * T.W + T.kK
+        b = T.required_drive(u, udot)
         with np.errstate(divide="ignore", invalid="ignore"):
             s = np.where(den != 0, b / np.where(den != 0, den, 1.0), 0.0)
         tau = self.n * s[:, None]
-        lim = self.n * self.model.rover.motors.stall_torque * np.maximum(
-            0.0, 1 - np.abs(T.E * u[:, None]) / self.model.rover.motors.no_load_speed)
+        lim = motor_limits(self.n, self.model.rover.motors, T, u[:, None])
         out = self._route_result(T, u, tau, lim, None)
         for i in np.flatnonzero(den == 0):  # no torque moves the rover: as :meth:`equal`
             out.feasible[i] = False
@@ -395,9 +393,11 @@ class TractionController:
         return out
 
 
-def motor_limits(counts: np.ndarray, motors: Motors, t: Terms, u: float) -> np.ndarray:
+def motor_limits(counts: np.ndarray, motors: Motors, t: Terms | RouteTerms,
+                 u: float | np.ndarray) -> np.ndarray:
     """The torque–speed limits n_j·τ_stall·max(0, 1 − |ω_j|/ω0) with ω_j = E_j·u, N·m
-    (eq. 68): what every torque allocation of the re-runs may use."""
+    (eq. 68): what every torque allocation of the re-runs may use. At every state of a
+    route: ``t`` a RouteTerms and ``u`` (n, 1)."""
     return counts * motors.stall_torque * np.maximum(0.0, 1 - np.abs(t.E * u)
                                                      / motors.no_load_speed)
 
