@@ -34,7 +34,13 @@ from rover_opt.analysis.crossing import (
     reparameterized,
     with_kink_states,
 )
-from rover_opt.analysis.friction_batch import _LP_TOL, START_RATIO, route_needs
+from rover_opt.analysis.friction_batch import (
+    _LP_TOL,
+    START_RATIO,
+    phase1_lps,
+    route_needs,
+    step_lps,
+)
 from rover_opt.core.compiled import kernels_on
 from rover_opt.core.errors import AssemblyError, SolverError
 from rover_opt.core.util import quiet_stdout, raise_if_interrupted
@@ -169,20 +175,8 @@ class FrictionSolver:
                 ) -> tuple[np.ndarray, float]:
         """Torques meeting eq. 54 and the floor, and the least violation of them (N)."""
         nw = self.nw
-        # x = [τ, e+, e−, s_N]; min e+ + e− + Σ s_N (N): zero when feasible.
-        A = np.zeros((1 + nw, 2 * nw + 2))
-        A[0, :nw] = t.E
-        A[0, nw:nw + 2] = [1.0, -1.0]
-        A[1:, :nw] = Nt
-        A[1:, nw + 2:] = np.eye(nw)
-        lba = np.concatenate([[b], self.N_min - N0])
-        uba = np.concatenate([[b], np.full(nw, np.inf)])
-        g = np.concatenate([np.zeros(nw), np.ones(nw + 2)])
-        lbx = np.concatenate([-lim, np.zeros(nw + 2)])
-        ubx = np.concatenate([lim, np.full(nw + 2, np.inf)])
-        args = dict(g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
-        _scale_rows(args, keep=0)
-        x = self.solve_lp("phase1", args)
+        lp = phase1_lps(self.N_min, np.array([b]), lim[None], t.E[None], N0[None], Nt[None])
+        x = self.solve_lp("phase1", {k: v[0] for k, v in lp.items()})
         return x[:nw], abs(x[nw] - x[nw + 1]) + float(np.sum(x[nw + 2:]))
 
     def _optimal(self, t: Terms, b: float, lim: np.ndarray, N0: np.ndarray, f0: np.ndarray,
@@ -219,24 +213,10 @@ class FrictionSolver:
         for _ in range(200):
             lam = hi * (1 - 1e-7)
             d = np.maximum(N, 1e-3 * scale)
-            A2 = np.zeros((1 + 3 * nw, nw + 1))
-            A2[0, :nw] = t.E
-            A2[1:1 + nw, :nw] = Nt
-            A2[1 + nw:1 + 2 * nw, :nw] = ft - lam * Nt
-            A2[1 + nw:1 + 2 * nw, nw] = -d
-            A2[1 + 2 * nw:, :nw] = -ft - lam * Nt
-            A2[1 + 2 * nw:, nw] = -d
-            # Phase 1 met eq. 54 and the floor to ``slack``: so may this LP (else it can be
-            # infeasible by a rounding).
-            lba2 = np.concatenate([[b - slack], self.N_min - N0 - slack, np.full(2 * nw, -np.inf)])
-            uba2 = np.concatenate([[b + slack], np.full(nw, np.inf), -(f0 - lam * N0),
-                                   f0 + lam * N0])
-            g2 = np.zeros(nw + 1)
-            g2[nw] = 1.0
-            args = dict(g=g2, a=A2, lba=lba2, uba=uba2, lbx=np.concatenate([-lim, [-1e9]]),
-                        ubx=np.concatenate([lim, [1e9]]))
-            _scale_rows(args)
-            x = self.solve_lp("step", args)
+            lp = step_lps(self.N_min, np.array([lam]), d[None], np.array([slack]),
+                          np.array([b]), lim[None], t.E[None], N0[None], f0[None], Nt[None],
+                          ft[None])
+            x = self.solve_lp("step", {k: v[0] for k, v in lp.items()})
             new, Nn = self._ratio(x[:nw], N0, f0, Nt, ft, tol=2 * slack)
             if x[nw] >= -_LP_TOL or not new < lam:
                 if found:
@@ -247,20 +227,6 @@ class FrictionSolver:
                 continue
             hi, tau, N, found = new, x[:nw], Nn, True
         raise SolverError("μ_req did not converge in 200 LP steps")
-
-
-def _scale_rows(args: dict, keep: int | None = None) -> None:
-    """Divide each row of ``a`` and its bounds by the row's largest entry (rows of eq. 54 and
-    of the forces differ by orders of magnitude near a wall); row ``keep`` stays as it is
-    (its slack columns are priced in its own units)."""
-    A = args["a"]
-    s = np.abs(A).max(axis=1)
-    s[s == 0] = 1.0
-    if keep is not None:
-        s[keep] = 1.0
-    args["a"] = A / s[:, None]
-    args["lba"] = args["lba"] / s
-    args["uba"] = args["uba"] / s
 
 
 # ---- along a route ---------------------------------------------------------------------------

@@ -64,7 +64,9 @@ def _mapped(kind: str, nw: int, n: int) -> ca.Function:
 
 def _scale_rows(A: np.ndarray, lba: np.ndarray, uba: np.ndarray, keep: int | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`~rover_opt.analysis.friction._scale_rows` for a stack (n, rows, cols)."""
+    """Divide each row of the LPs ``A`` (n, rows, cols) and its bounds by the row's largest
+    entry (rows of eq. 54 and of the forces differ by orders of magnitude near a wall); row
+    ``keep`` stays as it is (its slack columns are priced in its own units)."""
     s = np.abs(A).max(axis=2)
     s[s == 0] = 1.0
     if keep is not None:
@@ -72,37 +74,70 @@ def _scale_rows(A: np.ndarray, lba: np.ndarray, uba: np.ndarray, keep: int | Non
     return A / s[:, :, None], lba / s, uba / s
 
 
-def _solve(solver: FrictionSolver, kind: str, A: np.ndarray, g: np.ndarray, lba: np.ndarray,
-           uba: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> np.ndarray:
+def phase1_lps(N_min: float, b: np.ndarray, lim: np.ndarray, E: np.ndarray, N0: np.ndarray,
+               Nt: np.ndarray) -> dict[str, np.ndarray]:
+    """The phase-1 LPs of n states (a = (n, rows, cols), the rest (n, ·)), rows scaled:
+    x = [τ, e+, e−, s_N], min e+ + e− + Σ s_N (N), zero where eq. 54 and the floor hold."""
+    m, nw = E.shape
+    A = np.zeros((m, 1 + nw, 2 * nw + 2))
+    A[:, 0, :nw] = E
+    A[:, 0, nw:nw + 2] = [1.0, -1.0]
+    A[:, 1:, :nw] = Nt
+    A[:, 1:, nw + 2:] = np.eye(nw)
+    lba = np.concatenate([b[:, None], N_min - N0], axis=1)
+    uba = np.concatenate([b[:, None], np.full((m, nw), np.inf)], axis=1)
+    A, lba, uba = _scale_rows(A, lba, uba, keep=0)
+    return {"a": A, "g": np.tile(np.r_[np.zeros(nw), np.ones(nw + 2)], (m, 1)),
+            "lba": lba, "uba": uba, "lbx": np.concatenate([-lim, np.zeros((m, nw + 2))], axis=1),
+            "ubx": np.concatenate([lim, np.full((m, nw + 2), np.inf)], axis=1)}
+
+
+def step_lps(N_min: float, lam: np.ndarray, d: np.ndarray, slack: np.ndarray, b: np.ndarray,
+             lim: np.ndarray, E: np.ndarray, N0: np.ndarray, f0: np.ndarray, Nt: np.ndarray,
+             ft: np.ndarray) -> dict[str, np.ndarray]:
+    """The Dinkelbach step LPs of n states at ``lam`` (n,), rows scaled: x = [τ, z],
+    min z s.t. ±f_j − λ·N_j ≤ z·d_j, the floor and eq. 54, both to ``slack`` (phase 1 met
+    them to that: so may this LP, else it can be infeasible by a rounding)."""
+    k, nw = E.shape
+    lam3, lc, s = lam[:, None, None], lam[:, None], slack[:, None]
+    A = np.zeros((k, 1 + 3 * nw, nw + 1))
+    A[:, 0, :nw] = E
+    A[:, 1:1 + nw, :nw] = Nt
+    A[:, 1 + nw:1 + 2 * nw, :nw] = ft - lam3 * Nt
+    A[:, 1 + nw:1 + 2 * nw, nw] = -d
+    A[:, 1 + 2 * nw:, :nw] = -ft - lam3 * Nt
+    A[:, 1 + 2 * nw:, nw] = -d
+    lba = np.concatenate([b[:, None] - s, N_min - N0 - s, np.full((k, 2 * nw), -np.inf)],
+                         axis=1)
+    uba = np.concatenate([b[:, None] + s, np.full((k, nw), np.inf), -(f0 - lc * N0),
+                          f0 + lc * N0], axis=1)
+    A, lba, uba = _scale_rows(A, lba, uba)
+    return {"a": A, "g": np.tile(np.r_[np.zeros(nw), 1.0], (k, 1)), "lba": lba, "uba": uba,
+            "lbx": np.concatenate([-lim, np.full((k, 1), -1e9)], axis=1),
+            "ubx": np.concatenate([lim, np.full((k, 1), 1e9)], axis=1)}
+
+
+def _solve(solver: FrictionSolver, kind: str, lps: dict[str, np.ndarray]) -> np.ndarray:
     """x (n, cols) of the stacked LPs: one mapped call; where it fails (any of its LPs), each
     half again, down to 16 LPs, which go state by state (qpOASES, then HiGHS)."""
-    n, nr, nc = A.shape
+    n, nr, nc = lps["a"].shape
     size = -(-n // 16) * 16
     pad = np.r_[np.arange(n), np.zeros(size - n, dtype=int)]
-    args = {"a": A[pad].transpose(1, 0, 2).reshape(nr, size * nc), "g": g[pad].T,
-            "lba": lba[pad].T, "uba": uba[pad].T, "lbx": lbx[pad].T, "ubx": ubx[pad].T}
+    args = {k: v[pad].T for k, v in lps.items() if k != "a"}
+    args["a"] = lps["a"][pad].transpose(1, 0, 2).reshape(nr, size * nc)
     try:
         with quiet_stdout(), quiet_stderr():
             x = np.asarray(_mapped(kind, solver.nw, size)(**args)["x"]).T[:n]
     except RuntimeError:  # error_on_fail: some LP failed
         raise_if_interrupted()
-        if n <= 16:
-            return _one_by_one(solver, kind, A, g, lba, uba, lbx, ubx)
-        h = n // 2
-        parts = [(A[:h], g[:h], lba[:h], uba[:h], lbx[:h], ubx[:h]),
-                 (A[h:], g[h:], lba[h:], uba[h:], lbx[h:], ubx[h:])]
-        return np.vstack([_solve(solver, kind, *p) for p in parts])
+        if n <= 16:  # the per-state solver, which falls back to HiGHS and raises if both fail
+            x = np.array([solver.solve_lp(kind, {k: v[i] for k, v in lps.items()})
+                          for i in range(n)])
+        else:
+            h = n // 2
+            x = np.vstack([_solve(solver, kind, {k: v[sl] for k, v in lps.items()})
+                           for sl in (slice(0, h), slice(h, n))])
     raise_if_interrupted()  # CasADi turns a Ctrl-C inside the solver into a failure
-    return x
-
-
-def _one_by_one(solver: FrictionSolver, kind: str, A: np.ndarray, g: np.ndarray,
-                lba: np.ndarray, uba: np.ndarray, lbx: np.ndarray, ubx: np.ndarray
-                ) -> np.ndarray:
-    """The per-state solver, which falls back to HiGHS and raises where both fail."""
-    x = np.array([solver.solve_lp(kind, dict(a=A[i], g=g[i], lba=lba[i], uba=uba[i],
-                                             lbx=lbx[i], ubx=ubx[i])) for i in range(len(A))])
-    raise_if_interrupted()
     return x
 
 
@@ -162,20 +197,8 @@ def route_needs(solver: FrictionSolver, T: RouteTerms, u: np.ndarray, udot: np.n
 def _phase1(solver: FrictionSolver, b: np.ndarray, lim: np.ndarray, E: np.ndarray,
             N0: np.ndarray, Nt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Torques meeting eq. 54 and the floor, and the least violation of them (N), per state."""
-    nw, Nmin, m = solver.nw, solver.N_min, len(b)
-    # x = [τ, e+, e−, s_N]; min e+ + e− + Σ s_N (N): zero when feasible.
-    A = np.zeros((m, 1 + nw, 2 * nw + 2))
-    A[:, 0, :nw] = E
-    A[:, 0, nw:nw + 2] = [1.0, -1.0]
-    A[:, 1:, :nw] = Nt
-    A[:, 1:, nw + 2:] = np.eye(nw)
-    lba = np.concatenate([b[:, None], Nmin - N0], axis=1)
-    uba = np.concatenate([b[:, None], np.full((m, nw), np.inf)], axis=1)
-    g = np.tile(np.r_[np.zeros(nw), np.ones(nw + 2)], (m, 1))
-    lbx = np.concatenate([-lim, np.zeros((m, nw + 2))], axis=1)
-    ubx = np.concatenate([lim, np.full((m, nw + 2), np.inf)], axis=1)
-    A, lba, uba = _scale_rows(A, lba, uba, keep=0)
-    x = _solve(solver, "phase1", A, g, lba, uba, lbx, ubx)
+    nw = solver.nw
+    x = _solve(solver, "phase1", phase1_lps(solver.N_min, b, lim, E, N0, Nt))
     return x[:, :nw].copy(), np.abs(x[:, nw] - x[:, nw + 1]) + x[:, nw + 2:].sum(axis=1)
 
 
@@ -199,30 +222,14 @@ def _optimal(solver: FrictionSolver, idx: np.ndarray, b: np.ndarray, lim: np.nda
     found = hi <= START_RATIO  # as FrictionSolver._optimal
     hi[~found] = np.where(np.isfinite(hi[~found]), START_RATIO, 10.0)
     act = np.flatnonzero(feasible)
-    g2 = np.tile(np.r_[np.zeros(nw), 1.0], (m, 1))
     for _ in range(200):
         if not len(act):
             return
-        k = len(act)
         lam = hi[act] * (1 - 1e-7)
         d = np.maximum(N[act], 1e-3 * scale[act, None])
-        Nt_a, ft_a, lam3 = Nt[act], ft[act], lam[:, None, None]
-        A2 = np.zeros((k, 1 + 3 * nw, nw + 1))
-        A2[:, 0, :nw] = E[act]
-        A2[:, 1:1 + nw, :nw] = Nt_a
-        A2[:, 1 + nw:1 + 2 * nw, :nw] = ft_a - lam3 * Nt_a
-        A2[:, 1 + nw:1 + 2 * nw, nw] = -d
-        A2[:, 1 + 2 * nw:, :nw] = -ft_a - lam3 * Nt_a
-        A2[:, 1 + 2 * nw:, nw] = -d
-        s, lc = slack[act, None], lam[:, None]
-        lba2 = np.concatenate([b[act, None] - s, Nmin - N0[act] - s,
-                               np.full((k, 2 * nw), -np.inf)], axis=1)
-        uba2 = np.concatenate([b[act, None] + s, np.full((k, nw), np.inf),
-                               -(f0[act] - lc * N0[act]), f0[act] + lc * N0[act]], axis=1)
-        lbx2 = np.concatenate([-lim[act], np.full((k, 1), -1e9)], axis=1)
-        ubx2 = np.concatenate([lim[act], np.full((k, 1), 1e9)], axis=1)
-        A2, lba2, uba2 = _scale_rows(A2, lba2, uba2)
-        x = _solve(solver, "step", A2, g2[:k], lba2, uba2, lbx2, ubx2)
+        Nt_a, ft_a = Nt[act], ft[act]
+        x = _solve(solver, "step", step_lps(Nmin, lam, d, slack[act], b[act], lim[act],
+                                            E[act], N0[act], f0[act], Nt_a, ft_a))
         new, Nn = _ratio(Nmin, x[:, :nw], N0[act], f0[act], Nt_a, ft_a, 2 * slack[act])
         stop = (x[:, nw] >= -_LP_TOL) | ~(new < lam)
         done = stop & found[act]
@@ -238,4 +245,4 @@ def _optimal(solver: FrictionSolver, idx: np.ndarray, b: np.ndarray, lim: np.nda
     raise SolverError("μ_req did not converge in 200 LP steps")
 
 
-__all__ = ["route_needs"]
+__all__ = ["phase1_lps", "route_needs", "step_lps"]
