@@ -237,10 +237,7 @@ def _run_compiler(cmd: list[str], tmp: str | None = None) -> subprocess.Complete
         with _terminate_as_exit():
             out, err = p.communicate()
     except BaseException:
-        try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
+        _kill_group(p)
         p.wait()
         raise
     finally:
@@ -412,19 +409,24 @@ _RUNNING: set[subprocess.Popen] = set()
 _BACKGROUND = _Background()
 
 
+def _kill_group(p: subprocess.Popen) -> None:
+    """SIGKILL to the compiler's whole process group (driver, cc1, as, ld)."""
+    try:
+        os.killpg(p.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
 @atexit.register
 def _kill_running_compilers() -> None:
     for p in list(_RUNNING):
-        try:
-            os.killpg(p.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
+        _kill_group(p)
 
 
 def upgraded(f: ca.Function) -> ca.Function:
     """The compiled form of ``f`` once its background compile is loaded, else ``f``."""
-    entry = _BACKGROUND.pending.get(id(f))
-    if entry is None or entry[0] is not f:
+    entry = _BACKGROUND.pending.get(id(f))  # f is held there: its id is not reused
+    if entry is None:
         return f
     with _lock:
         return _loaded.get(entry[1], f)

@@ -11,6 +11,7 @@ import sys
 import threading
 import weakref
 from collections.abc import Callable, Iterator
+from typing import Any
 
 _INTERRUPTED = threading.Event()
 
@@ -64,47 +65,42 @@ def clear_interrupt() -> None:
 
 
 @contextlib.contextmanager
+def _devnull_fd(fd: int, stream: Any) -> Iterator[None]:
+    """File descriptor ``fd`` to /dev/null inside (``stream``, its Python file, flushed on
+    both sides); nothing where the descriptor is closed."""
+    if stream is not None:
+        stream.flush()
+    try:
+        saved = os.dup(fd)
+    except OSError:  # closed: nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), fd)
+            yield
+    finally:
+        if stream is not None:
+            stream.flush()
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
+@contextlib.contextmanager
 def quiet_stdout() -> Iterator[None]:
     """Silence solver banners: CasADi routes C++ output through ``sys.stdout``, plugins may
     write to file descriptor 1 directly, so both are redirected (and a closed stdout is left
     closed)."""
-    if sys.stdout is not None:
-        sys.stdout.flush()
-    try:
-        saved = os.dup(1)
-    except OSError:  # descriptor 1 is closed: nothing to silence
-        with contextlib.redirect_stdout(io.StringIO()):
-            yield
-        return
-    try:
-        with open(os.devnull, "w") as devnull, contextlib.redirect_stdout(io.StringIO()):
-            os.dup2(devnull.fileno(), 1)
-            yield
-    finally:
-        if sys.stdout is not None:
-            sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
+    with _devnull_fd(1, sys.stdout), contextlib.redirect_stdout(io.StringIO()):
+        yield
 
 
 @contextlib.contextmanager
 def quiet_stderr() -> Iterator[None]:
     """Silence file descriptor 2 (CasADi prints a failed call's inputs there, for a batch
     that is thousands of lines): for solver calls whose failure is handled, not reported."""
-    if sys.stderr is not None:
-        sys.stderr.flush()
-    try:
-        saved = os.dup(2)
-    except OSError:
+    with _devnull_fd(2, sys.stderr):
         yield
-        return
-    try:
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 2)
-            yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
 
 
 class Progress:

@@ -329,7 +329,7 @@ class RoverModel:
         if name not in cache:
             f = {"terms": self.terms, "rates": self.rates}[name]
             # Compiled where cached; else the VM now and a compile in the background (on new
-            # ground the VM's whole run costs less than the compile: docs/model.md §15.6).
+            # ground the VM's whole run costs less than the compile: docs/model.md §15.8).
             cache[name] = compile_function(f, f"{name}_{self.rover.name}", background=True)
         else:
             cache[name] = upgraded(cache[name])

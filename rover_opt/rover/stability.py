@@ -274,15 +274,9 @@ class FreeSideSlope:
         the linearized closure in δz = (δc, δζ), the central coordinates held."""
         kin, nw = self.model.kin, self.model.nw
         lib = ca if isinstance(c, ca.SX) or isinstance(theta, ca.SX) else None
-        cl = kin.closure(c=c, theta=theta)
         if lib is None:
-            J = np.zeros((np.asarray(cl["phi"]).size, kin.nc))
-            J[:, kin.unknown] = np.asarray(cl["phi_p"])
-            J[:, kin.ref] = np.asarray(cl["phi_s"]).ravel()
-            rows = [np.hstack([J, np.asarray(cl["phi_zeta"])]), self.fixed]
-            if self.diff_jac is not None:
-                rows.append(np.asarray(self.diff_jac(c, np.zeros(nw), theta)))
-            return np.vstack(rows)
+            return self.matrices(np.asarray(c, float)[None], theta)[0]
+        cl = kin.closure(c=c, theta=theta)
         cols = [None] * kin.nc
         for k, i in enumerate(kin.unknown):
             cols[i] = cl["phi_p"][:, k]
@@ -309,12 +303,49 @@ class FreeSideSlope:
         return ca.Function("side_constraints", [c, th], [self._a_matrix(c, th)[rows, :]],
                            ["c", "theta"], ["A"])
 
+    def matrices(self, C: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """The constraint matrices (n, rows, nc + nw) at states ``C`` (n, nc): one mapped
+        closure call."""
+        kin, nw = self.model.kin, self.model.nw
+        n, nc = len(C), kin.nc
+        cl = kin.closure.map(n)(c=C.T, theta=theta)
+        phi_p = np.asarray(cl["phi_p"], float)
+        rows = phi_p.shape[0]
+        J = np.zeros((n, rows, nc))
+        J[:, :, kin.unknown] = phi_p.reshape(rows, n, len(kin.unknown)).transpose(1, 0, 2)
+        J[:, :, kin.ref] = np.asarray(cl["phi_s"], float).T
+        zeta = np.asarray(cl["phi_zeta"], float).reshape(rows, n, nw).transpose(1, 0, 2)
+        parts = [np.concatenate([J, zeta], axis=2),
+                 np.broadcast_to(self.fixed, (n,) + self.fixed.shape)]
+        if self.diff_jac is not None:
+            dj = np.asarray(self.diff_jac.map(n)(C.T, np.zeros((nw, n)), theta), float)
+            parts.append(dj.reshape(dj.shape[0], n, nc + nw).transpose(1, 0, 2))
+        return np.concatenate(parts, axis=1)
+
+    def works(self, C: np.ndarray, theta: np.ndarray) -> list[np.ndarray]:
+        """:meth:`work` at every state ``C``: the null spaces by one stacked SVD."""
+        _, sv, Vt = np.linalg.svd(self.matrices(C, theta))
+        rank = np.sum(sv > 1e-9 * np.maximum(sv.max(axis=1, keepdims=True), 1.0), axis=1)
+        sel = self.model.kin.nc + np.array(self.pairs, dtype=int)
+        return [Vt[i, rank[i]:][:, sel] for i in range(len(C))]
+
     def work(self, c: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """(n_motions, n_pairs): each sided motion's lift of each pair at ``c`` (numeric)."""
-        A = self._a_matrix(c, theta)
-        _, sv, Vt = np.linalg.svd(A)
-        rank = int(np.sum(sv > 1e-9 * max(float(sv.max()), 1.0)))
-        return Vt[rank:].T[self.model.kin.nc + np.array(self.pairs, dtype=int), :].T
+        return self.works(np.asarray(c, float)[None], theta)[0]
+
+    def slopes(self, share: Any, weight: Any, h: Any) -> tuple[Any, Any]:
+        """Left and right side slopes (deg) for the pairs' largest roll share Σ ΔN (N), the
+        weight (N) and the centre of mass's height h over the loaded contacts (m): numbers
+        or arrays."""
+        s = self.track * share / weight
+        return (np.degrees(np.arctan2(s + self.lateral, h)),
+                np.degrees(np.arctan2(s - self.lateral, h)))
+
+    @staticmethod
+    def height(cg_y: Any, N0: np.ndarray, ground_y: np.ndarray) -> Any:
+        """The centre of mass's height over the contacts weighted by the loads ``N0``, m
+        (the last axis is the wheels')."""
+        return cg_y - np.sum(N0 * ground_y, axis=-1) / np.maximum(N0.sum(axis=-1), 1e-12)
 
     def at(self, c: np.ndarray, theta: np.ndarray, N0: np.ndarray) -> tuple[float, float]:
         """Left and right side slopes (deg) at coordinates ``c`` with the planar normal
@@ -325,11 +356,10 @@ class FreeSideSlope:
         out = m.cg(c=c, theta=theta)
         W = GRAVITY_ * float(out["mass"])
         ground = np.asarray(kin.contact_fun(c=c, theta=theta)["ground"], float)
-        h = float(np.asarray(out["cg"]).ravel()[1]) - float(np.dot(N0, ground[1])
-                                                             / max(N0.sum(), 1e-12))
-        s = self.track * self._max_roll_share(work, np.maximum(N0[self.pairs], 0.0) / 2) / W
-        return (math.degrees(math.atan2(s + self.lateral, h)),
-                math.degrees(math.atan2(s - self.lateral, h)))
+        h = self.height(float(np.asarray(out["cg"]).ravel()[1]), N0, ground[1])
+        left, right = self.slopes(self._max_roll_share(work, np.maximum(N0[self.pairs], 0.0)
+                                                       / 2), W, h)
+        return float(left), float(right)
 
     def _max_roll_share(self, work: np.ndarray, cap: np.ndarray) -> float:
         """max Σ ΔN over work·ΔN = 0, |ΔN_j| ≤ cap_j (N): a small LP (HiGHS)."""

@@ -133,37 +133,9 @@ def side_slopes(free: FreeSideSlope, C: np.ndarray, theta: np.ndarray, N0: np.nd
     cap = np.maximum(N0[:, pairs], 0.0) / 2
     share = np.zeros(n)
     if pairs:
-        for i, w in enumerate(_works(free, C, theta)):
+        for i, w in enumerate(free.works(C, theta)):
             share[i] = _roll_share(free, w, cap[i])
-    W = GRAVITY * mass
-    h = cg[:, 1] - np.sum(N0 * ground[:, :, 1], axis=1) / np.maximum(N0.sum(axis=1), 1e-12)
-    s = free.track * share / W
-    return (np.degrees(np.arctan2(s + free.lateral, h)),
-            np.degrees(np.arctan2(s - free.lateral, h)))
-
-
-def _works(free: FreeSideSlope, C: np.ndarray, theta: np.ndarray) -> list[np.ndarray]:
-    """:meth:`FreeSideSlope.work` at every state: the constraint matrices by one mapped
-    closure call, their null spaces by one stacked SVD (states grouped by rank)."""
-    m, kin = free.model, free.model.kin
-    n, nc, nw = len(C), kin.nc, m.nw
-    cl = kin.closure.map(n)(c=C.T, theta=theta)
-    phi_p = np.asarray(cl["phi_p"], float)
-    rows = phi_p.shape[0]
-    J = np.zeros((n, rows, nc))
-    J[:, :, kin.unknown] = phi_p.reshape(rows, n, len(kin.unknown)).transpose(1, 0, 2)
-    J[:, :, kin.ref] = np.asarray(cl["phi_s"], float).T
-    zeta = np.asarray(cl["phi_zeta"], float).reshape(rows, n, nw).transpose(1, 0, 2)
-    parts = [np.concatenate([J, zeta], axis=2),
-             np.broadcast_to(free.fixed, (n,) + free.fixed.shape)]
-    if free.diff_jac is not None:
-        dj = np.asarray(free.diff_jac.map(n)(C.T, np.zeros((nw, n)), theta), float)
-        parts.append(dj.reshape(dj.shape[0], n, nc + nw).transpose(1, 0, 2))
-    A = np.concatenate(parts, axis=1)
-    _, sv, Vt = np.linalg.svd(A)
-    rank = np.sum(sv > 1e-9 * np.maximum(sv.max(axis=1, keepdims=True), 1.0), axis=1)
-    sel = nc + np.array(free.pairs, dtype=int)
-    return [Vt[i, rank[i]:][:, sel] for i in range(n)]
+    return free.slopes(share, GRAVITY * mass, free.height(cg[:, 1], N0, ground[:, :, 1]))
 
 
 def _roll_share(free: FreeSideSlope, work: np.ndarray, cap: np.ndarray) -> float:
