@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from rover_opt.analysis.causes import kink_doubts
 from rover_opt.analysis.friction import MODES, friction_profile
 from rover_opt.core.compiled import cache_only
 from rover_opt.core.errors import AssemblyError
@@ -38,6 +39,12 @@ class ClimbResult:
     evaluations : list of (height, μ_req optimal, μ_req equal)
     notes : dict
         height → why it was not crossed, where the linkage could not be assembled on it.
+    why : dict
+        height → mode → what binds there (friction, with the μ_req needed and where; or, where
+        μ_req is infinite, the first stretch without torques and its limits).
+    doubts : dict
+        mode → heights counted crossed where a one-sided kink state could not be placed and
+        the samples beside it suggest it might need more than μ (the height may be lower).
     at_limit : dict
         mode → True when the highest step tried (``upper_bound_m``) was crossed.
     bracket : dict
@@ -56,14 +63,28 @@ class ClimbResult:
     at_limit: dict[str, bool]
     notes: dict[float, str] = field(default_factory=dict)
     bracket: dict[str, tuple[float, float]] = field(default_factory=dict)
+    why: dict[float, dict[str, str]] = field(default_factory=dict)
+    doubts: dict[str, list[float]] = field(default_factory=dict)
+
+    def why_not(self, mode: str) -> str | None:
+        """What stops ``mode`` at the lowest step not crossed (None: every step was)."""
+        h = self.bracket.get(mode, (0.0, math.inf))[1]
+        if not math.isfinite(h):
+            return None
+        if h in self.notes:
+            return f"the linkage cannot be assembled: {self.notes[h]}"
+        return self.why.get(h, {}).get(mode)
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {m: {"height_m": self.height_m[m],
                                    "height_over_r": self.height_over_r[m],
                                    "at_upper_bound": self.at_limit[m],
                                    **({"crossed_m": self.bracket[m][0],
-                                       "not_crossed_m": _num(self.bracket[m][1])}
-                                      if m in self.bracket else {})} for m in MODES}
+                                       "not_crossed_m": _num(self.bracket[m][1]),
+                                       "why_not": self.why_not(m)}
+                                      if m in self.bracket else {}),
+                                   **({"kink_doubts_at_m": self.doubts[m]}
+                                      if self.doubts.get(m) else {})} for m in MODES}
         out.update({"mu": self.mu, "speed_m_s": self.speed, "wheel_radius_m": self.radius,
                     "upper_bound_m": self.upper_bound_m,
                     "evaluations": [{"height_m": h, "mu_required_optimal": _num(a),
@@ -80,12 +101,15 @@ def _num(v: float) -> float | str:
 
 def step_need(rover: Any, height: float, speed: float = 0.0, step: float = 2e-3,
               theta: np.ndarray | None = None, smoothing: float = 1e-3,
-              notes: dict | None = None) -> tuple[float, float]:
+              notes: dict | None = None, why: dict | None = None,
+              doubts: dict | None = None) -> tuple[float, float]:
     """Route maxima of μ_req (optimal, equal) over a sharp step up of ``height`` (m) at x = 0:
     inf where the linkage cannot be assembled on it (then ``notes[height]`` says where: no
     wheel can move on there, or a wheel cannot reach the ground). At rest a dead point of the
     reference wheel is marched through by another wheel (:func:`friction_profile`); at a
-    speed it counts as not crossed."""
+    speed it counts as not crossed. ``why[height]`` gets each mode's binding limit where
+    friction is not enough or no torques cross; ``doubts[height]`` each mode's estimate of
+    what skipped kink states may need (:func:`~rover_opt.analysis.causes.kink_doubts`)."""
     T = Terrain((Step(float(height), 0.0),), name=f"step {height:g} m", smoothing=smoothing)
     # At rest friction_profile takes the exact path (exact_model); at a speed the smoothed one.
     m = RoverModel(rover, T, exact=speed == 0)
@@ -96,7 +120,21 @@ def step_need(rover: Any, height: float, speed: float = 0.0, step: float = 2e-3,
         if notes is not None:
             notes[float(height)] = str(e).split(": ", 1)[-1]
         return math.inf, math.inf
+    if why is not None:
+        why[float(height)] = {mode: _binding(prof, mode, m.kin.position_name) for mode in MODES}
+    if doubts is not None and prof.skipped:
+        doubts[float(height)] = {mode: max(d.bound for d in kink_doubts(prof) if d.mode == mode)
+                                 for mode in MODES}
     return prof.worst("optimal")[0], prof.worst("equal")[0]
+
+
+def _binding(prof: Any, mode: str, position: str) -> str:
+    mx, at, i = prof.worst(mode)
+    if math.isfinite(mx):
+        return f"friction: μ_req {mx:.4g} at {position} = {at:.4f} m ({prof.kind[i]})"
+    bad = prof.infeasible(mode)
+    return f"no torques meet the limits at {bad[0].describe(position)}" if bad else \
+        "no torques meet the limits"
 
 
 def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: float = 1e-3,
@@ -135,10 +173,12 @@ def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: f
     hi_lim = 4 * r if upper is None else float(upper)
     cache: dict[float, tuple[float, float]] = {}
     notes: dict[float, str] = {}
+    why: dict[float, dict[str, str]] = {}
+    doubts: dict[float, dict[str, float]] = {}
 
     def need(h: float) -> tuple[float, float]:
         if h not in cache:
-            cache[h] = step_need(rover, h, speed, step, th, notes=notes)
+            cache[h] = step_need(rover, h, speed, step, th, notes=notes, why=why, doubts=doubts)
             if progress is not None:
                 progress(h, cache[h])
         return cache[h]
@@ -149,8 +189,17 @@ def climb_height(rover: Any, mu: float | None = None, speed: float = 0.0, tol: f
         _bisect(need, mu, hi_lim, tol, cache, heights, at_limit)
     bracket = {m: _bracket(cache, k, mu, hi_lim) for k, m in enumerate(MODES)}
     evals = sorted((h, a, b) for h, (a, b) in cache.items())
+    # Heights counted crossed whose skipped kink states might need more than μ.
+    doubt = {m: sorted(h for h, d in doubts.items() if cache[h][k] <= mu < d[m])
+             for k, m in enumerate(MODES)}
+    for m, hs in doubt.items():
+        if hs:
+            log.warning("climb %s: at %s m a kink state could not be placed and the samples "
+                        "beside it suggest it may need more than μ = %g: the height may be "
+                        "lower (a finer step narrows it)", m,
+                        ", ".join(f"{h:.4f}" for h in hs), mu)
     return ClimbResult(heights, {m: heights[m] / r for m in MODES}, mu, float(speed), r,
-                       hi_lim, evals, at_limit, notes, bracket)
+                       hi_lim, evals, at_limit, notes, bracket, why, doubt)
 
 
 def _bisect(need: Any, mu: float, hi_lim: float, tol: float, cache: dict,

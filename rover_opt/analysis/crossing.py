@@ -13,7 +13,6 @@ not depend on which wheel's position parameterizes them.
 from __future__ import annotations
 
 import dataclasses
-import logging
 from typing import Any
 
 import numpy as np
@@ -22,8 +21,21 @@ from rover_opt.core.errors import AssemblyError
 from rover_opt.core.util import raise_if_interrupted
 from rover_opt.rover.dynamics import RoverModel
 
-log = logging.getLogger("rover_opt")
 KINK_EPS = 1e-9      # m: a one-sided state sits this far from its kink along the wheel's path
+
+
+@dataclasses.dataclass(frozen=True)
+class SkippedKink:
+    """A one-sided kink state that could not be placed: its label ('w3 after kink 1') and
+    the coordinates of the nearest route sample on its side and of the next one beyond
+    (``far`` is ``near`` where there is none): what the route maximum falls back on."""
+
+    label: str
+    near: np.ndarray = dataclasses.field(repr=False)
+    far: np.ndarray = dataclasses.field(repr=False)
+
+    def __str__(self) -> str:
+        return self.label
 
 
 def reparameterized(model: RoverModel, wheel: str) -> RoverModel:
@@ -130,7 +142,8 @@ def march_through_dead_points(m: RoverModel, th: np.ndarray, xs: np.ndarray,
 
 
 def with_kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray,
-                     first: int = 0) -> tuple[np.ndarray, np.ndarray, list[str], list[str]]:
+                     first: int = 0
+                 ) -> tuple[np.ndarray, np.ndarray, list[str], list[SkippedKink]]:
     """States ``C[first:]`` (reference positions ``xs``) with the one-sided states of every
     kink crossed along ``C`` merged in, in route order: positions, states, kinds, skipped."""
     extra_s, extra_c, extra_k, skipped = _kink_states(m, th, xs, C)
@@ -146,15 +159,16 @@ def with_kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarra
 
 
 def _kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray
-                 ) -> tuple[list[float], list[np.ndarray], list[str], list[str]]:
-    """States with a wheel just before and just after each kink of the path it crosses."""
+                 ) -> tuple[list[float], list[np.ndarray], list[str], list[SkippedKink]]:
+    """States with a wheel just before and just after each kink of the path it crosses (and
+    those that could not be placed, with the samples a route maximum falls back on)."""
     path = m.kin.path
     kinks = getattr(path, "s_kink", np.empty(0))
     kin = m.kin
     out_s: list[float] = []
     out_c: list[np.ndarray] = []
     out_k: list[str] = []
-    skipped: list[str] = []
+    skipped: list[SkippedKink] = []
     names = m.rover.wheel_names
     for j in range(m.nw):
         cj = C[:, j]
@@ -165,16 +179,16 @@ def _kink_states(m: RoverModel, th: np.ndarray, xs: np.ndarray, C: np.ndarray
                     try:
                         s, c = _place(kin, th, xs[i], C[i], j, tgt)
                     except AssemblyError:
-                        skipped.append(f"{names[j]} {side} kink {k + 1}")
+                        # The samples on its side: i, i−1 before the kink; i+1, i+2 after.
+                        a, f = (i, i - 1) if side == "before" else (i + 1, i + 2)
+                        f = a if not 0 <= f < len(xs) else f
+                        skipped.append(SkippedKink(f"{names[j]} {side} kink {k + 1}",
+                                                   C[a], C[f]))
                         continue
                     if xs[0] <= s <= xs[-1]:
                         out_s.append(s)
                         out_c.append(c)
                         out_k.append(f"{names[j]} {side} kink {k + 1}")
-    if skipped:
-        log.warning("μ_req: %d one-sided kink state(s) could not be placed (%s); the route "
-                    "maximum there is that of the nearest samples", len(skipped),
-                    ", ".join(skipped[:4]))
     return out_s, out_c, out_k, skipped
 
 
@@ -201,4 +215,5 @@ def _place(kin: Any, th: np.ndarray, s0: float, c0: np.ndarray, j: int, target: 
     raise AssemblyError(f"wheel {j} at its kink", s, "Newton on the reference position")
 
 
-__all__ = ["KINK_EPS", "march_through_dead_points", "reparameterized", "with_kink_states"]
+__all__ = ["KINK_EPS", "SkippedKink", "march_through_dead_points", "reparameterized",
+           "with_kink_states"]

@@ -22,6 +22,7 @@ the exact path would be an impact). The highest step a rover climbs with a given
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -29,7 +30,15 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from rover_opt.analysis.causes import (
+    Binding,
+    Stretch,
+    route_causes,
+    skipped_kink_warning,
+    stretches,
+)
 from rover_opt.analysis.crossing import (
+    SkippedKink,
     march_through_dead_points,
     reparameterized,
     with_kink_states,
@@ -49,6 +58,7 @@ from rover_opt.rover.dynamics import RouteTerms, RoverModel, Terms
 from rover_opt.rover.traction import motor_limits
 
 MODES = ("optimal", "equal")
+log = logging.getLogger("rover_opt")
 
 
 @dataclass(frozen=True)
@@ -259,7 +269,15 @@ class FrictionProfile:
     tau_optimal: np.ndarray = field(repr=False, default=None)
     tau_equal: np.ndarray = field(repr=False, default=None)
     #: One-sided kink states that could not be placed (their maxima are the samples').
-    skipped: tuple[str, ...] = ()
+    skipped: tuple[SkippedKink, ...] = ()
+    #: mode → per state, what binds where μ_req is infinite (:mod:`.causes`).
+    causes: dict[str, list[tuple[Binding, ...]]] = field(repr=False, default=None)
+
+    def infeasible(self, mode: str) -> list[Stretch]:
+        """The stretches where no torques of ``mode`` meet the limits, with what binds."""
+        if self.causes is None:
+            return []
+        return stretches(self.s, self.causes[mode])
 
     def worst(self, mode: str) -> tuple[float, float, int]:
         """(route maximum, reference position of the worst state, its index)."""
@@ -343,8 +361,9 @@ def friction_profile(model: RoverModel, theta: np.ndarray | None = None, speed: 
         # position parameterizes the crossing, so it goes on through them by another wheel's.
         return _profile_through_dead_points(m, th, xs, c0, N_min)
     S, CC, kinds, skipped = with_kink_states(m, th, xs, C)
-    opt, eq, to, te = _needs(m, th, CC, speed, N_min)
-    return FrictionProfile(S, opt, eq, CC, tuple(kinds), float(speed), to, te, tuple(skipped))
+    opt, eq, to, te, why = _needs(m, th, CC, speed, N_min)
+    return _told(FrictionProfile(S, opt, eq, CC, tuple(kinds), float(speed), to, te,
+                                 tuple(skipped), why))
 
 
 def _profile_through_dead_points(m: RoverModel, th: np.ndarray, xs: np.ndarray,
@@ -374,14 +393,29 @@ def _profile_through_dead_points(m: RoverModel, th: np.ndarray, xs: np.ndarray,
         S += list(allc[:, ref0])
         CC.append(allc)
         kinds += [kd if p == ref0 else f"{kd}, marched by {names[p]}" for kd in kind]
-    opt, eq, to, te = (np.concatenate(a) for a in zip(*parts, strict=True))
-    return FrictionProfile(np.array(S), opt, eq, np.vstack(CC),
-                           tuple(kinds), 0.0, np.array(to), np.array(te), tuple(skipped))
+    opt, eq, to, te = (np.concatenate(a) for a in zip(*[p[:4] for p in parts], strict=True))
+    why = {mode: [c for p in parts for c in p[4][mode]] for mode in MODES}
+    return _told(FrictionProfile(np.array(S), opt, eq, np.vstack(CC), tuple(kinds), 0.0,
+                                 np.array(to), np.array(te), tuple(skipped), why))
+
+
+def _told(prof: FrictionProfile) -> FrictionProfile:
+    """``prof``, after warning of the kink states it could not place and what they may change
+    (:func:`~rover_opt.analysis.causes.skipped_kink_warning`)."""
+    if prof.skipped:
+        log.warning("%s", skipped_kink_warning(prof))
+    return prof
 
 def _needs(m: RoverModel, th: np.ndarray, C: np.ndarray, speed: float, N_min: float | None
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """μ_req (optimal, equal) and their torques at states ``C`` with ``m``'s terms."""
-    return FrictionSolver(m, N_min).route(m.evaluate_route(C, th), speed)
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+    """μ_req (optimal, equal), their torques at states ``C`` with ``m``'s terms, and what
+    binds where μ_req is infinite."""
+    solver = FrictionSolver(m, N_min)
+    T = m.evaluate_route(C, th)
+    opt, eq, to, te = solver.route(T, speed)
+    u = np.full(len(T), float(speed))
+    return opt, eq, to, te, route_causes(solver, T, u, np.zeros(len(T)), opt, eq,
+                                         m.rover.wheel_names)
 
 
 __all__ = ["FrictionNeed", "FrictionProfile", "FrictionSolver", "MODES", "exact_model",

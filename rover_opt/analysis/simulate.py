@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,10 +21,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rover_opt.analysis.causes import stretches
 from rover_opt.core.runs import RunOwner, staged_folder
 from rover_opt.core.util import Progress
 from rover_opt.rover.dynamics import GRAVITY, RouteTerms, RoverModel, Terms
-from rover_opt.rover.traction import TractionController, describe
+from rover_opt.rover.traction import TractionController, Violation, describe
 
 
 @dataclass
@@ -87,6 +89,9 @@ class InverseResult:
     speed: float
     infeasible_qp: list[str] = field(default_factory=list)
     infeasible_equal: list[str] = field(default_factory=list)
+    #: Every infeasible stretch of the route, per mode (:func:`.causes.stretches`).
+    stretches_qp: list[dict] = field(default_factory=list)
+    stretches_equal: list[dict] = field(default_factory=list)
 
     @property
     def success(self) -> bool:
@@ -125,6 +130,7 @@ def inverse_dynamics(model: RoverModel, theta: np.ndarray | None = None, speed: 
     bar(n)
     bar.close()
     bad: dict[str, list[str]] = {"qp": [], "eq": []}
+    runs: dict[str, list[dict]] = {"qp": [], "eq": []}
     for tag, r in rec.items():
         for j, w in enumerate(names):
             out[f"tau_{tag}_{w}"] = r.tau[:, j].copy()
@@ -136,7 +142,13 @@ def inverse_dynamics(model: RoverModel, theta: np.ndarray | None = None, speed: 
         out[f"violations_{tag}"] = [describe(v) for v in r.violations]
         bad[tag] = [f"{model.kin.position_name}={rt.xs[i]:.3f} m: {describe(r.violations[i])}"
                     for i in np.flatnonzero(~r.feasible)]
-    return InverseResult(pd.DataFrame(out), rt, u, bad["qp"], bad["eq"])
+        # Every infeasible stretch, with what is broken there (a state the controller could
+        # not serve without naming a limit still counts).
+        per = [() if ok else (v or (Violation("all", "infeasible", math.nan),))
+               for ok, v in zip(r.feasible, r.violations, strict=True)]
+        runs[tag] = [st.as_dict() for st in stretches(rt.xs, per)]
+    return InverseResult(pd.DataFrame(out), rt, u, bad["qp"], bad["eq"], runs["qp"],
+                         runs["eq"])
 
 
 @dataclass
@@ -399,8 +411,10 @@ def run_simulation(model: RoverModel, mode: str = "inverse", out: str | Path | N
             summary = {"mode": "inverse", "speed": res.speed, "nodes": len(data),
                        "qp_feasible_everywhere": res.success,
                        "equal_feasible_everywhere": bool(data["feasible_eq"].all()),
-                       "qp_infeasible": res.infeasible_qp[:20],
-                       "equal_infeasible": res.infeasible_equal[:20],
+                       "qp_infeasible_states": len(res.infeasible_qp),
+                       "equal_infeasible_states": len(res.infeasible_equal),
+                       "qp_infeasible": res.stretches_qp,
+                       "equal_infeasible": res.stretches_equal,
                        "energy_qp_J": float(np.trapezoid(data["power_qp"], data["t"])),
                        "energy_equal_J": float(np.trapezoid(data["power_eq"], data["t"]))}
             fig8(data, model, tmp / "fig8.png",

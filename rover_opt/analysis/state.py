@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from rover_opt.analysis.friction import FrictionSolver
 from rover_opt.core.errors import AssemblyError
 from rover_opt.core.util import Progress
 from rover_opt.rover.dynamics import RoverModel
@@ -54,6 +55,10 @@ def assemble_on_route(model: RoverModel, x_ref: float, theta: np.ndarray | None 
         bar.close()
 
 
+def _num(v: float) -> float | str:
+    return float(v) if np.isfinite(v) else "inf"
+
+
 def _lists(a: Any) -> Any:
     return np.asarray(a, dtype=float).tolist()
 
@@ -74,7 +79,10 @@ def inspect_state(model: RoverModel, x_ref: float, u: float | None = None,
     dict
         rover, terrain, reference_wheel, x_ref (m), u (m/s); x (contact abscissas, m) and
         angles (rad); M, N, W, K, kK, E (eq. 54; K is None unless there is one spring);
-        contact: N_x, N_tau, f_x, f_tau (N = N_x + N_tau·τ at this u); traction: the QP's and
+        contact: N_x, N_tau, f_x, f_tau (N = N_x + N_tau·τ at this u); wheels: each wheel's
+        normal and friction force (N) and friction use f/(μ·N) (signed) at the QP's and at equal
+        torques; mu_required: μ_req here (optimal and equal torques, u̇ = 0, inf where no
+        torques meet the limits) and the torques that reach it; traction: the QP's and
         the equal torques (N·m), their feasibility and violations; joints: the force at every
         pin at the QP's torques, ``{pin: {"x": F_x, "y": F_y}}`` in N, world frame, exerted by
         the frame nearer the root body on the other (:mod:`rover_opt.rover.joints`); None,
@@ -89,6 +97,9 @@ def inspect_state(model: RoverModel, x_ref: float, u: float | None = None,
     t = model.evaluate(c, th)
     tc = TractionController(model)
     qp, eq = tc.solve(t, u), tc.equal(t, u)
+    # μ_req here at this speed (u̇ = 0), the least friction any torques need: the QP's torques
+    # above keep friction use within μ with the least loss, not the least friction.
+    need = FrictionSolver(model).at(t, u)
     k = model.spring_stiffness(th)
     # The pins at the QP's torques, with the u̇ they give (the wanted 0 when eq. 54 is met).
     udot = t.udot(u, qp.tau)
@@ -119,6 +130,13 @@ def inspect_state(model: RoverModel, x_ref: float, u: float | None = None,
         "E": _lists(t.E),
         "contact": {"N_x": _lists(t.Nx0 + t.Nx2 * u**2), "N_tau": _lists(np.atleast_2d(t.Ntau)),
                     "f_x": _lists(t.fx0 + t.fx2 * u**2), "f_tau": _lists(np.atleast_2d(t.ftau))},
+        "wheels": {w: {"N_qp": float(qp.N[j]), "f_qp": float(qp.f[j]),
+                       "friction_use_qp": float(qp.friction_use[j]),
+                       "N_equal": float(eq.N[j]), "f_equal": float(eq.f[j]),
+                       "friction_use_equal": float(eq.friction_use[j])}
+                   for j, w in enumerate(R.wheel_names)},
+        "mu_required": {"optimal": _num(need.optimal), "equal": _num(need.equal),
+                        "tau_optimal": _lists(need.tau_optimal)},
         "traction": {"feasible": qp.feasible, "tau_qp": _lists(qp.tau),
                      "tau_equal": _lists(eq.tau), "equal_feasible": eq.feasible,
                      "violations_qp": [v.__dict__ for v in qp.violations],

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from rover_opt.analysis.causes import kink_doubts
 from rover_opt.analysis.climb import ClimbResult, climb_height
 from rover_opt.analysis.friction import MODES, FrictionProfile, exact_model, friction_profile
 from rover_opt.core.runs import RunOwner, staged_folder
@@ -57,7 +58,13 @@ def traverse_summary(model: RoverModel, prof: FrictionProfile) -> dict[str, Any]
                            "mu": model.rover.ground.mu, "states": len(prof.s),
                            "path": path_summary(model)}
     if prof.skipped:
-        out["skipped_kink_states"] = list(prof.skipped)
+        out["skipped_kink_states"] = [str(k) for k in prof.skipped]
+        out["kink_doubts"] = [{"state": d.label, "mode": d.mode, "nearest_sample": _num(d.near),
+                               "bound": _num(d.bound), "max_low_by": _num(d.low_by)}
+                              for d in kink_doubts(prof)]
+    bad = {mode: [st.as_dict() for st in prof.infeasible(mode)] for mode in MODES}
+    if any(bad.values()):
+        out["infeasible"] = bad
     return out
 
 
@@ -154,6 +161,10 @@ def run_climb(rover: Any, mu: float | None = None, speed: float = 0.0, tol: floa
                      _fmt(need[1]))
 
     return climb_height(rover, mu=mu, speed=speed, tol=tol, upper=upper, progress=tell)
+
+
+def _num(v: float) -> float | str:
+    return v if math.isfinite(v) else ("inf" if v > 0 else "nan" if math.isnan(v) else "-inf")
 
 
 def _fmt(v: float) -> str:

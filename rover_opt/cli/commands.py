@@ -102,13 +102,32 @@ def cmd_traverse(args: argparse.Namespace) -> int:
     if run.folder is not None:
         print(f"wrote {run.folder}/ (mu_required.csv, mu_required.png, summary.json)",
               file=sys.stderr)
+    if not args.json:
+        _print_stretches(run.profile, s["position"])
     need, mu = s["mu_required"]["optimal"]["max"], s["mu"]
-    if need == "inf" or need > mu:
-        print(f"{PROG}: the rover cannot cross with μ = {mu:g}: it needs "
-              f"{need if need == 'inf' else f'{need:.4g}'} even with a traction controller",
-              file=sys.stderr)
+    if need == "inf":
+        first = run.profile.infeasible("optimal")[0].describe(s["position"])
+        print(f"{PROG}: the rover cannot cross: no torques meet the limits, even with a "
+              f"traction controller, first at {first}", file=sys.stderr)
+        return 1
+    if need > mu:
+        print(f"{PROG}: the rover cannot cross with μ = {mu:g}: it needs {need:.4g} even with "
+              "a traction controller (friction binds)", file=sys.stderr)
         return 1
     return 0
+
+
+def _print_stretches(prof, position: str, most: int = 10) -> None:
+    """Where no torques cross, per mode: each stretch of the route and what binds there."""
+    for mode in ("optimal", "equal"):
+        bad = prof.infeasible(mode)
+        if bad:
+            print(f"no {mode} torques meet the limits on {len(bad)} stretch"
+                  f"{'es' * (len(bad) != 1)}:")
+        for st in bad[:most]:
+            print(f"  {st.describe(position)}")
+        if len(bad) > most:
+            print(f"  … and {len(bad) - most} more (all of them: --json)")
 
 
 def cmd_climb(args: argparse.Namespace) -> int:
@@ -130,6 +149,8 @@ def cmd_climb(args: argparse.Namespace) -> int:
             more = (" (the tallest step tried: at least this)" if v["at_upper_bound"] else
                     f" (crossed {v['crossed_m']:.4f} m, not {v['not_crossed_m']:.4f} m)")
             print(f"climb {mode:<8} {v['height_m']:.4f} m = {v['height_over_r']:.3f} r{more}")
+            if v.get("why_not"):
+                print(f"  at {v['not_crossed_m']:.4f} m: {v['why_not']}")
         n = len(res.evaluations)
         print(f"with mu = {res.mu:g} at {res.speed:g} m/s, {n} step{'s' * (n != 1)} tried")
     return 0

@@ -585,7 +585,7 @@ def test_climb_says_once_that_kink_states_could_not_be_placed(cart, monkeypatch,
 
     log = logging.getLogger("rover_opt")
 
-    def fake(rover, h, speed, step, th, notes=None):
+    def fake(rover, h, speed, step, th, notes=None, why=None, doubts=None):
         log.warning("μ_req: 1 one-sided kink state(s) could not be placed (w2 after kink 1); "
                     "the route maximum there is that of the nearest samples")
         log.warning("something else")
@@ -603,3 +603,26 @@ def test_climb_says_once_that_kink_states_could_not_be_placed(cart, monkeypatch,
     assert msgs.count("something else") == n  # other warnings pass as they are
     assert res.height_m["optimal"] == pytest.approx(0.03, abs=1e-3)
     assert not log.filters
+
+
+def test_climb_warns_where_a_skipped_kink_state_may_need_more_than_mu(cart, monkeypatch,
+                                                                      caplog):
+    """A height counted crossed whose skipped kink state's bound passes μ is named: the
+    height may be lower."""
+    import logging
+
+    from rover_opt.analysis import climb as climb_mod
+
+    def fake(rover, h, speed, step, th, notes=None, why=None, doubts=None):
+        if 0.02 < h < 0.03:  # crossed (μ_req < 0.6), but the skipped state may need 0.7
+            doubts[h] = {"optimal": 0.7, "equal": 0.1}
+        return (h / 0.05, 2 * h / 0.05)
+
+    monkeypatch.setattr(climb_mod, "step_need", fake)
+    monkeypatch.setattr(logging.getLogger("rover_opt"), "propagate", True)
+    with caplog.at_level(logging.WARNING, logger="rover_opt"):
+        res = climb_height(cart, mu=0.6, tol=1e-3, upper=0.099)
+    assert res.doubts["optimal"] and all(0.02 < h < 0.03 for h in res.doubts["optimal"])
+    assert res.doubts["equal"] == []  # none of its doubtful heights passes μ
+    assert any("the height may be lower" in r.getMessage() for r in caplog.records)
+    assert res.as_dict()["optimal"]["kink_doubts_at_m"] == res.doubts["optimal"]
