@@ -33,6 +33,7 @@ from rover_opt.rover.rover_file import load_rover  # noqa: E402
 
 MAX_FRAMES = 400
 GIF_DPI = 80
+GIF_WIDTH_PX = 1280  # wide enough to read a link's label and a wheel's contact
 GIF_COLOURS = 64
 MUJOCO_FPS = 12.0  # a validate-mujoco run's frames are thinned to this rate
 
@@ -124,60 +125,117 @@ def _links(rover: RoverDescription, names: list[str]) -> list[list[int]]:
     return [[idx[p] for p in ln if p in idx] for ln in rover.links]
 
 
-def _draw_frames(path: Path, ground: tuple[np.ndarray, np.ndarray], layers: list[dict],
-                 times: np.ndarray, title: str, fps: float) -> int:
-    """Write a GIF: each layer has 'pos' (frames × points × 2), 'names', 'wheels' (indices of
-    wheel centres), 'color', 'label'."""
+def _zigzag(a: np.ndarray, b: np.ndarray, width: float) -> np.ndarray:
+    """A spring drawn from ``a`` to ``b`` (m): straight ends, six zigzags between."""
+    s = np.linspace(0, 1, 41)
+    d = b - a
+    nrm = np.array([-d[1], d[0]]) / max(float(np.linalg.norm(d)), 1e-9)
+    zig = width * np.sign(np.sin(2 * np.pi * 6 * s)) * ((s > 0.15) & (s < 0.85))
+    return a[None, :] + s[:, None] * d[None, :] + zig[:, None] * nrm[None, :]
+
+
+def _springs(rover: RoverDescription, names: list[str]) -> list[tuple[int, int]]:
+    """The springs' end points as indices into ``names`` (springs with an end not there left
+    out)."""
+    idx = {n: i for i, n in enumerate(names)}
+    return [(idx[sp.a], idx[sp.b]) for sp in rover.springs if sp.a in idx and sp.b in idx]
+
+
+def _draw_frames(path: Path, ground: tuple[np.ndarray, np.ndarray],
+                 panels: list[tuple[str, list[dict]]], times: np.ndarray, title: str,
+                 fps: float) -> int:
+    """Write a GIF :data:`GIF_WIDTH_PX` wide: one panel per ``(title, layers)``, stacked on a
+    shared x axis (the same instant in every panel); each layer has 'pos' (frames × points
+    × 2), 'links', 'wheels' (indices of wheel centres), 'radius', 'color', 'label' and
+    optionally 'springs' (index pairs) and 'lw'."""
     gx, gy = ground
+    layers = [ly for _, lys in panels for ly in lys]
     allp = np.concatenate([ly["pos"].reshape(-1, 2) for ly in layers])
-    r = layers[0]["radius"]
+    r = max(ly["radius"] for ly in layers)
     x0, x1 = allp[:, 0].min() - r - 0.05, allp[:, 0].max() + r + 0.05
     y0 = min(gy.min(), allp[:, 1].min() - r) - 0.03
     y1 = allp[:, 1].max() + r + 0.05
-    fig, ax = plt.subplots(figsize=(9, min(6.0, 1.2 + 8.4 * (y1 - y0) / (x1 - x0))))
-    ax.fill_between(gx, gy, gy.min() - 0.05, color="0.85")
-    ax.plot(gx, gy, "k-", lw=1)
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("height [m]")
+    w_in = GIF_WIDTH_PX / GIF_DPI
+    h_panel = min(6.0, 0.9 + (w_in - 1.2) * (y1 - y0) / (x1 - x0))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(w_in, 0.4 + h_panel * len(panels)),
+                             sharex=True, squeeze=False)
     artists = []
-    for ly in layers:
-        lines = [ax.plot([], [], "-", color=ly["color"], lw=ly.get("lw", 2), alpha=0.9,
-                         label=ly["label"] if k == 0 else None)[0]
-                 for k, _ in enumerate(ly["links"])]
-        circles = [plt.Circle((0, 0), r, fill=False, color=ly["color"], lw=1.2)
-                   for _ in ly["wheels"]]
-        for c in circles:
-            ax.add_patch(c)
-        artists.append((lines, circles))
-    stamp = ax.text(0.01, 0.95, "", transform=ax.transAxes, va="top", fontsize=8)
-    ax.legend(loc="upper right", fontsize=8)
-    ax.set_title(title, fontsize=9)
+    for ax, (ptitle, lys) in zip(axes[:, 0], panels, strict=True):
+        ax.fill_between(gx, gy, gy.min() - 0.05, color="0.85")
+        ax.plot(gx, gy, "k-", lw=1)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+        ax.set_ylabel("height [m]")
+        for ly in lys:
+            lines = [ax.plot([], [], "-", color=ly["color"], lw=ly.get("lw", 2), alpha=0.9,
+                             label=ly["label"] if k == 0 else None)[0]
+                     for k, _ in enumerate(ly["links"])]
+            circles = [plt.Circle((0, 0), ly["radius"], fill=False, color=ly["color"], lw=1.2)
+                       for _ in ly["wheels"]]
+            for c in circles:
+                ax.add_patch(c)
+            springs = [ax.plot([], [], "-", color=ly.get("spring_color", "C3"), lw=1.2)[0]
+                       for _ in ly.get("springs", ())]
+            artists.append((ly, lines, circles, springs))
+        ax.legend(loc="upper right", fontsize=10)
+        if ptitle:
+            ax.set_title(ptitle, fontsize=10)
+    axes[-1, 0].set_xlabel("x [m]")
+    stamp = axes[0, 0].text(0.01, 0.95, "", transform=axes[0, 0].transAxes, va="top",
+                            fontsize=10)
+    fig.suptitle(title, fontsize=11)
     fig.tight_layout()
 
+    moving = [a for _, lines, circles, springs in artists for a in (*lines, *circles, *springs)]
+    for a in (*moving, stamp):
+        a.set_animated(True)  # left out of the background, drawn on it frame by frame
     try:
         # Each frame is quantized as it is drawn, so the final write only encodes (and Ctrl-C
         # is answered between frames instead of after a long quantization of all of them).
         fig.set_dpi(GIF_DPI)
+        canvas = fig.canvas
+        canvas.draw()  # the ground, axes and legends once (blitting: ~5× fewer draws)
+        background = canvas.copy_from_bbox(fig.bbox)
         frames = []
         for k in range(len(times)):
-            for ly, (lines, circles) in zip(layers, artists, strict=True):
+            for ly, lines, circles, springs in artists:
                 P = ly["pos"][k]
                 for ln, idx in zip(lines, ly["links"], strict=True):
                     ln.set_data(P[idx, 0], P[idx, 1])
                 for c, i in zip(circles, ly["wheels"], strict=True):
                     c.center = (P[i, 0], P[i, 1])
+                for sp, (a, b) in zip(springs, ly.get("springs", ()), strict=True):
+                    xy = _zigzag(P[a], P[b], 0.15 * ly["radius"])
+                    sp.set_data(xy[:, 0], xy[:, 1])
             stamp.set_text(f"t = {times[k]:.2f} s")
-            fig.canvas.draw()
-            rgb = Image.frombuffer("RGBA", fig.canvas.get_width_height(),
-                                   fig.canvas.buffer_rgba()).convert("RGB")
+            canvas.restore_region(background)
+            for a in (*moving, stamp):
+                a.axes.draw_artist(a)
+            rgb = Image.frombuffer("RGBA", canvas.get_width_height(),
+                                   canvas.buffer_rgba()).convert("RGB")
             frames.append(rgb.quantize(colors=GIF_COLOURS, method=Image.Quantize.MEDIANCUT))
         _save_gif(frames, path, 1 / max(fps, 1e-3))
     finally:
         plt.close(fig)
     return len(times)
+
+
+def _planar_layer(model: RoverModel, th: np.ndarray, sigmas: np.ndarray, color: str,
+                  label: str) -> tuple[dict, dict]:
+    """The drawing layer of the planar model at arc lengths ``sigmas`` (held at the end of
+    its route past it) and its frames (:func:`planar_frames`)."""
+    rt = build_route(model, th, step=5e-3)
+    fr = planar_frames(model, th, rt, np.minimum(sigmas, rt.sigma[-1]))
+    names = list(fr["planar_points"])
+    R = model.rover
+    return {"pos": fr["planar_pos"], "links": _links(R, names), "radius": float(fr["radius"]),
+            "wheels": [names.index(w.centre) for w in R.wheels], "color": color,
+            "springs": _springs(R, names), "label": label}, fr
+
+
+def _duration(model: RoverModel, th: np.ndarray, u: float) -> float:
+    return float(build_route(model, th, step=5e-3).sigma[-1]) / u
 
 
 def animate_planar(model: RoverModel, out: str | Path, theta: np.ndarray | None = None,
@@ -204,18 +262,51 @@ def animate_planar(model: RoverModel, out: str | Path, theta: np.ndarray | None 
     """
     th = model.theta0 if theta is None else theta
     u = model.rover.drive.speed if speed is None else speed
-    rt = build_route(model, th, step=5e-3)
-    T = rt.sigma[-1] / u
+    T = _duration(model, th, u)
     n = int(min(MAX_FRAMES, max(2, T * fps)))
     times = np.linspace(0, T, n)
-    fr = planar_frames(model, th, rt, times * u)
-    names = list(fr["planar_points"])
+    layer, fr = _planar_layer(model, th, times * u, "C0", "planar model")
     R = model.rover
-    layer = {"pos": fr["planar_pos"], "links": _links(R, names), "radius": float(fr["radius"]),
-             "wheels": [names.index(w.centre) for w in R.wheels], "color": "C0",
-             "label": "planar model"}
-    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), [layer],
+    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), [("", [layer])],
                         times, f"{R.name} on {model.terrain.name} at {u:g} m/s",
+                        fps=n / T if T > 0 else fps)
+
+
+def animate_study(initial: RoverModel, optimized: RoverModel, out: str | Path,
+                  theta0: np.ndarray | None = None, theta1: np.ndarray | None = None,
+                  fps: float = 12.0, title: str = "") -> int:
+    """GIF of a study's two designs crossing the same terrain at the same speed (the
+    optimized design's drive speed): the initial above, the optimized below, at the same
+    instant; each held at the end of its route once there.
+
+    Parameters
+    ----------
+    initial, optimized : RoverModel
+        The two designs on the same terrain.
+    out : str or Path
+        The GIF (written atomically).
+    theta0, theta1 : ndarray, optional
+        Their parameter values (default: their descriptions').
+    fps : float
+        Frames per second of the crossing's time (at most MAX_FRAMES frames).
+
+    Returns
+    -------
+    int
+        Frames written.
+    """
+    th0 = initial.theta0 if theta0 is None else theta0
+    th1 = optimized.theta0 if theta1 is None else theta1
+    u = optimized.rover.drive.speed
+    T = max(_duration(initial, th0, u), _duration(optimized, th1, u))
+    n = int(min(MAX_FRAMES, max(2, T * fps)))
+    times = np.linspace(0, T, n)
+    l0, fr = _planar_layer(initial, th0, times * u, "0.45", "initial design")
+    l1, _ = _planar_layer(optimized, th1, times * u, "C0", "optimized design")
+    name = title or optimized.rover.name
+    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]),
+                        [("initial", [l0]), ("optimized", [l1])], times,
+                        f"{name} on {optimized.terrain.name} at {u:g} m/s",
                         fps=n / T if T > 0 else fps)
 
 
@@ -298,7 +389,7 @@ def animate_mujoco_run(folder: str | Path, out: str | Path, fps: float = MUJOCO_
          "wheels": list(range(len(names), len(mnames))), "color": "C3", "label": "MuJoCo"},
     ]
     dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.1
-    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), layers, times,
+    return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), [("", layers)], times,
                         f"{summary['rover']} on {summary['terrain']} at "
                         f"{summary['speed_m_s']} m/s: MuJoCo over the planar model",
                         fps=1 / dt)
@@ -417,14 +508,42 @@ def animate_source(source: str | Path, out: str | Path, terrain: str | Path | No
                             "nor a study run (design.yaml)")
     if render:
         raise ArgumentError("render", "only a validate-mujoco run can be rendered")
+    st = read_yaml(src / "study.yaml") if (src / "study.yaml").is_file() else {}
+    st = st if isinstance(st, dict) else {}
     if terrain is None:
-        st = read_yaml(src / "study.yaml") if (src / "study.yaml").is_file() else {}
-        terrain = st.get("terrain") if isinstance(st, dict) else None
+        terrain = st.get("terrain")
         if not isinstance(terrain, str):
             raise ArgumentError("terrain", f"{src} is a study over several terrains (or names "
                                 "none); give the one to cross")
         terrain = str(src / terrain)  # as a study's paths: relative to its file
-    return animate_planar(RoverModel.from_files(src / "design.yaml", terrain), out, fps=fps)
+    optimized = RoverModel.from_files(src / "design.yaml", terrain)
+    initial = _initial_design(src, st, terrain)
+    if initial is None:  # the study's rover file is gone: the design alone
+        return animate_planar(optimized, out, fps=fps)
+    return animate_study(initial[0], optimized, out, initial[1], fps=fps,
+                         title=str(st.get("name", optimized.rover.name)))
 
 
-__all__ = ["animate_mujoco_run", "animate_planar", "animate_source", "render_mujoco_run"]
+def _initial_design(src: Path, st: dict, terrain: str | Path
+                    ) -> tuple[RoverModel, np.ndarray] | None:
+    """A study run's initial design: the study's rover with the design's initial values
+    (None where the study names no rover file that is still there)."""
+    rover = st.get("rover")
+    if not isinstance(rover, str) or not (src / rover).is_file():
+        return None
+    model = RoverModel.from_files(src / rover, terrain)
+    th = np.array(model.theta0, dtype=float)
+    names = list(model.rover.parameter_names)
+    design = st.get("design") if isinstance(st.get("design"), dict) else {}
+    for name, spec in design.items():
+        if name in names and isinstance(spec, dict) and "initial" in spec:
+            try:
+                th[names.index(name)] = float(spec["initial"])
+            except (TypeError, ValueError):
+                raise ConfigError(str(src / "study.yaml"), f"design.{name}.initial",
+                                  f"must be a number, got {spec['initial']!r}") from None
+    return model, th
+
+
+__all__ = ["animate_mujoco_run", "animate_planar", "animate_source", "animate_study",
+           "render_mujoco_run"]

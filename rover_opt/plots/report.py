@@ -17,6 +17,13 @@ import pandas as pd  # noqa: E402
 from rover_opt.core.errors import RoverOptError  # noqa: E402
 from rover_opt.ground.terrain import FLAT  # noqa: E402
 from rover_opt.ground.terrain_file import load_terrain  # noqa: E402
+from rover_opt.plots.scene import (  # noqa: E402, F401  (importers of the drawing helpers)
+    _x_span,
+    design_snapshots,
+    draw_ground,
+    draw_rover,
+    rover_snapshots,
+)
 from rover_opt.rover.description import RoverDescription  # noqa: E402
 from rover_opt.rover.dynamics import RoverModel  # noqa: E402
 from rover_opt.rover.kinematics import Kinematics  # noqa: E402
@@ -77,86 +84,12 @@ def fig8(data: pd.DataFrame, model: RoverModel, path: Path, title: str,
     plt.close(fig)
 
 
-def draw_rover(ax, kin: Kinematics, c: np.ndarray, theta: np.ndarray, color: str = "C0",
-               alpha: float = 1.0) -> None:
-    """Links, wheels and springs of one pose (``kin``: the rover's kinematics on a terrain)."""
-    R = kin.rover
-    P = kin.positions(c, theta)
-    r = float(theta[R.parameter_names.index(R.wheel_radius)])
-    for link in R.links:
-        xy = np.array([P[p] for p in link])
-        ax.plot(xy[:, 0], xy[:, 1], "-", color=color, lw=2, alpha=alpha)
-    for w in R.wheels:
-        ax.add_patch(plt.Circle(P[w.centre], r, fill=False, color=color, lw=1.2, alpha=alpha))
-        ax.plot(*P[w.centre], "o", color=color, ms=3, alpha=alpha)
-    for sp in R.springs:
-        a, b = P[sp.a], P[sp.b]
-        s = np.linspace(0, 1, 41)
-        d = b - a
-        nrm = np.array([-d[1], d[0]]) / max(np.linalg.norm(d), 1e-9)
-        zig = 0.012 * np.sign(np.sin(2 * np.pi * 6 * s)) * ((s > 0.15) & (s < 0.85))
-        xy = a[None, :] + s[:, None] * d[None, :] + zig[:, None] * nrm[None, :]
-        ax.plot(xy[:, 0], xy[:, 1], "-", color="C3", lw=1, alpha=alpha)
-
-
-def draw_ground(ax, terrain, lo: float, hi: float) -> None:
-    """The ground between ``lo`` and ``hi`` (m), shaded below: its polyline (walls vertical)
-    where it is not analytic."""
-    if terrain.smooth:
-        xs = np.linspace(lo, hi, 800)
-        yg = np.asarray(terrain.profile_function()(xs)[0]).ravel()
-    else:
-        xs, yg = terrain.polyline(lo, hi)
-    ax.fill_between(xs, yg, yg.min() - 0.05, color="0.85")
-    ax.plot(xs, yg, "k-", lw=1)
-
-
-def _x_span(model: RoverModel, C: np.ndarray, theta: np.ndarray) -> tuple[float, float]:
-    """Abscissas of the wheel centres over states ``C`` (every 20th), m."""
-    xs = [model.kin.positions(c, theta)[w.centre][0] for c in C[:: max(len(C) // 20, 1)]
-          for w in model.rover.wheels]
-    xs += [model.kin.positions(C[-1], theta)[w.centre][0] for w in model.rover.wheels]
-    return min(xs), max(xs)
-
-
-def rover_snapshots(model: RoverModel, C: np.ndarray, theta: np.ndarray, path: Path, title: str,
-                    n: int = 5, cg: np.ndarray | None = None) -> None:
-    """The rover drawn on the terrain at ``n`` instants, with the CG path."""
-    fig, ax = plt.subplots(figsize=(12, 4.5))
-    lo, hi = _x_span(model, C, theta)
-    draw_ground(ax, model.terrain, lo - 0.3, hi + 0.3)
-    idx = np.linspace(0, len(C) - 1, n).round().astype(int)
-    for k, i in enumerate(idx):
-        draw_rover(ax, model.kin, C[i], theta, color=f"C{k % 10}", alpha=0.9)
-    if cg is not None:
-        ax.plot(cg[:, 0], cg[:, 1], "k--", lw=1, label="CG path")
-        ax.legend(loc="upper right")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def study_figures(model: RoverModel, initial: tuple, optimized: tuple, folder: Path,
                   title: str) -> None:
     """Both rovers on the terrain, torque and normal-force histories, CG paths."""
     (th0, C0, d0), (th1, C1, d1) = initial, optimized
     R = model.rover
-    fig, axes = plt.subplots(2, 1, figsize=(12, 5.2), sharex=True)
-    for ax, (th, C, lab) in zip(axes, ((th0, C0, "initial"), (th1, C1, "optimized")),
-                                strict=True):
-        lo, hi = _x_span(model, C, th)
-        draw_ground(ax, model.terrain, lo - 0.3, hi + 0.3)
-        for k, i in enumerate(np.linspace(0, len(C) - 1, 5).round().astype(int)):
-            draw_rover(ax, model.kin, C[i], th, color=f"C{k}")
-        ax.set_aspect("equal")
-        ax.set_title(f"{title}: {lab} design")
-    fig.tight_layout()
-    fig.savefig(folder / "rovers.png", dpi=110)
-    plt.close(fig)
+    design_snapshots(model, (th0, C0), (th1, C1), folder / "rovers.png", title)
 
     fig, ax = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
     for j, w in enumerate(R.wheel_names):
