@@ -72,8 +72,15 @@ class StabilityReport:
     states: np.ndarray | None = None  # the route's coordinates, one row per state
 
     def as_dict(self) -> dict[str, Any]:
+        flat = dict(self.flat)
+        standing = flat["least_deg"] > 0
+        if not standing:
+            # The centre of mass is outside the support polygon: the rover does not stand, so
+            # no direction has a tip-over angle (atan(d/h) with d < 0 is no slope it holds).
+            flat.update({k: None for k in flat if k.endswith(("_deg", "_edge"))
+                         and not k.startswith("least_")})
         d = {"rover": self.rover, "track_m": self.track_m, "lateral_offset_m": self.lateral_m,
-             "cg_height_m": self.cg_height_m, **self.flat,
+             "cg_height_m": self.cg_height_m, "standing": standing, **flat,
              "directions": "downhill: the plane falls ahead of the rover; uphill: it rises "
                            "ahead; left/right: that side lower"}
         if self.route is not None:

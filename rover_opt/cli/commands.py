@@ -147,13 +147,18 @@ def cmd_climb(args: argparse.Namespace) -> int:
         for mode in ("optimal", "equal"):
             v = d[mode]
             more = (" (the tallest step tried: at least this)" if v["at_upper_bound"] else
-                    f" (crossed {v['crossed_m']:.4f} m, not {v['not_crossed_m']:.4f} m)")
-            print(f"climb {mode:<8} {v['height_m']:.4f} m = {v['height_over_r']:.3f} r{more}")
+                    f" (crossed {_m(v['crossed_m'])} m, not {_m(v['not_crossed_m'])} m)")
+            print(f"climb {mode:<8} {_m(v['height_m'])} m = {v['height_over_r']:.3g} r{more}")
             if v.get("why_not"):
-                print(f"  at {v['not_crossed_m']:.4f} m: {v['why_not']}")
+                print(f"  at {_m(v['not_crossed_m'])} m: {v['why_not']}")
         n = len(res.evaluations)
         print(f"with mu = {res.mu:g} at {res.speed:g} m/s, {n} step{'s' * (n != 1)} tried")
     return 0
+
+
+def _m(v: float) -> str:
+    """A height in m to 0.1 mm, or to 3 digits below 1 mm (a tiny --upper is not 0.0000)."""
+    return f"{v:.3g}" if 0 < abs(v) < 1e-3 else f"{v:.4f}"
 
 
 def cmd_study(args: argparse.Namespace) -> int:

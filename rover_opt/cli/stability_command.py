@@ -25,6 +25,10 @@ def cmd_stability(args: argparse.Namespace) -> int:
     d = rep.as_dict()
     if args.json:
         print(json.dumps(d, indent=2, allow_nan=False))
+    elif not d["standing"]:
+        print(f"{d['rover']} at rest on a flat plane (track {d['track_m']:.3g} m, CG "
+              f"{d['cg_height_m']:.3g} m high, {d['lateral_offset_m']:g} m to the right): "
+              "it does not stand, so it has no tip-over angles")
     else:
         print(f"{d['rover']} at rest on a flat plane (track {d['track_m']:.3g} m, CG "
               f"{d['cg_height_m']:.3g} m high): tip-over angles")

@@ -190,7 +190,13 @@ def test_cli_json_out_folder_and_refusals(tmp_path, capsys):
     # A centre of mass beyond the wheels tips over at rest: said, exit 1; and one that lifts
     # a wheel of a pair at rest, the suspension free (a hostile-input trial: exit 0 before).
     assert main(["stability", str(CEDRA), "--lateral", "0.4", "--quiet"]) == 1
-    assert "tips over at rest" in capsys.readouterr().err
+    cap = capsys.readouterr()
+    assert "tips over at rest" in cap.err
+    # ... and no table of angles it would not hold (−89° per direction, before).
+    assert "does not stand" in cap.out and " deg" not in cap.out
+    assert main(["stability", str(CEDRA), "--lateral", "10", "--json"]) == 1
+    d = json.loads(capsys.readouterr().out)
+    assert d["standing"] is False and d["uphill_deg"] is None and d["least_deg"] < 0
     assert main(["stability", str(CEDRA), "--lateral", "0.2", "--quiet"]) == 1
     assert "a wheel of a pair lifts at rest" in capsys.readouterr().err
     assert main(["stability", str(CEDRA), "--track", "-1"]) == 2
