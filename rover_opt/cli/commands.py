@@ -184,6 +184,17 @@ def cmd_study(args: argparse.Namespace) -> int:
                            for e in tr["events"][:4])
             print(f"{PROG}: warning: the forward run tracking the profile (equal PI corrections "
                   f"on the planned torques) flags {ev}", file=sys.stderr)
+    oos = s.out_of_sample
+    if oos:
+        print(f"on {oos['profiles']} fresh profiles (training seeds "
+              f"{s.training_seeds[0]}–{s.training_seeds[-1]}; mean [95 % interval]):")
+        for k in ("energy_J", "peak_torque_Nm", "mu_required_optimal", "min_normal_margin_N"):
+            m = oos["metrics"].get(k)
+            if m and m["n"]:
+                print(f"  {k:<22}{m['mean']:>10.4g}  [{m['ci95'][0]:.4g}, {m['ci95'][1]:.4g}]"
+                      f"   training {s.in_sample[k]['mean']:.4g}")
+        print(f"  {oos['feasible']} of {oos['profiles']} keep every constraint: 95 % lower "
+              f"bound {oos['chance_lower_bound']:.3f} (chance {oos['chance']:g})")
     print(f"status: {res.status} (Ipopt: {s.solver_status}, {s.iterations} iterations, "
           f"{s.solve_seconds:.1f} s); wrote {res.folder}/")
     if not res.success:

@@ -107,4 +107,9 @@ def _write_course(folder: Path, study: Study, rover: RoverDescription,
             df_o.to_csv(sub / "series_optimized.csv", index=False)
             study_figures(runs.model, (runs.theta0, rt_i.C, df_i), (runs.theta, rt_o.C, df_o), sub,
                           f"{study.name} on {name}")
+    if summary.out_of_sample is not None:
+        from rover_opt.plots.ensemble import ensemble_figure  # matplotlib, as above
+
+        ensemble_figure(summary.per_terrain, summary.in_sample, summary.out_of_sample,
+                        folder / "ensemble.png", study.name)
     (folder / "summary.json").write_text(summary.to_json())

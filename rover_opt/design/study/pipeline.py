@@ -23,8 +23,9 @@ from rover_opt.core.util import Progress
 from rover_opt.design.nlp import DesignProblem, DesignResult
 from rover_opt.design.nlp.course import CourseProblem
 from rover_opt.design.nlp.node import EXTRAS
-from rover_opt.design.scenario import worst_over
+from rover_opt.design.scenario import mean_over, worst_over
 from rover_opt.design.study.fingerprint import study_fingerprint
+from rover_opt.design.study.out_of_sample import in_sample, out_of_sample
 from rover_opt.design.study.output import write_study_folder
 from rover_opt.design.study.result import StudyResult, StudyRuns, StudySummary
 from rover_opt.design.study.soil import (
@@ -359,7 +360,8 @@ def _solve_and_verify_course(study: Study, rover: RoverDescription,
                                  terrain_path=sc.terrain_path, scenarios=())
         preps[sc.name] = prepare(st, sc.rover(rover), sc.terrain)
     course = CourseProblem({k: p.problem for k, p in preps.items()},
-                           {sc.name: sc.weight for sc in study.scenarios}, study.aggregate)
+                           {sc.name: sc.weight for sc in study.scenarios}, study.aggregate,
+                           study.alpha)
     log.info("%s solving with Ipopt: %d variables, %d constraints", tag, course.n_variables,
              course.n_g)
     res = _solve(tag, course, study, progress)
@@ -387,12 +389,36 @@ def _solve_and_verify_course(study: Study, rover: RoverDescription,
                                   r.theta)
     status = classify(res, feasible)
     first = res.results[study.scenarios[0].name]
+    ensemble: dict = {}
+    if study.ground_class is not None:
+        # The design on ground it was not optimized on: optimal only if fresh profiles keep
+        # every constraint with the study's chance (its 95 % lower bound).
+        log.info("%s the design on %d fresh profiles of %s", tag,
+                 len(study.ground_class.fresh), study.ground_class.label)
+        st1 = dataclasses.replace(study, scenarios=(),
+                                  terrain_path=study.ground_class.base_path)
+
+        def rerun(terrain: Terrain) -> Metrics:
+            model, _, span = study_route(st1, rover, terrain)
+            return evaluate(model, first.theta, study.speed, span, n_fine, study.limits)[0]
+
+        oos = out_of_sample(study.ground_class, rerun, progress)
+        ensemble = {"training_seeds": list(study.ground_class.seeds), "out_of_sample": oos,
+                    "in_sample": in_sample(per)}
+        if status == "optimal" and not oos["certified"]:
+            status = "optimal_in_sample"
+            viol.append(f"fresh ground: {oos['feasible']} of {oos['profiles']} profiles keep "
+                        f"every constraint; the 95 % lower bound {oos['chance_lower_bound']:.3f}"
+                        f" is below the chance {oos['chance']:g}")
+    over = worst_over if study.ground_class is None else mean_over
     summary = StudySummary(
         **_solve_fields(study, res, status, n_fine, t0),
-        aggregate=study.aggregate, scenario_objectives=res.scenario_costs,
-        # The course's figure of merit per metric: the worst scenario.
-        initial=worst_over({k: v["initial"] for k, v in per.items()}),
-        optimized=worst_over({k: v["optimized"] for k, v in per.items()}),
+        aggregate=study.aggregate if study.alpha is None else f"cvar {study.alpha:g}",
+        scenario_objectives=res.scenario_costs, **ensemble,
+        # The course's figure of merit per metric: the worst scenario (a ground class's: the
+        # mean over its training profiles).
+        initial=over({k: v["initial"] for k, v in per.items()}),
+        optimized=over({k: v["optimized"] for k, v in per.items()}),
         per_terrain=per,
         design={v.name: res.design[v.name] for v in study.variables},
         design_sensitivity=None,

@@ -21,7 +21,7 @@ from rover_opt.rover.dynamics import RoverModel
 #: summary.json when None. Every other field is always written, null included.
 OPTIONAL = frozenset({"aggregate", "scenario_objectives", "path", "per_terrain",
                       "nlp_objectives_at_nodes", "initial_violations", "traversal_time_s",
-                      "speed_profile"})
+                      "speed_profile", "training_seeds", "in_sample", "out_of_sample"})
 
 
 @dataclass(frozen=True)
@@ -96,6 +96,11 @@ class StudySummary:
     initial_violations: list[str] | None = None
     traversal_time_s: float | None = None
     speed_profile: dict | None = None
+    #: A ground class (docs/model.md §20): the training seeds, the optimized design's
+    #: statistics over them, and over fresh seeds (:mod:`.out_of_sample`).
+    training_seeds: list[int] | None = None
+    in_sample: dict | None = None
+    out_of_sample: dict | None = None
 
     #: The key order of summary.json.
     ORDER = ("study", "status", "solver_status", "objective", "objective_weights", "aggregate",
@@ -104,7 +109,7 @@ class StudySummary:
              "verification_states", "path", "initial", "optimized", "per_terrain",
              "nlp_objectives_at_nodes", "design", "design_sensitivity", "binding_constraints",
              "verification_violations", "initial_violations", "traversal_time_s",
-             "speed_profile")
+             "speed_profile", "training_seeds", "in_sample", "out_of_sample")
 
     def to_dict(self) -> dict[str, Any]:
         """The summary as a mapping in summary.json's key order (fields a study does not have

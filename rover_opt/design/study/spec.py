@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from rover_opt.core.config import (
@@ -28,12 +27,14 @@ from rover_opt.core.config import (
     read_yaml,
 )
 from rover_opt.core.errors import ConfigError
+from rover_opt.design.ensemble import parse_aggregate, parse_ground_class
 from rover_opt.design.limits import Limits
 from rover_opt.design.nlp import OBJECTIVES, DesignVariable
 from rover_opt.design.nlp.course import AGGREGATES
 from rover_opt.design.nlp.soil_rows import SOIL_OBJECTIVES
 from rover_opt.design.scenario import parse_scenarios
 from rover_opt.design.speed import FreeSpeed, parse_speed
+from rover_opt.design.study.costs_check import check_costs
 from rover_opt.design.study.soil import check_soil_course, check_soil_study
 from rover_opt.ground.terrain import REFERENCE_TERRAIN, Terrain, check_route
 from rover_opt.ground.terrain_file import load_terrain
@@ -46,7 +47,6 @@ from rover_opt.rover.description import (
 from rover_opt.rover.kinematics import Kinematics
 from rover_opt.rover.parameter_values import check_parameter_values
 from rover_opt.rover.rover_file import load_rover
-from rover_opt.rover.structure import total_mass_function
 
 CONSTRAINTS = {
     "normal_force": {"min"},
@@ -65,7 +65,7 @@ CONSTRAINTS = {
 }
 STUDY_KEYS = {"name", "description", "rover", "terrain", "objective", "speed", "nodes",
               "verify_factor", "design", "constraints", "solver", "quick", "route_margin",
-              "torques", "terrains", "aggregate"}
+              "torques", "terrains", "aggregate", "ground_class"}
 TORQUE_MODES = ("optimal", "equal")
 # Limits of a study (generous; beyond them a value was mistyped, and the NLP or the
 # verification would take hours). The study's speed shares the rover's MAX_SPEED.
@@ -113,7 +113,8 @@ class Study:
     route_margin: float
     backoff: float = 0.02
     raw: dict = field(default_factory=dict, compare=False)
-    #: A course (``terrains:``): every scenario's route in one NLP; empty for one terrain.
+    #: A course (``terrains:``, or the training profiles of ``ground_class:``): every
+    #: scenario's route in one NLP; empty for one terrain.
     scenarios: tuple = ()
     aggregate: str = "sum"
     #: A free speed profile (None: the constant ``speed``).
@@ -121,6 +122,10 @@ class Study:
     #: ``solver.compile``: the NLP's callbacks as compiled C (True, False or 'auto', see
     #: :class:`~rover_opt.design.nlp.DesignProblem`); the numbers are the same either way.
     compile: bool | str = "auto"
+    #: ``aggregate: {cvar: α}``: the tail fraction α.
+    alpha: float | None = None
+    #: ``ground_class:`` (:class:`~rover_opt.design.ensemble.GroundClass`), or None.
+    ground_class: Any = None
 
     def resolved(self) -> dict:
         out = copy.deepcopy(self.raw)
@@ -136,7 +141,10 @@ class Study:
         if self.scenarios:
             out.pop("terrain", None)
             out["terrains"] = [sc.resolved() for sc in self.scenarios]
-            out["aggregate"] = self.aggregate
+            out["aggregate"] = {"cvar": self.alpha} if self.alpha is not None else self.aggregate
+        if self.ground_class is not None:
+            out.pop("terrains", None)
+            out["ground_class"] = self.ground_class.resolved()
         out.pop("quick", None)
         return out
 
@@ -182,12 +190,17 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
 
     rover_path = file_key("rover")
     rover = load_rover(rover_path)
-    if d.get("terrains") is not None and d.get("terrain") is not None:
-        raise ConfigError(src, "terrains", "give terrain (one) or terrains (a course), not both")
-    if "aggregate" in d and d.get("terrains") is None:
-        raise ConfigError(src, "aggregate", "goes with terrains (a course of several)")
+    grounds_given = [k for k in ("terrain", "terrains", "ground_class") if d.get(k) is not None]
+    if len(grounds_given) > 1:
+        raise ConfigError(src, grounds_given[1], "give terrain (one), terrains (a course) or "
+                          "ground_class (seeded profiles of a class), not "
+                          + " and ".join(grounds_given))
+    several = d.get("terrains") is not None or d.get("ground_class") is not None
+    if "aggregate" in d and not several:
+        raise ConfigError(src, "aggregate", "goes with terrains (a course of several) or "
+                          "ground_class")
     terrain_path = file_key("terrain") if d.get("terrain") is not None else REFERENCE_TERRAIN
-    if d.get("terrains") is None:
+    if not several:
         terrain = load_terrain(terrain_path)
 
     obj = d["objective"]
@@ -333,7 +346,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     lim["torques"] = choice(src, "torques", d.get("torques", "optimal"), TORQUE_MODES,
                             "the torque modes")
     limits = dataclasses.replace(base, **lim)
-    _check_costs(src, rover, limits, weights, variables, "spring_part" in cons)
+    check_costs(src, rover, limits, weights, variables, "spring_part" in cons)
 
     def grid(prefix: str, section: dict, nodes_default: int, vf_default: int) -> tuple[int, int]:
         n = integer(src, f"{prefix}nodes", section.get("nodes", nodes_default), MIN_NODES,
@@ -370,7 +383,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     if profile is not None:  # with the back-off used, and with quick's (checked even unused)
         for f, key in ((backoff, "solver.backoff"), (q_backoff, "quick.backoff")):
             _check_profile_band(src, profile, f, key=None, backoff_key=key)
-    if profile is not None and d.get("terrains") is not None:
+    if profile is not None and several:
         raise ConfigError(src, "speed.profile", "a free speed profile is for one terrain; a "
                           "course (terrains) crosses each at a constant speed")
     if "traversal_time" in weights and (profile is None or profile.target_time(1.0) is not None):
@@ -380,12 +393,20 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
                     hi=MAX_ROUTE_MARGIN, unit="m")
 
     scenarios: tuple = ()
-    aggregate = "sum"
-    if d.get("terrains") is not None:
-
-        scenarios = parse_scenarios(src, d["terrains"], study_dir, rover, variables, file_key)
-        aggregate = choice(src, "aggregate", d.get("aggregate", "sum"), AGGREGATES,
-                           "the aggregates")
+    aggregate, alpha, ground = "sum", None, None
+    if several:
+        if d.get("ground_class") is not None:
+            ground = parse_ground_class(src, d["ground_class"], file_key)
+            scenarios = ground.scenarios()
+        else:
+            scenarios = parse_scenarios(src, d["terrains"], study_dir, rover, variables,
+                                        file_key)
+        raw_agg = d.get("aggregate")
+        if isinstance(raw_agg, dict):
+            aggregate, alpha = parse_aggregate(src, raw_agg, ground is not None)
+        else:
+            aggregate = choice(src, "aggregate", raw_agg or ("mean" if ground else "sum"),
+                               AGGREGATES[:3], "the aggregates (or {cvar: α})")
         terrain, terrain_path = scenarios[0].terrain, scenarios[0].terrain_path
     # The route as prepare() derives it, checked while the error can still name the input.
     for sc_rover, sc_terrain, sc_path in ([(sc.rover(rover), sc.terrain, sc.terrain_path)
@@ -434,7 +455,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
                          profile is not None)
     study = Study(name, src, rover_path, Path(terrain_path), weights,
                   speed, nodes, vf, tuple(variables), limits, tol, max_iter, margin, backoff, d,
-                  scenarios, aggregate, profile, compile_)
+                  scenarios, aggregate, profile, compile_, alpha, ground)
     return study, rover, terrain
 
 
@@ -459,40 +480,3 @@ def _path_length(kin: Any, theta: np.ndarray, span: tuple[float, float], n: int 
     """Length of the reference wheel centre's path over ``span``, m: ∫ ρ ds."""
     xs = np.linspace(span[0], span[1], n)
     return float(np.trapezoid(1.0 / kin.path_g_s(xs, theta), xs))
-
-
-def _check_costs(src: str, rover: RoverDescription, limits: Limits, weights: dict,
-                 variables: list[DesignVariable], part_given: bool) -> None:
-    """Refuse what §17's constraints and objectives cannot mean for this rover."""
-    st = rover.structure
-    if limits.safety_factor is not None and (
-            st is None or all(st.sections[ln.section].shape is None for ln in st.links)):
-        why = ("has no structure: block" if st is None else
-               "has only mass-per-length sections (no tube to stress)")
-        raise ConfigError(src, "constraints.structure", f"the rover {rover.name!r} {why}, so "
-                          "there are no link stresses to bound (give its links tube sections "
-                          "and a material, docs/model.md §17.1)")
-    if part_given and limits.spring_part is not None and not any(
-            sp.part.any for sp in rover.springs):
-        raise ConfigError(src, "constraints.spring_part", f"no spring of the rover "
-                          f"{rover.name!r} has a part: (springs[].part: max_extension, "
-                          "max_compression, max_force)")
-    if "mass" not in weights and limits.max_mass is None:
-        return
-    f = total_mass_function(rover)  # the mass as a function of the parameters
-    th = ca.SX.sym("theta", len(rover.parameters))
-    mass = f(th)
-    names = list(rover.parameters)
-    free = [v.name for v in variables if v.free]
-    moves = [n for n in free if ca.depends_on(mass, th[names.index(n)])]
-    theta0 = [rover.parameters[n] for n in names]
-    for v in variables:
-        theta0[names.index(v.name)] = v.initial
-    m0 = float(f(theta0))
-    if not moves:
-        key = "objective.mass" if "mass" in weights else "constraints.mass.max"
-        if "mass" in weights or m0 > limits.max_mass:
-            raise ConfigError(src, key, f"the rover's mass ({m0:.4g} kg) depends on no free "
-                              "parameter (no structure: whose lengths or sections are free, no "
-                              "free mass)" + ("" if "mass" in weights else
-                                              f", and it is above {limits.max_mass:g} kg"))
