@@ -7,6 +7,7 @@ import argparse
 import re
 
 from rover_opt.cli import commands as C
+from rover_opt.cli import new_command as NC
 from rover_opt.cli import soil_commands as SC
 from rover_opt.cli import stability_command as ST
 from rover_opt.cli.flags import EPILOG, MAX_DT, MAX_SPEED, PROG, count, nonempty, number
@@ -216,6 +217,23 @@ def build_parser() -> argparse.ArgumentParser:
                     "reference bump)")
     sp.add_argument("--rover", help="for a terrain: the rover to check it with (default: the "
                     "repository's configs/cedra.yaml)")
+
+    sp = command("new", "a starting rover file of a shipped topology, scaled to a wheel "
+                 "radius and a mass, that checks, draws and simulates", NC.cmd_new)
+    sp.add_argument("name", metavar="NAME", help="the rover's name (letters, digits, spaces "
+                    "and . _ + -)")
+    sp.add_argument("--topology", required=True,
+                    choices=("rocker-bogie", "shrimp", "four-wheel-bogie"),
+                    help="rocker-bogie (configs/rocker_bogie.yaml), shrimp (configs/cedra.yaml) "
+                    "or four-wheel-bogie (a rigid front axle and a rear bogie)")
+    sp.add_argument("--wheel-radius", metavar="R", type=number(0.005, 2.0, what=" (m)"),
+                    help="wheel radius, m; every length scales with it (default: 0.10)")
+    sp.add_argument("--mass", metavar="M", type=number(0.05, 1e5, what=" (kg)"),
+                    help="total mass, kg; every mass scales with it (default: 32, "
+                    "four-wheel-bogie 20)")
+    sp.add_argument("--out", metavar="FILE", type=nonempty, required=True,
+                    help="rover file to write (.yaml)")
+    sp.add_argument("--force", action="store_true", help="replace an existing file")
 
     sp = command("draw", "the rover at rest with every geometric parameter labelled (PNG)",
                  C.cmd_draw)
