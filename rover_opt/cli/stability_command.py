@@ -16,7 +16,8 @@ def cmd_stability(args: argparse.Namespace) -> int:
     from rover_opt.rover.rover_file import load_rover
 
     rover = load_rover(args.rover)
-    terrain = load_terrain(args.terrain) if args.terrain is not None else None
+    terrain = load_terrain(args.terrain, rover.parameters[rover.wheel_radius]) \
+        if args.terrain is not None else None
     if terrain is not None:
         route_states(RoverModel(rover, terrain), args.step, "--step")
     rep = run_stability(rover, terrain, track=args.track, lateral=args.lateral, step=args.step,

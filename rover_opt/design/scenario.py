@@ -94,7 +94,8 @@ def parse_scenarios(src: str, raw: Any, base: Path, rover: RoverDescription,
         item = mapping(src, key, item)
         keys(src, key, item, {"file", "weight", "overrides", "name"}, ("file",))
         path = resolve(f"{key}.file", item["file"])
-        terrain = load_terrain(path)
+        # In wheel radii: the rover file's radius, as a study's one terrain (docs/model.md §2).
+        terrain = load_terrain(path, rover.parameters[rover.wheel_radius])
         name = label(src, f"{key}.name", item.get("name", terrain.name))
         w = number(src, f"{key}.weight", item.get("weight", 1.0), nonneg=True, hi=1e6)
         params: dict[str, float] = {}

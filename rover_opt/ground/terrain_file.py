@@ -10,6 +10,7 @@ naming the file and the dotted key (or the CSV row).
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -208,14 +209,85 @@ def load_profile(path: str | Path) -> Profile:
     return Profile(tuple(xs), tuple(ys))
 
 
-def terrain_from_dict(data: Any, source: str = "<dict>", base: Path | None = None) -> Terrain:
+#: The lengths of each feature type, which may be written in wheel radii (docs/model.md §2).
+FEATURE_LENGTHS = {
+    "bump": ("height", "width", "centre"),
+    "step": ("height", "at", "corner_radius"),
+    "ramp": ("from", "to", "height"),
+    "sine": ("amplitude", "wavelength", "from", "to"),
+    "rough": ("from", "to", "rms", "correlation_length", "min_wavelength"),
+}
+UNITS = ("m", "r")
+_WITH_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(m|r)\s*$")
+
+
+def _in_metres(d: dict, source: str, wheel_radius: float | None) -> dict:
+    """``d`` with every length in metres: a plain number is in the file's ``units`` (m by
+    default; r: wheel radii), a text ``'1.5 r'`` or ``'0.2 m'`` in its own unit.
+
+    Raises
+    ------
+    ConfigError
+        An unknown ``units``, a length text that is not a number and a unit, ``units: r`` with
+        a measured profile (it is in metres), or a length in wheel radii and no wheel radius
+        (a terrain in wheel radii needs the rover it is built for).
+    """
+    units = d.get("units", "m")
+    if units not in UNITS:
+        raise ConfigError(source, "units", f"unknown {brief(units)}; allowed: m (metres, the "
+                          "default) or r (wheel radii of the rover on it)")
+    if units == "r" and d.get("profile") is not None:
+        raise ConfigError(source, "units", "a measured profile is in metres: with profile: "
+                          "the units must be m (a feature's length may still be '1.0 r')")
+
+    def length(key: str, v: Any) -> Any:
+        unit = units
+        if isinstance(v, str):
+            m = _WITH_UNIT.match(v)
+            if m is None:
+                raise ConfigError(source, key, f"must be a length: a number ({units}) or a "
+                                  f"number and its unit, e.g. '1.5 r' (wheel radii) or '0.15 m',"
+                                  f" got {brief(v)}")
+            v, unit = float(m.group(1)), m.group(2)
+        if unit == "m" or isinstance(v, bool) or not isinstance(v, (int, float)):
+            return v  # metres, or not a number: the key's own check says so
+        if wheel_radius is None:
+            raise ConfigError(source, key, "is in wheel radii (r), and this terrain is read "
+                              "without a rover: give the rover it is for (e.g. rover-opt check "
+                              f"{source} --rover ROVER.yaml), or write it in metres")
+        return v * wheel_radius
+
+    out = dict(d)
+    out.pop("units", None)
+    if isinstance(d.get("features"), list):
+        out["features"] = [
+            {**f, **{k: length(f"features[{i}].{k}", f[k])
+                     for k in FEATURE_LENGTHS.get(f.get("type"), ()) if k in f}}
+            if isinstance(f, dict) else f for i, f in enumerate(d["features"])]
+    if isinstance(d.get("route"), dict):
+        out["route"] = {k: length(f"route.{k}", v) if k in ("start", "end") else v
+                        for k, v in d["route"].items()}
+    if isinstance(d.get("soil_patches"), list):
+        out["soil_patches"] = [
+            {**p, **{k: length(f"soil_patches[{i}].{k}", p[k]) for k in ("from", "to")
+                     if k in p}} if isinstance(p, dict) else p
+            for i, p in enumerate(d["soil_patches"])]
+    if "smoothing" in d:
+        out["smoothing"] = length("smoothing", d["smoothing"])
+    return out
+
+
+def terrain_from_dict(data: Any, source: str = "<dict>", base: Path | None = None,
+                      wheel_radius: float | None = None) -> Terrain:
     """Build a :class:`Terrain` from a mapping (the YAML ``terrain`` document).
 
     Keys: ``name`` (str), ``features`` (list of ``{type: bump|step|ramp|sine|rough, ...}``, m;
     see docs/model.md §11), ``profile`` (``{file: ground.csv}``, relative to ``base``),
     ``smoothing`` (m, default 1 mm), ``route`` (optional ``{start, end}``: reference wheel
     position, m), ``soil`` (a preset's name or a mapping, docs/model.md §18) and
-    ``soil_patches`` (``[{from, to, soil}]``, m).
+    ``soil_patches`` (``[{from, to, soil}]``, m). Lengths may be in wheel radii: ``units: r``
+    for every plain number, or a text such as ``'2.25 r'`` for one; they are multiplied by
+    ``wheel_radius`` (m), the radius of the rover the terrain is built for.
 
     Raises
     ------
@@ -229,7 +301,8 @@ def terrain_from_dict(data: Any, source: str = "<dict>", base: Path | None = Non
     d = mapping(source, "<top>", data)
     expect_kind(source, d, "terrain")
     keys(source, "", d, {"name", "features", "route", "profile", "smoothing", "soil",
-                         "soil_patches"})
+                         "soil_patches", "units"})
+    d = _in_metres(d, source, wheel_radius)
     name = label(source, "name", d.get("name", "terrain"))
     raw = d.get("features", []) or []
     if not isinstance(raw, list):
@@ -298,9 +371,12 @@ def _patches(source: str, d: dict) -> tuple[tuple[float, float, Soil], ...]:
     return tuple(out)
 
 
-def load_terrain(path: str | Path) -> Terrain:
-    """Load a terrain YAML file (a profile CSV it names is read relative to it)."""
-    return terrain_from_dict(read_yaml(path), str(path), Path(path).parent)
+def load_terrain(path: str | Path, wheel_radius: float | None = None) -> Terrain:
+    """Load a terrain YAML file (a profile CSV it names is read relative to it); lengths in
+    wheel radii are multiplied by ``wheel_radius`` (m; None: a terrain in wheel radii is
+    refused)."""
+    return terrain_from_dict(read_yaml(path), str(path), Path(path).parent, wheel_radius)
 
 
-__all__ = ["FEATURE_KEYS", "FEATURE_TYPES", "load_profile", "load_terrain", "terrain_from_dict"]
+__all__ = ["FEATURE_KEYS", "FEATURE_LENGTHS", "FEATURE_TYPES", "UNITS", "load_profile",
+           "load_terrain", "terrain_from_dict"]

@@ -300,9 +300,11 @@ def pareto_figure(front, rover: RoverDescription, a_metric: str, b_metric: str, 
     plt.close(fig)
 
 
-def compare_figure(table, path: Path, title: str) -> None:
+def compare_figure(table, path: Path, title: str, better: dict[str, str] | None = None
+                   ) -> None:
     """Every design's metrics side by side: a panel per metric, bars grouped by rover (one
-    colour per design); ∞ marks a metric no torques achieve, × a design without a value."""
+    colour per design); ∞ marks a metric no torques achieve, × a design without a value.
+    ``better`` maps a metric to ``'lower'`` or ``'higher'``, said under its panel's title."""
     skip = {"rover", "design", "status"}
     metrics = [c for c in table.columns if c not in skip]
     rovers = list(dict.fromkeys(table["rover"])) if "rover" in table else [""]
@@ -330,7 +332,9 @@ def compare_figure(table, path: Path, title: str) -> None:
                     ax.text(x, 0, "∞" if v == math.inf else "×", ha="center", va="bottom",
                             fontsize=11)
         ax.set_xticks(range(len(rovers)), rovers, fontsize=8)
-        ax.set_title(m, fontsize=9)
+        sense = (better or {}).get(m)
+        ax.set_title(m + (f"\n({sense} is better {'↓' if sense == 'lower' else '↑'})"
+                          if sense else ""), fontsize=9)
         ax.grid(alpha=0.3, axis="y")
     for ax in axes.ravel()[len(metrics):]:
         ax.axis("off")
@@ -360,9 +364,11 @@ def worst_states_figure(states: dict, path: Path, title: str) -> None:
         rover = load_rover(file)
         if w["overrides"]:
             rover = rover.with_parameters(**w["overrides"])
-        if w["terrain"] not in terrains:
-            terrains[w["terrain"]] = load_terrain(w["terrain"])
-        kin = Kinematics(rover, terrains[w["terrain"]], exact=w.get("exact_path", False))
+        # A terrain in wheel radii as the study built it (the radius of the rover studied).
+        tkey = (w["terrain"], w.get("terrain_radius_m"))
+        if tkey not in terrains:
+            terrains[tkey] = load_terrain(*tkey)
+        kin = Kinematics(rover, terrains[tkey], exact=w.get("exact_path", False))
         th = np.array(list(rover.parameters.values()), float)
         c = np.asarray(w["c"], float)
         P = kin.positions(c, th)

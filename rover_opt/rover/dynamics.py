@@ -147,7 +147,9 @@ class RoverModel:
         package) and build the model, with its default route checked for length and
         followability (:func:`~rover_opt.ground.terrain.check_route`)."""
         tpath = Path(terrain_path) if terrain_path is not None else REFERENCE_TERRAIN
-        model = cls(load_rover(rover_path), load_terrain(tpath))
+        rover = load_rover(rover_path)
+        # A terrain in wheel radii is built for this rover's radius (docs/model.md §2).
+        model = cls(rover, load_terrain(tpath, rover.parameters[rover.wheel_radius]))
         check_route(model.terrain, model.kin.route(model.theta0),
                     model.param(model.rover.wheel_radius), str(tpath))
         return model

@@ -14,6 +14,7 @@ from rover_opt.design.study.pipeline import study_route
 from rover_opt.design.study.spec import load_study
 from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.dynamics import RoverModel
+from rover_opt.rover.rover_file import load_rover
 
 
 def check_study(path: str | Path, quick: bool = False) -> dict:
@@ -101,8 +102,9 @@ def check_terrain(path: str | Path, rover_path: str | Path) -> dict:
     """Check a terrain file with a rover: :func:`check_rover` on it, plus ``features`` (the
     number of features) in the result."""
     info = check_rover(rover_path, path)
-    return {"name": info["terrain"], "rover": info["name"],
-            "features": len(load_terrain(path).features), "route": info["route"]}
+    rover = load_rover(rover_path)
+    return {"name": info["terrain"], "rover": info["name"], "route": info["route"],
+            "features": len(load_terrain(path, rover.parameters[rover.wheel_radius]).features)}
 
 
 #: The kinds of file :func:`file_kind` tells apart, each by keys only it has (so that a file

@@ -187,8 +187,8 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     if "aggregate" in d and d.get("terrains") is None:
         raise ConfigError(src, "aggregate", "goes with terrains (a course of several)")
     terrain_path = file_key("terrain") if d.get("terrain") is not None else REFERENCE_TERRAIN
-    if d.get("terrains") is None:
-        terrain = load_terrain(terrain_path)
+    if d.get("terrains") is None:  # in wheel radii: the rover file's (docs/model.md §2)
+        terrain = load_terrain(terrain_path, rover.parameters[rover.wheel_radius])
 
     obj = d["objective"]
     if isinstance(obj, str):
