@@ -201,9 +201,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     print(f"wrote {res.folder}/ (compare.csv, compare.png, summary.json, inputs/, one folder "
           "per study)")
     if not res.success:  # the reason belongs on stderr too, not only in the table
-        bad = [f"{k} {v}" for k, v in res.statuses.items() if v != "optimal"]
+        bad = [f"{k} {v}" + (f" ({res.reasons[k]})" if res.reasons.get(k) else "")
+               for k, v in res.statuses.items() if v != "optimal"]
         print(f"{PROG}: not every study is optimal: {'; '.join(bad)} (each folder's summary.json "
-              "says why)", file=sys.stderr)
+              "says more)", file=sys.stderr)
         return 1
     return 0
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +20,7 @@ from rover_opt.analysis.soil import run_soil_traverse
 from rover_opt.core.errors import ArgumentError, ConfigError, RoverOptError, WorkerFailed
 from rover_opt.core.runs import RunOwner, atomic_write, staged_folder
 from rover_opt.design.compare.spec import (
+    BETTER,
     CLIMB_COLUMNS,
     CLIMB_STEP,
     COURSE_COLUMNS,
@@ -45,12 +46,14 @@ log = logging.getLogger("rover_opt")
 @dataclass
 class CompareResult:
     """The metrics table (per rover its initial design first, then one row per study), the
-    run folder, whether every study is optimal, and each study's status."""
+    run folder, whether every study is optimal, each study's status, and why each study that
+    is not optimal is not (its solver status and binding constraints or violations)."""
 
     table: pd.DataFrame
     folder: Path
     success: bool
     statuses: dict[str, str]
+    reasons: dict[str, str] = field(default_factory=dict)
 
 
 # ---- jobs (run inline or in worker processes) ------------------------------------------------
@@ -77,7 +80,7 @@ def _score_job(arg: dict) -> dict:
     so = arg.get("soil")
     if so is not None:
         try:
-            model = RoverModel(rover, load_terrain(so["terrain"]))
+            model = RoverModel(rover, load_terrain(so["terrain"], arg["terrain_radius"]))
             sm = run_soil_traverse(model, None, so["speed"], so["step"]).summary
             opt = sm["optimal"]
             out["soil"] = {"crosses_optimal": opt["feasible"],
@@ -96,11 +99,12 @@ def _score_job(arg: dict) -> dict:
         try:
             if w["overrides"]:
                 rover = rover.with_parameters(**w["overrides"])
-            model = RoverModel(rover, load_terrain(w["terrain"]))
+            model = RoverModel(rover, load_terrain(w["terrain"], arg["terrain_radius"]))
             prof = friction_profile(model, speed=w["speed"], step=DRAW_STEP, N_min=w["N_min"])
             mu, s, i = prof.worst("optimal")
             out["worst"] = {"terrain_name": w["name"], "terrain": w["terrain"],
                             "overrides": w["overrides"], "speed_m_s": w["speed"],
+                            "terrain_radius_m": arg["terrain_radius"],
                             "mu_required_optimal": mu, "s": s, "state": prof.kind[i],
                             "c": prof.states[i].tolist(),
                             "exact_path": model.exact or w["speed"] == 0,
@@ -163,7 +167,8 @@ def run_compare(spec: str | Path, out: str | Path | None = None, force: bool = F
             raise
     ex.close()
     statuses = summary["statuses"]
-    return CompareResult(table, folder, all(s == "optimal" for s in statuses.values()), statuses)
+    return CompareResult(table, folder, all(s == "optimal" for s in statuses.values()), statuses,
+                         summary["not_optimal_because"])
 
 
 def _run(c: CompareSpec, tmp: Path, ex: Any, quick: bool, progress: bool
@@ -178,18 +183,24 @@ def _run(c: CompareSpec, tmp: Path, ex: Any, quick: bool, progress: bool
     scores: dict[tuple[str, str], dict] = {}
     loaded = {r.folder: load_study(inputs / r.file, quick)[0] for r in c.runs}
     scored_initial: set[str] = set()
-    n_jobs = len(c.runs)
+    # A fixed total from the start: every study, and when anything is scored each rover's
+    # initial design and each study's design (one that wrote none counts as done unscored).
+    scoring = c.climb is not None or c.draw_on is not None or c.soil is not None
+    n_jobs = len(c.runs) + (len({r.rover for r in c.runs}) + len(c.runs) if scoring else 0)
     done = 0
 
     def score_arg(r: Run, rover_file: Path, summary: StudySummary) -> dict | None:
         climb = None if c.climb is None else {"mu": c.climb.mu, "speed": c.climb.speed,
                                               "tol": c.climb.tol}
-        worst = _worst_arg(c, loaded[r.folder], summary)
+        worst = _worst_arg(c, loaded[r.folder], summary, c.rovers[r.rover]["wheel_radius_m"])
         soil = None if c.soil is None else {"terrain": c.soil.terrain, "speed": c.soil.speed,
                                             "step": c.soil.step}
         if climb is None and worst is None and soil is None:
             return None
-        return {"rover_file": str(rover_file), "climb": climb, "worst": worst, "soil": soil}
+        # A terrain in wheel radii is the one the study ran on: built with the radius of the
+        # rover as studied (not a design's, which a study may have changed).
+        return {"rover_file": str(rover_file), "climb": climb, "worst": worst, "soil": soil,
+                "terrain_radius": c.rovers[r.rover]["wheel_radius_m"]}
 
     while queue or pending:
         while queue and len(pending) < ex.workers:
@@ -219,10 +230,13 @@ def _run(c: CompareSpec, tmp: Path, ex: Any, quick: bool, progress: bool
                 design = tmp / r.folder / "design.yaml"
                 if design.is_file():
                     jobs.append(((r.rover, r.design), design))
+                elif scoring:
+                    done += 1
+                    log.info("[%s] %d/%d %s %s: no design to score", c.name, done, n_jobs,
+                             r.rover, r.design)
                 for key, file in jobs:
                     arg = score_arg(r, file, s)
                     if arg is not None:
-                        n_jobs += 1
                         queue.append(("score", key, arg))
             else:
                 scores[r] = res
@@ -232,14 +246,15 @@ def _run(c: CompareSpec, tmp: Path, ex: Any, quick: bool, progress: bool
     return _table(c, studies, scores)
 
 
-def _worst_arg(c: CompareSpec, study: Any, summary: StudySummary) -> dict | None:
+def _worst_arg(c: CompareSpec, study: Any, summary: StudySummary, radius: float
+               ) -> dict | None:
     """Where a design is drawn: the terrain ``draw_on`` names (a scenario of the course, with
     its parameter overrides, or the study's one terrain); None if nothing is drawn."""
     if c.draw_on is None:
         return None
     per = summary.per_terrain
     if per is None:
-        name = load_terrain(study.terrain_path).name
+        name = load_terrain(study.terrain_path, radius).name
         per = {name: {"terrain": str(study.terrain_path), "overrides": {}}}
     if c.draw_on not in per:
         raise ConfigError(c.source, "draw_on", f"{c.draw_on!r} is not a terrain of study "
@@ -271,7 +286,10 @@ def _table(c: CompareSpec, studies: dict[str, dict], scores: dict) -> tuple[pd.D
     table = pd.DataFrame(rows)[cols]
     climbs = {f"{k[0]}/{k[1]}": v["climb"] for k, v in scores.items() if "climb" in v}
     errors = {f"{k[0]}/{k[1]}": v["errors"] for k, v in scores.items() if v["errors"]}
-    summary = {"name": c.name, "statuses": statuses, "rovers": c.rovers,
+    because = {r.folder: "; ".join(studies[r.folder]["summary"].reasons()) for r in c.runs
+               if statuses[r.folder] != "optimal"}
+    summary = {"name": c.name, "statuses": statuses, "not_optimal_because": because,
+               "rovers": c.rovers,
                "score_errors": errors,
                "climb": None if c.climb is None else {
                    "mu": c.climb.mu, "speed_m_s": c.climb.speed, "tol_m": c.climb.tol,
@@ -328,7 +346,7 @@ def _write(c: CompareSpec, tmp: Path, table: pd.DataFrame, summary: dict) -> Non
     atomic_write(tmp / "compare.csv", table.to_csv(index=False))
     what = "each topology at its own optimum" if c.topologies else "every design"
     compare_figure(table, tmp / "compare.png", f"{c.name}: {what} on every metric "
-                   "(simulator re-run; climb quasi-static)")
+                   "(simulator re-run; climb quasi-static)", BETTER)
     if summary["worst_states"]:
         files = {f"{r.rover}/initial": tmp / "inputs" / r.rover_file for r in c.runs}
         files.update({f"{r.rover}/{r.design}": tmp / r.folder / "design.yaml" for r in c.runs})

@@ -7,7 +7,8 @@ A compare file lists studies. Without ``objectives`` each study runs as written.
 ``objectives`` each study (one per rover) runs once per objective, every run with the keys of
 ``common`` (e.g. the same course) and the objective's own keys set. ``normalize`` gives every
 rover the same total mass and wheel radius first (one parameter, the body mass by default,
-makes up the difference). Every design, the initial ones included, is then scored on every
+makes up the difference), and the same motors or motors of the same strength per weight
+(:mod:`.normalize`). Every design, the initial ones included, is then scored on every
 metric: the studies' re-run metrics and the highest step each climbs with optimal and with
 equal torques (:func:`~rover_opt.analysis.climb.climb_height`, on the design file it wrote).
 """
@@ -18,7 +19,7 @@ import copy
 import json
 import logging
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,13 +36,20 @@ from rover_opt.core.config import (
     sequence,
 )
 from rover_opt.core.errors import ConfigError
-from rover_opt.core.expr import value
 from rover_opt.core.runs import atomic_write
+from rover_opt.design.compare.normalize import (
+    keep_normalized,
+    no_load_ground_speed,
+    normalize_motors,
+    normalize_rover,
+    parse_normalization,
+    stall_pull_per_weight,
+    total_mass,
+)
 from rover_opt.design.nlp.problem import OBJECTIVES as RIGID_OBJECTIVES
 from rover_opt.design.nlp.soil_rows import SOIL_OBJECTIVES
 from rover_opt.design.study import load_study
 from rover_opt.ground.terrain_file import load_terrain
-from rover_opt.rover.parameter_values import check_parameter_values
 from rover_opt.rover.rover_file import load_rover, rover_from_dict
 
 log = logging.getLogger("rover_opt")
@@ -70,24 +78,24 @@ SOIL_COLUMNS = ("soil_crosses_optimal", "soil_crosses_equal", "soil_energy_J",
                 "soil_energy_J_per_m", "soil_max_sinkage_mm", "soil_max_slip")
 SOIL_STEP = 0.02         # m, spacing of the states of the soil crossing
 COURSE_COLUMNS = ("course_energy_J", "course_energy_J_per_m")
+#: Which way each column of the table is better (compare.png says so on every panel): the
+#: margins, clearances, tip-over angles, climb heights and soil crossings are better higher;
+#: everything a design costs or needs (energy, torque, friction, time, mass, sinkage) lower.
+HIGHER_IS_BETTER = ("min_normal_margin_N", "min_clearance_m", "structural_margin",
+                    "tipover_side_slope_deg", "tipover_side_slope_locked_deg",
+                    "tipover_uphill_deg", "tipover_downhill_deg", *CLIMB_COLUMNS,
+                    "soil_crosses_optimal", "soil_crosses_equal")
+LOWER_IS_BETTER = ("energy_J", "energy_J_per_m", "peak_torque_Nm", "cg_straightness_m",
+                   "max_friction_use", "mu_required_optimal", "mu_required_equal",
+                   "traversal_time_s", "battery_energy_J", "battery_energy_J_per_m", "mass_kg",
+                   *COURSE_COLUMNS, "soil_energy_J", "soil_energy_J_per_m",
+                   "soil_max_sinkage_mm", "soil_max_slip")
+BETTER = {**dict.fromkeys(HIGHER_IS_BETTER, "higher"), **dict.fromkeys(LOWER_IS_BETTER, "lower")}
 MAX_STUDIES = 20
 CLIMB_TOL = 1e-3         # m, the bisection tolerance of the climb heights
 CLIMB_TOL_QUICK = 5e-3
 CLIMB_STEP = 2e-3        # m, spacing of the states on each step tried (as `rover-opt climb`)
 DRAW_STEP = 2e-3         # m, spacing of the states searched for the worst one
-
-
-@dataclass(frozen=True)
-class Normalization:
-    """Every rover of a comparison brought to one total mass (kg) and wheel radius (m); the
-    parameter ``mass`` (per rover name, or ``"*"`` for all) makes up the mass difference."""
-
-    total_mass: float | None = None
-    wheel_radius: float | None = None
-    mass: dict[str, str] = field(default_factory=lambda: {"*": "m_body"})
-
-    def parameter(self, rover_name: str) -> str:
-        return self.mass.get(rover_name, self.mass.get("*", "m_body"))
 
 
 @dataclass(frozen=True)
@@ -136,78 +144,6 @@ class CompareSpec:
     draw_on: str | None
     topologies: bool  # objectives given: rows labelled by rover and objective
     soil: SoilScore | None = None
-
-
-# ---- mass normalization ------------------------------------------------------------------------
-
-def total_mass(rover: Any, values: dict[str, float] | None = None) -> float:
-    """The rover's total mass, kg: its bodies and every physical wheel (count × wheel mass)."""
-    v = rover.parameters if values is None else values
-    return float(sum(value(b.mass, v) for b in rover.bodies)
-                 + sum(w.count for w in rover.wheels) * value(rover.wheel_mass, v))
-
-
-def normalize_rover(rover: Any, norm: Normalization, src: str, key: str = "normalize") -> Any:
-    """``rover`` with its wheel radius set and its mass parameter solved for the total mass.
-
-    Raises
-    ------
-    ConfigError
-            The mass parameter is not a parameter of the rover, the total mass does not depend
-        on it linearly, or the mass it would need is not > 0.
-    """
-    values = dict(rover.parameters)
-    where = f"rover '{rover.name}' ({rover.source})"
-    if norm.wheel_radius is not None:
-        values[rover.wheel_radius] = norm.wheel_radius  # a description names it by parameter
-    if norm.total_mass is not None:
-        p = norm.parameter(rover.name)
-        if p not in values:
-            raise ConfigError(src, f"{key}.mass", f"{where} has no parameter {p!r}; name the "
-                              "parameter that makes up the mass (e.g. {mass: {" + rover.name +
-                              ": <parameter>}})")
-        m0 = total_mass(rover, values)
-        m1 = total_mass(rover, {**values, p: values[p] + 1.0})
-        slope = m1 - m0
-        if abs(slope) < 1e-12:
-            raise ConfigError(src, f"{key}.mass", f"the total mass of {where} does not depend "
-                              f"on {p}")
-        new = values[p] + (norm.total_mass - m0) / slope
-        values[p] = new
-        if abs(total_mass(rover, values) - norm.total_mass) > 1e-9 * norm.total_mass:
-            raise ConfigError(src, f"{key}.mass", f"the total mass of {where} is not linear in "
-                              f"{p}; name a mass parameter")
-        if new <= 0:
-            raise ConfigError(src, f"{key}.total_mass", f"{where} weighs {m0:g} kg; "
-                              f"{norm.total_mass:g} kg would need {p} = {new:g}")
-    check_parameter_values(rover, values, src, param_key=lambda n: f"{key} ({n} of "
-                           f"{rover.name})", expr_key=lambda k: key)
-    return rover.with_parameters(**{k: v for k, v in values.items()
-                                    if v != rover.parameters[k]})
-
-
-def _normalization(src: str, raw: Any) -> Normalization | None:
-    if raw is None:
-        return None
-    d = mapping(src, "normalize", raw)
-    keys(src, "normalize", d, {"total_mass", "wheel_radius", "mass"})
-    if not d:
-        raise ConfigError(src, "normalize", "give total_mass and/or wheel_radius")
-    m = number(src, "normalize.total_mass", d["total_mass"], positive=True, hi=1e5, unit="kg") \
-        if "total_mass" in d else None
-    r = number(src, "normalize.wheel_radius", d["wheel_radius"], positive=True, hi=1.0,
-               unit="m") if "wheel_radius" in d else None
-    mass = d.get("mass", "m_body")
-    if isinstance(mass, str):
-        mass = {"*": mass}
-    mass = mapping(src, "normalize.mass", mass)
-    for k, v in mass.items():
-        if not isinstance(v, str) or not v.strip():
-            raise ConfigError(src, f"normalize.mass.{k}", f"must be a parameter name, got "
-                              f"{brief(v)}")
-    if "mass" in d and m is None:
-        raise ConfigError(src, "normalize.mass", "goes with total_mass")
-    return Normalization(m, r, {str(k): v.strip() for k, v in mass.items()})
 
 
 # ---- parsing --------------------------------------------------------------------------------
@@ -298,7 +234,7 @@ def load_compare(path: str | Path, quick: bool = False) -> CompareSpec:
     studies = sequence(src, "studies", d["studies"], MAX_STUDIES)
     objectives = _objectives(src, d.get("objectives"), base)
     common = _settings(src, "common", d.get("common"), base)
-    norm = _normalization(src, d.get("normalize"))
+    norm = parse_normalization(src, d.get("normalize"))
     if len(studies) < (1 if objectives else 2):
         raise ConfigError(src, "studies", "must list at least two study files" if not objectives
                           else "must list at least one study file")
@@ -327,6 +263,7 @@ def load_compare(path: str | Path, quick: bool = False) -> CompareSpec:
     rovers: dict[str, dict[str, Any]] = {}
     rover_files: dict[Path, tuple[str, str]] = {}  # rover file -> (label, name in inputs/)
     rover_names: dict[Path, Any] = {}               # rover file -> its description
+    reference = None                                # normalize.motors: the first rover's
     for i, sp in enumerate(paths):
         head = read_yaml(sp)
         if isinstance(head, dict) and "objective" not in head and \
@@ -347,6 +284,9 @@ def load_compare(path: str | Path, quick: bool = False) -> CompareSpec:
             rover_names[rpath] = rover
             if norm is not None:
                 rover = normalize_rover(rover, norm, src)
+                if norm.motors is not None:  # relative to the first rover, normalized
+                    reference = reference or rover
+                    rover = normalize_motors(rover, reference, norm.motors, src)
             rlabel = rover.name
             if objectives and rlabel in rovers:
                 raise ConfigError(src, f"studies[{i}]", f"a second study of rover '{rlabel}'; a "
@@ -365,10 +305,12 @@ def load_compare(path: str | Path, quick: bool = False) -> CompareSpec:
                               "physical_wheels": sum(rover.counts),
                               "motors": {"stall_torque": rover.motors.stall_torque,
                                          "no_load_speed": rover.motors.no_load_speed,
-                                         "loss_coefficient": rover.motors.loss_coefficient}}
+                                         "loss_coefficient": rover.motors.loss_coefficient},
+                              "stall_pull_per_weight": stall_pull_per_weight(rover),
+                              "no_load_ground_speed_m_s": no_load_ground_speed(rover)}
         rlabel, rfile = rover_files[rpath]
         if norm is not None:
-            _keep_normalized(src, i, study, norm, rover_names[rpath])
+            keep_normalized(src, i, study, norm, rover_names[rpath])
         study = _set(study, common)
         for obj, extra in (objectives or {None: {}}).items():
             st = _set(study, extra)
@@ -400,6 +342,8 @@ def load_compare(path: str | Path, quick: bool = False) -> CompareSpec:
                               f"{', '.join(sorted(unknown))}; rovers: "
                               + ", ".join(rovers))
     for k in ("physical_wheels", "motors"):
+        if k == "motors" and norm is not None and norm.motors == "per_weight":
+            continue  # they differ by design, for the same strength per weight
         if len({json.dumps(v[k]) for v in rovers.values()}) > 1:
             log.warning("[%s] the rovers differ in %s: %s", name, k.replace("_", " "),
                         "; ".join(f"{r}: {v[k]}" for r, v in rovers.items()))
@@ -427,10 +371,10 @@ def load_compare(path: str | Path, quick: bool = False) -> CompareSpec:
                 raise ConfigError(src, "draw_on", f"{draw_on!r} is not a terrain of "
                                   f"{r.base.name} as run here; its terrains: {', '.join(names)}")
     return CompareSpec(name, src, tuple(runs), files, rovers, climb, draw_on, bool(objectives),
-                       _soil(src, d.get("soil")))
+                       _soil(src, d.get("soil"), [v["wheel_radius_m"] for v in rovers.values()]))
 
 
-def _soil(src: str, raw: Any) -> SoilScore | None:
+def _soil(src: str, raw: Any, radii: list[float]) -> SoilScore | None:
     """The soil columns' settings: ``soil: {terrain, speed, step}`` (the terrain relative to
     the compare file, and with soil: or soil_patches:), or None."""
     if raw is None:
@@ -441,7 +385,8 @@ def _soil(src: str, raw: Any) -> SoilScore | None:
     if not isinstance(t, str) or not t:
         raise ConfigError(src, "soil.terrain", f"must be a terrain file, got {brief(t)}")
     path = Path(t) if Path(t).is_absolute() else Path(src).parent / t
-    terrain = load_terrain(path)
+    # A soil terrain in wheel radii is checked at each rover's radius it will be scored with.
+    terrain = [load_terrain(path, r) for r in sorted(set(radii)) or [None]][0]
     if not terrain.soft:
         raise ConfigError(src, "soil.terrain", f"{path.name} has no soil: give a terrain with "
                           "soil: or soil_patches: (e.g. configs/sand_bump.yaml)")
@@ -469,17 +414,6 @@ def _climb(src: str, raw: Any, quick: bool) -> ClimbSettings | None:
 def _comment(text: str) -> str:
     """A YAML comment line (a path may hold a line break)."""
     return "# " + " ".join(text.splitlines()) + "\n"
-
-
-def _keep_normalized(src: str, i: int, study: dict, norm: Normalization, rover: Any) -> None:
-    """A study may not free (or set) what the normalization fixed."""
-    fixed = [p for p, on in ((rover.wheel_radius, norm.wheel_radius is not None),
-                             (norm.parameter(rover.name), norm.total_mass is not None)) if on]
-    design = study.get("design")
-    for p in fixed:
-        if isinstance(design, dict) and p in design:
-            raise ConfigError(src, f"studies[{i}]", f"its design lists {p}, which normalize "
-                              "fixes for every rover; drop it from the study's design")
 
 
 def write_inputs(folder: Path, files: dict[str, str]) -> None:
