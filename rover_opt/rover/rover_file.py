@@ -179,8 +179,10 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         pname = str(pname)
         key = f"points.{pname}"
         if pname == root_centre:
-            raise ConfigError(src, key, "the root wheel's centre lies on its path; do not "
-                              "define it")
+            raise ConfigError(src, key, f"{pname} is the centre of the root wheel "
+                              f"{d['root']}: the anchor point, placed on its wheel's path, "
+                              "that every other point is built from; do not define it, "
+                              "write the other points from it")
         if isinstance(p, dict):
             keys(src, key, p, {"mid"}, ("mid",))
             m = p["mid"]
@@ -203,7 +205,9 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         refs = p.mid if p.mid else (p.base,)
         for r in refs:
             if r not in known:
-                raise ConfigError(src, f"points.{pname}", f"refers to unknown point {r!r}")
+                raise ConfigError(src, f"points.{pname}", f"refers to unknown point {r!r}; "
+                                  f"points are built from the anchor point {root_centre} (the "
+                                  f"root wheel {d['root']}'s centre) and from each other")
     _check_acyclic(src, points, root_centre)
 
     def point_ref(key: str, pname: Any) -> str:
