@@ -160,6 +160,9 @@ def test_a_scaled_rover_needs_the_same_friction_on_the_scaled_course(topology):
         assert b == pytest.approx(a, rel=2e-4) and eb == pytest.approx(ea, rel=2e-4)
         assert xb == pytest.approx(2 * xa, abs=2 * 4e-3)
     assert out[0.10, True][0] != pytest.approx(out[0.10, False][0], rel=1e-3)  # speed matters
+    if topology == "four-wheel-bogie":  # docs/model.md §3.8
+        assert out[0.10, False][0] == pytest.approx(0.33, abs=0.005)
+        assert out[0.10, False][2] == pytest.approx(0.48, abs=0.005)
     big = template(topology, "x", wheel_radius=0.2)
     other = friction_profile(RoverModel(big, load_terrain(BUMP)), speed=0.0, step=8e-3)
     assert abs(other.worst("optimal")[0] / out[0.20, False][0] - 1) > 0.03
@@ -199,11 +202,16 @@ def test_the_documented_rover_uses_every_key(tmp_path):
 
 
 def test_the_documented_rover_needs_what_the_docs_say(tmp_path):
-    """docs/model.md §3.8: μ_req 0.27 (optimal) and 0.38 (equal) over the reference bump."""
-    rover = load_rover(_docs_rover(tmp_path))
-    p = friction_profile(RoverModel(rover, load_terrain(BUMP)), speed=0.0, step=4e-3)
+    """docs/model.md §3.8: μ_req 0.27 (optimal) and 0.38 (equal) over the reference bump, and
+    at its drive speed torques within the motors' limits everywhere, with both controllers."""
+    f = _docs_rover(tmp_path)
+    p = friction_profile(RoverModel(load_rover(f), load_terrain(BUMP)), speed=0.0, step=4e-3)
     assert p.worst("optimal")[0] == pytest.approx(0.27, abs=0.005)
     assert p.worst("equal")[0] == pytest.approx(0.38, abs=0.01)
+    assert main(["simulate", str(f), "--step", "0.02", "--out", str(tmp_path / "s"),
+                 "--quiet"]) == 0
+    s = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert s["qp_feasible_everywhere"] is True and s["equal_feasible_everywhere"] is True
 
 
 # ---- the root wheel's centre is the anchor point ----------------------------------------------

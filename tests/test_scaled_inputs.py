@@ -111,6 +111,13 @@ def test_a_study_builds_its_terrains_with_its_rover(tmp_path):
         study, rover, terrain = load_study(st)
         terrains = [sc.terrain for sc in study.scenarios] or [terrain]
         assert [t.features[0].height for t in terrains] == pytest.approx([2.25 * 0.15])
+    # A scenario that overrides the radius has the ground of that radius.
+    st.write_text(f"rover: {big}\nterrains: [{{file: {BUMP_R}, name: a}}, {{file: {BUMP_R}, "
+                  "name: b, overrides: {r: 0.12}}]\nobjective: energy\nnodes: 10\n"
+                  "design: {l1: {lower: 0.8, upper: 0.9}}\n")
+    study = load_study(st)[0]
+    assert [sc.terrain.features[0].height for sc in study.scenarios] == pytest.approx(
+        [2.25 * 0.15, 2.25 * 0.12])
 
 
 # ---- a comparison's motors ----------------------------------------------------------------------

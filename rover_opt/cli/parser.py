@@ -13,6 +13,7 @@ from rover_opt.cli import stability_command as ST
 from rover_opt.cli.flags import EPILOG, MAX_DT, MAX_SPEED, PROG, count, nonempty, number
 from rover_opt.core.errors import UsageError
 from rover_opt.core.version import __version__
+from rover_opt.rover.templates import MASS_RANGE, RADIUS_RANGE, TOPOLOGIES
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter):
@@ -222,13 +223,12 @@ def build_parser() -> argparse.ArgumentParser:
                  "radius and a mass, that checks, draws and simulates", NC.cmd_new)
     sp.add_argument("name", metavar="NAME", help="the rover's name (letters, digits, spaces "
                     "and . _ + -)")
-    sp.add_argument("--topology", required=True,
-                    choices=("rocker-bogie", "shrimp", "four-wheel-bogie"),
+    sp.add_argument("--topology", required=True, choices=tuple(TOPOLOGIES),
                     help="rocker-bogie (configs/rocker_bogie.yaml), shrimp (configs/cedra.yaml) "
                     "or four-wheel-bogie (a rigid front axle and a rear bogie)")
-    sp.add_argument("--wheel-radius", metavar="R", type=number(0.005, 2.0, what=" (m)"),
+    sp.add_argument("--wheel-radius", metavar="R", type=number(*RADIUS_RANGE, what=" (m)"),
                     help="wheel radius, m; every length scales with it (default: 0.10)")
-    sp.add_argument("--mass", metavar="M", type=number(0.05, 1e5, what=" (kg)"),
+    sp.add_argument("--mass", metavar="M", type=number(*MASS_RANGE, what=" (kg)"),
                     help="total mass, kg; every mass scales with it (default: 32, "
                     "four-wheel-bogie 20)")
     sp.add_argument("--out", metavar="FILE", type=nonempty, required=True,

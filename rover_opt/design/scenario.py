@@ -94,9 +94,6 @@ def parse_scenarios(src: str, raw: Any, base: Path, rover: RoverDescription,
         item = mapping(src, key, item)
         keys(src, key, item, {"file", "weight", "overrides", "name"}, ("file",))
         path = resolve(f"{key}.file", item["file"])
-        # In wheel radii: the rover file's radius, as a study's one terrain (docs/model.md §2).
-        terrain = load_terrain(path, rover.parameters[rover.wheel_radius])
-        name = label(src, f"{key}.name", item.get("name", terrain.name))
         w = number(src, f"{key}.weight", item.get("weight", 1.0), nonneg=True, hi=1e6)
         params: dict[str, float] = {}
         ground: dict[str, float] = {}
@@ -120,6 +117,11 @@ def parse_scenarios(src: str, raw: Any, base: Path, rover: RoverDescription,
             check_parameter_values(rover, {**initial, **params}, src,
                                    param_key=lambda n, kk=key: f"{kk}.overrides.{n}",
                                    expr_key=lambda e, kk=key: f"{kk}.overrides")
+        # In wheel radii: the radius this scenario overrides, else the rover file's (as a
+        # study's one terrain; docs/model.md §2).
+        terrain = load_terrain(path, params.get(rover.wheel_radius,
+                                                rover.parameters[rover.wheel_radius]))
+        name = label(src, f"{key}.name", item.get("name", terrain.name))
         if any(s.name == name for s in out):
             raise ConfigError(src, f"{key}.name", f"{name!r} names two scenarios; give each a "
                               "name (the terrain's name is the default)")

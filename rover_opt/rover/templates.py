@@ -38,7 +38,7 @@ import yaml
 
 from rover_opt.core.config import label
 from rover_opt.core.errors import ArgumentError, ConfigError
-from rover_opt.rover.description import MAX_WHEEL_RADIUS, RoverDescription
+from rover_opt.rover.description import RoverDescription
 from rover_opt.rover.rover_file import rover_from_dict
 
 #: The topologies ``rover-opt new`` writes, each with its reference total mass M0 (kg).
@@ -111,7 +111,6 @@ def scaling(topology: str, wheel_radius: float | None = None, mass: float | None
                             + ", ".join(TOPOLOGIES))
     _positive("wheel_radius", wheel_radius, RADIUS_RANGE, "m")
     _positive("mass", mass, MASS_RANGE, "kg")
-    assert RADIUS_RANGE[1] <= MAX_WHEEL_RADIUS
     return Scaling(topology, float(REFERENCE_RADIUS if wheel_radius is None else wheel_radius),
                    float(TOPOLOGIES[topology] if mass is None else mass))
 

@@ -99,12 +99,14 @@ def _score_job(arg: dict) -> dict:
         try:
             if w["overrides"]:
                 rover = rover.with_parameters(**w["overrides"])
-            model = RoverModel(rover, load_terrain(w["terrain"], arg["terrain_radius"]))
+            # The scenario's radius if it overrides it (as the study built its ground).
+            radius = w["overrides"].get(rover.wheel_radius, arg["terrain_radius"])
+            model = RoverModel(rover, load_terrain(w["terrain"], radius))
             prof = friction_profile(model, speed=w["speed"], step=DRAW_STEP, N_min=w["N_min"])
             mu, s, i = prof.worst("optimal")
             out["worst"] = {"terrain_name": w["name"], "terrain": w["terrain"],
                             "overrides": w["overrides"], "speed_m_s": w["speed"],
-                            "terrain_radius_m": arg["terrain_radius"],
+                            "terrain_radius_m": radius,
                             "mu_required_optimal": mu, "s": s, "state": prof.kind[i],
                             "c": prof.states[i].tolist(),
                             "exact_path": model.exact or w["speed"] == 0,
