@@ -77,6 +77,12 @@ def test_units_and_per_value_units_mix():
      r"metres"),
     ({"units": "r", "features": [{"type": "bump", "height": 1e6, "width": 1}]}, 0.1,
      r"features\[0\].height: must be in"),
+    # Not a feature, not a route: the keys' own checks say so, after the lengths.
+    ({"units": "r", "features": [{"type": ["bump"], "height": 1}]}, 0.1,
+     r"features\[0\].type: unknown \['bump'\]"),
+    ({"units": "r", "features": [1]}, 0.1, r"features\[0\]: must be a mapping"),
+    ({"units": "r", "route": [0, 1]}, 0.1, r"route: must be a mapping with keys start and end"),
+    ({"units": "r", "soil_patches": {"from": 0}}, 0.1, r"soil_patches: must be a list"),
 ])
 def test_bad_lengths_are_refused_with_the_key(d, r, match):
     with pytest.raises(ConfigError, match=match):

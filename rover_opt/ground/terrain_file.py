@@ -221,6 +221,12 @@ UNITS = ("m", "r")
 _WITH_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(m|r)\s*$")
 
 
+def _lengths_of(typ: Any) -> tuple[str, ...]:
+    """The length keys of a feature type (none for a type that is not one: its own check
+    says so)."""
+    return FEATURE_LENGTHS.get(typ, ()) if isinstance(typ, str) else ()
+
+
 def _in_metres(d: dict, source: str, wheel_radius: float | None) -> dict:
     """``d`` with every length in metres: a plain number is in the file's ``units`` (m by
     default; r: wheel radii), a text ``'1.5 r'`` or ``'0.2 m'`` in its own unit.
@@ -262,7 +268,7 @@ def _in_metres(d: dict, source: str, wheel_radius: float | None) -> dict:
     if isinstance(d.get("features"), list):
         out["features"] = [
             {**f, **{k: length(f"features[{i}].{k}", f[k])
-                     for k in FEATURE_LENGTHS.get(f.get("type"), ()) if k in f}}
+                     for k in _lengths_of(f.get("type")) if k in f}}
             if isinstance(f, dict) else f for i, f in enumerate(d["features"])]
     if isinstance(d.get("route"), dict):
         out["route"] = {k: length(f"route.{k}", v) if k in ("start", "end") else v
