@@ -93,7 +93,8 @@ class GroundClass:
         return out
 
 
-def parse_ground_class(src: str, raw: Any, resolve: Any) -> GroundClass:
+def parse_ground_class(src: str, raw: Any, resolve: Any,
+                       wheel_radius: float | None = None) -> GroundClass:
     """The ``ground_class`` block of a study.
 
     Parameters
@@ -104,6 +105,8 @@ def parse_ground_class(src: str, raw: Any, resolve: Any) -> GroundClass:
         The YAML value.
     resolve : callable
         ``resolve(key, value) -> Path``: the study's file-key check.
+    wheel_radius : float, optional
+        m: a base ground written in wheel radii (docs/model.md §2) is scaled by it.
 
     Raises
     ------
@@ -115,7 +118,7 @@ def parse_ground_class(src: str, raw: Any, resolve: Any) -> GroundClass:
     keys(src, key, d, GROUND_CLASS_KEYS, ("length", "seeds"))
     if d.get("base") is not None:
         base_path = resolve(f"{key}.base", d["base"])
-        base = load_terrain(base_path)
+        base = load_terrain(base_path, wheel_radius)
     else:  # flat ground
         base_path, base = Path("flat"), FLAT
     length = number(src, f"{key}.length", d["length"], positive=True, hi=50.0, unit="m")

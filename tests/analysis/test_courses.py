@@ -445,7 +445,7 @@ def test_friction_objective_with_equal_torques_is_verified(tmp_path):
 
 
 COURSE_ERRORS = [
-    ("terrain: {b}\nterrains:\n  - {{file: {b}}}\n", r"terrains: give terrain \(one\) or terrains"),
+    ("terrain: {b}\nterrains:\n  - {{file: {b}}}\n", r"terrains: give terrain \(one\), terrains"),
     ("aggregate: worst\n", r"aggregate: goes with terrains"),
     ("terrains:\n  - {{file: {b}, overrides: {{l3: 0.5}}}}\n",
      r"terrains\[0\]\.overrides\.l3: l3 is in the design"),

@@ -200,8 +200,8 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         raise ConfigError(src, "aggregate", "goes with terrains (a course of several) or "
                           "ground_class")
     terrain_path = file_key("terrain") if d.get("terrain") is not None else REFERENCE_TERRAIN
-    if not several:
-        terrain = load_terrain(terrain_path)
+    if not several:  # in wheel radii: the rover file's (docs/model.md §2)
+        terrain = load_terrain(terrain_path, rover.parameters[rover.wheel_radius])
 
     obj = d["objective"]
     if isinstance(obj, str):
@@ -396,7 +396,8 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     aggregate, alpha, ground = "sum", None, None
     if several:
         if d.get("ground_class") is not None:
-            ground = parse_ground_class(src, d["ground_class"], file_key)
+            ground = parse_ground_class(src, d["ground_class"], file_key,
+                                        rover.parameters[rover.wheel_radius])
             scenarios = ground.scenarios()
         else:
             scenarios = parse_scenarios(src, d["terrains"], study_dir, rover, variables,
