@@ -25,10 +25,16 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from rover_opt.core.errors import ConfigError
+from rover_opt.core.util import raise_if_interrupted
 from rover_opt.ground.envelope import Envelope
 
 SPLINE_STEP = 5e-4      # m of arc length between spline samples (finer for narrow blurs)
-MAX_SAMPLES = 2_000_000  # spline samples of one path
+# Spline samples of one path. CasADi's B-spline fit costs ~n² (160,000 samples: 3 s, 2 million:
+# never seen to finish, and it swallows Ctrl-C meanwhile), so a path asking for more is built
+# coarser (a long route, a finely measured profile) or refused (a blur too narrow for its length).
+MAX_SAMPLES = 200_000
+SAMPLES_PER_BLUR = 3.5  # samples per width of the narrowest blurred kink
 HINGE_ANGLE = 0.01      # rad: kinks turning more than this are exact hinges
 _SQRT2 = math.sqrt(2.0)
 _INV_SQRT2PI = 1.0 / math.sqrt(2.0 * math.pi)
@@ -70,13 +76,21 @@ class EnvelopePath:
         Largest allowed distance of the smoothed path from the exact one, m.
     exact : bool
         Exact hinges (one-sided tangents at kinks: quasi-static use only) or smoothed ones.
+    source : str
+        The terrain file, named when the smoothing asks for more samples than can be fitted.
+    corners : ndarray, optional
+        Abscissas of the ground's breaks (m). Given, a kink in a concave vertex elsewhere that
+        turns no faster than a curve of radius r is the polyline's sampling of smooth ground
+        (:meth:`Envelope.sampled_corner`), not a kink; by default every kink is one.
     """
 
-    def __init__(self, envelope: Envelope, smoothing: float = 1e-3, exact: bool = False):
+    def __init__(self, envelope: Envelope, smoothing: float = 1e-3, exact: bool = False,
+                 source: str = "<terrain>", corners: np.ndarray | None = None):
         self.envelope, self.exact, self.smoothing = envelope, exact, float(smoothing)
         self.r = envelope.r
         x_start = float(envelope.pieces[0].x0)
-        hinges = [k for k in envelope.kinks if abs(k.angle) > HINGE_ANGLE]
+        hinges = [k for k in envelope.kinks if abs(k.angle) > HINGE_ANGLE and (
+            corners is None or not envelope.sampled_corner(k, corners))]
         self.kinks = tuple(hinges)
         self.s_kink = np.array([k.sigma + x_start for k in hinges])
         self.d1 = np.array([np.subtract(k.t_out, k.t_in) for k in hinges]).reshape(-1, 2).T
@@ -97,20 +111,35 @@ class EnvelopePath:
         # Samples on a uniform grid of arc length (CasADi fits a B-spline to a uniform grid in
         # a fraction of the time it takes on an uneven one), fine enough for every blur.
         total = float(envelope.lengths.sum())
-        h = SPLINE_STEP if not len(self.width) else min(SPLINE_STEP,
-                                                        float(self.width.min()) / 3.5)
-        # As fine as the ground's own vertices (a measured profile's spacing), too.
+        h = SPLINE_STEP
+        # As fine as the ground's own vertices (a measured profile's spacing), too, down to
+        # r/2000 (50 µm for r = 0.1 m: finer ground detail, such as a needle's grid, shapes the
+        # path only on arcs of radius r about its vertices, which that spacing resolves).
         dx = np.diff(envelope.xv)
         dx = dx[dx > 1e-9]
         if len(dx):
-            h = min(h, max(float(np.percentile(dx, 10)), 2e-5))
+            h = min(h, max(float(np.percentile(dx, 10)), self.r / 2000))
+        coarse = total / (MAX_SAMPLES - 1)
+        if h < coarse:
+            logging.getLogger("rover_opt").debug(
+                "the wheel-centre path of %.1f m is sampled %.2g mm apart (at most %d samples)",
+                total, coarse * 1e3, MAX_SAMPLES)
+            h = coarse
+        if len(self.width) and not exact:
+            # The blur of the sharpest kink must be resolved: refused where that needs more
+            # samples than can be fitted (the smoothing asked for is finer than the route's
+            # length allows), with the smallest smoothing that can be.
+            need = float(self.width.min()) / SAMPLES_PER_BLUR
+            if need < coarse:
+                n_need = int(math.ceil(total / need)) + 1
+                lowest = self.smoothing * coarse / need
+                raise ConfigError(source, "smoothing", (
+                    f"{self.smoothing:.3g} m rounds the path's sharpest kink over "
+                    f"{self.width.min() * 1e3:.3g} mm, which needs {n_need} spline samples "
+                    f"along the {total:.3g} m wheel-centre path; at most {MAX_SAMPLES}: give "
+                    f"smoothing >= {_round_up(lowest):.2g} m or a shorter route"))
+            h = min(h, need)
         n = int(math.ceil(total / h)) + 1
-        if n > MAX_SAMPLES:
-            logging.getLogger("rover_opt").warning(
-                "the wheel-centre path of %.1f m needs %d spline samples; using %d (%.2g mm "
-                "apart): narrow kink blurs may be under-resolved", total, n, MAX_SAMPLES,
-                total / MAX_SAMPLES * 1e3)
-            n = MAX_SAMPLES
         grid = np.linspace(0.0, total, n)
         sig = grid + x_start
         O = envelope.at(grid)["O"]
@@ -119,6 +148,7 @@ class EnvelopePath:
         rem = O - exact_h
         self.spline = ca.interpolant("envelope_path", "bspline", [sig.tolist()],
                                      rem.T.ravel().tolist())
+        raise_if_interrupted()  # CasADi's fit swallows a Ctrl-C; sigint_flag saw it
         self.departure = Departure(0.0, x_start, x_start)
         if not exact and len(self.s_kink):
             # Where blurs of nearby kinks add up beyond the bound, narrow those kinks only
@@ -145,6 +175,7 @@ class EnvelopePath:
             O_s = rem + smooth_h
             self.smooth_spline = ca.interpolant("smoothed_path", "bspline", [sig.tolist()],
                                                 O_s.T.ravel().tolist())
+            raise_if_interrupted()
 
     # ---- hinge terms -----------------------------------------------------------------------
     def _hinges_numeric(self, s: np.ndarray, exact: bool) -> np.ndarray:
@@ -194,6 +225,12 @@ class EnvelopePath:
         x0, x1 = X[i - 1], X[i]
         t = 0.0 if x1 <= x0 else (x - x0) / (x1 - x0)
         return float(self.sigma[i - 1] + t * (self.sigma[i] - self.sigma[i - 1]))
+
+
+def _round_up(v: float) -> float:
+    """``v`` rounded up to two significant digits."""
+    e = 10 ** (math.floor(math.log10(v)) - 1)
+    return math.ceil(v / e - 1e-9) * e
 
 
 def _cutoff(t: Any, L1: Any, L2: Any, lib: Any) -> Any:

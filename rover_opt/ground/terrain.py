@@ -18,7 +18,14 @@ import numpy as np
 
 from rover_opt.core.errors import ConfigError
 from rover_opt.ground.envelope import Envelope
-from rover_opt.ground.features import BUMP_HALF_SAMPLES, SAMPLES_PER_WIDTH, Bump, Feature, Profile
+from rover_opt.ground.features import (
+    BUMP_HALF_SAMPLES,
+    SAMPLES_PER_WIDTH,
+    Bump,
+    Feature,
+    Profile,
+    Sine,
+)
 from rover_opt.ground.path import EnvelopePath, OffsetPath
 from rover_opt.ground.soil import Soil
 
@@ -33,6 +40,9 @@ MAX_FEATURES = 50           # the profile is evaluated on every feature's grid: 
 MAX_PROFILE_POINTS = 200_000
 MIN_WAVELENGTH = 1e-3       # m, of a sine or of rough ground
 DEFAULT_SMOOTHING = 1e-3    # m, largest departure of the smoothed envelope path
+# A sine's wavelength is at least r/20 for the wheel that rolls on it (a finer one sags less than
+# r/3200 under the wheel; docs/model.md §11.1).
+MIN_WAVELENGTH_PER_RADIUS = 20.0
 # Vertices of the ground polyline (every feature's grid): the envelope's cost grows with them.
 MAX_GROUND_POINTS = 200_000
 
@@ -67,6 +77,8 @@ class Terrain:
     #: ``(from, to, Soil)`` of the ground abscissa, m; None and () for rigid ground.
     soil: Soil | None = None
     soil_patches: tuple[tuple[float, float, Soil], ...] = ()
+    #: The file it was read from, named in errors found when a wheel's path is built.
+    source: str = field(default="<terrain>", compare=False)
     _cache: dict = field(default_factory=dict, compare=False, repr=False, hash=False)
 
     @property
@@ -179,6 +191,7 @@ class Terrain:
         envelope, smoothed (``exact=False``) or with exact kinks. Built once per arguments."""
         key = ("path", float(radius), tuple(map(float, x_range)), bool(exact))
         if key not in self._cache:
+            self._check_resolution(radius)
             if self.smooth and not self.unfollowable_ranges(radius, x_range):
                 self._cache[key] = OffsetPath(self)
             else:
@@ -186,8 +199,31 @@ class Terrain:
                 if env_key not in self._cache:
                     xv, yv = self.polyline(*x_range)
                     self._cache[env_key] = Envelope(xv, yv, radius)
-                self._cache[key] = EnvelopePath(self._cache[env_key], self.smoothing, exact)
+                self._cache[key] = EnvelopePath(self._cache[env_key], self.smoothing, exact,
+                                                self.source, self.corners())
         return self._cache[key]
+
+    def corners(self) -> np.ndarray:
+        """Abscissas where the ground's height or slope breaks (m): every feature's breaks and
+        jumps and every row of a measured profile (linear between rows). Elsewhere its polyline
+        samples smooth ground."""
+        items = list(self.features) + ([self.profile] if self.profile is not None else [])
+        xs = [x for f in items if not isinstance(f, Bump) for x in (*f.breaks(), *f.jumps())]
+        return np.unique(np.asarray(xs, dtype=float))
+
+    def _check_resolution(self, radius: float) -> None:
+        """Refuse a sine finer than a wheel of ``radius`` (m) can feel: under a wheel a wave of
+        length λ sags only λ²/(8r), and below λ = r/``MIN_WAVELENGTH_PER_RADIUS`` (r²/3200:
+        3 µm for r = 0.1 m) the wheel rolls on its crests, while its 200 vertices per wavelength
+        put hundreds of thousands of vertices under one wheel (minutes of envelope search)."""
+        lo = radius / MIN_WAVELENGTH_PER_RADIUS
+        for i, f in enumerate(self.features):
+            if isinstance(f, Sine) and f.wavelength < lo:
+                raise ConfigError(self.source, f"features[{i}].wavelength", (
+                    f"{f.wavelength:g} m is finer than a wheel of radius {radius:g} m can "
+                    f"resolve (it rolls on the crests: the waves sag "
+                    f"{f.wavelength**2 / (8 * radius):.2g} m under it); at least r/"
+                    f"{MIN_WAVELENGTH_PER_RADIUS:g} = {lo:.3g} m"))
 
     # ---- checks ------------------------------------------------------------------------
     @property

@@ -274,7 +274,8 @@ def terrain_from_dict(data: Any, source: str = "<dict>", base: Path | None = Non
                               f"at most {MAX_ROUTE_LENGTH:g} m")
     soil = soil_spec(d["soil"], source, "soil") if d.get("soil") is not None else None
     return Terrain(features=tuple(feats), name=name, route=route, profile=profile,
-                   smoothing=smoothing, soil=soil, soil_patches=_patches(source, d))
+                   smoothing=smoothing, soil=soil, soil_patches=_patches(source, d),
+                   source=source)
 
 
 def _patches(source: str, d: dict) -> tuple[tuple[float, float, Soil], ...]:

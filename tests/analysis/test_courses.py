@@ -537,14 +537,21 @@ def test_hostile_ground_is_refused_or_bounded(tmp_path):
                                          "seed": 1, "min_wavelength": 2}]}, "t.yaml")
     with pytest.raises(ConfigError, match=r"features\[0\]\.type: missing; allowed: bump"):
         terrain_from_dict({"features": [{"height": 0.1}]}, "t.yaml")
-    # A fine sine: 40,000 vertices under one wheel; memory stays bounded by chunks (it took
-    # 10 GB at once before).
+    # A sine finer than r/20 is refused when the wheel's path is built (it sagged 1 µm under
+    # the wheel and took minutes).
     T = terrain_from_dict({"features": [{"type": "sine", "amplitude": 0.001,
                                          "wavelength": 0.001, "from": 0, "to": 0.1}]}, "t.yaml")
+    with pytest.raises(ConfigError, match=r"t\.yaml: features\[0\]\.wavelength: 0\.001 m is "
+                       r"finer than a wheel of radius 0\.1 m can resolve.*at least r/20"):
+        T.wheel_path(R, (-0.3, 0.8))
+    # The finest allowed, r/20: 4,000 vertices under one wheel; memory stays bounded by chunks
+    # (a finer one took 10 GB at once before).
+    T = terrain_from_dict({"features": [{"type": "sine", "amplitude": 0.001,
+                                         "wavelength": R / 20, "from": 0, "to": 0.5}]}, "t.yaml")
     import time
     t0 = time.perf_counter()
-    path = T.wheel_path(R, (-0.3, 0.8))
-    assert time.perf_counter() - t0 < 60
+    path = T.wheel_path(R, (-0.3, 1.2))
+    assert time.perf_counter() - t0 < 20
     assert path.O[1].max() == pytest.approx(R + 0.001, abs=2e-5)  # rides on the crests
 
 
