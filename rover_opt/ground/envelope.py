@@ -58,7 +58,9 @@ class Kink:
     ``sigma``: arc length from the path's start, m; ``point``: the centre there; ``t_in``,
     ``t_out``: unit tangents before and after; ``k_in``, ``k_out``: curvature vectors
     (d²O/dσ²) before and after, 1/m; ``j_in``, ``j_out``: d³O/dσ³ before and after, 1/m²;
-    ``angle``: the left turn, rad."""
+    ``angle``: the left turn, rad; ``vertex``: the ground vertex where the offsets of its two
+    segments cross (a concave corner under the wheel), −1 for other kinks (a bridge between
+    two contacts further apart, a wall's foot)."""
 
     sigma: float
     point: tuple[float, float]
@@ -69,6 +71,7 @@ class Kink:
     angle: float
     j_in: tuple[float, float] = (0.0, 0.0)
     j_out: tuple[float, float] = (0.0, 0.0)
+    vertex: int = -1
 
 
 class Envelope:
@@ -362,10 +365,27 @@ class Envelope:
             t0, t1 = self._tangents(p)[1], self._tangents(q)[0]
             ang = math.atan2(t0[0] * t1[1] - t0[1] * t1[0], float(t0 @ t1))
             if abs(ang) > 1e-9:
+                vertex = q.ref if p.kind == q.kind == "line" and q.ref == p.ref + 1 else -1
                 out.append(Kink(s, (p.x1, p.y1), tuple(t0), tuple(t1),
                                 tuple(self._curvature(p, 1)), tuple(self._curvature(q, 0)), ang,
-                                tuple(self._jerk(p, 1)), tuple(self._jerk(q, 0))))
+                                tuple(self._jerk(p, 1)), tuple(self._jerk(q, 0)), vertex))
         return out
+
+    def sampled_corner(self, k: Kink, corners: np.ndarray) -> bool:
+        """Whether kink ``k`` is only the polyline's sampling of smooth ground: the wheel sits in
+        one concave vertex that is not a corner of the ground (``corners``: the abscissas of
+        its breaks, m), where the polyline turns no faster than a curve of radius r, i.e. its
+        local radius (L₀ + L₁)/(2·angle) of the two segments is ≥ r. The smooth ground there
+        is followable, so the path has no corner (docs/model.md §11.2)."""
+        v = k.vertex
+        if v <= 0 or v >= len(self.xv) - 1:
+            return False
+        if len(corners) and np.min(np.abs(corners - self.xv[v])) <= 1e-12 * max(1.0, abs(
+                self.xv[v])):
+            return False
+        L = math.hypot(self.xv[v] - self.xv[v - 1], self.yv[v] - self.yv[v - 1]) \
+            + math.hypot(self.xv[v + 1] - self.xv[v], self.yv[v + 1] - self.yv[v])
+        return 0.5 * L / max(abs(k.angle), 1e-300) >= self.r
 
     # ---- samples ---------------------------------------------------------------------------
     def sample(self, h: float) -> dict[str, np.ndarray]:
