@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from rover_opt.core.compiled import compile_function, kernels_on, upgraded
-from rover_opt.core.errors import AssemblyError
+from rover_opt.core.errors import AssemblyError, ConfigError
 from rover_opt.core.expr import evaluate
 from rover_opt.core.util import raise_if_interrupted
 from rover_opt.ground.path import OffsetPath
@@ -214,7 +214,7 @@ class Kinematics:
             if not np.isfinite(res):
                 break
             if res < tol:
-                return c
+                return self._springs_apart(c, theta)
             # Six iterations without a tenth off the best residual: no solution near here
             # (past a dead point); a slow but sure convergence keeps shrinking it.
             best, stalled = (res, 0) if res < 0.9 * best else (best, stalled + 1)
@@ -244,11 +244,26 @@ class Kinematics:
                     trial_step = 0.5 * trial_step
             c[idx] += step
         if res < 1e-9:
-            return c
+            return self._springs_apart(c, theta)
         phi = np.asarray(self.closure(c=c, theta=theta)["phi"]).ravel()
         worst = self.sym.phi_names[int(np.nanargmax(np.abs(np.nan_to_num(phi, nan=np.inf))))]
         raise AssemblyError(worst, x_ref, f"residual {np.fmax.reduce(np.abs(phi)):.2e} m",
                             source=self.rover.source, ref_name=self.position_name)
+
+    def _springs_apart(self, c: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """``c``, once every spring's two ends are apart there: a spring whose ends are one
+        point pulls in no direction (its force R/|R| is 0/0)."""
+        if not self.rover.springs:
+            return c
+        P = self.positions(c, theta)
+        for i, sp in enumerate(self.rover.springs):
+            d = float(np.linalg.norm(P[sp.b] - P[sp.a]))
+            if not d > 1e-9:
+                raise ConfigError(self.rover.source, f"springs[{i}]", (
+                    f"the ends {sp.a} and {sp.b} of spring {sp.name} are one point "
+                    f"({d:.2g} m apart at {self.position_name} = {c[self.ref]:.4f} m): a "
+                    "spring's force acts along the line between its ends; place them apart"))
+        return c
 
     def rates(self, c: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """G = dc/dσ at an assembled state (σ: arc length of the reference wheel centre)."""
