@@ -22,13 +22,13 @@ from pathlib import Path
 from typing import Any
 
 from rover_opt.core.config import brief, keys, label, mapping, number, sequence
-from rover_opt.core.errors import ConfigError
+from rover_opt.core.errors import AssemblyError, ConfigError
 from rover_opt.design.limits import Limits
 from rover_opt.design.nlp import DesignVariable
 from rover_opt.ground.terrain import Terrain
 from rover_opt.ground.terrain_file import load_terrain
 from rover_opt.rover.description import MAX_MAGNITUDE, RoverDescription
-from rover_opt.rover.parameter_values import check_parameter_values
+from rover_opt.rover.parameter_values import check_normal_floor, check_parameter_values
 
 MAX_SCENARIOS = 10
 GROUND_KEYS = {"mu": (0.0, 10.0), "N_min": (0.0, 1e5)}
@@ -57,9 +57,35 @@ class Scenario:
         """The study's limits with this scenario's ground."""
         return dataclasses.replace(limits, **self.ground) if self.ground else limits
 
+    def assemble(self, kin: Any, x_start: float, theta: Any, src: str, i: int) -> None:
+        """Assemble this scenario's rover (``kin``, its Kinematics) at the route start
+        ``x_start`` (m) when it overrides parameters: the error names the study and the
+        override (a scenario without overrides is assembled by whoever builds the model)."""
+        if not self.parameters:
+            return
+        try:
+            kin.assemble(x_start, theta)
+        except AssemblyError as e:
+            raise AssemblyError(e.loop, e.x_ref, e.detail + f"; scenario {self.name!r} with "
+                                f"terrains[{i}].overrides", source=src,
+                                ref_name=e.ref_name) from None
+
     def resolved(self) -> dict[str, Any]:
         return {"name": self.name, "file": str(self.terrain_path), "weight": self.weight,
                 "overrides": {**self.parameters, **self.ground}}
+
+
+def check_floor(src: str, d: dict, rover: RoverDescription, sc: Any, i: int, limits: Limits,
+                 values: dict[str, float]) -> None:
+    """The least normal force a scenario asks (its override, else the study's or the rover's)
+    must be one its rover's weight can give every wheel (``check_normal_floor``)."""
+    if sc is not None and "N_min" in sc.ground:
+        n_min, key = sc.ground["N_min"], f"terrains[{i}].overrides.N_min"
+    elif "normal_force" in (d.get("constraints") or {}):
+        n_min, key = limits.N_min, "constraints.normal_force.min"
+    else:
+        return  # the rover's own, checked with its file
+    check_normal_floor(rover, n_min, values, src, key)
 
 
 def parse_scenarios(src: str, raw: Any, base: Path, rover: RoverDescription,
@@ -142,4 +168,5 @@ def worst_over(per: dict[str, dict[str, float]]) -> dict[str, float]:
     return out
 
 
-__all__ = ["GROUND_KEYS", "MAX_SCENARIOS", "Scenario", "parse_scenarios", "worst_over"]
+__all__ = ["GROUND_KEYS", "MAX_SCENARIOS", "Scenario", "check_floor", "parse_scenarios",
+           "worst_over"]

@@ -126,4 +126,34 @@ def _value(e: str | float, values: Mapping[str, float], key: str,
     return v
 
 
-__all__ = ["check_parameter_values"]
+
+def check_normal_floor(rover: RoverDescription, N_min: float, values: Mapping[str, float],
+                       source: str, key: str) -> None:
+    """Refuse a least normal force N_min (N, per wheel of the planar model) that no state can
+    meet: on flat ground at a steady speed, where every route starts, the wheels' normal forces
+    add up to the weight m·g, so one of the n wheels carries at most m·g/n.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``key`` in ``source``, with the largest N_min the rover's weight allows.
+    """
+    from rover_opt.rover.terms import GRAVITY
+
+    if N_min <= 0:
+        return
+    try:
+        mass = (sum(value(b.mass, values) for b in rover.bodies)
+                + sum(w.count for w in rover.wheels) * value(rover.wheel_mass, values))
+    except ExprError:
+        return  # a bad mass expression is check_parameter_values' to name
+    n = len(rover.wheels)
+    weight = mass * GRAVITY
+    if N_min * n > weight * (1 + 1e-9):
+        raise ConfigError(source, key, (
+            f"{N_min:g} N on each of the {n} wheels is more than the rover's weight "
+            f"{weight:.4g} N ({mass:.4g} kg) can give: on flat ground the wheels share exactly "
+            f"the weight, so some wheel always has less; at most {weight / n:.4g} N"))
+
+
+__all__ = ["check_normal_floor", "check_parameter_values"]

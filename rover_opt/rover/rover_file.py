@@ -53,7 +53,7 @@ from rover_opt.rover.description import (
     ThreeD,
     Wheel,
 )
-from rover_opt.rover.parameter_values import check_parameter_values
+from rover_opt.rover.parameter_values import check_normal_floor, check_parameter_values
 from rover_opt.rover.structure import with_structure
 
 TOP_KEYS = {"name", "description", "parameters", "positive", "angles", "root", "reference_wheel",
@@ -364,6 +364,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         # Links as members: a body per member, after the user's (rover_opt.rover.structure).
         rover = with_structure(rover, d["structure"])
     check_parameter_values(rover, params, src)
+    check_normal_floor(rover, ground.N_min, params, src, "ground.N_min")
     return rover
 
 

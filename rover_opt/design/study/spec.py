@@ -32,7 +32,7 @@ from rover_opt.design.limits import Limits
 from rover_opt.design.nlp import OBJECTIVES, DesignVariable
 from rover_opt.design.nlp.course import AGGREGATES
 from rover_opt.design.nlp.soil_rows import SOIL_OBJECTIVES
-from rover_opt.design.scenario import parse_scenarios
+from rover_opt.design.scenario import check_floor, parse_scenarios
 from rover_opt.design.speed import FreeSpeed, parse_speed
 from rover_opt.design.study.soil import check_soil_course, check_soil_study
 from rover_opt.ground.terrain import REFERENCE_TERRAIN, Terrain, check_route
@@ -382,16 +382,16 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
     scenarios: tuple = ()
     aggregate = "sum"
     if d.get("terrains") is not None:
-
         scenarios = parse_scenarios(src, d["terrains"], study_dir, rover, variables, file_key)
         aggregate = choice(src, "aggregate", d.get("aggregate", "sum"), AGGREGATES,
                            "the aggregates")
         terrain, terrain_path = scenarios[0].terrain, scenarios[0].terrain_path
     # The route as prepare() derives it, checked while the error can still name the input.
-    for sc_rover, sc_terrain, sc_path in ([(sc.rover(rover), sc.terrain, sc.terrain_path)
-                                           for sc in scenarios] or
-                                          [(rover, terrain, terrain_path)]):
+    for i, (sc, sc_rover, sc_terrain, sc_path) in enumerate(
+            [(sc, sc.rover(rover), sc.terrain, sc.terrain_path) for sc in scenarios] or
+            [(None, rover, terrain, terrain_path)]):
         vals = {**sc_rover.parameters, **{v.name: v.initial for v in variables}}
+        check_floor(src, d, rover, sc, i, limits, vals)
         th0 = np.array([vals[n] for n in rover.parameter_names], dtype=float)
         kin = Kinematics(sc_rover, sc_terrain)
         listed_r = [v for v in variables if v.name == rover.wheel_radius
@@ -411,6 +411,8 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         lo, hi = kin.route(th0)
         check_route(sc_terrain, (lo - margin, hi + margin), th0[
             rover.parameter_names.index(rover.wheel_radius)], str(sc_path))
+        if sc is not None:
+            sc.assemble(kin, lo - margin, th0, src, i)
         if profile is not None:
             length = _path_length(kin, th0, (lo - margin, hi + margin))
             if length / profile.min > MAX_PROFILE_TIME:
