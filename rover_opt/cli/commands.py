@@ -14,6 +14,7 @@ import io
 import json
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 import yaml
@@ -280,6 +281,21 @@ def _new_file(out: Path, suffixes: tuple[str, ...], force: bool) -> Path:
     return out
 
 
+def _folder_writable(out: Path) -> None:
+    """Refuse a run folder ``--out`` that cannot be made: its nearest existing ancestor must be
+    a folder this process can write into (a probe folder is made there and removed)."""
+    anc = out.absolute()
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir():
+        raise FlagError("--out", f"cannot write {out}: {anc} is not a folder")
+    try:  # a real probe: access() says yes to root on a read-only file system
+        os.rmdir(tempfile.mkdtemp(prefix=".rover-opt-probe-", dir=anc))
+    except OSError as e:
+        raise FlagError("--out", f"cannot write {out}: {anc} is not writable "
+                        f"({e.strerror or e})") from None
+
+
 def cmd_export_mujoco(args: argparse.Namespace) -> int:
     from rover_opt.export.mjcf import export_mujoco
 
@@ -330,6 +346,7 @@ def cmd_validate_mujoco(args: argparse.Namespace) -> int:
                         f"(a speed of at least {(hi - lo) / MAX_MUJOCO_TIME:.3g} m/s)")
     out = Path(args.out) if args.out else Path("runs") / f"validate-mujoco-{model.rover.name}"
     check_writable(out, RunOwner("validate-mujoco", model.rover.name), args.force)
+    _folder_writable(out)  # before the drive, not after it
     run = validate_mujoco(model, speed=args.speed, torques=args.torques, mu=args.mu,
                           progress=not args.quiet)
     folder = write_validation(run, model, out, args.force)

@@ -21,7 +21,7 @@ from rover_opt.core.errors import AssemblyError, ConfigError
 from rover_opt.core.expr import evaluate
 from rover_opt.core.util import raise_if_interrupted
 from rover_opt.ground.path import OffsetPath
-from rover_opt.ground.terrain import Terrain
+from rover_opt.ground.terrain import Terrain, check_route
 from rover_opt.rover.description import RoverDescription
 
 # Common-subexpression elimination roughly halves the instructions of the SX functions.
@@ -66,6 +66,10 @@ class Kinematics:
     def __init__(self, rover: RoverDescription, terrain: Terrain, exact: bool = False):
         self.rover, self.terrain = rover, terrain
         self.radius0 = float(rover.parameters[rover.wheel_radius])
+        # The route on flat-ground abscissas is no longer than along the path: one too long is
+        # refused before the path is built (which took half a minute for 150 m).
+        check_route(terrain, self._default_route(self.radius0, 0.05), self.radius0,
+                    terrain.source)
         #: The wheel-centre path (rover_opt.ground.path): the offset path on bumps a wheel follows,
         #: else the envelope of the wheel circle (smoothed, or with exact kinks).
         self.path = terrain.wheel_path(self.radius0, self.path_range(), exact)
