@@ -14,6 +14,8 @@ Each mutation is labelled by how it was made, not by running the code under test
 - *valid*: ±1 % scaling of a length, mass or bound, a small shift, reordered mappings, added
   comments, equivalent expressions (``(l2)*1``), exponent floats (``3.5e-01``), an integral
   float for an integer, an explicit route, a study naming a valid mutated rover or terrain.
+- *hidden* (issue 26): values within the documented limits that took minutes, passed silently
+  or failed inside; see ``HIDDEN_KINDS``.
 
 Rovers and terrains go through ``inspect`` (a terrain with the reference CEDRA rover),
 studies through ``check``; both in-process. A few cases also run as real subprocesses.
@@ -586,6 +588,101 @@ def test_the_cases_cover_both_labels_reproducibly():
     assert len({c.id for c in CASES}) == len(CASES)
     again = generate()
     assert [(c.id, c.files) for c in again] == [(c.id, c.files) for c in CASES]
+
+
+# ---- the hidden-input trials' findings (issue 26) ----------------------------------------------
+# Inputs within the documented limits that took minutes, were accepted silently or failed
+# inside, each labelled by construction: refused are a least normal force above the weight's
+# share of a wheel (m·g/n, the masses read from the file), a spring whose ends are one point,
+# motors slower than the drive speed, three_d not a mapping, a smoothing too fine for the route
+# (≤ 3e-5 m with a step over a path of metres), a sine shorter than r/20 and a mistyped first
+# profile row; accepted are the same below their limits.
+
+HIDDEN_SEED, N_HIDDEN = SEED + 26, 16
+HIDDEN_KINDS = ["n_min_over", "n_min_under", "spring_one_point", "no_load_slow",
+                "three_d_not_mapping", "smoothing_fine", "smoothing_ok", "sine_fine", "sine_ok",
+                "profile_typo"]
+
+
+def _weight(d: dict) -> float:
+    """m·g of a rover file whose masses are parameter names or numbers, N."""
+    def val(e):
+        return float(d["parameters"][e] if isinstance(e, str) else e)
+    count = sum(w.get("count", 1) for w in d["wheels"])
+    return 9.81 * (sum(val(b["mass"]) for b in d["bodies"].values())
+                   + count * val(d["wheel"]["mass"]))
+
+
+def mutate_hidden(rng: random.Random, kind: str, cid: str) -> Case:
+    if kind in ("n_min_over", "n_min_under", "spring_one_point", "no_load_slow",
+                "three_d_not_mapping"):
+        # Not cedra_built: its structure adds masses the file does not list.
+        base = rng.choice(["cedra", "six_wheeler"] if kind == "spring_one_point"
+                          else ["cedra", "rocker_bogie", "six_wheeler"])
+        d = yaml.safe_load(ROVERS[base].read_text())
+        if kind.startswith("n_min"):
+            share = _weight(d) / len(d["wheels"])
+            f = rng.uniform(1.05, 20.0) if kind == "n_min_over" else rng.uniform(0.2, 0.95)
+            d["ground"]["N_min"] = round(f * share, 3)
+        elif kind == "spring_one_point":
+            sp = d["springs"][0]
+            d["points"]["S_twin"] = copy.deepcopy(d["points"][sp["from"]])
+            sp["to"] = "S_twin"
+        elif kind == "no_load_slow":
+            rate = d["drive"]["speed"] / d["parameters"][d["wheel"]["radius"]]
+            d["motors"]["no_load_speed"] = round(rate * rng.uniform(0.1, 0.99), 4)
+        else:
+            d["three_d"] = copy.deepcopy(rng.choice([[], "", 0, [0.5], "track"]))
+        name = f"{cid}-{base}.yaml"
+        expect = "valid" if kind == "n_min_under" else "refuse"
+        return Case(f"{cid}-{expect}-{base}-{kind}", expect,
+                    ["inspect", f"{{{name}}}", "--x2", str(X2[base])], {name: dump(d)}, name)
+    d = yaml.safe_load(TERRAINS["bump"].read_text())
+    files: dict[str, bytes] = {}
+    name = f"{cid}-bump.yaml"
+    mutated = name
+    if kind.startswith("smoothing"):
+        d["features"].append({"type": "step", "height": 0.05, "at": 1.0})
+        d["smoothing"] = float(f"{10 ** rng.uniform(-6, math.log10(3e-5)):.3g}"
+                               if kind == "smoothing_fine" else f"{rng.uniform(5e-3, 0.05):.3g}")
+    elif kind.startswith("sine"):
+        lam = rng.uniform(1e-3, 0.0049) if kind == "sine_fine" else rng.uniform(0.006, 0.05)
+        d["features"].append({"type": "sine", "amplitude": 0.002, "wavelength": round(lam, 5),
+                              "from": 1.0, "to": 1.5})
+    else:
+        csv = f"{cid}-ground.csv"
+        typo = rng.choice(["0.0,0.O", "O.0,0.0", "0,0.0.1", "0.0;1e", "-0.5,0.0x"])
+        files[csv] = f"{typo}\n1.0,0.0\n2.0,0.05\n3.0,0.0\n".encode()
+        d["profile"] = {"file": csv}
+        mutated = csv
+    files[name] = dump(d)
+    expect = "valid" if kind.endswith("_ok") else "refuse"
+    return Case(f"{cid}-{expect}-bump-{kind}", expect,
+                ["inspect", str(ROVERS["cedra"]), "--terrain", f"{{{name}}}", "--x2",
+                 str(X2["cedra"])], files, mutated)
+
+
+def generate_hidden() -> list[Case]:
+    rng = random.Random(HIDDEN_SEED)
+    return [mutate_hidden(rng, HIDDEN_KINDS[i % len(HIDDEN_KINDS)], f"h{i:03d}")
+            for i in range(N_HIDDEN)]
+
+
+HIDDEN = generate_hidden()
+
+
+def test_the_hidden_cases_are_reproducible():
+    assert [(c.id, c.files) for c in generate_hidden()] == [(c.id, c.files) for c in HIDDEN]
+    assert {c.id.split("-")[-1] for c in HIDDEN} == set(HIDDEN_KINDS)
+
+
+@pytest.mark.parametrize("case", HIDDEN, ids=[c.id for c in HIDDEN])
+def test_hidden_input(case, tmp_path, capsys):
+    import time
+
+    t0 = time.perf_counter()
+    test_fuzzed_input(case, tmp_path, capsys)
+    assert time.perf_counter() - t0 < 30  # seconds, not minutes
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
