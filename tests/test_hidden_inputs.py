@@ -154,6 +154,19 @@ def test_a_route_too_long_is_refused_before_the_path_is_built(tmp_path, capsys):
              r"151\.\d m long; at most 100 m", 8)
 
 
+def test_a_route_too_long_along_its_path_is_refused_before_the_fit(tmp_path, capsys, monkeypatch):
+    # Rough ground of rms 10 m: 8 m of abscissas, over 100 m along the wheel-centre path. Was:
+    # refused after 37-79 s (the whole path built, its spline fitted, first).
+    fits = []
+    monkeypatch.setattr(path_module.ca, "interpolant", lambda *a, **k: fits.append(a))
+    t = _write(tmp_path, "rms.yaml", {"name": "rms", "features": [
+        {"type": "rough", "from": 0.0, "to": 8.0, "rms": 10, "correlation_length": 1.0,
+         "seed": 1}]})
+    _refused(capsys, ["check", t], t, r"features: the route of the reference wheel .* is "
+             r"1\d\d\.\d m long; at most 100 m", 25)
+    assert fits == []
+
+
 def test_validate_mujoco_refuses_an_out_it_cannot_make_before_the_drive(tmp_path, capsys):
     pytest.importorskip("mujoco")
     (tmp_path / "file").write_text("")

@@ -185,10 +185,12 @@ class Terrain:
         return p + r * n, et, n
 
     def wheel_path(self, radius: float, x_range: tuple[float, float],
-                   exact: bool = False) -> Any:
+                   exact: bool = False, route: tuple[float, float] | None = None) -> Any:
         """The path of a wheel centre of ``radius`` over the ground in ``x_range``
         (:mod:`rover_opt.ground.path`): the offset path where a wheel follows bumps, else the
-        envelope, smoothed (``exact=False``) or with exact kinks. Built once per arguments."""
+        envelope, smoothed (``exact=False``) or with exact kinks. Built once per arguments.
+        Given the ``route`` (flat-ground abscissas, m), its length along the envelope is
+        checked (:func:`check_route`) before the envelope's spline is fitted."""
         key = ("path", float(radius), tuple(map(float, x_range)), bool(exact))
         if key not in self._cache:
             self._check_resolution(radius)
@@ -199,6 +201,8 @@ class Terrain:
                 if env_key not in self._cache:
                     xv, yv = self.polyline(*x_range)
                     self._cache[env_key] = Envelope(xv, yv, radius)
+                if route is not None:
+                    check_route(self, _along(self._cache[env_key], route), radius, self.source)
                 self._cache[key] = EnvelopePath(self._cache[env_key], self.smoothing, exact,
                                                 self.source, self.corners())
         return self._cache[key]
@@ -345,6 +349,17 @@ def check_route(terrain: Terrain, route: tuple[float, float], radius: float,
                                  f"`route: {{start, end}}` at most {MAX_ROUTE_LENGTH:g} m long")
         raise ConfigError(source, key, f"the route of the reference wheel [{a:.3f}, {b:.3f}] m "
                           f"is {b - a:.4g} m long; at most {MAX_ROUTE_LENGTH:g} m{hint}")
+
+
+def _along(env: Envelope, route: tuple[float, float]) -> tuple[float, float]:
+    """The path parameters (X_start + arc length, m) where the centre first reaches the
+    abscissas ``route``, from samples r/20 apart (a check of the route's length, not a state)."""
+    total = float(env.lengths.sum())
+    sigma = np.linspace(0.0, total, int(min(total / (env.r / 20), 1e6)) + 2)
+    X = np.maximum.accumulate(env.at(sigma)["O"][0])
+    x0 = float(env.pieces[0].x0)
+    idx = np.minimum(np.searchsorted(X, route), len(X) - 1)
+    return float(sigma[idx[0]] + x0), float(sigma[idx[1]] + x0)
 
 
 def reference_bump(r: float = 0.10) -> Terrain:

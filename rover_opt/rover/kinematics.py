@@ -68,11 +68,11 @@ class Kinematics:
         self.radius0 = float(rover.parameters[rover.wheel_radius])
         # The route on flat-ground abscissas is no longer than along the path: one too long is
         # refused before the path is built (which took half a minute for 150 m).
-        check_route(terrain, self._default_route(self.radius0, 0.05), self.radius0,
-                    terrain.source)
+        route = self._default_route(self.radius0, 0.05)
+        check_route(terrain, route, self.radius0, terrain.source)
         #: The wheel-centre path (rover_opt.ground.path): the offset path on bumps a wheel follows,
         #: else the envelope of the wheel circle (smoothed, or with exact kinks).
-        self.path = terrain.wheel_path(self.radius0, self.path_range(), exact)
+        self.path = terrain.wheel_path(self.radius0, self.path_range(), exact, route)
         #: True on the analytic offset path (contact abscissas; r may be a design variable).
         self.on_offset_path = isinstance(self.path, OffsetPath)
         # Common-subexpression elimination pays on analytic paths; with spline call nodes it
