@@ -113,12 +113,12 @@ class EnvelopePath:
         total = float(envelope.lengths.sum())
         h = SPLINE_STEP
         # As fine as the ground's own vertices (a measured profile's spacing), too, down to
-        # r/2000 (50 µm for r = 0.1 m: finer ground detail, such as a needle's grid, shapes the
+        # r/1000 (0.1 mm for r = 0.1 m: finer ground detail, such as a needle's grid, shapes the
         # path only on arcs of radius r about its vertices, which that spacing resolves).
         dx = np.diff(envelope.xv)
         dx = dx[dx > 1e-9]
         if len(dx):
-            h = min(h, max(float(np.percentile(dx, 10)), self.r / 2000))
+            h = min(h, max(float(np.percentile(dx, 10)), self.r / 1000))
         coarse = total / (MAX_SAMPLES - 1)
         if h < coarse:
             logging.getLogger("rover_opt").debug(

@@ -281,7 +281,7 @@ def test_needle_gets_the_envelope_path_wherever_it_stands(centre):
     path = T.wheel_path(0.1, (-1.0, 1.0))
     assert type(path).__name__ == "EnvelopePath"
     # Its highest point, between the samples either side of the highest sample (the path is
-    # sampled r/2000 apart: a sample misses the apex by up to (r/4000)²/2r = 3 nm).
+    # sampled r/1000 apart: a sample misses the apex by up to (r/2000)²/2r = 13 nm).
     i = int(np.argmax(path.O[1]))
     s = np.linspace(path.sigma[i - 1], path.sigma[i + 1], 2001) - path.sigma[0]
     top = path.envelope.at(s)["O"][1].max()
