@@ -117,19 +117,23 @@ def test_a_needle_answers_in_seconds_and_the_wheel_rides_over_its_tip():
     assert p.envelope.at(s)["O"][1].max() == pytest.approx(0.225 + R, abs=1e-9)
 
 
-def test_ctrl_c_during_the_spline_fit_is_not_swallowed(monkeypatch):
+def test_ctrl_c_during_the_spline_fit_stops_at_once(monkeypatch):
     # CasADi catches the KeyboardInterrupt of a Ctrl-C during its B-spline fit (check ran on
-    # and said ok at 663 s); the flag of sigint_flag brings it back right after the fit.
+    # and said ok at 663 s); fitted in a worker thread, the Ctrl-C reaches the main thread.
     real = path_module.ca.interpolant
-    fits = []
+    fits, sent = [], []
+
+    def kill() -> None:
+        sent.append(time.perf_counter())
+        os.kill(os.getpid(), signal.SIGINT)
 
     def slow_fit(*args, **kw):
         fits.append(time.perf_counter())
-        # A real SIGINT to this process while CasADi fits 150,000 samples (about 2-4 s).
-        threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)).start()
-        n = 150_000
-        x = np.linspace(0.0, 1.0, n)
+        # A real SIGINT to this process while CasADi fits 150,000 samples (2-4 s).
+        threading.Timer(0.3, kill).start()
+        x = np.linspace(0.0, 1.0, 150_000)
         real("slow", "bspline", [x.tolist()], np.sin(x).tolist())
+        fits.append(time.perf_counter())
         return real(*args, **kw)
 
     monkeypatch.setattr(path_module.ca, "interpolant", slow_fit)
@@ -138,9 +142,11 @@ def test_ctrl_c_during_the_spline_fit_is_not_swallowed(monkeypatch):
     try:
         with pytest.raises(KeyboardInterrupt), sigint_flag():
             T.wheel_path(R, (-0.5, 1.0))
+        stopped = time.perf_counter()
     finally:
         signal.signal(signal.SIGINT, old)
-    assert len(fits) == 1  # stopped after the first fit, not after both
+    assert len(sent) == 1 and stopped - sent[0] < 0.5
+    assert len(fits) == 1  # the slow fit had not finished: the interruption did not wait for it
 
 
 # ---- refusals that came late --------------------------------------------------------------

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,8 +32,8 @@ from rover_opt.ground.envelope import Envelope
 
 SPLINE_STEP = 5e-4      # m of arc length between spline samples (finer for narrow blurs)
 # Spline samples of one path. CasADi's B-spline fit costs ~n² (160,000 samples: 3 s, 2 million:
-# never seen to finish, and it swallows Ctrl-C meanwhile), so a path asking for more is built
-# coarser (a long route, a finely measured profile) or refused (a blur too narrow for its length).
+# never seen to finish), so a path asking for more is built coarser (a long route, a finely
+# measured profile) or refused (a blur too narrow for its length).
 MAX_SAMPLES = 200_000
 SAMPLES_PER_BLUR = 3.5  # samples per width of the narrowest blurred kink
 HINGE_ANGLE = 0.01      # rad: kinks turning more than this are exact hinges
@@ -146,9 +147,7 @@ class EnvelopePath:
         self.sigma, self.O = sig, O
         exact_h = self._hinges_numeric(sig, exact=True)
         rem = O - exact_h
-        self.spline = ca.interpolant("envelope_path", "bspline", [sig.tolist()],
-                                     rem.T.ravel().tolist())
-        raise_if_interrupted()  # CasADi's fit swallows a Ctrl-C; sigint_flag saw it
+        self.spline = _fit("envelope_path", sig, rem)
         self.departure = Departure(0.0, x_start, x_start)
         if not exact and len(self.s_kink):
             # Where blurs of nearby kinks add up beyond the bound, narrow those kinks only
@@ -173,9 +172,7 @@ class EnvelopePath:
             # The smoothed path is one spline through its own samples: the NLP's path is then
             # one call, not a sum over every kink.
             O_s = rem + smooth_h
-            self.smooth_spline = ca.interpolant("smoothed_path", "bspline", [sig.tolist()],
-                                                O_s.T.ravel().tolist())
-            raise_if_interrupted()
+            self.smooth_spline = _fit("smoothed_path", sig, O_s)
 
     # ---- hinge terms -----------------------------------------------------------------------
     def _hinges_numeric(self, s: np.ndarray, exact: bool) -> np.ndarray:
@@ -225,6 +222,31 @@ class EnvelopePath:
         x0, x1 = X[i - 1], X[i]
         t = 0.0 if x1 <= x0 else (x - x0) / (x1 - x0)
         return float(self.sigma[i - 1] + t * (self.sigma[i] - self.sigma[i - 1]))
+
+
+def _fit(name: str, grid: np.ndarray, values: np.ndarray) -> ca.Function:
+    """CasADi's cubic B-spline through ``values`` (2 × n) on ``grid``, fitted in a worker thread
+    (CasADi lets go of the GIL meanwhile): a Ctrl-C reaches the main thread at once instead of
+    being swallowed by the fit's own interrupt check, which ignored it for minutes."""
+    args = (name, "bspline", [grid.tolist()], values.T.ravel().tolist())
+    if threading.current_thread() is not threading.main_thread():
+        return ca.interpolant(*args)
+    out: dict[str, Any] = {}
+
+    def run() -> None:
+        try:
+            out["f"] = ca.interpolant(*args)
+        except BaseException as e:  # handed to the caller below
+            out["e"] = e
+
+    worker = threading.Thread(target=run, name=f"fit {name}", daemon=True)
+    worker.start()
+    while worker.is_alive():
+        worker.join(0.05)  # a Ctrl-C raises here; the fit finishes unseen in the background
+    raise_if_interrupted()
+    if "e" in out:
+        raise out["e"]
+    return out["f"]
 
 
 def _round_up(v: float) -> float:
