@@ -126,11 +126,12 @@ class EnvelopePath:
                 "the wheel-centre path of %.1f m is sampled %.2g mm apart (at most %d samples)",
                 total, coarse * 1e3, MAX_SAMPLES)
             h = coarse
-        if len(self.width) and not exact:
+        if len(self.width):
             # The blur of the sharpest kink must be resolved: refused where that needs more
             # samples than can be fitted (the smoothing asked for is finer than the route's
-            # length allows), with the smallest smoothing that can be.
-            need = float(self.width.min()) / SAMPLES_PER_BLUR
+            # length allows), with the smallest smoothing that can be. The exact path, sampled
+            # alike where it can be, needs no blur.
+            need = max(float(self.width.min()) / SAMPLES_PER_BLUR, 0.0 if not exact else coarse)
             if need < coarse:
                 n_need = int(math.ceil(total / need)) + 1
                 lowest = self.smoothing * coarse / need
