@@ -41,7 +41,7 @@ MAX_PROFILE_POINTS = 200_000
 MIN_WAVELENGTH = 1e-3       # m, of a sine or of rough ground
 DEFAULT_SMOOTHING = 1e-3    # m, largest departure of the smoothed envelope path
 # A sine's wavelength is at least r/20 for the wheel that rolls on it (a finer one sags less than
-# r/3200 under the wheel; docs/model.md §11.1).
+# r/3200 under the wheel and is under-sampled by the envelope search; docs/model.md §11.1).
 MIN_WAVELENGTH_PER_RADIUS = 20.0
 # Vertices of the ground polyline (every feature's grid): the envelope's cost grows with them.
 MAX_GROUND_POINTS = 200_000
@@ -217,9 +217,10 @@ class Terrain:
 
     def _check_resolution(self, radius: float) -> None:
         """Refuse a sine finer than a wheel of ``radius`` (m) can feel: under a wheel a wave of
-        length λ sags only λ²/(8r), and below λ = r/``MIN_WAVELENGTH_PER_RADIUS`` (r²/3200:
-        3 µm for r = 0.1 m) the wheel rolls on its crests, while its 200 vertices per wavelength
-        put hundreds of thousands of vertices under one wheel (minutes of envelope search)."""
+        length λ sags only λ²/(8r); below λ = r/``MIN_WAVELENGTH_PER_RADIUS`` (a sag of r/3200,
+        31 µm for r = 0.1 m) the wheel rolls on its crests, the envelope search's r/100 grid
+        sees fewer than 5 points of a wave, and its 200 vertices per wavelength put hundreds of
+        thousands of vertices under one wheel (minutes of envelope search)."""
         lo = radius / MIN_WAVELENGTH_PER_RADIUS
         for i, f in enumerate(self.features):
             if isinstance(f, Sine) and f.wavelength < lo:
