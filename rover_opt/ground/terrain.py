@@ -18,7 +18,14 @@ import numpy as np
 
 from rover_opt.core.errors import ConfigError
 from rover_opt.ground.envelope import Envelope
-from rover_opt.ground.features import BUMP_HALF_SAMPLES, SAMPLES_PER_WIDTH, Bump, Feature, Profile
+from rover_opt.ground.features import (
+    BUMP_HALF_SAMPLES,
+    SAMPLES_PER_WIDTH,
+    Bump,
+    Feature,
+    Profile,
+    Sine,
+)
 from rover_opt.ground.path import EnvelopePath, OffsetPath
 from rover_opt.ground.soil import Soil
 
@@ -33,6 +40,9 @@ MAX_FEATURES = 50           # the profile is evaluated on every feature's grid: 
 MAX_PROFILE_POINTS = 200_000
 MIN_WAVELENGTH = 1e-3       # m, of a sine or of rough ground
 DEFAULT_SMOOTHING = 1e-3    # m, largest departure of the smoothed envelope path
+# A sine's wavelength is at least r/20 for the wheel that rolls on it (a finer one sags less than
+# r/3200 under the wheel and is under-sampled by the envelope search; docs/model.md §11.1).
+MIN_WAVELENGTH_PER_RADIUS = 20.0
 # Vertices of the ground polyline (every feature's grid): the envelope's cost grows with them.
 MAX_GROUND_POINTS = 200_000
 
@@ -67,6 +77,8 @@ class Terrain:
     #: ``(from, to, Soil)`` of the ground abscissa, m; None and () for rigid ground.
     soil: Soil | None = None
     soil_patches: tuple[tuple[float, float, Soil], ...] = ()
+    #: The file it was read from, named in errors found when a wheel's path is built.
+    source: str = field(default="<terrain>", compare=False)
     _cache: dict = field(default_factory=dict, compare=False, repr=False, hash=False)
 
     @property
@@ -173,12 +185,15 @@ class Terrain:
         return p + r * n, et, n
 
     def wheel_path(self, radius: float, x_range: tuple[float, float],
-                   exact: bool = False) -> Any:
+                   exact: bool = False, route: tuple[float, float] | None = None) -> Any:
         """The path of a wheel centre of ``radius`` over the ground in ``x_range``
         (:mod:`rover_opt.ground.path`): the offset path where a wheel follows bumps, else the
-        envelope, smoothed (``exact=False``) or with exact kinks. Built once per arguments."""
+        envelope, smoothed (``exact=False``) or with exact kinks. Built once per arguments.
+        Given the ``route`` (flat-ground abscissas, m), its length along the envelope is
+        checked (:func:`check_route`) before the envelope's spline is fitted."""
         key = ("path", float(radius), tuple(map(float, x_range)), bool(exact))
         if key not in self._cache:
+            self._check_resolution(radius)
             if self.smooth and not self.unfollowable_ranges(radius, x_range):
                 self._cache[key] = OffsetPath(self)
             else:
@@ -186,8 +201,34 @@ class Terrain:
                 if env_key not in self._cache:
                     xv, yv = self.polyline(*x_range)
                     self._cache[env_key] = Envelope(xv, yv, radius)
-                self._cache[key] = EnvelopePath(self._cache[env_key], self.smoothing, exact)
+                if route is not None:
+                    check_route(self, _along(self._cache[env_key], route), radius, self.source)
+                self._cache[key] = EnvelopePath(self._cache[env_key], self.smoothing, exact,
+                                                self.source, self.corners())
         return self._cache[key]
+
+    def corners(self) -> np.ndarray:
+        """Abscissas where the ground's height or slope breaks (m): every feature's breaks and
+        jumps and every row of a measured profile (linear between rows). Elsewhere its polyline
+        samples smooth ground."""
+        items = list(self.features) + ([self.profile] if self.profile is not None else [])
+        xs = [x for f in items if not isinstance(f, Bump) for x in (*f.breaks(), *f.jumps())]
+        return np.unique(np.asarray(xs, dtype=float))
+
+    def _check_resolution(self, radius: float) -> None:
+        """Refuse a sine finer than a wheel of ``radius`` (m) can feel: under a wheel a wave of
+        length λ sags only λ²/(8r); below λ = r/``MIN_WAVELENGTH_PER_RADIUS`` (a sag of r/3200,
+        31 µm for r = 0.1 m) the wheel rolls on its crests, the envelope search's r/100 grid
+        sees fewer than 5 points of a wave, and its 200 vertices per wavelength put hundreds of
+        thousands of vertices under one wheel (minutes of envelope search)."""
+        lo = radius / MIN_WAVELENGTH_PER_RADIUS
+        for i, f in enumerate(self.features):
+            if isinstance(f, Sine) and f.wavelength < lo:
+                raise ConfigError(self.source, f"features[{i}].wavelength", (
+                    f"{f.wavelength:g} m is finer than a wheel of radius {radius:g} m can "
+                    f"resolve (it rolls on the crests: the waves sag "
+                    f"{f.wavelength**2 / (8 * radius):.2g} m under it); at least r/"
+                    f"{MIN_WAVELENGTH_PER_RADIUS:g} = {lo:.3g} m"))
 
     # ---- checks ------------------------------------------------------------------------
     @property
@@ -309,6 +350,17 @@ def check_route(terrain: Terrain, route: tuple[float, float], radius: float,
                                  f"`route: {{start, end}}` at most {MAX_ROUTE_LENGTH:g} m long")
         raise ConfigError(source, key, f"the route of the reference wheel [{a:.3f}, {b:.3f}] m "
                           f"is {b - a:.4g} m long; at most {MAX_ROUTE_LENGTH:g} m{hint}")
+
+
+def _along(env: Envelope, route: tuple[float, float]) -> tuple[float, float]:
+    """The path parameters (X_start + arc length, m) where the centre first reaches the
+    abscissas ``route``, from samples r/20 apart (a check of the route's length, not a state)."""
+    total = float(env.lengths.sum())
+    sigma = np.linspace(0.0, total, int(min(total / (env.r / 20), 1e6)) + 2)
+    X = np.maximum.accumulate(env.at(sigma)["O"][0])
+    x0 = float(env.pieces[0].x0)
+    idx = np.minimum(np.searchsorted(X, route), len(X) - 1)
+    return float(sigma[idx[0]] + x0), float(sigma[idx[1]] + x0)
 
 
 def reference_bump(r: float = 0.10) -> Terrain:
