@@ -48,7 +48,11 @@ reference_wheel: w2  # u is the speed of wheel 2's centre along its path
 
 # The rim's width matters on soft soil only (docs/model.md §18.2): half the diameter, as on
 # planetary rovers (Sojourner 0.08 of 0.13 m, MER 0.16 of 0.25 m); assumed, not the paper's.
-wheel: {radius: r, mass: m_wheel, inertia: I_wheel, width: 0.10}   # per physical wheel
+# The tyre's radial stiffness and damping are MuJoCo's only (export-mujoco, validate-mujoco):
+# the planar wheel is rigid, and 1e5 N/m sinks 0.5 mm under a wheel's 53 N (assumed, a small
+# rubber tyre; 1000 N·s/m is about 0.7 of the critical damping of a wheel's share of the mass).
+wheel: {radius: r, mass: m_wheel, inertia: I_wheel, width: 0.10,    # per physical wheel
+        stiffness: 1.0e+5, damping: 1000.0}
 wheels:              # rear to front; count = physical wheels a planar wheel stands for
   - {name: w1, centre: W1, carrier: psi, count: 1, x_guess: -0.20}
   - {name: w2, centre: W2, carrier: theta_b, count: 2, x_guess: 0.0}

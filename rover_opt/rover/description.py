@@ -27,6 +27,9 @@ MAX_SPEED = 100.0         # m/s: drive speed and top speed (and a study's speed)
 MIN_SPEED = 1e-3          # m/s: slower, times (∝ 1/u) and energies explode
 MAX_WHEELS = 20           # planar wheels
 MAX_WHEEL_COUNT = 10      # physical wheels a planar wheel stands for
+MIN_TYRE_STIFFNESS = 1e3  # N/m: softer sinks by more than a few cm under a wheel's load
+MAX_TYRE_STIFFNESS = 1e8  # N/m: stiffer is a rigid wheel MuJoCo's time step cannot resolve
+MAX_TYRE_DAMPING = 1e6    # N·s/m
 MAX_ENTRIES = 200         # entries of parameters, angles, points, loops, bodies, springs, links
 # No parameter, offset, mass, stiffness, motor, ground or controller constant of a rover is
 # larger in SI units; larger ones (1e300) overflow to NaN in the dynamics instead of failing.
@@ -52,6 +55,15 @@ class Wheel:
     carrier: str
     count: int = 1
     x_guess: float = 0.0
+
+
+@dataclass(frozen=True)
+class Tyre:
+    """A tyre's radial stiffness (N/m) and damping (N·s/m), per physical wheel: the contact
+    softness of the MuJoCo export (docs/model.md §13.1; the planar model's wheel is rigid)."""
+
+    stiffness: float
+    damping: float
 
 
 @dataclass(frozen=True)
@@ -302,6 +314,8 @@ class RoverDescription:
     #: The rim's width (m) and grousers (count, height in m): for soft soil only.
     wheel_width: str | float | None = None
     grousers: tuple[int, str | float] = (0, 0.0)
+    #: The tyre's stiffness and damping (the MuJoCo export's contact; None: MuJoCo's default).
+    tyre: Tyre | None = None
     source: str = "<dict>"
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 

@@ -34,11 +34,14 @@ from rover_opt.rover.description import (
     MAX_MAGNITUDE,
     MAX_SPEED,
     MAX_TRACK,
+    MAX_TYRE_DAMPING,
+    MAX_TYRE_STIFFNESS,
     MAX_WHEEL_COUNT,
     MAX_WHEEL_RADIUS,
     MAX_WHEELS,
     MAX_X_GUESS,
     MIN_SPEED,
+    MIN_TYRE_STIFFNESS,
     MIN_WHEEL_RADIUS,
     Battery,
     Body,
@@ -51,6 +54,7 @@ from rover_opt.rover.description import (
     Spring,
     SpringPart,
     ThreeD,
+    Tyre,
     Wheel,
 )
 from rover_opt.rover.parameter_values import check_parameter_values
@@ -62,6 +66,23 @@ TOP_KEYS = {"name", "description", "parameters", "positive", "angles", "root", "
 PART_KEYS = ("max_extension", "max_compression", "max_force")
 REQUIRED = ("parameters", "angles", "root", "reference_wheel", "wheel", "wheels", "points",
             "bodies", "motors", "ground", "drive")
+
+
+def _tyre(src: str, wheel: dict) -> Tyre | None:
+    """The tyre's radial stiffness and damping (``wheel.stiffness``, ``wheel.damping``), given
+    together or not at all (only the MuJoCo export reads them, docs/model.md §13.1)."""
+    has = [k for k in ("stiffness", "damping") if k in wheel]
+    if not has:
+        return None
+    if len(has) == 1:
+        other = "damping" if has[0] == "stiffness" else "stiffness"
+        raise ConfigError(src, f"wheel.{other}", f"must be given with wheel.{has[0]}: the "
+                          "tyre is a spring and a damper (N/m and N·s/m)")
+    k = number(src, "wheel.stiffness", wheel["stiffness"], lo=MIN_TYRE_STIFFNESS,
+               hi=MAX_TYRE_STIFFNESS, unit="N/m")
+    c = number(src, "wheel.damping", wheel["damping"], lo=0.0, hi=MAX_TYRE_DAMPING,
+               unit="N·s/m")
+    return Tyre(k, c)
 
 
 def _expr(src: str, key: str, v: Any, params: dict) -> str | float:
@@ -134,8 +155,8 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
             raise ConfigError(src, f"angles.{a}", "name clashes with a parameter")
 
     wheel = mapping(src, "wheel", d["wheel"])
-    keys(src, "wheel", wheel, {"radius", "mass", "inertia", "width", "grousers"},
-         ("radius", "mass", "inertia"))
+    keys(src, "wheel", wheel, {"radius", "mass", "inertia", "width", "grousers", "stiffness",
+                               "damping"}, ("radius", "mass", "inertia"))
     if not isinstance(wheel["radius"], str) or wheel["radius"] not in params:
         raise ConfigError(src, "wheel.radius", f"must name a parameter (e.g. r), got "
                           f"{brief(wheel['radius'])}")
@@ -149,6 +170,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         keys(src, "wheel.grousers", gs, {"count", "height"}, ("count", "height"))
         grousers = (integer(src, "wheel.grousers.count", gs["count"], lo=0, hi=1000),
                     _expr(src, "wheel.grousers.height", gs["height"], params))
+    tyre = _tyre(src, wheel)
 
     wheels_raw = d["wheels"]
     if not isinstance(wheels_raw, list) or len(wheels_raw) < 2:
@@ -356,7 +378,7 @@ def rover_from_dict(data: Any, source: str = "<dict>") -> RoverDescription:
         name=name, parameters=params, positive=positive, angles=angles,
         root=d["root"], reference_wheel=d["reference_wheel"],
         wheel_radius=wheel["radius"], wheel_mass=wmass, wheel_inertia=winertia,
-        wheel_width=wwidth, grousers=grousers,
+        wheel_width=wwidth, grousers=grousers, tyre=tyre,
         wheels=tuple(wheels), points=points, loops=loops, bodies=tuple(bodies),
         springs=tuple(springs), motors=motors, ground=ground, drive=drive, links=tuple(links),
         checks=checks, three_d=three_d, battery=battery, source=src, raw=copy.deepcopy(d))
