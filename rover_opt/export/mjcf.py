@@ -15,9 +15,13 @@ description alone:
 - the root moves in the vertical plane (slides along x and z, pitch): the terrain is the same
   across the track, so a symmetric rover has no reason to roll or yaw, and a numerical
   asymmetry cannot make it drift out of the planar model's plane;
-- the ground is the terrain's profile extruded across the track: one box per straight piece
-  (within 1 µm), a plane when flat;
-  wheels are spheres of the wheel radius that collide with the ground only.
+- the ground is the one the planar model rolls on, the contact points O − r·n̂ of its
+  wheel-centre path (a sharp step rounded as the smoothed path rounds it), extruded across the
+  track: one box per straight piece (within 1 µm), a plane when flat; with
+  ``contact='planes'`` it is drawn only, and each wheel touches its own contact plane, which
+  the validation keeps tangent to that ground under the wheel (no seams between boxes);
+  wheels are spheres of the wheel radius; a ``wheel.stiffness``/``damping`` tyre sets their
+  contact's softness (:func:`~rover_opt.export.mujoco_contact.tyre_contact`).
 
 The model is exported at the route's start pose: every joint is zero there. Coordinates: MuJoCo x
 is the planar x, z the planar y, and the left side is +y; a planar angle (counter-clockwise in
@@ -32,12 +36,14 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from rover_opt.core.errors import ConfigError
 from rover_opt.core.expr import value
-from rover_opt.export.mjcf_ground import GROUND_STEP, add_ground, fmt, quat_y
+from rover_opt.export.mjcf_ground import GROUND_STEP, add_contact_planes, add_ground, fmt, quat_y
+from rover_opt.export.mujoco_contact import PathTable, path_table, tyre_contact
 from rover_opt.rover.dynamics import GRAVITY, RoverModel
 from rover_opt.rover.links import Link, link_segments, mark_sides, rigid_links
 
@@ -47,6 +53,9 @@ from rover_opt.rover.links import Link, link_segments, mark_sides, rigid_links
 FILLER_MASS = 0.01       # kg
 FILLER_INERTIA = 1e-5    # kg·m²
 IMPRATIO = 1.0           # MuJoCo's default
+#: With a tyre the friction rows share its damping C (MuJoCo's direct reference): a wheel then
+#: creeps at f/(impratio·C); 10 keeps CEDRA's creep below 3 mm/s on the step (1: 25 mm/s).
+TYRE_IMPRATIO = 10.0
 SOLREF = (0.02, 1.0)     # MuJoCo's default contact time constant (s) and damping ratio
 TIMESTEP = 2e-4          # s, stable with implicitfast and an elliptic cone
 SIDES = ("left", "right")
@@ -94,6 +103,13 @@ class MujocoExport:
         Left–right wheel distance, m.
     c_start : ndarray
         Planar coordinates of the start pose.
+    differential : (str, str) or None
+        The rockers' joints of a differential.
+    path : PathTable
+        The planar wheel-centre path under the route (its ground is the exported one).
+    contact : {'ground', 'planes'}
+        What the wheels touch: the ground's boxes, or a contact plane each (``plane_<body>``,
+        on the mocap body ``contact_<body>``, placed by the validation).
     """
 
     xml: str
@@ -107,6 +123,8 @@ class MujocoExport:
     track: float
     c_start: np.ndarray
     differential: tuple[str, str] | None = None
+    path: PathTable | None = None
+    contact: str = "ground"
 
 
 def _rot2(a: float) -> np.ndarray:
@@ -119,8 +137,8 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
                   mu: float | None = None, track: float | None = None,
                   ground_step: float = GROUND_STEP, timestep: float = TIMESTEP,
                   span: tuple[float, float] | None = None,
-                  solref: tuple[float, float] = SOLREF, impratio: float = IMPRATIO,
-                  noslip_iterations: int = 0) -> MujocoExport:
+                  solref: tuple[float, float] = SOLREF, impratio: float | None = None,
+                  noslip_iterations: int = 0, contact: str = "ground") -> MujocoExport:
     """Build the MJCF model of a rover on its terrain, at the route's start pose.
 
     Parameters
@@ -143,11 +161,17 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
         The reference wheel's route (default: the model's); the ground covers it with room
         for the whole rover.
     solref : (float, float)
-        MuJoCo's contact time constant (s) and damping ratio of the tyres.
-    impratio : float
-        Ratio of friction to normal constraint impedance (above 1: less soft-contact creep).
+        MuJoCo's contact time constant (s) and damping ratio of the tyres, unless the
+        description gives the tyre's ``wheel.stiffness`` and ``wheel.damping``.
+    impratio : float, optional
+        Ratio of friction to normal constraint impedance (above 1: less soft-contact creep;
+        default :data:`IMPRATIO`, with a tyre :data:`TYRE_IMPRATIO`).
     noslip_iterations : int
         Iterations of MuJoCo's no-slip post-solver (0: off).
+    contact : {'ground', 'planes'}
+        The wheels touch the exported ground (a model that runs as it is), or each its own
+        contact plane that :class:`~rover_opt.export.mujoco_rig.Rig` keeps tangent to that
+        ground under the wheel (no seams; for the validation run).
 
     Returns
     -------
@@ -160,7 +184,11 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     AssemblyError
         The start pose cannot be assembled.
     """
+    if contact not in ("ground", "planes"):
+        raise ValueError(f"contact must be 'ground' or 'planes', got {contact!r}")
     R = model.rover
+    if impratio is None:
+        impratio = IMPRATIO if R.tyre is None else TYRE_IMPRATIO
     th = model.theta0 if theta is None else np.asarray(theta, dtype=float)
     env = dict(zip(R.parameter_names, th.tolist(), strict=True))
     radius = env[R.wheel_radius]
@@ -238,9 +266,15 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
     world = ET.SubElement(mj, "worldbody")
     ET.SubElement(world, "light", pos="0 -3 4", dir="0 0.6 -0.8", directional="true")
     # The ground covers the wheels from the route's start pose to its end pose.
-    P1 = kin.positions(kin.assemble(hi, th), th)
+    c1 = kin.assemble(hi, th)
+    P1 = kin.positions(c1, th)
     ends = [Q[w.centre][0] for Q in (P, P1) for w in R.wheels]
-    add_ground(model.terrain, (min(ends), max(ends)), world, tr, radius, mu_mj, ground_step)
+    s_ends = np.concatenate([c0[:model.nw], c1[:model.nw]])
+    room = 2 * radius + 0.3
+    table = path_table(model, th, (float(s_ends.min()) - room, float(s_ends.max()) + room),
+                       ground_step)
+    add_ground(table.profile(), (min(ends), max(ends)), world, tr, radius, mu_mj,
+               collide=contact == "ground")
 
     # Frames at the start pose: origin at the pivot, rotated by the link's angle (the root and
     # the differential's body: not rotated, so that the root's slides are along world x and z).
@@ -351,8 +385,10 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
                               diaginertia=fmt([i_wheel / 2, i_wheel, i_wheel / 2]))
                 written.append(m_wheel)
                 ET.SubElement(wb, "joint", name=f"spin_{wname}", type="hinge", axis="0 1 0")
+                # priority: the tyre's contact parameters, not a mix with the ground's
                 ET.SubElement(wb, "geom", name=f"tyre_{wname}", type="sphere",
-                              size=fmt(radius), contype="1", conaffinity="0", condim="3",
+                              size=fmt(radius), contype="1" if contact == "ground" else "0",
+                              conaffinity="0", condim="3", priority="1",
                               solref=fmt(solref),
                               friction=fmt([mu_mj, 0.0, 0.0]), rgba="0.15 0.15 0.15 0.6")
                 ET.SubElement(wb, "site", name=f"centre_{wname}", pos="0 0 0", size="0.01")
@@ -404,10 +440,36 @@ def export_mujoco(model: RoverModel, theta: np.ndarray | None = None, *,
                       gainprm=fmt(mo.stall_torque),
                       biastype="affine",
                       biasprm=fmt([0.0, 0.0, -mo.stall_torque / mo.no_load_speed]))
+    if contact == "planes":
+        add_contact_planes(mj, world, table, [(w.body, w.geom, lat(w.side)) for w in wheels],
+                           [P[R.wheels[w.index].centre] for w in wheels], radius, mu_mj,
+                           solref)
+    if R.tyre is not None:
+        _tyre_softness(mj, R, [w.body for w in wheels], contact)
     ET.indent(mj, space="  ")
     xml = ET.tostring(mj, encoding="unicode")
     total = float(sum(written))
     if abs(total - total_desc) > 1e-9 * total_desc:  # the bookkeeping above is wrong: a bug
         raise RuntimeError(f"export-mujoco: {total} kg written for a {total_desc} kg rover")
     return MujocoExport(xml, tuple(wheels), angle_joints, ang, root_pt, tuple(loops), total,
-                        filler_total, float(tr), c0, differential)
+                        filler_total, float(tr), c0, differential, table, contact)
+
+
+def _tyre_softness(mj: ET.Element, R: Any, bodies: list[str], contact: str) -> None:
+    """Set each wheel's contact from the description's tyre (its pair, or its geom): MuJoCo's
+    direct stiffness and damping scale with the contact's inverse mass, which only the
+    compiled model knows (``body_invweight0``; the ground is static, so the wheel's alone)."""
+    from rover_opt.export.mujoco_import import import_mujoco  # the tyre needs the compiled model
+
+    mujoco = import_mujoco()
+    m = mujoco.MjModel.from_xml_string(ET.tostring(mj, encoding="unicode"))
+    by_geom = {}
+    for b in bodies:
+        D = float(m.body_invweight0[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b), 0])
+        by_geom[f"tyre_{b}"] = tyre_contact(R.tyre, D)
+    els = (mj.iter("pair") if contact == "planes" else
+           (g for g in mj.iter("geom") if g.get("name", "").startswith("tyre_")))
+    for el in els:
+        ref, imp = by_geom[el.get("geom1", el.get("name"))]
+        el.set("solref", fmt(ref))
+        el.set("solimp", fmt(imp))

@@ -1,8 +1,12 @@
 """The ground of the MuJoCo model, and the MJCF attribute text it shares with the rover's
 bodies (docs/model.md §13).
 
-The ground is the terrain's profile extruded across the track: a plane when flat, else one
-box per straight piece of the profile (within :data:`GROUND_TOL`).
+The ground is the profile the planar model rolls on (the contact points of its wheel-centre
+path, :mod:`rover_opt.export.mujoco_contact`) extruded across the track: a plane when flat,
+else one box per straight piece of the profile (within :data:`GROUND_TOL`). For the validation
+each wheel touches instead its own contact plane, kept tangent to that ground under the wheel
+(:func:`add_contact_planes`, :func:`plane_pose`): a wheel crossing the joint of two boxes
+touches both, and the doubled contact stiffness there lifts it (a spike in N at every seam).
 """
 
 from __future__ import annotations
@@ -12,8 +16,6 @@ import xml.etree.ElementTree as ET
 from typing import Any
 
 import numpy as np
-
-from rover_opt.ground.terrain import Terrain
 
 GROUND_STEP = 5e-4       # m between samples of the ground profile along x
 GROUND_TOL = 1e-6        # m: the boxes of the ground stay this close to the profile
@@ -54,15 +56,18 @@ def quat_y(phi: float) -> list[float]:
     return [math.cos(phi / 2), 0.0, -math.sin(phi / 2), 0.0]
 
 
-def add_ground(terrain: Terrain, wheels_x: tuple[float, float], world: ET.Element,
-               track: float, radius: float, mu: float, step: float = GROUND_STEP) -> None:
-    """Add the terrain extruded across the track to ``world``, under wheel centres from
+def add_ground(profile: tuple[np.ndarray, np.ndarray], wheels_x: tuple[float, float],
+               world: ET.Element, track: float, radius: float, mu: float,
+               collide: bool = True) -> None:
+    """Add the ground profile extruded across the track to ``world``, under wheel centres from
     ``wheels_x[0]`` to ``wheels_x[1]``: a plane on flat ground, else one box per straight
     piece of the profile.
 
     Parameters
     ----------
-    terrain : Terrain
+    profile : (ndarray, ndarray)
+        The ground polyline x, y (m), x increasing: the contact points of the planar
+        wheel-centre path (:meth:`~rover_opt.export.mujoco_contact.PathTable.profile`).
     wheels_x : (float, float)
         The wheel centres' x range, m (the ground reaches beyond it by a wheel and 0.3 m).
     world : xml.etree.ElementTree.Element
@@ -73,20 +78,22 @@ def add_ground(terrain: Terrain, wheels_x: tuple[float, float], world: ET.Elemen
         Wheel radius, m.
     mu : float
         Friction coefficient of the ground.
-    step : float
-        Spacing of the profile's samples along x, m.
+    collide : bool
+        The wheels touch it (else it is drawn only: each wheel has its contact plane).
     """
     x_lo, x_hi = wheels_x[0] - 2 * radius - 0.3, wheels_x[1] + 2 * radius + 0.3
     width = track + 4 * radius + 0.4
-    n = int(math.ceil((x_hi - x_lo) / step)) + 1
-    xs = np.linspace(x_lo, x_hi, n)
-    h = terrain.heights(xs)
+    xp, yp = (np.asarray(v, dtype=float) for v in profile)
+    inside = (xp > x_lo) & (xp < x_hi)
+    xs = np.concatenate([[x_lo], xp[inside], [x_hi]])
+    h = np.concatenate([[np.interp(x_lo, xp, yp)], yp[inside], [np.interp(x_hi, xp, yp)]])
     friction = fmt([mu, 0.0, 0.0])
+    aff = "1" if collide else "0"
     if float(h.max() - h.min()) < 1e-9:
         ET.SubElement(world, "geom", name="ground", type="plane",
                       size=fmt([(x_hi - x_lo) / 2 + 1, width / 2 + 1, 0.1]),
                       pos=fmt([(x_lo + x_hi) / 2, 0, float(h[0])]), contype="0",
-                      conaffinity="1", condim="3", friction=friction, rgba="0.6 0.6 0.55 1")
+                      conaffinity=aff, condim="3", friction=friction, rgba="0.6 0.6 0.55 1")
         return
     # Boxes, one per straight piece of the profile (Douglas–Peucker within GROUND_TOL): a
     # sphere meets one or a few of them (a height field of the same resolution gave ~10
@@ -106,8 +113,67 @@ def add_ground(terrain: Terrain, wheels_x: tuple[float, float], world: ET.Elemen
         ET.SubElement(world, "geom", name=f"ground_{i}", type="box",
                       size=fmt([seg / 2, width / 2, GROUND_DEPTH]),
                       pos=fmt([c[0], 0.0, c[1]]), quat=fmt(quat_y(float(phi[i]))),
-                      contype="0", conaffinity="1", condim="3", friction=friction,
+                      contype="0", conaffinity=aff, condim="3", friction=friction,
                       rgba="0.6 0.6 0.55 1")
+
+
+def plane_pose(ground: np.ndarray, normal: np.ndarray, y: float
+               ) -> tuple[list[float], list[float]]:
+    """Position and quaternion of a contact plane's box whose top face passes through the
+    ground point with the given normal.
+
+    Parameters
+    ----------
+    ground : ndarray (2,)
+        Ground point (MuJoCo x, z), m.
+    normal : ndarray (2,)
+        Unit normal there, out of the ground.
+    y : float
+        Lateral position, m.
+
+    Returns
+    -------
+    pos, quat : list of float
+    """
+    c = np.asarray(ground) - GROUND_DEPTH * np.asarray(normal)
+    # The box's x axis along the tangent (n_z, −n_x), its z axis along the normal.
+    return [float(c[0]), y, float(c[1])], quat_y(math.atan2(-normal[0], normal[1]))
+
+
+def add_contact_planes(mj: ET.Element, world: ET.Element, table: Any,
+                       wheels: list[tuple[str, str, float]], centres: list[np.ndarray],
+                       radius: float, mu: float, solref: tuple[float, float]) -> None:
+    """A contact plane per physical wheel (a box on a mocap body that only that wheel touches,
+    through an explicit contact pair), tangent to the ground under the wheel's start position.
+
+    Parameters
+    ----------
+    mj, world : xml.etree.ElementTree.Element
+        The ``mujoco`` and ``worldbody`` elements.
+    table : PathTable
+        The planar wheel-centre path (:mod:`rover_opt.export.mujoco_contact`).
+    wheels : list of (str, str, float)
+        Each physical wheel's body, tyre geom and lateral position (m).
+    centres : list of ndarray (2,)
+        Their centres at the start pose, m.
+    radius : float
+        Wheel radius, m.
+    mu : float
+        Friction coefficient.
+    solref : (float, float)
+        MuJoCo's contact time constant (s) and damping ratio (a tyre overrides them).
+    """
+    _, g, nrm, _ = table.project(np.array(centres))
+    pairs = ET.SubElement(mj, "contact")
+    for k, (body, geom, y) in enumerate(wheels):
+        pos, quat = plane_pose(g[k], nrm[k], y)
+        b = ET.SubElement(world, "body", name=f"contact_{body}", mocap="true", pos=fmt(pos),
+                          quat=fmt(quat))
+        ET.SubElement(b, "geom", name=f"plane_{body}", type="box",
+                      size=fmt([2 * radius, 2 * radius, GROUND_DEPTH]), contype="0",
+                      conaffinity="0", group="3", rgba="0.9 0.6 0.2 0.3")
+        ET.SubElement(pairs, "pair", geom1=geom, geom2=f"plane_{body}", condim="3",
+                      friction=fmt([mu, mu, 0.005, 0.0001, 0.0001]), solref=fmt(solref))
 
 
 def simplify(x: np.ndarray, y: np.ndarray, tol: float) -> np.ndarray:

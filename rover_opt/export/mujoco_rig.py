@@ -1,9 +1,10 @@
 """An exported rover loaded in MuJoCo: what the validation run reads and commands
 (docs/model.md §13).
 
-:func:`import_mujoco` imports the optional ``mujoco`` package with a one-line error when it is
-missing; :class:`Rig` loads a :class:`~rover_opt.export.mjcf.MujocoExport` and reads every
-physical wheel's normal force and slip, the reference wheel's speed, and sets the motor
+:func:`import_mujoco` (of :mod:`~rover_opt.export.mujoco_import`) imports the optional
+``mujoco`` package with a one-line error when it is missing; :class:`Rig` loads a
+:class:`~rover_opt.export.mjcf.MujocoExport`, places each wheel's contact plane, and reads
+every physical wheel's normal force and slip, the reference wheel's speed, and sets the motor
 commands for wanted torques.
 """
 
@@ -13,33 +14,15 @@ from typing import Any
 
 import numpy as np
 
-from rover_opt.core.errors import UsageError
 from rover_opt.export.mjcf import MujocoExport
+from rover_opt.export.mjcf_ground import plane_pose
+from rover_opt.export.mujoco_import import import_mujoco
 from rover_opt.rover.dynamics import RoverModel
+
+__all__ = ["BRAKE", "SETTLE_TIME", "Rig", "import_mujoco"]
 
 SETTLE_TIME = 1.0        # s at rest before driving; loads averaged over its last fifth
 BRAKE = 2.0              # N·m·s/rad: wheel damping while settling
-
-
-def import_mujoco() -> Any:
-    """The ``mujoco`` package, imported on first use.
-
-    Returns
-    -------
-    module
-        ``mujoco``.
-
-    Raises
-    ------
-    UsageError
-        One line saying how to install it, when it is not installed.
-    """
-    try:  # MuJoCo (optional, heavy) loads only for the commands that use it
-        import mujoco
-    except ImportError:
-        raise UsageError("this command needs the mujoco package: pip install "
-                         "'rover_opt[mujoco]' (or pip install mujoco)") from None
-    return mujoco
 
 
 class Rig:
@@ -79,7 +62,49 @@ class Rig:
             self.geom_to_wheel[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, w.geom)] = k
         self._xpos = np.zeros((self.nwp, 3))
         self._vel = np.zeros((self.nwp, 6))
+        self.planes = ex.contact == "planes"
+        if self.planes:
+            self.mocap = np.array([int(m.body_mocapid[mujoco.mj_name2id(
+                m, mujoco.mjtObj.mjOBJ_BODY, f"contact_{w.body}")]) for w in ex.wheels])
+        self._hint: np.ndarray | None = None
+        #: Path parameter of every wheel's nearest point on the planar path (m), as of the
+        #: last :meth:`locate`.
+        self.wheel_s = np.zeros(self.nwp)
         mujoco.mj_forward(m, self.d)
+        self.lateral = self.d.xpos[self.body_w][:, 1].copy()
+        self.locate()
+        mujoco.mj_forward(m, self.d)
+
+    def locate(self) -> None:
+        """Find every wheel on the planar path (:attr:`wheel_s`, the point nearest to its
+        centre) and, with contact planes, put each wheel's plane tangent to the planar
+        model's ground there (the wheel then meets the rounded ground as the planar wheel
+        does: at depth −(c − O)·n̂ below the path)."""
+        c = self.d.xpos[self.body_w][:, [0, 2]]
+        s, g, nrm, self._hint = self.ex.path.project(c, self._hint)
+        self.wheel_s = s
+        if not self.planes:
+            return
+        for k in range(self.nwp):
+            pos, quat = plane_pose(g[k], nrm[k], float(self.lateral[k]))
+            self.d.mocap_pos[self.mocap[k]] = pos
+            self.d.mocap_quat[self.mocap[k]] = quat
+
+    def step(self, n: int = 1, place: bool = True) -> None:
+        """Advance ``n`` MuJoCo steps, the contact planes placed before them (within 1 ms
+        of travel a plane's tangent point moves by 0.2 mm at 0.2 m/s: the depth it gives
+        differs from the curved ground's by < 1 µm at the step's 0.1 m corner).
+
+        Parameters
+        ----------
+        n : int
+            MuJoCo steps.
+        place : bool
+            Place the planes first (False: the caller just did, :meth:`locate`).
+        """
+        if self.planes and place:
+            self.locate()
+        self.mj.mj_step(self.m, self.d, n)
 
     def _wheel_velocities(self) -> None:
         """Read every wheel body's velocity and position (for :meth:`wheel_contacts`)."""
@@ -172,7 +197,7 @@ class Rig:
         loads = []
         for k in range(n):
             self.command(-BRAKE * d.qvel[self.spin_v])
-            self.mj.mj_step(m, d)
+            self.step()
             if k >= 0.8 * n:
                 loads.append(self.wheel_contacts()[0])
         return np.mean(loads, axis=0)
