@@ -27,6 +27,13 @@ from rover_opt.analysis.simulate import Route, inverse_dynamics
 from rover_opt.core.runs import RunOwner, staged_folder
 from rover_opt.core.util import Progress
 from rover_opt.export.mjcf import MujocoExport, export_mujoco
+from rover_opt.export.mujoco_drive import (
+    CONTACT_WINDOW,
+    Plan,
+    SpeedLoop,
+    first_contacts,
+    outside_windows,
+)
 from rover_opt.export.mujoco_rig import Rig, import_mujoco
 from rover_opt.rover.dynamics import GRAVITY, RoverModel
 
@@ -144,8 +151,18 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
     root_angle = R.wheels[R.root_index].carrier
     pitch_pl = pl[root_angle].to_numpy()
 
+    export_options.setdefault("contact", "planes")
     ex = export_mujoco(model, th, mu=mu_mj, span=(float(inv.route.xs[0]),
                                                    float(inv.route.xs[-1])), **export_options)
+    # The plan by position: the reference wheel's path parameter → σ → the planar columns.
+    plan = Plan(pl["x_ref"].to_numpy(), sigma,
+                {**{f"tau_{j}": tau_pl[:, j] for j in range(len(R.wheels))},
+                 **{f"N_{j}": N_pl[:, j] for j in range(len(R.wheels))}, "pitch": pitch_pl})
+    # Each wheel's first contact with a feature, where its planar contact normal tilts.
+    tilt = np.column_stack([np.abs(np.arcsin(np.clip(np.interp(
+        pl[f"x_{w}"].to_numpy(), ex.path.s, ex.path.normal[:, 0]), -1, 1)))
+        for w in R.wheel_names])
+    contacts_sigma = first_contacts(tilt, sigma)
     sim = Rig(mujoco, model, ex)
     m, d = sim.m, sim.d
     weight = ex.total_mass * GRAVITY
@@ -171,7 +188,7 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
     T_planar = float(sigma[-1] / u_ref)
     t_max = 2 * T_planar + 5.0
     n_ctrl = int(t_max / (m.opt.timestep * CONTROL_STEPS))
-    kp, ki = R.drive.kp, R.drive.ki
+    loop = SpeedLoop(R.drive.kp, R.drive.ki, mo.stall_torque)
     rows: dict[str, list] = {k: [] for k in ("t", "sigma", "u", "pitch_mj", "pitch_pl",
                                               "closure_m")}
     for k in range(nwp):
@@ -182,25 +199,30 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         rows[f"x_{ex.wheels[k].body}"] = []
     frames: dict[str, list] = {"t": [], "sigma": [], "qpos": [], "sites": []}
     site_names = list(site_ids)
-    s_mj, z_int, diff_max = 0.0, 0.0, 0.0
+    s_mj, diff_max = 0.0, 0.0
     next_frame = 0.0
     bar = Progress(100, "MuJoCo drive", enabled=progress, unit="%")
     wall0 = time.perf_counter()
     reached = False
     dt_c = m.opt.timestep * CONTROL_STEPS
     u_next = ref_speed()
+    ref_k = np.array(sim.ref_k)
     for _ in range(n_ctrl):
         u = u_next
         e = u_ref - u
-        z_int += e * dt_c
-        tau_ff = np.array([np.interp(s_mj, sigma, tau_pl[:, j]) for j in windex]) / counts
-        command(tau_ff + kp * e + ki * z_int)
+        # Where the rover is: its reference wheel's place on the planar path (the planes are
+        # placed from the same projection), not the time or the integrated speed.
+        sim.locate()
+        s_mj = plan.sigma_at(float(np.mean(sim.wheel_s[ref_k])))
+        tau_ff = np.array([plan.at(s_mj, f"tau_{j}") for j in windex]) / counts
+        om = d.qvel[spin_v]
+        lim = mo.stall_torque * np.maximum(0.0, 1 - np.abs(om) / mo.no_load_speed)
+        command(loop.torques(e, tau_ff, lim, dt_c))
         tau_now = d.ctrl * mo.stall_torque - mo.stall_torque * d.qvel[spin_v] / mo.no_load_speed
-        mujoco.mj_step(m, d, CONTROL_STEPS)
+        sim.step(CONTROL_STEPS, place=False)
         if not np.all(np.isfinite(d.qpos)):  # MuJoCo diverged: keep the finite samples only
             break
         u_next = ref_speed()  # also reads the wheel velocities wheel_contacts uses
-        s_mj += 0.5 * (u + u_next) * dt_c
         if diff is not None:
             diff_max = max(diff_max, abs(float(d.qpos[qadr[diff[0]]] + d.qpos[qadr[diff[1]]])))
         N, slip = wheel_contacts(fresh=False)
@@ -208,14 +230,13 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         rows["sigma"].append(s_mj)
         rows["u"].append(u)
         rows["pitch_mj"].append(float(d.qpos[pitch_adr]) + ex.ref_angles[root_angle])
-        rows["pitch_pl"].append(float(np.interp(s_mj, sigma, pitch_pl)))
+        rows["pitch_pl"].append(plan.at(s_mj, "pitch"))
         rows["closure_m"].append(max((float(np.linalg.norm(d.site_xpos[a] - d.site_xpos[b]))
                                       for a, b in loops), default=0.0))
         for k in range(nwp):
             b = ex.wheels[k].body
             rows[f"N_mj_{b}"].append(N[k])
-            rows[f"N_pl_{b}"].append(float(np.interp(s_mj, sigma, N_pl[:, windex[k]]))
-                                     / counts[k])
+            rows[f"N_pl_{b}"].append(plan.at(s_mj, f"N_{windex[k]}") / counts[k])
             rows[f"slip_{b}"].append(slip[k])
             rows[f"tau_{b}"].append(float(tau_now[k]))
             rows[f"x_{b}"].append(float(d.xpos[sim.body_w[k]][0]))
@@ -237,6 +258,12 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
     slips = np.concatenate([series[f"slip_{w.body}"] for w in ex.wheels])
     slip_max = float(slips.max())
     pitch_err = float(np.max(np.abs(series["pitch_mj"] - series["pitch_pl"])))
+    # When MuJoCo's rover reached each first contact (σ only grows past it on the route).
+    t_arr, s_arr = series["t"].to_numpy(), series["sigma"].to_numpy()
+    t_contacts = [float(t_arr[np.argmax(s_arr >= sc)]) for sc in contacts_sigma
+                  if len(s_arr) and s_arr.max() >= sc]
+    calm = outside_windows(t_arr, t_contacts)
+    du = np.abs(series["u"].to_numpy() - u_ref)
     summary = {
         "rover": R.name, "terrain": model.terrain.name, "speed_m_s": u_ref,
         "torques": torques, "mu_planar": R.ground.mu, "mu_mujoco": mu_mj,
@@ -255,7 +282,13 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         "slip_speed_p99_m_s": float(np.percentile(slips, 99)),
         "closure_error_max_m": float(series["closure_m"].max()),
         "pitch_error_max_deg": math.degrees(pitch_err),
-        "speed_error_max_m_s": float(np.max(np.abs(series["u"] - u_ref))),
+        "speed_error_max_m_s": float(np.max(du)),
+        "speed_error_outside_contacts_max_m_s": float(np.max(du[calm])) if calm.any()
+        else float("nan"),
+        "first_contacts_s": t_contacts, "contact_window_s": CONTACT_WINDOW,
+        "contact": ex.contact,
+        "tyre": None if R.tyre is None else {"stiffness_N_m": R.tyre.stiffness,
+                                             "damping_N_s_m": R.tyre.damping},
         "planar_qp_feasible_everywhere": bool(pl[f"feasible_{tag}"].all()),
         "wall_seconds": wall, "planar_seconds": planar_seconds,
         "mujoco_version": mujoco.__version__,
