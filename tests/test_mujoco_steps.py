@@ -208,18 +208,28 @@ def test_the_route_is_covered_at_the_planned_pace(step_run):
     assert np.all(np.diff(ser["sigma"]) > -1e-4)             # never goes back by 0.1 mm
 
 
-def test_no_spikes_on_flat_ground():
-    """Flat ground (the seams between ground boxes spiked N at regular spacing): every
-    physical wheel's load stays within 0.2 % of the weight of the planar one."""
+def test_no_spikes_at_the_seams_of_flat_ground(tmp_path):
+    """Flat ground measured every 5 cm with a 2 µm zigzag: the exported ground is one box per
+    5 cm. A wheel on a seam touches two boxes, which push twice as hard for the same depth:
+    regularly spaced spikes in N (measured max 3.3 % of the weight). With a contact plane per
+    wheel there are no seams: every physical wheel's load stays within 0.2 % of the weight of
+    the planar one (measured 0.07 %)."""
     from rover_opt.export.mujoco_run import validate_mujoco
 
-    model = RoverModel(load_rover(CONFIGS / "cedra.yaml"), load_terrain(CONFIGS / "flat.yaml"))
-    run = validate_mujoco(model, speed=0.2)
-    s = run.summary
-    assert s["reached_end"]
-    e = s["normal_force_error_pct_of_weight"]
-    assert e["max"] <= 0.2                                    # measured 0.07 %
-    assert s["max_slip_speed_m_s"] <= 5e-3
+    x = np.arange(-3.0, 3.0001, 0.05)
+    y = np.where(np.arange(len(x)) % 2 == 0, 0.0, 2e-6)
+    (tmp_path / "ground.csv").write_text(
+        "x,y\n" + "".join(f"{a:.4f},{b:.7f}\n" for a, b in zip(x, y, strict=True)))
+    (tmp_path / "seams.yaml").write_text(
+        "name: seams\nprofile: {file: ground.csv}\nroute: {start: -0.5, end: 0.5}\n")
+    model = RoverModel(load_rover(CONFIGS / "cedra.yaml"), load_terrain(tmp_path / "seams.yaml"))
+    boxes = validate_mujoco(model, speed=0.2, contact="ground")
+    assert boxes.export.xml.count('name="ground_') >= 40          # 55 under the route
+    assert boxes.summary["normal_force_error_pct_of_weight"]["max"] > 1.5
+    s = validate_mujoco(model, speed=0.2).summary
+    assert s["reached_end"] and s["contact"] == "planes"
+    assert s["normal_force_error_pct_of_weight"]["max"] <= 0.2
+    assert s["max_slip_speed_m_s"] <= 5e-3                    # measured 0.5 mm/s
 
 
 @pytest.mark.slow

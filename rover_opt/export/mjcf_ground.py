@@ -117,27 +117,33 @@ def add_ground(profile: tuple[np.ndarray, np.ndarray], wheels_x: tuple[float, fl
                       rgba="0.6 0.6 0.55 1")
 
 
-def plane_pose(ground: np.ndarray, normal: np.ndarray, y: float
-               ) -> tuple[list[float], list[float]]:
+def plane_pose(ground: np.ndarray, normal: np.ndarray, y: Any) -> tuple[Any, Any]:
     """Position and quaternion of a contact plane's box whose top face passes through the
-    ground point with the given normal.
+    ground point with the given normal (one plane, or one per row).
 
     Parameters
     ----------
-    ground : ndarray (2,)
+    ground : ndarray (2,) or (k, 2)
         Ground point (MuJoCo x, z), m.
-    normal : ndarray (2,)
+    normal : ndarray (2,) or (k, 2)
         Unit normal there, out of the ground.
-    y : float
+    y : float or ndarray (k,)
         Lateral position, m.
 
     Returns
     -------
-    pos, quat : list of float
+    pos, quat : ndarray (3,) and (4,), or (k, 3) and (k, 4)
     """
-    c = np.asarray(ground) - GROUND_DEPTH * np.asarray(normal)
-    # The box's x axis along the tangent (n_z, −n_x), its z axis along the normal.
-    return [float(c[0]), y, float(c[1])], quat_y(math.atan2(-normal[0], normal[1]))
+    g, n = np.asarray(ground, dtype=float), np.asarray(normal, dtype=float)
+    c = g - GROUND_DEPTH * n
+    # The box's x axis along the tangent (n_z, −n_x), its z axis along the normal: the planar
+    # angle φ = atan2(−n_x, n_z), quaternion [cos φ/2, 0, −sin φ/2, 0] (quat_y).
+    half = 0.5 * np.arctan2(-n[..., 0], n[..., 1])
+    y = np.broadcast_to(np.asarray(y, dtype=float), half.shape)
+    pos = np.stack([c[..., 0], y, c[..., 1]], axis=-1)
+    zero = np.zeros_like(half)
+    quat = np.stack([np.cos(half), zero, -np.sin(half), zero], axis=-1)
+    return pos, quat
 
 
 def add_contact_planes(mj: ET.Element, world: ET.Element, table: Any,
@@ -167,8 +173,8 @@ def add_contact_planes(mj: ET.Element, world: ET.Element, table: Any,
     pairs = ET.SubElement(mj, "contact")
     for k, (body, geom, y) in enumerate(wheels):
         pos, quat = plane_pose(g[k], nrm[k], y)
-        b = ET.SubElement(world, "body", name=f"contact_{body}", mocap="true", pos=fmt(pos),
-                          quat=fmt(quat))
+        b = ET.SubElement(world, "body", name=f"contact_{body}", mocap="true",
+                          pos=fmt(pos.tolist()), quat=fmt(quat.tolist()))
         ET.SubElement(b, "geom", name=f"plane_{body}", type="box",
                       size=fmt([2 * radius, 2 * radius, GROUND_DEPTH]), contype="0",
                       conaffinity="0", group="3", rgba="0.9 0.6 0.2 0.3")

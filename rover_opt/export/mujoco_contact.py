@@ -28,7 +28,7 @@ PATH_STEP = 5e-4         # m of path parameter between samples of the wheel-cent
 #: K·δ + C·δ̇ + d/((1−d)·D)·δ̈ (D the contact's inverse-mass estimate): a small d keeps that
 #: added mass small; 0.3 makes it 0.43 of the wheel's own and keeps friction stiff (measured).
 TYRE_IMPEDANCE = 0.3
-WINDOW = 400             # samples searched either side of a wheel's last place (±0.2 m)
+WINDOW = 40              # samples searched either side of a wheel's last place (±2 cm)
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,8 @@ class PathTable:
             Wheel centres in the plane (MuJoCo x, z), m.
         hint : ndarray (k,) of int, optional
             Each wheel's last sample index: only ±:data:`WINDOW` samples about it are searched
-            (None: the whole path).
+            (None: the whole path; a wheel found at the window's edge is searched again over
+            the whole path).
 
         Returns
         -------
@@ -106,7 +107,12 @@ class PathTable:
             off = np.arange(-WINDOW, WINDOW + 1)
             idx = np.clip(np.asarray(hint)[:, None] + off[None, :], 0, n - 1)
             d2 = ((self.O[idx] - c[:, None, :]) ** 2).sum(-1)
-            i = idx[np.arange(len(c)), np.argmin(d2, axis=1)]
+            k = np.argmin(d2, axis=1)
+            i = idx[np.arange(len(c)), k]
+            lost = ((k == 0) | (k == 2 * WINDOW)) & (i > 0) & (i < n - 1)
+            if lost.any():  # moved beyond the window (a first call after a jump)
+                i[lost] = np.argmin(((self.O[None, :, :] - c[lost][:, None, :]) ** 2).sum(-1),
+                                    axis=1)
         # The nearest point on the two chords about the nearest sample.
         best_t = np.zeros(len(c))
         best_j = np.minimum(i, n - 2)

@@ -85,10 +85,9 @@ class Rig:
         self.wheel_s = s
         if not self.planes:
             return
-        for k in range(self.nwp):
-            pos, quat = plane_pose(g[k], nrm[k], float(self.lateral[k]))
-            self.d.mocap_pos[self.mocap[k]] = pos
-            self.d.mocap_quat[self.mocap[k]] = quat
+        pos, quat = plane_pose(g, nrm, self.lateral)
+        self.d.mocap_pos[self.mocap] = pos
+        self.d.mocap_quat[self.mocap] = quat
 
     def step(self, n: int = 1, place: bool = True) -> None:
         """Advance ``n`` MuJoCo steps, the contact planes placed before them (within 1 ms

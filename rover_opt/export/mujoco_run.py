@@ -4,10 +4,13 @@
 The planar inverse run gives, along the reference wheel's arc length σ, the torques (traction
 QP or equal), the normal forces and the pose. MuJoCo then starts from the planar start pose,
 settles at rest with the wheels braked (the static comparison), is given the planar velocities
-and drives with the planar torques fed forward (looked up by the σ MuJoCo has covered) plus a
-PI loop on the reference wheel's speed. Recorded per physical wheel: the normal force against
-the planar one (split between the two wheels of a pair), the slip speed of the contact point;
-and the body pitch, the speed and the closure error of every loop.
+and drives with the planar torques fed forward (looked up at the σ where MuJoCo's reference
+wheel is on the planar path, :mod:`~rover_opt.export.mujoco_drive`) plus a PI loop with
+anti-windup on the reference wheel's speed. Each wheel touches its own contact plane, tangent
+to the planar model's ground under it (:class:`~rover_opt.export.mujoco_rig.Rig`). Recorded
+per physical wheel: the normal force against the planar one (split between the two wheels of
+a pair), the slip speed of the contact point; and the body pitch, the speed and the closure
+error of every loop.
 """
 
 from __future__ import annotations
@@ -121,7 +124,8 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
     step : float
         Spacing of the planar run's reference position, m.
     **export_options
-        Passed to :func:`rover_opt.export.mjcf.export_mujoco` (``solref``, ``ground_step``, …).
+        Passed to :func:`rover_opt.export.mjcf.export_mujoco` (``solref``, ``ground_step``, …;
+        ``contact`` defaults to 'planes', a contact plane per wheel).
 
     Returns
     -------
@@ -129,8 +133,10 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         ``summary`` keys: normal_force_error_pct_of_weight {median, p90, p99, max} (|N_mujoco −
         N_planar| per physical wheel over the drive, % of the rover's weight),
         static_error_pct_of_weight (largest over the wheels at rest), max_slip_speed_m_s,
-        closure_error_max_m, wall_seconds (the MuJoCo drive), planar_seconds (the planar
-        inverse run of the same crossing), and what was run.
+        closure_error_max_m, speed_error_max_m_s and speed_error_outside_contacts_max_m_s
+        (|u − u_plan| farther than ``contact_window_s`` from every wheel's first contact,
+        ``first_contacts_s``), wall_seconds (the MuJoCo drive), planar_seconds (the planar
+        inverse run of the same crossing), and what was run (``contact``, ``tyre``).
     """
     mujoco = import_mujoco()
     if torques not in ("qp", "equal"):
@@ -199,7 +205,7 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         rows[f"x_{ex.wheels[k].body}"] = []
     frames: dict[str, list] = {"t": [], "sigma": [], "qpos": [], "sites": []}
     site_names = list(site_ids)
-    s_mj, diff_max = 0.0, 0.0
+    diff_max = 0.0
     next_frame = 0.0
     bar = Progress(100, "MuJoCo drive", enabled=progress, unit="%")
     wall0 = time.perf_counter()
@@ -207,13 +213,13 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
     dt_c = m.opt.timestep * CONTROL_STEPS
     u_next = ref_speed()
     ref_k = np.array(sim.ref_k)
+    # Where the rover is: its reference wheel's place on the planar path (the planes are placed
+    # from the same projection), not the time or the integrated speed.
+    sim.locate()
+    s_mj = plan.sigma_at(float(np.mean(sim.wheel_s[ref_k])))
     for _ in range(n_ctrl):
         u = u_next
         e = u_ref - u
-        # Where the rover is: its reference wheel's place on the planar path (the planes are
-        # placed from the same projection), not the time or the integrated speed.
-        sim.locate()
-        s_mj = plan.sigma_at(float(np.mean(sim.wheel_s[ref_k])))
         tau_ff = np.array([plan.at(s_mj, f"tau_{j}") for j in windex]) / counts
         om = d.qvel[spin_v]
         lim = mo.stall_torque * np.maximum(0.0, 1 - np.abs(om) / mo.no_load_speed)
@@ -223,6 +229,8 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         if not np.all(np.isfinite(d.qpos)):  # MuJoCo diverged: keep the finite samples only
             break
         u_next = ref_speed()  # also reads the wheel velocities wheel_contacts uses
+        sim.locate()          # the planes for the next control step, and the σ reached
+        s_mj = plan.sigma_at(float(np.mean(sim.wheel_s[ref_k])))
         if diff is not None:
             diff_max = max(diff_max, abs(float(d.qpos[qadr[diff[0]]] + d.qpos[qadr[diff[1]]])))
         N, slip = wheel_contacts(fresh=False)
