@@ -52,7 +52,9 @@ reference_wheel: w2  # u is the speed of wheel 2's centre along its path
 
 # The rim's width matters on soft soil only (docs/model.md §18.2): half the diameter, as on
 # planetary rovers (Sojourner 0.08 of 0.13 m, MER 0.16 of 0.25 m); assumed, not the paper's.
-wheel: {radius: r, mass: m_wheel, inertia: I_wheel, width: 0.10}   # per physical wheel
+# The tyre (MuJoCo only; the planar wheel is rigid): the same small rubber tyre as CEDRA's.
+wheel: {radius: r, mass: m_wheel, inertia: I_wheel, width: 0.10,    # per physical wheel
+        stiffness: 1.0e+5, damping: 1000.0}
 wheels:              # rear to front; count = physical wheels a planar wheel stands for
   - {name: w1, centre: W1, carrier: psi, count: 1, x_guess: -0.20}
   - {name: w2, centre: W2, carrier: theta_b, count: 2, x_guess: 0.0}

@@ -35,7 +35,9 @@ reference_wheel: w2  # u is the speed of the middle wheel's centre along its pat
 
 # The rim's width matters on soft soil only (docs/model.md §18.2): half the diameter, as on
 # planetary rovers (Sojourner 0.08 of 0.13 m, MER 0.16 of 0.25 m); assumed, not the paper's.
-wheel: {radius: r, mass: m_wheel, inertia: I_wheel, width: 0.10}
+# The tyre (MuJoCo only; the planar wheel is rigid): the same small rubber tyre as CEDRA's.
+wheel: {radius: r, mass: m_wheel, inertia: I_wheel, width: 0.10,    # per physical wheel
+        stiffness: 1.0e+5, damping: 1000.0}
 wheels:
   - {name: w1, centre: W1, carrier: psi, count: 2, x_guess: 0.0}
   - {name: w2, centre: W2, carrier: theta_a, count: 2, x_guess: 0.35}
