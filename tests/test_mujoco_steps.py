@@ -192,7 +192,7 @@ def test_the_reference_on_the_step_holds(step_run):
     assert s["reached_end"] and s["planar_qp_feasible_everywhere"]
     assert s["contact"] == "planes" and s["tyre"]["stiffness_N_m"] == 1.0e5
     e = s["normal_force_error_pct_of_weight"]
-    assert e["p90"] <= 3.0 and e["p99"] <= 3.0 and e["max"] <= 5.0  # measured 0.07, 0.20, 1.1
+    assert e["p90"] <= 3.0 and e["p99"] <= 3.0 and e["max"] <= 5.0  # measured 0.07, 0.23, 1.1
     assert len(s["first_contacts_s"]) >= 3  # w3, w2, w1 meet the edge (w4 starts on it)
     assert s["speed_error_outside_contacts_max_m_s"] <= 0.05
     assert s["speed_error_max_m_s"] <= 0.05                  # measured 2 mm/s: even there
