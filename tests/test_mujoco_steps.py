@@ -235,7 +235,8 @@ def test_no_spikes_at_the_seams_of_flat_ground(tmp_path):
 @pytest.mark.slow
 def test_the_reference_on_the_bump_keeps_its_numbers():
     """The reference crossing (its own test: p90 ≤ 2 %, slip p99 ≤ 5 mm/s) and, with the
-    tyre, the slip maximum the rigid rear wheel's bounce kept at 8.8 mm/s."""
+    tyre, the slip maximum within 5 mm/s too (the rigid rear wheel's bounce made it 8.8 mm/s
+    before)."""
     from rover_opt.export.mujoco_run import validate_mujoco
 
     model = RoverModel(load_rover(CONFIGS / "cedra.yaml"), load_terrain(CONFIGS / "bump.yaml"))

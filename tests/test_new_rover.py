@@ -101,6 +101,16 @@ def test_a_bad_name_is_refused(name, tmp_path, capsys):
     assert not f.exists()
 
 
+@pytest.mark.parametrize("name", ["null", "yes", "1e3", "0x10", "1_000", "2001-01-01"])
+def test_a_name_yaml_would_read_as_no_text_is_written_as_text(name, tmp_path, capsys):
+    """A hostile trial: `null` was refused naming --mass, `1e3` wrote a file check refused,
+    `0x10` became rover 16."""
+    f = tmp_path / "r.yaml"
+    assert main(["new", name, "--topology", "shrimp", "--out", str(f)]) == 0
+    assert load_rover(f).name == name
+    assert main(["check", str(f)]) == 0
+
+
 def test_new_refuses_to_overwrite_without_force(tmp_path, capsys):
     f = tmp_path / "r.yaml"
     f.write_text("mine\n")
@@ -183,7 +193,8 @@ def test_the_documented_rover_uses_every_key(tmp_path):
     f = _docs_rover(tmp_path)
     d = read_yaml(f)
     assert set(d) == TOP_KEYS
-    assert set(d["wheel"]) == {"radius", "mass", "inertia", "width", "grousers"}
+    assert set(d["wheel"]) == {"radius", "mass", "inertia", "width", "grousers", "stiffness",
+                               "damping"}
     assert set(d["wheels"][0]) == {"name", "centre", "carrier", "count", "x_guess"}
     assert set(d["springs"][0]) == {"name", "from", "to", "stiffness", "free_length",
                                     "initial_tension", "part"}

@@ -108,31 +108,40 @@ def stretches(s: np.ndarray, per_state: list[tuple[Any, ...]]) -> list[Stretch]:
         if not per_state[i]:
             i += 1
             continue
-        kinds = {b.kind for b in per_state[i]}
+        kinds = {_kind(b) for b in per_state[i]}
         j = i
         wheels: dict[str, list[str]] = {}
         worst: dict[str, float] = {}
-        while j < n and per_state[j] and {b.kind for b in per_state[j]} == kinds:
+        units: dict[str, str] = {}
+        while j < n and per_state[j] and {_kind(b) for b in per_state[j]} == kinds:
             for b in per_state[j]:
-                ws = wheels.setdefault(b.kind, [])
+                k = _kind(b)
+                units[k] = getattr(b, "unit", "")
+                ws = wheels.setdefault(k, [])
                 if b.wheel not in ws:
                     ws.append(b.wheel)
                 if not math.isnan(b.amount):
-                    worst[b.kind] = max(worst.get(b.kind, -math.inf), float(b.amount))
+                    worst[k] = max(worst.get(k, -math.inf), float(b.amount))
             j += 1
-        text = tuple(_text(sorted(wheels[k]), k, worst.get(k, math.nan)) for k in sorted(kinds))
+        text = tuple(_text(sorted(wheels[k]), k, worst.get(k, math.nan), units[k])
+                     for k in sorted(kinds))
         out.append(Stretch(float(s[i]), float(s[j - 1]), j - i, text))
         i = j
     return out
 
 
-def _text(wheels: list[str], kind: str, amount: float) -> str:
+def _kind(b: Any) -> str:
+    """A binding's kind, or a traction controller's Violation's label (its reading)."""
+    return b.kind if isinstance(b, Binding) else getattr(b, "label", b.kind)
+
+
+def _text(wheels: list[str], kind: str, amount: float, unit: str = "N") -> str:
     who = "" if wheels == ["all"] else f"{', '.join(w for w in wheels if w != 'all')} "
     if kind in PHRASES:
         phrase, how = PHRASES[kind]
         more = f" ({how.format(a=amount)})" if how and math.isfinite(amount) else ""
         return f"{who}{phrase}{more}"
-    unit = "N·m" if kind == "motor" else "N"  # a traction controller's Violation
+    # A traction controller's Violation, in its own unit.
     return f"{who}{kind} (up to {amount:.3g} {unit})" if math.isfinite(amount) else \
         f"{who}{kind}"
 

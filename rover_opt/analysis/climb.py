@@ -17,6 +17,7 @@ from rover_opt.analysis.causes import kink_doubts
 from rover_opt.analysis.friction import MODES, friction_profile
 from rover_opt.core.compiled import cache_only
 from rover_opt.core.errors import AssemblyError
+from rover_opt.core.util import json_number
 from rover_opt.ground.features import Step
 from rover_opt.ground.terrain import Terrain
 from rover_opt.rover.dynamics import RoverModel
@@ -80,23 +81,19 @@ class ClimbResult:
                                    "height_over_r": self.height_over_r[m],
                                    "at_upper_bound": self.at_limit[m],
                                    **({"crossed_m": self.bracket[m][0],
-                                       "not_crossed_m": _num(self.bracket[m][1]),
+                                       "not_crossed_m": json_number(self.bracket[m][1]),
                                        "why_not": self.why_not(m)}
                                       if m in self.bracket else {}),
                                    **({"kink_doubts_at_m": self.doubts[m]}
                                       if self.doubts.get(m) else {})} for m in MODES}
         out.update({"mu": self.mu, "speed_m_s": self.speed, "wheel_radius_m": self.radius,
                     "upper_bound_m": self.upper_bound_m,
-                    "evaluations": [{"height_m": h, "mu_required_optimal": _num(a),
-                                     "mu_required_equal": _num(b),
+                    "evaluations": [{"height_m": h, "mu_required_optimal": json_number(a),
+                                     "mu_required_equal": json_number(b),
                                      **({"not_assembled": self.notes[h]} if h in self.notes
                                         else {})}
                                     for h, a, b in self.evaluations]})
         return out
-
-
-def _num(v: float) -> float | str:
-    return v if math.isfinite(v) else "inf"
 
 
 def step_need(rover: Any, height: float, speed: float = 0.0, step: float = 2e-3,

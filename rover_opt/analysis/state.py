@@ -9,7 +9,7 @@ import numpy as np
 
 from rover_opt.analysis.friction import FrictionSolver
 from rover_opt.core.errors import AssemblyError
-from rover_opt.core.util import Progress
+from rover_opt.core.util import Progress, json_number
 from rover_opt.rover.dynamics import RoverModel
 from rover_opt.rover.joints import PinsUndefined, joint_forces
 from rover_opt.rover.stress import stress_solver
@@ -53,10 +53,6 @@ def assemble_on_route(model: RoverModel, x_ref: float, theta: np.ndarray | None 
                             ref_name=e.ref_name) from None
     finally:
         bar.close()
-
-
-def _num(v: float) -> float | str:
-    return float(v) if np.isfinite(v) else "inf"
 
 
 def _lists(a: Any) -> Any:
@@ -135,8 +131,10 @@ def inspect_state(model: RoverModel, x_ref: float, u: float | None = None,
                        "N_equal": float(eq.N[j]), "f_equal": float(eq.f[j]),
                        "friction_use_equal": float(eq.friction_use[j])}
                    for j, w in enumerate(R.wheel_names)},
-        "mu_required": {"optimal": _num(need.optimal), "equal": _num(need.equal),
-                        "tau_optimal": _lists(need.tau_optimal)},
+        "mu_required": {"optimal": json_number(need.optimal), "equal": json_number(need.equal),
+                        # None where no torques meet the limits (not the LP's last iterate)
+                        "tau_optimal": _lists(need.tau_optimal)
+                        if np.isfinite(need.optimal) else None},
         "traction": {"feasible": qp.feasible, "tau_qp": _lists(qp.tau),
                      "tau_equal": _lists(eq.tau), "equal_feasible": eq.feasible,
                      "violations_qp": [v.__dict__ for v in qp.violations],

@@ -18,7 +18,7 @@ from rover_opt.analysis.causes import kink_doubts
 from rover_opt.analysis.climb import ClimbResult, climb_height
 from rover_opt.analysis.friction import MODES, FrictionProfile, exact_model, friction_profile
 from rover_opt.core.runs import RunOwner, staged_folder
-from rover_opt.core.util import Progress
+from rover_opt.core.util import Progress, json_number
 from rover_opt.ground.path import EnvelopePath
 from rover_opt.rover.dynamics import RoverModel
 
@@ -59,9 +59,10 @@ def traverse_summary(model: RoverModel, prof: FrictionProfile) -> dict[str, Any]
                            "path": path_summary(model)}
     if prof.skipped:
         out["skipped_kink_states"] = [str(k) for k in prof.skipped]
-        out["kink_doubts"] = [{"state": d.label, "mode": d.mode, "nearest_sample": _num(d.near),
-                               "bound": _num(d.bound), "max_low_by": _num(d.low_by)}
-                              for d in kink_doubts(prof)]
+        out["kink_doubts"] = [{"state": d.label, "mode": d.mode,
+                               "nearest_sample": json_number(d.near),
+                               "bound": json_number(d.bound),
+                               "max_low_by": json_number(d.low_by)} for d in kink_doubts(prof)]
     bad = {mode: [st.as_dict() for st in prof.infeasible(mode)] for mode in MODES}
     if any(bad.values()):
         out["infeasible"] = bad
@@ -105,8 +106,10 @@ def table(prof: FrictionProfile, model: RoverModel) -> pd.DataFrame:
     """One row per state: the reference position, μ_req of both modes and the state kind."""
     d = {model.kin.position_name: prof.s, "mu_required_optimal": prof.optimal,
          "mu_required_equal": prof.equal, "state": list(prof.kind)}
+    # No torques where μ_req is infinite: blank, not the LP's last iterate.
+    tau = np.where(np.isfinite(prof.optimal)[:, None], prof.tau_optimal, np.nan)
     for j, w in enumerate(model.rover.wheel_names):
-        d[f"tau_optimal_{w}"] = prof.tau_optimal[:, j]
+        d[f"tau_optimal_{w}"] = tau[:, j]
     return pd.DataFrame(d)
 
 
@@ -161,10 +164,6 @@ def run_climb(rover: Any, mu: float | None = None, speed: float = 0.0, tol: floa
                      _fmt(need[1]))
 
     return climb_height(rover, mu=mu, speed=speed, tol=tol, upper=upper, progress=tell)
-
-
-def _num(v: float) -> float | str:
-    return v if math.isfinite(v) else ("inf" if v > 0 else "nan" if math.isnan(v) else "-inf")
 
 
 def _fmt(v: float) -> str:

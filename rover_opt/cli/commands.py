@@ -67,7 +67,20 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print(json.dumps(run.summary, indent=2, default=float))
     print(f"wrote {run.folder}/ (series.csv, summary.json, fig8.png, rover.png)",
           file=sys.stderr)
-    return 0 if run.success else 1
+    if run.success:
+        return 0
+    s = run.summary
+    if s["mode"] == "inverse":
+        st = s["qp_infeasible"][0]
+        print(f"{PROG}: the traction QP is infeasible on {len(s['qp_infeasible'])} stretch"
+              f"{'es' * (len(s['qp_infeasible']) != 1)} ({s['qp_infeasible_states']} states), "
+              f"first {model.kin.position_name} = {st['from_m']:.4f} … {st['to_m']:.4f} m: "
+              + "; ".join(st["causes"]), file=sys.stderr)
+    else:
+        print(f"{PROG}: the forward run did not reach the end of the route"
+              + (f" (first event: {s['events'][0]['wheel']} {s['events'][0]['kind']} at "
+                 f"t = {s['events'][0]['t0']:.2f} s)" if s["events"] else ""), file=sys.stderr)
+    return 1
 
 
 def cmd_speed_limit(args: argparse.Namespace) -> int:

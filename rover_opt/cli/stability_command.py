@@ -24,17 +24,23 @@ def cmd_stability(args: argparse.Namespace) -> int:
                         out=args.out, force=args.force,
                         progress=not (args.quiet or args.json))
     d = rep.as_dict()
+    lat = d["lateral_offset_m"]
+    side = (f", {abs(lat):g} m to the {'right' if lat > 0 else 'left'}" if lat else "")
     if args.json:
         print(json.dumps(d, indent=2, allow_nan=False))
     elif not d["standing"]:
         print(f"{d['rover']} at rest on a flat plane (track {d['track_m']:.3g} m, CG "
-              f"{d['cg_height_m']:.3g} m high, {d['lateral_offset_m']:g} m to the right): "
-              "it does not stand, so it has no tip-over angles")
+              f"{d['cg_height_m']:.3g} m high{side}): it does not stand, so it has no tip-over "
+              "angles")
     else:
         print(f"{d['rover']} at rest on a flat plane (track {d['track_m']:.3g} m, CG "
-              f"{d['cg_height_m']:.3g} m high): tip-over angles")
-        print(f"  {'side slope':<18} {d['side_slope_deg']:6.2f} deg  (the suspension free: "
-              "until a wheel of a pair lifts)")
+              f"{d['cg_height_m']:.3g} m high{side}): tip-over angles")
+        if d["side_slope_deg"] > 0:
+            print(f"  {'side slope':<18} {d['side_slope_deg']:6.2f} deg  (the suspension free: "
+                  "until a wheel of a pair lifts)")
+        else:  # a wheel of a pair is off the ground already: no slope it holds
+            print(f"  {'side slope':<18}   none      (the suspension free: a wheel of a pair "
+                  "lifts at rest)")
         for k in ("side_slope_locked", "uphill", "downhill", "least"):
             edge = d[f"{k}_edge"]
             print(f"  {k.replace('_', ' '):<18} {d[f'{k}_deg']:6.2f} deg"

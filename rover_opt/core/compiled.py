@@ -251,7 +251,10 @@ def _build(f: ca.Function, so: Path, cc: str, flags: tuple[str, ...]) -> None:
     half-written library, and a power loss cannot leave one that looks whole)."""
     so.parent.mkdir(parents=True, exist_ok=True)
     _clean_stale(so.parent)
-    with tempfile.TemporaryDirectory(prefix="build-", dir=so.parent) as tmp:
+    # A compiler killed at exit may still be writing there: what it leaves is a stale
+    # build folder, removed by a later build, not a traceback.
+    with tempfile.TemporaryDirectory(prefix="build-", dir=so.parent,
+                                     ignore_cleanup_errors=True) as tmp:
         name = f"{so.stem}.c"
         gen = ca.CodeGenerator(name, {"with_header": False, "verbose": False})
         gen.add(f)

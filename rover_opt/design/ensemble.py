@@ -60,6 +60,8 @@ class GroundClass:
     seeds: tuple[int, ...]
     fresh: tuple[int, ...]
     chance: float
+    #: The study file: a profile's errors name it and ``ground_class``.
+    source: str = "<study>"
 
     def terrain(self, seed: int) -> Terrain:
         """The base ground with the rough stretch of ``seed``."""
@@ -67,13 +69,24 @@ class GroundClass:
                   self.feature.rms, self.feature.correlation_length, self.feature.min_wavelength)
         b = self.base
         return Terrain((*b.features, f), f"{b.name}+{self.label} seed {seed}", b.route,
-                       b.profile, b.smoothing, b.soil, b.soil_patches)
+                       b.profile, b.smoothing, b.soil, b.soil_patches,
+                       source=f"{self.source}: ground_class (seed {seed})")
 
     @property
     def label(self) -> str:
         f = self.feature
         return f"ISO {f.iso_class}" if f.iso_class else \
             f"rms {f.rms:g} m, correlation {f.correlation_length:g} m"
+
+    def check_crossed(self, lo: float, hi: float) -> None:
+        """Refuse a rough stretch that no wheel crosses: ``[lo, hi]`` is the ground the
+        wheels' contacts cover over the route, m."""
+        f = self.feature
+        if f.end <= lo or f.start >= hi:
+            raise ConfigError(self.source, "ground_class.from", f"the rough stretch "
+                              f"[{f.start:g}, {f.end:g}] m is off the route: the wheels cross "
+                              f"[{lo:.3f}, {hi:.3f}] m; move it (from) or lengthen the base "
+                              "ground's route")
 
     def scenarios(self) -> tuple[Scenario, ...]:
         """One scenario per training seed, weight 1 each."""
@@ -126,6 +139,9 @@ def parse_ground_class(src: str, raw: Any, resolve: Any,
     n = integer(src, f"{key}.seeds", d["seeds"], lo=1, hi=MAX_SEEDS)
     first = integer(src, f"{key}.first_seed", d.get("first_seed", 1), lo=0, hi=2**31)
     chance = number(src, f"{key}.chance", d.get("chance", 0.8), positive=True, hi=1.0)
+    if chance >= 1:
+        raise ConfigError(src, f"{key}.chance", "must be < 1: no finite number of fresh "
+                          "profiles shows a certainty")
     # The fewest fresh profiles that, all keeping every constraint, can show the chance.
     need = math.ceil(math.log(1 - CONFIDENCE) / math.log(chance)) if chance < 1 else math.inf
     m = integer(src, f"{key}.fresh", d.get("fresh", max(4 * n, min(need, MAX_FRESH))), lo=1,
@@ -142,9 +158,12 @@ def parse_ground_class(src: str, raw: Any, resolve: Any,
                if k in d}}
     feature = _feature(src, key, spec)
     assert isinstance(feature, Rough)
+    if feature.rms is not None and feature.rms <= 0:
+        raise ConfigError(src, f"{key}.rms", "must be > 0: ground of rms 0 is flat, the same "
+                          "for every seed")
     seeds = tuple(range(first, first + n))
     fresh = tuple(range(first + n, first + n + m))  # never a training seed
-    return GroundClass(base, Path(base_path), feature, seeds, fresh, chance)
+    return GroundClass(base, Path(base_path), feature, seeds, fresh, chance, src)
 
 
 def clopper_pearson_lower(k: int, m: int, confidence: float = CONFIDENCE) -> float:
@@ -165,6 +184,54 @@ def clopper_pearson_lower(k: int, m: int, confidence: float = CONFIDENCE) -> flo
         else:
             hi = mid
     return lo
+
+
+def _numbers(values: list[Any]) -> list[float]:
+    """The numeric values (bools and texts left out), as floats."""
+    return [float(v) for v in values
+            if isinstance(v, (int, float)) and not isinstance(v, bool)]
+
+
+def sample_stats(values: list[Any]) -> dict[str, Any]:
+    """Mean, standard deviation (n − 1) and the 95 % t interval of the mean of the finite
+    ``values``; the others (inf, NaN, or not numbers) are counted in ``not_finite``, and
+    ``mean`` is ±inf where one of them is (a profile it cannot cross is not averaged away)."""
+    nums = _numbers(values)
+    v = np.array([x for x in nums if math.isfinite(x)])
+    infinite = [x for x in nums if math.isinf(x)]
+    out: dict[str, Any] = {"n": int(len(v)), "not_finite": len(values) - int(len(v))}
+    if infinite:
+        return {**out, "mean": math.inf if max(infinite) > 0 else -math.inf,
+                "std": math.nan, "ci95": [math.nan, math.nan]}
+    if len(v) == 0:
+        return {**out, "mean": math.nan, "std": math.nan, "ci95": [math.nan, math.nan]}
+    mean = float(v.mean())
+    std = float(v.std(ddof=1)) if len(v) > 1 else math.nan
+    half = t975(len(v) - 1) * std / math.sqrt(len(v)) if len(v) > 1 else math.nan
+    return {**out, "mean": mean, "std": std, "ci95": [mean - half, mean + half],
+            "min": float(v.min()), "max": float(v.max())}
+
+
+def mean_over(per: dict[str, dict[str, Any]]) -> dict[str, float]:
+    """Per metric, :func:`sample_stats`'s mean over scenarios: a ground class's figure."""
+    names = list(dict.fromkeys(k for v in per.values() for k in v))
+    return {k: sample_stats([v.get(k, math.nan) for v in per.values()])["mean"]
+            for k in names}
+
+
+#: Two-sided 97.5 % quantiles of Student's t for 1–30 degrees of freedom.
+_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
+         2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
+         2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def t975(df: int) -> float:
+    """Student's t 97.5 % quantile (a 95 % two-sided interval) for ``df`` ≥ 1 degrees of
+    freedom: the table to 30, the Cornish–Fisher expansion beyond (error below 1e-4)."""
+    if df <= len(_T975):
+        return _T975[df - 1]
+    z = 1.959964
+    return z + (z**3 + z) / (4 * df) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * df**2)
 
 
 def sorted_cvar(losses: list[float] | np.ndarray, alpha: float) -> float:
@@ -192,5 +259,5 @@ def parse_aggregate(src: str, raw: Any, ensemble: bool) -> tuple[str, float | No
                       "or {cvar: α}")
 
 
-__all__ = ["GroundClass", "MAX_SEEDS", "clopper_pearson_lower", "parse_aggregate",
-           "parse_ground_class", "sorted_cvar"]
+__all__ = ["GroundClass", "MAX_SEEDS", "clopper_pearson_lower", "mean_over", "parse_aggregate",
+           "parse_ground_class", "sample_stats", "sorted_cvar", "t975"]

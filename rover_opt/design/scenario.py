@@ -171,16 +171,5 @@ def worst_over(per: dict[str, dict[str, float]]) -> dict[str, float]:
     return out
 
 
-def mean_over(per: dict[str, dict[str, float]]) -> dict[str, float]:
-    """Per metric, the mean over scenarios (NaN left out): a ground class's sample mean."""
-    names = list(dict.fromkeys(k for v in per.values() for k in v))
-    out = {}
-    for k in names:
-        vals = [v[k] for v in per.values() if isinstance(v.get(k), (int, float))
-                and not math.isnan(v[k])]
-        out[k] = sum(vals) / len(vals) if vals else math.nan
-    return out
-
-
-__all__ = ["GROUND_KEYS", "MAX_SCENARIOS", "Scenario", "check_floor", "mean_over",
-           "parse_scenarios", "worst_over"]
+__all__ = ["GROUND_KEYS", "MAX_SCENARIOS", "Scenario", "check_floor", "parse_scenarios",
+           "worst_over"]

@@ -388,10 +388,19 @@ def animate_source(source: str | Path, out: str | Path, terrain: str | Path | No
                             "nor a study run (design.yaml)")
     if render:
         raise ArgumentError("render", "only a validate-mujoco run can be rendered")
-    st = read_yaml(src / "study.yaml") if (src / "study.yaml").is_file() else {}
-    st = st if isinstance(st, dict) else {}
+    st_file = src / "study.yaml"
+    if not st_file.is_file():
+        raise ConfigError(str(st_file), "<file>", "missing: a study run folder has the study it "
+                          "ran (study.yaml)")
+    st = read_yaml(st_file)
+    if not isinstance(st, dict) or not isinstance(st.get("rover"), str):
+        raise ConfigError(str(st_file), "<top>", "not the study a run wrote (a mapping naming "
+                          "its rover)")
     if terrain is None:
         terrain = st.get("terrain")
+        if "ground_class" in st:
+            raise ArgumentError("terrain", f"{src} is a study over seeded profiles of a class "
+                                "of ground, which are not files; give the terrain to cross")
         if not isinstance(terrain, str):
             raise ArgumentError("terrain", f"{src} is a study over several terrains (or names "
                                 "none); give the one to cross")

@@ -29,6 +29,7 @@ motors drive it over the shipped bump.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from dataclasses import dataclass
@@ -140,7 +141,10 @@ def template_text(topology: str, name: str, wheel_radius: float | None = None,
     note = (f"Wheel radius {sc.wheel_radius:g} m, total mass {sc.mass:g} kg: the reference "
             f"({REFERENCE_RADIUS:g} m, {TOPOLOGIES[topology]:g} kg) scaled by s = {sc.s:.6g}, "
             f"q = {sc.q:.6g}.")
-    text = _SCALED.sub(scaled, raw.replace("${name}", name).replace("${scaling}", note))
+    # Quoted where YAML reads it: `null`, `1e3` or `0x10` would load as no text at all.
+    quoted = json.dumps(name, ensure_ascii=False)
+    text = _SCALED.sub(scaled, raw.replace("name: ${name}", f"name: {quoted}")
+                       .replace("${name}", name).replace("${scaling}", note))
     if "${" in text:  # a placeholder of an unknown kind: a template bug
         raise AssertionError(f"template {topology}: unknown placeholder in "
                              f"{text[text.index('${'):][:40]!r}")

@@ -30,12 +30,28 @@ SLACK_TOL = 1e-6   # N or N·m
 
 @dataclass(frozen=True)
 class Violation:
-    """One violated limit: ``kind`` is 'lift-off', 'slip' or 'motor'; ``amount`` in N (N·m for
-    motor)."""
+    """One violated limit: ``kind`` is 'lift-off', 'slip' or 'motor' (the status bits of the
+    C controller); ``amount`` in N (N·m for motor). ``drive_short``: a motor at its limit
+    where eq. 54 could not be met, ``amount`` then the drive missing (N)."""
 
     wheel: str
     kind: str
     amount: float
+    drive_short: bool = False
+    #: For 'lift-off' below a floor N_min > 0: whether the wheel is still loaded (N ≥ 0).
+    loaded: bool = False
+
+    @property
+    def label(self) -> str:
+        """What a reader is told: 'below N_min' for a loaded wheel under the floor, 'motor at
+        its limit, drive short' for a saturated motor, else the kind."""
+        if self.drive_short:
+            return "motor at its limit, drive short"
+        return "below N_min" if self.loaded else self.kind
+
+    @property
+    def unit(self) -> str:
+        return "N·m" if self.kind == "motor" and not self.drive_short else "N"
 
 
 @dataclass(frozen=True)
@@ -171,7 +187,8 @@ class TractionController:
         viol = []
         for j, name in enumerate(self.names):
             if N[j] < self.N_min - SLACK_TOL:
-                viol.append(Violation(name, "lift-off", float(self.N_min - N[j])))
+                viol.append(Violation(name, "lift-off", float(self.N_min - N[j]),
+                                      loaded=bool(N[j] >= 0)))
             elif abs(f[j]) > self.mu * N[j] + SLACK_TOL:
                 viol.append(Violation(name, "slip", float(abs(f[j]) - self.mu * N[j])))
             if abs(tau[j]) > lim[j] + SLACK_TOL:
@@ -181,7 +198,7 @@ class TractionController:
             for j, name in enumerate(self.names):
                 if abs(abs(tau[j]) - lim[j]) < 1e-6 and not any(
                         v.wheel == name and v.kind == "motor" for v in viol):
-                    viol.append(Violation(name, "motor", float(drive_gap)))
+                    viol.append(Violation(name, "motor", float(drive_gap), drive_short=True))
         return viol
 
     def power(self, tau: np.ndarray) -> float:
@@ -408,10 +425,8 @@ def _use(f: np.ndarray, N: np.ndarray, mu: float) -> np.ndarray:
 
 
 def describe(violations: tuple[Violation, ...]) -> str:
-    """'w4 lift-off 3.2 N; w2 slip 0.4 N' for reports."""
-    unit = {"motor": "N·m"}
-    return "; ".join(f"{v.wheel} {v.kind} {v.amount:.3g} {unit.get(v.kind, 'N')}"
-                     for v in violations)
+    """'w4 lift-off 3.2 N; w2 slip 0.4 N; w3 below N_min 5 N' for reports."""
+    return "; ".join(f"{v.wheel} {v.label} {v.amount:.3g} {v.unit}" for v in violations)
 
 
 __all__ = ["RouteTraction", "TractionController", "TractionResult", "Violation", "describe"]

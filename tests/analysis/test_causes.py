@@ -181,3 +181,88 @@ def test_inspect_gives_each_wheels_forces_and_the_friction_needed():
     assert 0 < mu["optimal"] <= np.max(np.abs(f) / N) + 1e-12
     assert mu["optimal"] <= mu["equal"] <= max(abs(w[k]["f_equal"]) / w[k]["N_equal"]
                                                for k in names) + 1e-12
+
+
+class _TwoWheels:
+    """The μ_req solver's interface for synthetic two-wheel LPs (counts 1, HiGHS)."""
+
+    nw, N_min = 2, 0.0
+    n = np.ones(2)
+    motors = None
+
+    def __init__(self, N_min=0.0):
+        self.N_min = N_min
+
+    def solve_lp(self, kind, args):
+        import casadi as ca
+
+        shape = {"phase1": (3, 6), "step": (7, 3)}[kind]
+        lp = ca.conic(f"t_{kind}", "highs", {"a": ca.Sparsity.dense(*shape)},
+                      {"highs": {"output_flag": False}})
+        return np.asarray(lp(**args)["x"]).ravel()
+
+
+def _synthetic(N_min, b, N0, Nt, f0=(0.0, 0.0), lim=(5.0, 5.0)):
+    from rover_opt.analysis.causes import _optimal_causes
+
+    one = lambda v: np.asarray(v, float)[None]  # noqa: E731
+    return _optimal_causes(_TwoWheels(N_min), one([b]).ravel(), one([1.0, 1.0]), one(lim),
+                           one(N0), one(f0), one(Nt), one(np.zeros((2, 2))), ("w1", "w2"))[0]
+
+
+def test_each_kind_of_binding_limit_on_two_wheels_by_hand():
+    """Two wheels, E = [1, 1]: loads N = N0 + Nt·τ, motors |τ| ≤ 5 N·m."""
+    # No torque moves w1's load, which is −10 N: it lifts off whatever the torques.
+    assert _synthetic(0.0, 0.0, [-10, 50], [[0, 0], [0, 0]]) == (
+        Binding("w1", "lift-off-always", pytest.approx(10.0)),)
+    # Each N·m of τ1 adds 1 N to w1: 10 N·m would lift it to 0, the motors give 5, and τ2 = −τ1
+    # (E·τ = 0) keeps w2 within its motor: short by 5 N within them.
+    (c,) = _synthetic(0.0, 0.0, [-10, 50], [[1, 0], [0, 0]])
+    assert (c.wheel, c.kind) == ("w1", "motor-lift") and c.amount == pytest.approx(5.0)
+    # The same with a floor of 20 N that only unlimited motors reach.
+    (c,) = _synthetic(20.0, 0.0, [-10, 50], [[1, 0], [0, 0]])
+    assert (c.wheel, c.kind) == ("w1", "motor-floor") and c.amount == pytest.approx(25.0)
+    # A floor no torque reaches though N ≥ 0 is met.
+    (c,) = _synthetic(20.0, 0.0, [10, 50], [[0, 0], [0, 0]])
+    assert (c.wheel, c.kind) == ("w1", "floor-always") and c.amount == pytest.approx(10.0)
+    # The drive: b = 12 N against 2 × 5 N·m (E = 1).
+    (c,) = _synthetic(0.0, 12.0, [10, 50], [[0, 0], [0, 0]])
+    assert (c.kind, c.amount) == ("drive", pytest.approx(1.2))
+    # Every limit met, but w1 carries no load while it must pull 5 N.
+    (c,) = _synthetic(0.0, 0.0, [0, 50], [[0, 0], [0, 0]], f0=(5.0, 0.0))
+    assert (c.wheel, c.kind) == ("w1", "unloaded")
+    # Terms that are not finite (a dead point).
+    assert _synthetic(0.0, float("nan"), [10, 50], [[0, 0], [0, 0]])[0].kind == "singular"
+
+
+def test_simulate_names_a_saturated_motor_and_a_floor_in_their_units(tmp_path):
+    """A hostile trial: 0.5 N·m motors read "motor (up to 69.6 N·m)" (the drive missing, in
+    N), and a loaded wheel under N_min read "lift-off"."""
+    weak = tmp_path / "weak.yaml"
+    weak.write_text(CEDRA.read_text().replace("stall_torque: 6.0", "stall_torque: 0.5"))
+    r = _cli("simulate", weak, "--out", tmp_path / "w", "--quiet")
+    assert r.returncode == 1
+    s = json.loads((tmp_path / "w" / "summary.json").read_text())
+    causes = [c for st in s["qp_infeasible"] for c in st["causes"]]
+    assert causes and all("motor at its limit, drive short (up to" in c and c.endswith(" N)")
+                          for c in causes)
+    last = r.stderr.strip().splitlines()[-1]
+    assert "the traction QP is infeasible on" in last and "drive short" in last
+    floor = tmp_path / "floor.yaml"
+    floor.write_text(CEDRA.read_text().replace("N_min: 0.0", "N_min: 45.0"))
+    _cli("simulate", floor, "--out", tmp_path / "f", "--quiet")
+    s = json.loads((tmp_path / "f" / "summary.json").read_text())
+    assert any("w4 below N_min" in c for st in s["qp_infeasible"] for c in st["causes"])
+
+
+def test_no_torques_are_reported_where_none_meet_the_limits(floor_rover, tmp_path):
+    import pandas as pd
+
+    r = _cli("traverse", floor_rover, "--quiet", "--step", "0.01", "--out", tmp_path / "t")
+    assert r.returncode == 1
+    t = pd.read_csv(tmp_path / "t" / "mu_required.csv")
+    inf = ~np.isfinite(t["mu_required_optimal"].astype(float))
+    assert inf.any() and t.loc[inf, "tau_optimal_w1"].isna().all()
+    assert t.loc[~inf, "tau_optimal_w1"].notna().all()
+    d = json.loads(_cli("inspect", floor_rover, "--x-ref", "-0.2", "--json").stdout)
+    assert d["mu_required"]["optimal"] == "inf" and d["mu_required"]["tau_optimal"] is None

@@ -11,14 +11,21 @@ import numpy as np
 import pytest
 
 from rover_opt.core.errors import ConfigError
-from rover_opt.design.ensemble import clopper_pearson_lower, parse_ground_class, sorted_cvar
-from rover_opt.design.study.out_of_sample import sample_stats, t975
+from rover_opt.design.ensemble import (
+    clopper_pearson_lower,
+    mean_over,
+    parse_ground_class,
+    sample_stats,
+    sorted_cvar,
+    t975,
+)
 from rover_opt.ground.features import ISO_CLASSES, ISO_N0
 from tests.common import ROOT
 
 
 def _gc(**kw):
     d = {"class": "D", "length": 2.0, "seeds": 4, **kw}
+    d = {k: v for k, v in d.items() if v is not None}
     return parse_ground_class("s.yaml", d, lambda k, v: ROOT / v)
 
 
@@ -81,6 +88,44 @@ def test_t_quantiles_and_the_interval_of_the_mean():
     assert s["ci95"] == pytest.approx([2 - 4.303 / 3**0.5, 2 + 4.303 / 3**0.5])
 
 
+def test_the_mean_of_a_class_keeps_an_uncrossable_profile_and_counts_it():
+    s = sample_stats([1.0, math.inf, 3.0, True, "x"])
+    assert s["mean"] == math.inf and s["n"] == 2 and s["not_finite"] == 3
+    m = mean_over({"a": {"e": 1.0, "ok": True}, "b": {"e": 3.0, "ok": False}})
+    assert m["e"] == 2.0 and math.isnan(m["ok"])  # a flag is no number to average
+    assert mean_over({"a": {"e": 1.0}, "b": {"e": math.inf}})["e"] == math.inf
+
+
+def test_out_of_sample_counts_a_profile_it_cannot_cross_and_raises_on_bad_input():
+    from rover_opt.core.errors import AssemblyError
+    from rover_opt.design.study.out_of_sample import out_of_sample
+
+    class M:
+        feasible, violations = True, []
+
+        def as_dict(self):
+            return {"energy_J": 1.0}
+
+    gc = _gc(seeds=1, fresh=4, chance=0.1)
+    calls = []
+
+    def rerun(terrain):
+        calls.append(terrain.name)
+        if len(calls) == 2:
+            raise AssemblyError("loop", 0.1, "does not close")
+        return M()
+
+    oos = out_of_sample(gc, rerun)
+    assert oos["feasible"] == 3 and oos["profiles"] == 4 and not oos["per_seed"]["3"]["feasible"]
+    assert oos["chance_lower_bound"] == pytest.approx(clopper_pearson_lower(3, 4))
+
+    def bad(terrain):
+        raise ConfigError("t.yaml", "smoothing", "too fine")
+
+    with pytest.raises(ConfigError, match="smoothing"):  # the study's to fix, not a failure
+        out_of_sample(gc, bad)
+
+
 def test_sorted_cvar():
     v = [1.0, 5.0, 3.0, 2.0]
     assert sorted_cvar(v, 0.5) == 4.0          # the worst two
@@ -99,6 +144,9 @@ GROUND_ERRORS = [
     ({"colour": 1}, r"ground_class\.colour: unknown key; allowed: base, chance"),
     ({"fresh": 0}, r"ground_class\.fresh: must be an integer in \[1, 256\]"),
     ({"rms": 0.01}, r"give either class .* or rms with correlation_length"),
+    ({"chance": 1}, r"ground_class\.chance: must be < 1: no finite number"),
+    ({"class": None, "rms": 0.0, "correlation_length": 0.2},
+     r"ground_class\.rms: must be > 0: ground of rms 0 is flat"),
 ]
 
 
@@ -131,6 +179,12 @@ STUDY_ERRORS = [
      r"aggregate\.cvar: must be > 0 and <= 1, got 1\.5"),
     ("ground_class: {class: B, length: 1, seeds: 2}\naggregate: max\n",
      r"aggregate: 'max' is not one of"),
+    ("ground_class: {class: B, length: 1, seeds: 2, from: 5.0, base: "
+     f"{ROOT / 'configs' / 'flat.yaml'}}}\n", r"ground_class\.from: the rough stretch \[5, 6\] m "
+     r"is off the route"),
+    (f"terrains:\n  - {{file: {ROOT / 'configs' / 'bump.yaml'}}}\n"
+     f"  - {{file: {ROOT / 'configs' / 'sand_bump.yaml'}}}\naggregate: mean\n",
+     r"aggregate: mean over terrains of soft and rigid ground"),
 ]
 
 
@@ -143,22 +197,23 @@ def test_bad_ground_class_studies_are_one_line_errors(tmp_path, body, msg):
 
 
 def test_a_cvar_study_over_ground_profiles_is_verified_on_fresh_seeds(tmp_path):
-    """Two ISO B profiles, CVaR at α = 0.5 (the worse of the two): the epigraph's objective
-    is the sorted CVaR of the scenario objectives at the optimum; four fresh seeds, none a
-    training seed, every metric's statistics in summary.json; the figure drawn."""
+    """Four ISO B profiles, CVaR at α = 0.5 (the worse two): the epigraph's objective is the
+    sorted-sample CVaR of the scenario objectives at the optimum, neither their worst nor
+    their mean; four fresh seeds, none a training seed, every metric's statistics in
+    summary.json; the figure drawn."""
     from rover_opt.design.study import run_study
 
-    p = _study(tmp_path, "ground_class: {class: B, length: 1.0, seeds: 2, fresh: 4, "
+    p = _study(tmp_path, "ground_class: {class: B, length: 1.0, seeds: 4, fresh: 4, "
                          "chance: 0.4}\naggregate: {cvar: 0.5}\n")
     res = run_study(p, out=tmp_path / "run", progress=False)
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert res.status == "optimal", s["verification_violations"]
     losses = list(s["scenario_objectives"].values())
     assert s["objective"] == pytest.approx(sorted_cvar(losses, 0.5), rel=1e-6)
-    assert s["objective"] == pytest.approx(max(losses), rel=1e-6)
-    assert s["aggregate"] == "cvar 0.5" and s["training_seeds"] == [1, 2]
+    assert max(losses) > s["objective"] > np.mean(losses)  # neither the worst nor the mean
+    assert s["aggregate"] == "cvar 0.5" and s["training_seeds"] == [1, 2, 3, 4]
     oos = s["out_of_sample"]
-    assert oos["seeds"] == [3, 4, 5, 6] and not set(oos["seeds"]) & set(s["training_seeds"])
+    assert oos["seeds"] == [5, 6, 7, 8] and not set(oos["seeds"]) & set(s["training_seeds"])
     e = oos["metrics"]["energy_J"]
     per = [v["metrics"]["energy_J"] for v in oos["per_seed"].values()]
     assert e["n"] == 4 and e["mean"] == pytest.approx(np.mean(per))
@@ -169,3 +224,36 @@ def test_a_cvar_study_over_ground_profiles_is_verified_on_fresh_seeds(tmp_path):
     tr = [v["optimized"]["energy_J"] for v in s["per_terrain"].values()]
     assert s["optimized"]["energy_J"] == pytest.approx(np.mean(tr))
     assert (tmp_path / "run" / "ensemble.png").stat().st_size > 0
+
+
+def test_a_mean_study_is_the_sample_mean_and_uncertified_ground_is_not_optimal(tmp_path,
+                                                                            monkeypatch):
+    """The mean's objective is the scenarios' mean; where the fresh profiles do not show the
+    chance (here: the re-runs told to fail one of four) the status is optimal_in_sample."""
+    from rover_opt.design.study import out_of_sample as oos_mod
+    from rover_opt.design.study import pipeline, run_study
+
+    real = oos_mod.out_of_sample
+
+    def one_fails(gc, rerun, progress=False):
+        calls = []
+
+        def failing(terrain):
+            calls.append(1)
+            m = rerun(terrain)
+            if len(calls) == 1:
+                m.feasible = False
+            return m
+
+        return real(gc, failing, progress)
+
+    monkeypatch.setattr(pipeline, "out_of_sample", one_fails)
+    p = _study(tmp_path, "ground_class: {class: B, length: 1.0, seeds: 2, fresh: 4, "
+                         "chance: 0.4}\naggregate: mean\n")
+    res = run_study(p, out=tmp_path / "run", progress=False)
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["objective"] == pytest.approx(np.mean(list(s["scenario_objectives"].values())),
+                                           rel=1e-9)
+    assert res.status == "optimal_in_sample" and not res.success
+    assert s["out_of_sample"]["feasible"] == 3 and s["out_of_sample"]["certified"] is False
+    assert any("fresh ground: 3 of 4 profiles" in v for v in s["verification_violations"])

@@ -66,3 +66,24 @@ def test_a_study_animation_is_wide_with_both_designs_and_the_spring(bump_model, 
     assert im.size[0] == GIF_WIDTH_PX >= 1280 and im.n_frames == n >= 2
     # Two panels, one above the other: the image is taller than one panel's aspect gives.
     assert im.size[1] > 0.35 * im.size[0]
+
+
+def test_animate_names_a_study_file_that_is_not_one(tmp_path, capsys):
+    """A hostile trial: a garbage study.yaml in a run folder was blamed on --terrain (or,
+    with --terrain, taken silently)."""
+    from rover_opt.cli import main
+    from tests.common import ROOT
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "design.yaml").write_text((ROOT / "configs" / "cedra.yaml").read_text())
+    (run / "study.yaml").write_text("- 1\n")
+    for extra in ([], ["--terrain", str(ROOT / "configs" / "flat.yaml")]):
+        assert main(["animate", str(run), "--out", str(tmp_path / "a.gif"), *extra]) == 2
+        err = capsys.readouterr().err
+        assert "study.yaml: <top>: not the study a run wrote" in err
+    (run / "study.yaml").write_text(f"rover: {ROOT / 'configs' / 'cedra.yaml'}\n"
+                                    "ground_class: {class: B}\n")
+    assert main(["animate", str(run), "--out", str(tmp_path / "a.gif")]) == 2
+    assert "seeded profiles of a class of ground" in capsys.readouterr().err
+    assert not (tmp_path / "a.gif").exists()

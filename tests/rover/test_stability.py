@@ -198,7 +198,12 @@ def test_cli_json_out_folder_and_refusals(tmp_path, capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["standing"] is False and d["uphill_deg"] is None and d["least_deg"] < 0
     assert main(["stability", str(CEDRA), "--lateral", "0.2", "--quiet"]) == 1
-    assert "a wheel of a pair lifts at rest" in capsys.readouterr().err
+    cap = capsys.readouterr()
+    assert "a wheel of a pair lifts at rest" in cap.err
+    # The offset in the header, and no negative "angle" for the free side slope.
+    assert "0.2 m to the right" in cap.out and "side slope           none" in cap.out
+    assert main(["stability", str(CEDRA), "--lateral", "-10", "--quiet"]) == 1
+    assert "10 m to the left" in capsys.readouterr().out
     assert main(["stability", str(CEDRA), "--track", "-1"]) == 2
     err = capsys.readouterr().err
     assert "--track" in err and "Traceback" not in err

@@ -179,12 +179,9 @@ class CourseProblem:
         """``parts`` with every scenario's weights vector over the mean of the scenarios'
         initial values instead of its own (mean and cvar: f_s is then the objective itself,
         relative to the initial design's mean, and comparable across scenarios)."""
-        scales = []
-        for nm in self.names:
-            pr = self.problems[nm]
-            ref = pr.reference_values()
-            scales.append(np.array([max(abs(ref[k]) ** (2 if k == "cg_straightness" else 1),
-                                        1e-12) for k in pr.objective_names]))
+        scales = [self.problems[nm].objective_scales() for nm in self.names]
+        if len({len(sc) for sc in scales}) != 1:  # refused by the study (soft and rigid)
+            raise ValueError("mean and cvar need the same objectives on every scenario")
         common = np.mean(scales, axis=0)
         return [(q[0] * sc / common, *q[1:]) for q, sc in zip(parts, scales, strict=True)]
 
@@ -229,7 +226,8 @@ class CourseProblem:
         w = np.array([self.weights[nm] for nm in self.names])
         cvar = self.aggregate == "cvar"
         if cvar:
-            # t starts at the initial design's α-VaR, each z_s at its excess over it.
+            # t starts at the initial design's α-VaR (unweighted: a start value only), each
+            # z_s at its excess over it.
             t0_ = float(np.quantile(costs0, 1 - self.alpha))
             extra0 = np.r_[t0_, np.maximum(costs0 - t0_, 0.0)]
             lbx_e, ubx_e = np.r_[-np.inf, np.zeros(S_)], np.full(S_ + 1, np.inf)

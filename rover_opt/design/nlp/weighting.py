@@ -50,14 +50,20 @@ class ObjectiveWeighting:
                     self._ref["drawbar_margin"] = max(abs(start.min_margin), MARGIN_SCALE)
         return self._ref
 
+    def objective_scales(self: Any) -> np.ndarray:
+        """What each objective row is divided by: its value at the initial design (the CG
+        row is a mean square: squared), at least 1e-12."""
+        ref = self.reference_values()
+        return np.array([max(abs(ref[k]) ** (2 if k == "cg_straightness" else 1), 1e-12)
+                         for k in self.objective_names])
+
     def weights_vector(self: Any, weights: dict[str, float]) -> np.ndarray:
         """The parameter ``p`` of the NLP: each weight over its objective's initial value
         (negative for a maximized one)."""
         self._known(weights)
-        ref = self.reference_values()
-        return np.array([weights.get(k, 0.0) * (-1 if k in MAXIMIZED else 1)
-                         / max(abs(ref[k]) ** (2 if k == "cg_straightness" else 1), 1e-12)
-                         for k in self.objective_names])
+        sign = np.array([-1.0 if k in MAXIMIZED else 1.0 for k in self.objective_names])
+        return np.array([weights.get(k, 0.0) for k in self.objective_names]) * sign \
+            / self.objective_scales()
 
     def _known(self: Any, names: dict) -> None:
         for k in names:

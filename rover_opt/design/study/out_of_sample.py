@@ -10,44 +10,13 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from rover_opt.core.compiled import cache_only
-from rover_opt.core.errors import RoverOptError
+from rover_opt.core.errors import ConfigError, RoverOptError
 from rover_opt.core.util import Progress, raise_if_interrupted
-from rover_opt.design.ensemble import CONFIDENCE, clopper_pearson_lower
+from rover_opt.design.ensemble import CONFIDENCE, clopper_pearson_lower, sample_stats
 from rover_opt.ground.terrain import Terrain
 
 log = logging.getLogger("rover_opt")
-
-#: Two-sided 97.5 % quantiles of Student's t for 1–30 degrees of freedom.
-_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
-         2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
-         2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
-
-
-def t975(df: int) -> float:
-    """Student's t 97.5 % quantile (a 95 % two-sided interval) for ``df`` ≥ 1 degrees of
-    freedom: the table to 30, the Cornish–Fisher expansion beyond (error below 1e-4)."""
-    if df <= len(_T975):
-        return _T975[df - 1]
-    z = 1.959964
-    return z + (z**3 + z) / (4 * df) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * df**2)
-
-
-def sample_stats(values: list[float]) -> dict[str, Any]:
-    """Mean, standard deviation (n − 1) and the 95 % t interval of the mean of the finite
-    ``values`` (NaN are left out and counted)."""
-    v = np.array([x for x in values if isinstance(x, (int, float)) and math.isfinite(x)])
-    out: dict[str, Any] = {"n": int(len(v)), "not_finite": len(values) - int(len(v))}
-    if len(v) == 0:
-        return {**out, "mean": math.nan, "std": math.nan, "ci95": [math.nan, math.nan]}
-    mean = float(v.mean())
-    std = float(v.std(ddof=1)) if len(v) > 1 else math.nan
-    half = t975(len(v) - 1) * std / math.sqrt(len(v)) if len(v) > 1 else math.nan
-    return {**out, "mean": mean, "std": std, "ci95": [mean - half, mean + half],
-            "min": float(v.min()), "max": float(v.max())}
-
 
 def out_of_sample(ground_class: Any, rerun: Callable[[Terrain], Any],
                   progress: bool = False) -> dict[str, Any]:
@@ -81,6 +50,8 @@ def out_of_sample(ground_class: Any, rerun: Callable[[Terrain], Any],
                     m = rerun(gc.terrain(seed))
                 per[str(seed)] = {"metrics": m.as_dict(), "feasible": bool(m.feasible),
                                   "violations": m.violations[:5]}
+            except ConfigError:
+                raise  # an input the profile cannot be built from: the study's to fix
             except RoverOptError as e:  # a profile the design cannot cross: a failure
                 per[str(seed)] = {"metrics": {}, "feasible": False,
                                   "violations": [f"re-run failed: {e}"]}
@@ -104,4 +75,4 @@ def in_sample(per_terrain: dict[str, dict]) -> dict[str, dict]:
             for k in names}
 
 
-__all__ = ["in_sample", "out_of_sample", "sample_stats", "t975"]
+__all__ = ["in_sample", "out_of_sample"]

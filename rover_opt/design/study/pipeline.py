@@ -20,10 +20,11 @@ from rover_opt.analysis.traverse import path_summary
 from rover_opt.core.errors import RoverOptError
 from rover_opt.core.runs import RunOwner, staged_folder
 from rover_opt.core.util import Progress
+from rover_opt.design.ensemble import mean_over
 from rover_opt.design.nlp import DesignProblem, DesignResult
 from rover_opt.design.nlp.course import CourseProblem
 from rover_opt.design.nlp.node import EXTRAS
-from rover_opt.design.scenario import mean_over, worst_over
+from rover_opt.design.scenario import worst_over
 from rover_opt.design.study.fingerprint import study_fingerprint
 from rover_opt.design.study.out_of_sample import in_sample, out_of_sample
 from rover_opt.design.study.output import write_study_folder

@@ -96,6 +96,12 @@ def check_soil_course(src: str, grounds: list[tuple[str, Terrain, float]],
         # the constraints it was written with.
         log.warning("%s: constraints.friction is not used on soft soil: each wheel's pull is "
                     "the soil's, within the rover's ground.max_slip", src)
+    if course and aggregate in ("mean", "cvar") and soft and len(soft) < len(grounds):
+        # One sample's objective must mean the same on every terrain: on rigid ground the
+        # soil's objectives and losses do not exist.
+        raise ConfigError(src, "aggregate", f"{aggregate} over terrains of soft and rigid "
+                          "ground: their objectives differ (the soil's apply on soft terrains "
+                          "only); use sum or worst, or one kind of ground")
     if not course or not asked or not soft:
         return
     if not any(w > 0 for _, w in soft):

@@ -436,6 +436,9 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
             rover.parameter_names.index(rover.wheel_radius)], str(sc_path))
         if sc is not None:
             sc.assemble(kin, lo - margin, th0, src, i)
+        if ground is not None:  # the wheels' contacts about the reference wheel's route
+            off = [w.x_guess - rover.wheels[rover.ref_index].x_guess for w in rover.wheels]
+            ground.check_crossed(lo - margin + min(off), hi + margin + max(off))
         if profile is not None:
             length = _path_length(kin, th0, (lo - margin, hi + margin))
             if length / profile.min > MAX_PROFILE_TIME:
