@@ -58,10 +58,10 @@ def test_the_reference_size_is_the_shipped_rover(topology, shipped):
 
 @pytest.mark.parametrize(("args", "match"), [
     (["--topology", "tank"], r"argument --topology: invalid choice: 'tank'"),
-    (["--wheel-radius", "0"], r"argument --wheel-radius: must be in \[0.005, 2\]"),
+    (["--wheel-radius", "0"], r"argument --wheel-radius: must be in \[0.005, 1\]"),
     (["--wheel-radius", "-0.1"], r"argument --wheel-radius: must be in"),
     (["--wheel-radius", "inf"], r"argument --wheel-radius: must be a finite number"),
-    (["--wheel-radius", "3"], r"argument --wheel-radius: must be in \[0.005, 2\] \(m\), got 3"),
+    (["--wheel-radius", "3"], r"argument --wheel-radius: must be in \[0.005, 1\] \(m\), got 3"),
     (["--mass", "nan"], r"argument --mass: must be a finite number \(kg\)"),
     (["--mass", "0"], r"argument --mass: must be in \[0.05, 100000\]"),
     (["--mass", "ten"], r"argument --mass: must be a number \(kg\), got 'ten'"),

@@ -45,9 +45,10 @@ from rover_opt.rover.rover_file import rover_from_dict
 #: The topologies ``rover-opt new`` writes, each with its reference total mass M0 (kg).
 TOPOLOGIES = {"rocker-bogie": 32.0, "shrimp": 32.0, "four-wheel-bogie": 20.0}
 REFERENCE_RADIUS = 0.10   # m, R0 of every template
-#: The range of ``wheel_radius`` (m): from a toy to a large planetary rover; beyond 2 m the
-#: scaled wheelbase and x_guess pass the limits of a description.
-RADIUS_RANGE = (0.005, 2.0)
+#: The range of ``wheel_radius`` (m): from a toy to a large planetary rover (r ≈ 0.25–0.5 m).
+#: At 2 m a shrimp's climb stopped with "μ_req did not converge in 200 LP steps" (a hostile
+#: trial; 1 m climbs as the reference does, scaled): not offered until that is understood.
+RADIUS_RANGE = (0.005, 1.0)
 MASS_RANGE = (0.05, 1e5)  # kg
 
 _FACTORS = {
