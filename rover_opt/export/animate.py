@@ -263,7 +263,7 @@ def animate_mujoco_run(folder: str | Path, out: str | Path, fps: float = MUJOCO_
     layers = [
         {"pos": ppos, "links": _links(rover, names), "radius": r, "lw": 4,
          "wheels": [names.index(w.centre) for w in rover.wheels], "color": "0.6",
-         "label": "planar model"},
+         "springs": _springs(rover, names), "label": "planar model"},
         {"pos": mpos, "links": _links(rover, [n if c >= 0 else "" for n, c in zip(
             names, col, strict=True)]), "radius": r,
          "wheels": list(range(len(names), len(mnames))), "color": "C3", "label": "MuJoCo"},
