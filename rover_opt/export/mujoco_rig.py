@@ -163,6 +163,14 @@ class Rig:
         v = self._vel[self.ref_k, 3:]
         return float(np.mean(np.copysign(np.linalg.norm(v, axis=1), v[:, 0])))
 
+    def torque_limit(self) -> np.ndarray:
+        """Each physical wheel's torque limit now, N·m: τ_stall·(1 − |ω|/ω0), symmetric as
+        the planar model's eq. 68 (a DC motor could brake harder against its spin; the plan
+        and the QP never ask it to, and the speed loop's anti-windup uses the same bound)."""
+        mo = self.rover.motors
+        om = self.d.qvel[self.spin_v]
+        return mo.stall_torque * np.maximum(0.0, 1 - np.abs(om) / mo.no_load_speed)
+
     def command(self, tau_phys: np.ndarray) -> None:
         """Set the motor commands for wanted torques, clipped to the torque–speed limit
         τ_stall·(1 − |ω|/ω0).
@@ -174,7 +182,7 @@ class Rig:
         """
         mo = self.rover.motors
         om = self.d.qvel[self.spin_v]
-        lim = mo.stall_torque * np.maximum(0.0, 1 - np.abs(om) / mo.no_load_speed)
+        lim = self.torque_limit()
         tau_phys = np.clip(tau_phys, -lim, lim)
         self.d.ctrl[:] = np.clip(tau_phys / mo.stall_torque + om / mo.no_load_speed, -1.0, 1.0)
 

@@ -221,9 +221,7 @@ def validate_mujoco(model: RoverModel, theta: np.ndarray | None = None,
         u = u_next
         e = u_ref - u
         tau_ff = np.array([plan.at(s_mj, f"tau_{j}") for j in windex]) / counts
-        om = d.qvel[spin_v]
-        lim = mo.stall_torque * np.maximum(0.0, 1 - np.abs(om) / mo.no_load_speed)
-        command(loop.torques(e, tau_ff, lim, dt_c))
+        command(loop.torques(e, tau_ff, sim.torque_limit(), dt_c))
         tau_now = d.ctrl * mo.stall_torque - mo.stall_torque * d.qvel[spin_v] / mo.no_load_speed
         sim.step(CONTROL_STEPS, place=False)
         if not np.all(np.isfinite(d.qpos)):  # MuJoCo diverged: keep the finite samples only

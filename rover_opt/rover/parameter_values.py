@@ -127,6 +127,15 @@ def _value(e: str | float, values: Mapping[str, float], key: str,
 
 
 
+def total_mass(rover: RoverDescription, values: Mapping[str, float] | None = None) -> float:
+    """The rover's total mass at parameter ``values`` (default its own), kg: its bodies and
+    every physical wheel (count × wheel mass); the numeric twin of
+    :func:`~rover_opt.rover.structure.total_mass_function`."""
+    v = rover.parameters if values is None else values
+    return float(sum(value(b.mass, v) for b in rover.bodies)
+                 + sum(w.count for w in rover.wheels) * value(rover.wheel_mass, v))
+
+
 def check_normal_floor(rover: RoverDescription, N_min: float, values: Mapping[str, float],
                        source: str, key: str) -> None:
     """Refuse a least normal force N_min (N, per wheel of the planar model) that no state can
@@ -143,8 +152,7 @@ def check_normal_floor(rover: RoverDescription, N_min: float, values: Mapping[st
     if N_min <= 0:
         return
     try:
-        mass = (sum(value(b.mass, values) for b in rover.bodies)
-                + sum(w.count for w in rover.wheels) * value(rover.wheel_mass, values))
+        mass = total_mass(rover, values)
     except ExprError:
         return  # a bad mass expression is check_parameter_values' to name
     n = len(rover.wheels)
@@ -156,4 +164,4 @@ def check_normal_floor(rover: RoverDescription, N_min: float, values: Mapping[st
             f"the weight, so some wheel always has less; at most {weight / n:.4g} N"))
 
 
-__all__ = ["check_normal_floor", "check_parameter_values"]
+__all__ = ["check_normal_floor", "check_parameter_values", "total_mass"]

@@ -9,8 +9,7 @@ from typing import Any
 
 from rover_opt.core.config import brief, keys, mapping, number
 from rover_opt.core.errors import ConfigError
-from rover_opt.core.expr import value
-from rover_opt.rover.parameter_values import check_parameter_values
+from rover_opt.rover.parameter_values import check_parameter_values, total_mass
 from rover_opt.rover.rover_file import rover_from_dict
 
 GRAVITY = 9.81  # m/s², as the model's
@@ -36,13 +35,6 @@ class Normalization:
 
     def parameter(self, rover_name: str) -> str:
         return self.mass.get(rover_name, self.mass.get("*", "m_body"))
-
-
-def total_mass(rover: Any, values: dict[str, float] | None = None) -> float:
-    """The rover's total mass, kg: its bodies and every physical wheel (count × wheel mass)."""
-    v = rover.parameters if values is None else values
-    return float(sum(value(b.mass, v) for b in rover.bodies)
-                 + sum(w.count for w in rover.wheels) * value(rover.wheel_mass, v))
 
 
 def stall_pull_per_weight(rover: Any) -> float:
