@@ -42,7 +42,8 @@ def number(lo: float | None = None, hi: float | None = None, lo_open: bool = Fal
         rng = (f"{'(' if lo_open else '['}{'-inf' if lo is None else f'{lo:g}'}, "
                f"{'inf' if hi is None else f'{hi:g}'}]")
         if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"must be a finite number{what} in {rng}, "
+            within = "" if lo is None and hi is None else f" in {rng}"  # not "[-inf, inf]"
+            raise argparse.ArgumentTypeError(f"must be a finite number{what}{within}, "
                                              f"got {text[:40]!r}")
         if (lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and v > hi):
             raise argparse.ArgumentTypeError(f"must be in {rng}{what}, got {text[:40]}")
