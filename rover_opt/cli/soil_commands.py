@@ -185,6 +185,10 @@ def cmd_grade(args: argparse.Namespace) -> int:
             v = d[mode]
             more = " (the steepest tried: at least this)" if v["at_upper_bound"] else ""
             why = f"; steeper: {v['limited_by']}" if v["limited_by"] else ""
+            if not v["crosses_flat"]:  # not a grade of 0: no slope at all, flat ground neither
+                print(f"grade {mode:<8} none: it does not hold its speed on flat ground"
+                      + (f" ({v['limited_by']})" if v["limited_by"] else ""))
+                continue
             print(f"grade {mode:<8} {v['grade_deg']:.2f} deg = {v['grade_percent']:.1f} %"
                   f"{more}{why}")
         print(f"{d['direction']} on {d['ground']} at {d['speed_m_s']:g} m/s, "

@@ -98,6 +98,18 @@ def test_command(capsys):
         100 * math.tan(math.radians(d["optimal"]["grade_deg"])))
 
 
+def test_a_controller_that_does_not_cross_flat_ground_has_no_grade(capsys):
+    """A hostile trial: the six-wheeler's equal torques stick on flat LETE sand, and the text
+    printed 'grade equal 0.00 deg' where the JSON said crosses_flat false."""
+    from tests.common import ROOT
+
+    assert main(["grade", str(ROOT / "configs" / "six_wheeler.yaml"), "--soil", "lete_sand",
+                 "--tol", "1", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "grade equal    none: it does not hold its speed on flat ground" in out
+    assert "grade optimal  2." in out
+
+
 @pytest.mark.parametrize(("argv", "match"), [
     (["--upper", "70"], "--upper"),
     (["--soil", "clay"], "unknown soil"),
