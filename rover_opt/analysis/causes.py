@@ -31,9 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from rover_opt.analysis.friction_batch import _solve, phase1_lps
+from rover_opt.analysis.friction_batch import _solve, finite_and_driven, phase1_lps, route_data
 from rover_opt.rover.terms import RouteTerms
-from rover_opt.rover.traction import motor_limits
 
 #: Binding kinds: (phrase after the wheels' names, how the amount reads; "" for none).
 PHRASES = {
@@ -171,12 +170,9 @@ def route_causes(solver: Any, T: RouteTerms, u: np.ndarray, udot: np.ndarray,
     """
     n = len(T)
     out: dict[str, list[tuple[Binding, ...]]] = {"optimal": [()] * n, "equal": [()] * n}
-    E = np.asarray(T.E, float)
-    lim = motor_limits(solver.n, solver.motors, T, u[:, None])
-    b = T.required_drive(u, udot)
-    N0 = T.Nx0 + T.Nx2 * u[:, None] ** 2
-    f0 = T.fx0 + T.fx2 * u[:, None] ** 2
-    Nt, ft = np.asarray(T.Ntau), np.asarray(T.ftau)
+    if np.all(np.isfinite(equal)):  # optimal ≤ equal: every state crosses, nothing to name
+        return out
+    E, lim, b, N0, f0, Nt, ft = route_data(solver, T, u, udot)
     for i in np.flatnonzero(~np.isfinite(equal)):
         out["equal"][i] = _equal_causes(solver, b[i], E[i], lim[i], N0[i], f0[i], Nt[i], ft[i],
                                         names)
@@ -215,10 +211,9 @@ def _optimal_causes(solver: Any, b: np.ndarray, E: np.ndarray, lim: np.ndarray,
                     names: tuple[str, ...]) -> list[tuple[Binding, ...]]:
     m, nw = E.shape
     out: list[tuple[Binding, ...]] = [()] * m
-    data = np.concatenate([b[:, None], N0, f0, Nt.reshape(m, -1), ft.reshape(m, -1), E], axis=1)
-    finite = np.all(np.isfinite(data), axis=1)
+    finite, within = finite_and_driven(E, lim, b, N0, f0, Nt, ft)
     cap = np.sum(np.abs(E) * lim, axis=1)
-    short = finite & (np.abs(b) > cap * (1 + 1e-9))
+    short = finite & ~within
     for i in np.flatnonzero(~finite):
         out[i] = (Binding("all", "singular", math.nan),)
     for i in np.flatnonzero(short):
@@ -285,12 +280,17 @@ class KinkDoubt:
     low_by: float
 
 
+def _row(states: np.ndarray, c: np.ndarray) -> int | None:
+    """The index of the state equal to ``c`` (a route sample, copied bit for bit), or None."""
+    hit = np.flatnonzero(np.all(states == c, axis=1))
+    return int(hit[0]) if len(hit) else None
+
+
 def kink_doubts(prof: Any) -> list[KinkDoubt]:
     """One :class:`KinkDoubt` per skipped kink state of ``prof`` (a FrictionProfile) and mode."""
     out = []
     for sk in prof.skipped:
-        rows = [int(np.flatnonzero(np.all(prof.states == c, axis=1))[0])
-                if np.any(np.all(prof.states == c, axis=1)) else None for c in (sk.near, sk.far)]
+        rows = [_row(prof.states, c) for c in (sk.near, sk.far)]
         for mode in ("optimal", "equal"):
             v = getattr(prof, mode)
             top = prof.worst(mode)[0]

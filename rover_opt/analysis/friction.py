@@ -46,6 +46,7 @@ from rover_opt.analysis.crossing import (
 from rover_opt.analysis.friction_batch import (
     _LP_TOL,
     START_RATIO,
+    finite_and_driven,
     phase1_lps,
     route_needs,
     step_lps,
@@ -193,10 +194,10 @@ class FrictionSolver:
                  Nt: np.ndarray, ft: np.ndarray, mu_eq: float, tau_eq: np.ndarray
                  ) -> tuple[float, np.ndarray]:
         nw = self.nw
-        # E·τ = b with |τ_j| ≤ τ_max,j is possible only if |b| ≤ Σ|E_j|·τ_max,j (beside a
-        # wall at speed, b can be 1e30: no LP should see that).
-        data = np.concatenate([[b], N0, f0, np.ravel(Nt), np.ravel(ft), t.E])
-        if not np.all(np.isfinite(data)) or abs(b) > float(np.abs(t.E) @ lim) * (1 + 1e-9):
+        # E·τ = b with |τ_j| ≤ τ_max,j is possible only if |b| ≤ Σ|E_j|·τ_max,j.
+        finite, within = finite_and_driven(np.atleast_2d(t.E), lim[None], np.array([b]),
+                                           N0[None], f0[None], Nt[None], ft[None])
+        if not (finite[0] and within[0]):
             return math.inf, np.zeros(nw)
         scale = max(1.0, float(np.abs(N0).max()))
         if math.isfinite(mu_eq):  # equal torques meet eq. 54, the floor and the motors

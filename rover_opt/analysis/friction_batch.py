@@ -153,6 +153,30 @@ def _ratio(N_min: float, tau: np.ndarray, N0: np.ndarray, f0: np.ndarray, Nt: np
     return np.where(bad, math.inf, r.max(axis=1)), N
 
 
+def route_data(solver: FrictionSolver, T: RouteTerms, u: np.ndarray, udot: np.ndarray
+               ) -> tuple[np.ndarray, ...]:
+    """What the LPs of every state are built of: E, the motor limits, the drive b of eq. 54,
+    N0, f0 (N at these speeds) and the maps Nt, ft."""
+    E = np.asarray(T.E, float)
+    lim = motor_limits(solver.n, solver.motors, T, u[:, None])
+    b = T.required_drive(u, udot)
+    N0 = T.Nx0 + T.Nx2 * u[:, None] ** 2
+    f0 = T.fx0 + T.fx2 * u[:, None] ** 2
+    return E, lim, b, N0, f0, np.asarray(T.Ntau), np.asarray(T.ftau)
+
+
+def finite_and_driven(E: np.ndarray, lim: np.ndarray, b: np.ndarray, N0: np.ndarray,
+                      f0: np.ndarray, Nt: np.ndarray, ft: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Per state: whether its terms are finite, and whether |b| ≤ Σ|E_j|·τ_max,j (all motors
+    at their limits give the drive; beside a wall at speed b can be 1e30: no LP should see
+    that)."""
+    n = len(b)
+    data = np.concatenate([b[:, None], N0, f0, Nt.reshape(n, -1), ft.reshape(n, -1), E], axis=1)
+    within = np.abs(b) <= np.sum(np.abs(E) * lim, axis=1) * (1 + 1e-9)
+    return np.all(np.isfinite(data), axis=1), within
+
+
 def route_needs(solver: FrictionSolver, T: RouteTerms, u: np.ndarray, udot: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """μ_req (optimal, equal) and their torques at every state of ``T`` moving at ``u`` (m/s)
@@ -166,12 +190,7 @@ def route_needs(solver: FrictionSolver, T: RouteTerms, u: np.ndarray, udot: np.n
         N·m.
     """
     n, nw, Nmin = len(T), solver.nw, solver.N_min
-    E = np.asarray(T.E, float)
-    lim = motor_limits(solver.n, solver.motors, T, u[:, None])
-    b = T.required_drive(u, udot)
-    N0 = T.Nx0 + T.Nx2 * u[:, None] ** 2
-    f0 = T.fx0 + T.fx2 * u[:, None] ** 2
-    Nt, ft = T.Ntau, T.ftau
+    E, lim, b, N0, f0, Nt, ft = route_data(solver, T, u, udot)
     zero = np.zeros(n)
     # Equal torques τ_j = n_j·s (FrictionSolver._equal).
     den = E @ solver.n
@@ -183,9 +202,8 @@ def route_needs(solver: FrictionSolver, T: RouteTerms, u: np.ndarray, udot: np.n
                      math.inf)
 
     mu_opt, tau_opt = np.full(n, math.inf), np.zeros((n, nw))
-    data = np.concatenate([b[:, None], N0, f0, Nt.reshape(n, -1), ft.reshape(n, -1), E], axis=1)
-    live = np.all(np.isfinite(data), axis=1) & (np.abs(b) <= np.sum(np.abs(E) * lim, axis=1)
-                                                * (1 + 1e-9))
+    finite, within = finite_and_driven(E, lim, b, N0, f0, Nt, ft)
+    live = finite & within
     idx = np.flatnonzero(live)
     if len(idx):
         _optimal(solver, idx, b, lim, E, N0, f0, Nt, ft, tau_eq, mu_eq, mu_opt, tau_opt)
@@ -245,4 +263,4 @@ def _optimal(solver: FrictionSolver, idx: np.ndarray, b: np.ndarray, lim: np.nda
     raise SolverError("μ_req did not converge in 200 LP steps")
 
 
-__all__ = ["phase1_lps", "route_needs", "step_lps"]
+__all__ = ["finite_and_driven", "phase1_lps", "route_data", "route_needs", "step_lps"]
