@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -101,11 +102,10 @@ def load_frames(folder: str | Path) -> dict:
     return fr
 
 
-def _planar_layer(model: RoverModel, th: np.ndarray, sigmas: np.ndarray, color: str,
+def _planar_layer(model: RoverModel, th: np.ndarray, rt: Any, sigmas: np.ndarray, color: str,
                   label: str) -> tuple[dict, dict]:
-    """The drawing layer of the planar model at arc lengths ``sigmas`` (held at the end of
-    its route past it) and its frames (:func:`planar_frames`)."""
-    rt = build_route(model, th, step=5e-3)
+    """The drawing layer of the planar model on its route ``rt`` at arc lengths ``sigmas``
+    (held at the end of the route past it) and its frames (:func:`planar_frames`)."""
     fr = planar_frames(model, th, rt, np.minimum(sigmas, rt.sigma[-1]))
     names = list(fr["planar_points"])
     R = model.rover
@@ -114,8 +114,9 @@ def _planar_layer(model: RoverModel, th: np.ndarray, sigmas: np.ndarray, color: 
             "springs": _springs(R, names), "label": label}, fr
 
 
-def _duration(model: RoverModel, th: np.ndarray, u: float) -> float:
-    return float(build_route(model, th, step=5e-3).sigma[-1]) / u
+def _route(model: RoverModel, th: np.ndarray) -> Any:
+    """The route an animation draws (5 mm steps: finer than a frame's travel)."""
+    return build_route(model, th, step=5e-3)
 
 
 def animate_planar(model: RoverModel, out: str | Path, theta: np.ndarray | None = None,
@@ -142,10 +143,11 @@ def animate_planar(model: RoverModel, out: str | Path, theta: np.ndarray | None 
     """
     th = model.theta0 if theta is None else theta
     u = model.rover.drive.speed if speed is None else speed
-    T = _duration(model, th, u)
+    rt = _route(model, th)
+    T = float(rt.sigma[-1]) / u
     n = int(min(MAX_FRAMES, max(2, T * fps)))
     times = np.linspace(0, T, n)
-    layer, fr = _planar_layer(model, th, times * u, "C0", "planar model")
+    layer, fr = _planar_layer(model, th, rt, times * u, "C0", "planar model")
     R = model.rover
     return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]), [("", [layer])],
                         times, f"{R.name} on {model.terrain.name} at {u:g} m/s",
@@ -178,11 +180,12 @@ def animate_study(initial: RoverModel, optimized: RoverModel, out: str | Path,
     th0 = initial.theta0 if theta0 is None else theta0
     th1 = optimized.theta0 if theta1 is None else theta1
     u = optimized.rover.drive.speed
-    T = max(_duration(initial, th0, u), _duration(optimized, th1, u))
+    rt0, rt1 = _route(initial, th0), _route(optimized, th1)
+    T = max(float(rt0.sigma[-1]), float(rt1.sigma[-1])) / u
     n = int(min(MAX_FRAMES, max(2, T * fps)))
     times = np.linspace(0, T, n)
-    l0, fr = _planar_layer(initial, th0, times * u, "0.45", "initial design")
-    l1, _ = _planar_layer(optimized, th1, times * u, "C0", "optimized design")
+    l0, fr = _planar_layer(initial, th0, rt0, times * u, "0.45", "initial design")
+    l1, _ = _planar_layer(optimized, th1, rt1, times * u, "C0", "optimized design")
     name = title or optimized.rover.name
     return _draw_frames(Path(out), (fr["ground_x"], fr["ground_y"]),
                         [("initial", [l0]), ("optimized", [l1])], times,
