@@ -32,8 +32,9 @@ from typing import Any
 
 import numpy as np
 
-from rover_opt.core.config import integer, keys, mapping, number
+from rover_opt.core.config import choice, integer, keys, mapping, number
 from rover_opt.core.errors import ConfigError
+from rover_opt.design.nlp.course import AGGREGATES
 from rover_opt.design.scenario import Scenario
 from rover_opt.ground.features import Rough
 from rover_opt.ground.terrain import FLAT, Terrain
@@ -247,16 +248,13 @@ def sorted_cvar(losses: list[float] | np.ndarray, alpha: float) -> float:
 def parse_aggregate(src: str, raw: Any, ensemble: bool) -> tuple[str, float | None]:
     """``aggregate``: 'sum', 'worst', 'mean' or ``{cvar: α}`` (0 < α ≤ 1) → (name, α);
     ``ensemble``: a ground class, whose default is the mean (a course's is the sum)."""
-    if raw is None:
-        return ("mean" if ensemble else "sum"), None
     if isinstance(raw, dict):
         keys(src, "aggregate", raw, {"cvar"}, ("cvar",))
         a = number(src, "aggregate.cvar", raw["cvar"], positive=True, hi=1.0)
         return "cvar", a
-    if raw in ("sum", "worst", "mean"):
-        return str(raw), None
-    raise ConfigError(src, "aggregate", f"unknown {str(raw)[:40]!r}; allowed: sum, worst, mean "
-                      "or {cvar: α}")
+    return choice(src, "aggregate", raw or ("mean" if ensemble else "sum"),
+                  tuple(a for a in AGGREGATES if a != "cvar"), "the aggregates (or {cvar: α})"
+                  ), None
 
 
 __all__ = ["GroundClass", "MAX_SEEDS", "clopper_pearson_lower", "mean_over", "parse_aggregate",

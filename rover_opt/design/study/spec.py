@@ -30,7 +30,6 @@ from rover_opt.core.errors import ConfigError
 from rover_opt.design.ensemble import parse_aggregate, parse_ground_class
 from rover_opt.design.limits import Limits
 from rover_opt.design.nlp import OBJECTIVES, DesignVariable
-from rover_opt.design.nlp.course import AGGREGATES
 from rover_opt.design.nlp.soil_rows import SOIL_OBJECTIVES
 from rover_opt.design.scenario import check_floor, parse_scenarios
 from rover_opt.design.speed import FreeSpeed, parse_speed
@@ -402,12 +401,7 @@ def load_study(path: str | Path, quick: bool = False) -> tuple[Study, RoverDescr
         else:
             scenarios = parse_scenarios(src, d["terrains"], study_dir, rover, variables,
                                         file_key)
-        raw_agg = d.get("aggregate")
-        if isinstance(raw_agg, dict):
-            aggregate, alpha = parse_aggregate(src, raw_agg, ground is not None)
-        else:
-            aggregate = choice(src, "aggregate", raw_agg or ("mean" if ground else "sum"),
-                               AGGREGATES[:3], "the aggregates (or {cvar: α})")
+        aggregate, alpha = parse_aggregate(src, d.get("aggregate"), ground is not None)
         terrain, terrain_path = scenarios[0].terrain, scenarios[0].terrain_path
     # The route as prepare() derives it, checked while the error can still name the input.
     for i, (sc, sc_rover, sc_terrain, sc_path) in enumerate(
